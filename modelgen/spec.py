@@ -1,0 +1,304 @@
+"""Robot descriptions: TOML files validated into immutable dataclasses.
+
+Validation is strict (unknown keys are errors) because a typo in a mass or a
+stiffness silently gives a wrong model, the worst outcome for the users.
+Every error names the file, the key path and what is wrong.
+"""
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
+
+ROBOTS_DIR = Path(__file__).parent / "robots"
+BASES = ("polynomial", "eigen")
+OUTPUTS = ("pose", "position", "angle")
+
+
+class SpecError(Exception):
+    """A description is invalid; str() names file, key path and problem."""
+
+    def __init__(self, source: str, key: str, message: str):
+        self.source, self.key, self.message = source, key, message
+        where = f"{source}: {key}: " if key else f"{source}: "
+        super().__init__(where + message)
+
+
+@dataclass(frozen=True)
+class Rigid:
+    """A rigid part: length, mass, inertia about its connecting face, centroid distance."""
+    length: float
+    mass: float
+    inertia: float
+    com: float
+
+
+@dataclass(frozen=True)
+class Arm:
+    """A uniform Euler-Bernoulli beam clamped to the hub end."""
+    length: float
+    mass: float
+    EI: float
+    modes: int
+    basis: str = "polynomial"
+
+
+@dataclass(frozen=True)
+class Body:
+    hub: Rigid
+    arm: Arm | None
+    tip: Rigid | None
+    armature: float = 0.0
+
+    @property
+    def length(self) -> float:
+        """Undeformed distance from this joint to the next one."""
+        return (self.hub.length + (self.arm.length if self.arm else 0.0)
+                + (self.tip.length if self.tip else 0.0))
+
+
+@dataclass(frozen=True)
+class Damping:
+    d: float = 0.0        # D_ee = d * K_ee  [s]
+    zeta: float = 0.0     # modal: D_ee = 2 zeta sqrt(K_ee) in the arm's own basis
+    rigid: float = 0.0    # D_rr = rigid * I
+
+
+@dataclass(frozen=True)
+class Robot:
+    name: str
+    bodies: tuple[Body, ...]
+    payload: Rigid | None
+    ee_body: int          # 0-based
+    ee_x: float           # distance from joint ee_body along the undeformed axis
+    output: str
+    damping: Damping
+    joints: str = "free"  # default joint condition for `modes`
+    description: str = ""
+    rigid: bool = False
+    source: str = "<memory>"
+
+    @property
+    def cname(self) -> str:
+        return self.name.replace("-", "_")
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.bodies)
+
+    @property
+    def arm_modes(self) -> tuple[int, ...]:
+        """Elastic coordinates per body (0 for rigid bodies or a rigid robot)."""
+        return tuple(0 if (self.rigid or b.arm is None) else b.arm.modes for b in self.bodies)
+
+    @property
+    def n_elastic(self) -> int:
+        return sum(self.arm_modes)
+
+    @property
+    def n_q(self) -> int:
+        return self.n_joints + self.n_elastic
+
+    @property
+    def n_out(self) -> int:
+        return {"pose": 3, "position": 2, "angle": 1}[self.output]
+
+    def as_rigid(self) -> "Robot":
+        return replace(self, rigid=True, name=self.name if self.rigid else self.name + "-rigid")
+
+    def with_modes(self, modes: int) -> "Robot":
+        """Same robot with `modes` assumed modes on every flexible arm."""
+        bodies = tuple(replace(b, arm=replace(b.arm, modes=modes)) if b.arm else b
+                       for b in self.bodies)
+        return replace(self, bodies=bodies)
+
+
+# ---------------------------------------------------------------- validation
+
+class _Reader:
+    def __init__(self, source: str):
+        self.source = source
+
+    def fail(self, key: str, msg: str):
+        raise SpecError(self.source, key, msg)
+
+    def table(self, data, key: str, allowed: set[str]) -> dict:
+        if not isinstance(data, dict):
+            self.fail(key, f"must be a table, got {type(data).__name__}")
+        for k in data:
+            if k not in allowed:
+                self.fail(f"{key}.{k}" if key else k,
+                          f"unknown key (allowed: {', '.join(sorted(allowed))})")
+        return data
+
+    def number(self, data: dict, key: str, path: str, *, required=True, default=None,
+               positive=False, nonneg=False) -> float:
+        full = f"{path}.{key}" if path else key
+        if key not in data:
+            if required:
+                self.fail(full, "missing required field")
+            return default
+        v = data[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            self.fail(full, f"must be a number, got {type(v).__name__} {v!r}")
+        v = float(v)
+        if not math.isfinite(v):
+            self.fail(full, f"must be finite, got {v!r}")
+        if positive and v <= 0:
+            self.fail(full, f"must be positive, got {v!r}")
+        if nonneg and v < 0:
+            self.fail(full, f"must not be negative, got {v!r}")
+        return v
+
+    def integer(self, data, key, path, *, default=None, minimum=None) -> int:
+        full = f"{path}.{key}"
+        if key not in data:
+            if default is None:
+                self.fail(full, "missing required field")
+            return default
+        v = data[key]
+        if isinstance(v, bool) or not isinstance(v, int):
+            self.fail(full, f"must be an integer, got {type(v).__name__} {v!r}")
+        if minimum is not None and v < minimum:
+            self.fail(full, f"must be at least {minimum}, got {v}")
+        return v
+
+    def choice(self, data, key, path, options, default):
+        full = f"{path}.{key}" if path else key
+        v = data.get(key, default)
+        if not isinstance(v, str) or v not in options:
+            self.fail(full, f"must be one of {', '.join(options)}, got {v!r}")
+        return v
+
+    def boolean(self, data, key, default):
+        v = data.get(key, default)
+        if not isinstance(v, bool):
+            self.fail(key, f"must be true or false, got {v!r}")
+        return v
+
+    def rigid(self, data, path, *, length_required=True) -> Rigid:
+        self.table(data, path, {"length", "mass", "inertia", "com"})
+        length = self.number(data, "length", path, required=length_required, default=0.0,
+                             nonneg=True)
+        mass = self.number(data, "mass", path, positive=True)
+        inertia = self.number(data, "inertia", path, nonneg=True)
+        com = self.number(data, "com", path, required=False, default=0.0, nonneg=True)
+        # A rigid part's inertia about its face cannot be below m*rc^2 (parallel axes).
+        if inertia < mass * com * com * (1 - 1e-9):
+            self.fail(f"{path}.inertia", f"{inertia!r} is below mass*com^2 = "
+                      f"{mass * com * com!r}: not physically possible")
+        return Rigid(length, mass, inertia, com)
+
+    def arm(self, data, path) -> Arm:
+        self.table(data, path, {"length", "mass", "EI", "modes", "basis"})
+        return Arm(length=self.number(data, "length", path, positive=True),
+                   mass=self.number(data, "mass", path, positive=True),
+                   EI=self.number(data, "EI", path, positive=True),
+                   modes=self.integer(data, "modes", path, minimum=1),
+                   basis=self.choice(data, "basis", path, BASES, "polynomial"))
+
+
+_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_-]{0,40}$")
+
+
+def parse(data: dict, source: str = "<memory>") -> Robot:
+    r = _Reader(source)
+    r.table(data, "", {"name", "description", "rigid", "body", "payload", "end_effector",
+                       "damping", "analysis"})
+    name = data.get("name")
+    if not isinstance(name, str) or not _NAME.match(name):
+        r.fail("name", f"must be a string of letters, digits, '-' or '_' starting with a "
+               f"letter (it prefixes every C symbol), got {name!r}")
+    desc = data.get("description", "")
+    if not isinstance(desc, str):
+        r.fail("description", f"must be a string, got {desc!r}")
+    rigid = r.boolean(data, "rigid", False)
+
+    raw_bodies = data.get("body")
+    if raw_bodies is None:
+        r.fail("body", "missing required field: at least one [[body]]")
+    if not isinstance(raw_bodies, list) or not raw_bodies:
+        r.fail("body", "must be a non-empty array of tables [[body]]")
+    bodies = []
+    for i, b in enumerate(raw_bodies):
+        path = f"body[{i + 1}]"
+        r.table(b, path, {"hub", "arm", "tip", "armature"})
+        if "hub" not in b:
+            r.fail(f"{path}.hub", "missing required field")
+        hub = r.rigid(b["hub"], f"{path}.hub")
+        arm = r.arm(b["arm"], f"{path}.arm") if "arm" in b else None
+        tip = r.rigid(b["tip"], f"{path}.tip") if "tip" in b else None
+        armature = r.number(b, "armature", path, required=False, default=0.0, nonneg=True)
+        bodies.append(Body(hub, arm, tip, armature))
+
+    payload = r.rigid(data["payload"], "payload", length_required=False) \
+        if "payload" in data else None
+
+    ee = r.table(data.get("end_effector", {}), "end_effector", {"body", "x", "output"})
+    nb = len(bodies)
+    ee_body = ee.get("body", nb)
+    if isinstance(ee_body, bool) or not isinstance(ee_body, int):
+        r.fail("end_effector.body", f"must be an integer body number, got {ee_body!r}")
+    if not 1 <= ee_body <= nb:
+        r.fail("end_effector.body", f"body {ee_body} does not exist (the robot has {nb})")
+    last = bodies[ee_body - 1]
+    if "x" in ee:
+        ee_x = r.number(ee, "x", "end_effector", nonneg=True)
+    elif payload is not None and ee_body == nb:
+        ee_x = last.length + payload.com
+    else:
+        ee_x = last.length
+    reach = last.length + (payload.length if (payload and ee_body == nb) else 0.0)
+    if payload is not None and ee_body == nb:
+        reach = max(reach, last.length + payload.com)
+    if ee_x > reach * (1 + 1e-12) + 1e-12:
+        r.fail("end_effector.x", f"{ee_x!r} m lies beyond body {ee_body} "
+               f"(which ends {reach!r} m from its joint)")
+    default_out = {1: "angle", 2: "position"}.get(nb, "pose")
+    output = r.choice(ee, "output", "end_effector", OUTPUTS, default_out)
+
+    dmp = r.table(data.get("damping", {}), "damping", {"d", "zeta", "rigid"})
+    damping = Damping(d=r.number(dmp, "d", "damping", required=False, default=0.0, nonneg=True),
+                      zeta=r.number(dmp, "zeta", "damping", required=False, default=0.0,
+                                    nonneg=True),
+                      rigid=r.number(dmp, "rigid", "damping", required=False, default=0.0,
+                                     nonneg=True))
+    if damping.d and damping.zeta:
+        r.fail("damping", "give either d (stiffness-proportional) or zeta (modal), not both")
+
+    ana = r.table(data.get("analysis", {}), "analysis", {"joints"})
+    joints = r.choice(ana, "joints", "analysis", ("free", "locked"), "free")
+
+    return Robot(name=name, bodies=tuple(bodies), payload=payload, ee_body=ee_body - 1,
+                 ee_x=ee_x, output=output, damping=damping, joints=joints,
+                 description=desc, rigid=rigid, source=source)
+
+
+def bundled() -> list[str]:
+    return sorted(p.stem for p in ROBOTS_DIR.glob("*.toml"))
+
+
+def load(ref: str | Path) -> Robot:
+    """Load a bundled robot by name, or a description file by path."""
+    p = Path(ref)
+    if not p.suffix and (ROBOTS_DIR / f"{ref}.toml").exists():
+        p = ROBOTS_DIR / f"{ref}.toml"
+    elif not p.exists():
+        raise SpecError(str(ref), "", "no such file, and not a bundled robot "
+                        f"(bundled: {', '.join(bundled())})")
+    try:
+        text = p.read_bytes().decode("utf-8")
+        data = tomllib.loads(text)
+    except UnicodeDecodeError as e:
+        raise SpecError(str(p), "", f"not UTF-8 text: {e}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise SpecError(str(p), "", f"invalid TOML: {e}") from None
+    except OSError as e:
+        raise SpecError(str(p), "", f"cannot read: {e.strerror}") from None
+    return parse(data, str(p))
