@@ -14,6 +14,7 @@ differentiating M. Kinematics follow THEORY section 1 (tip frame R(alpha + psi'(
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import casadi as ca
 import numpy as np
@@ -137,7 +138,9 @@ def _point(robot, bi, A: Segment, end: Segment, end_off: float, qe, x: float):
     return end.point(end_off + x - ah - bi.arm_length), end.beta
 
 
+@lru_cache(maxsize=16)
 def derive(robot: Robot) -> Derivation:
+    """Cached: Robot is immutable, and the SX graphs are only read afterwards."""
     N, n = robot.n_joints, robot.n_q
     q, qd = ca.SX.sym("q", n), ca.SX.sym("qd", n)
     segs, (pos, phi) = _segments(robot, q)

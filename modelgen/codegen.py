@@ -15,6 +15,7 @@ import shutil
 import tempfile
 import time
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 
 import casadi as ca
@@ -22,7 +23,7 @@ import jinja2
 import numpy as np
 
 from . import __version__
-from .chain import Derivation, derive, rigid_expressions
+from .chain import derive, rigid_expressions
 from .kinematics import closed_form_ik, has_closed_form
 from .spec import Robot
 
@@ -52,9 +53,10 @@ class GenFunction:
         return self.fn.name()
 
 
-def functions(robot: Robot, dv: Derivation | None = None) -> list[GenFunction]:
-    """The CasADi functions of a model, named <model>_<slot>, CSE applied."""
-    dv = dv or derive(robot)
+@lru_cache(maxsize=16)
+def functions(robot: Robot) -> tuple[GenFunction, ...]:
+    """The CasADi functions of a model, named <model>_<slot>, CSE applied (cached)."""
+    dv = derive(robot)
     m = robot.cname
     q, qd = dv.q, dv.qd
     opts = {"cse": True}
@@ -87,7 +89,7 @@ def functions(robot: Robot, dv: Derivation | None = None) -> list[GenFunction]:
         p, br, thik, ok = closed_form_ik(robot)
         out.append(F("rigid_ik", [p, br], [thik, ok], ["p", "branch"], ["theta", "ok"],
                      "closed-form inverse kinematics of the rigid equivalent"))
-    return out
+    return tuple(out)
 
 
 _FN_OPEN = re.compile(
@@ -124,7 +126,7 @@ def _env() -> jinja2.Environment:
 def render(robot: Robot) -> dict[str, bytes]:
     """All files of the output folder, name -> bytes (deterministic)."""
     dv = derive(robot)
-    fns = functions(robot, dv)
+    fns = functions(robot)
     m = robot.cname
     files: dict[str, bytes] = {}
     with tempfile.TemporaryDirectory() as tmp:
