@@ -83,7 +83,7 @@ class CModel:
         self._fns = {}
         N, no = robot.n_joints, robot.n_out
         self.shapes = {
-            "fk": [(no, 1)], "jac": [(no, n)], "jdot_qd": [(no, 1)], "mass": [(n, n)],
+            "fk": [(no, 1)], "jac": [(no, n)], "jdot": [(no, n)], "jdot_qd": [(no, 1)], "mass": [(n, n)],
             "coriolis": [(n, n)], "bias": [(n, 1)],
             "bundle": [(n, n), (n, 1), (no, 1), (no, n), (no, 1)],
             "rigid_fk": [(no, 1)], "rigid_jac": [(no, N)], "rigid_jdot_qd": [(no, 1)],

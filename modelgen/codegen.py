@@ -33,7 +33,7 @@ RUNTIME = ROOT / "runtime_c"
 MANIFEST = ".modelgen-manifest"
 
 # (descriptor slot, inputs, outputs) in the order of mg_model
-FUNCTIONS = ("fk", "jac", "jdot_qd", "mass", "coriolis", "bias", "bundle",
+FUNCTIONS = ("fk", "jac", "jdot", "jdot_qd", "mass", "coriolis", "bias", "bundle",
              "rigid_fk", "rigid_jac", "rigid_jdot_qd", "rigid_mass", "rigid_coriolis",
              "rigid_ik")
 
@@ -70,6 +70,8 @@ def functions(robot: Robot) -> tuple[GenFunction, ...]:
     out = [
         F("fk", [q], [dv.p], ["q"], ["p"], "end-effector output p(q)"),
         F("jac", [q], [dv.J], ["q"], ["J"], "J(q) = dp/dq"),
+        F("jdot", [q, qd], [ca.jtimes(dv.J, q, qd)], ["q", "qd"], ["Jdot"],
+          "dJ/dt as a matrix (for modified outputs J S)"),
         F("jdot_qd", [q, qd], [dv.Jdqd], ["q", "qd"], ["Jdot_qd"], "dJ/dt qd"),
         F("mass", [q], [dv.M], ["q"], ["M"], "mass matrix M(q), armatures included"),
         F("coriolis", [q, qd], [dv.C], ["q", "qd"], ["C"],

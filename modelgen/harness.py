@@ -109,7 +109,7 @@ def _inputs(slot, robot, q, qd, rigid_fk):
         return [np.array(rigid_fk(q[:N])).ravel(), np.array([1.0])]
     if slot.startswith("rigid_"):
         return [q[:N], qd[:N]][:2 if slot in ("rigid_jdot_qd", "rigid_coriolis") else 1]
-    return [q, qd][:2 if slot in ("jdot_qd", "coriolis", "bias", "bundle") else 1]
+    return [q, qd][:2 if slot in ("jdot", "jdot_qd", "coriolis", "bias", "bundle") else 1]
 
 
 def check_numref(cm: CModel, robot: Robot, pts, tol=1e-10) -> CheckResult:
@@ -161,6 +161,7 @@ def check_finite_differences(cm: CModel, robot: Robot, pts, tol=1e-7) -> CheckRe
         Jm = np.asarray(cm.call("jac", q - eps * qd)).reshape(robot.n_out, n)
         col.compare("jdot_qd", ins, (Jp - Jm) @ qd / (2 * eps), cm.call("jdot_qd", q, qd),
                     tol=1e-6)
+        col.compare("jdot", ins, (Jp - Jm) / (2 * eps), cm.call("jdot", q, qd), tol=1e-6)
     return col.res
 
 

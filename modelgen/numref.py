@@ -99,7 +99,7 @@ def clamped_free_betas(k: int) -> np.ndarray:
     f = lambda b: np.cos(b) + 1.0 / np.cosh(b)
     out = []
     for i in range(1, k + 1):
-        b = brentq(f, (i - 1) * np.pi, i * np.pi, xtol=1e-15, rtol=4.5e-16, maxiter=200)
+        b = brentq(f, (i - 1) * np.pi, i * np.pi, xtol=1e-15, rtol=1e-15, maxiter=200)
         for _ in range(2):   # Newton polish
             b -= f(b) / (-np.sin(b) - np.tanh(b) / np.cosh(b))
         out.append(b)
@@ -381,14 +381,21 @@ class NumericModel:
             h += np.einsum("p,pdi,pd->i", w, J, a)
         return h   # rigid rotation: omega = c.qd with constant c, so no rotational term
 
-    def dmass(self, q) -> np.ndarray:
-        """dM/dq as an (n, n, n) array [i, j, k] = dM_ij/dq_k (quadrature of exact Hessians)."""
+    def dmass(self, q, base_invariance: bool = True) -> np.ndarray:
+        """dM/dq as an (n, n, n) array [i, j, k] = dM_ij/dq_k (quadrature of exact Hessians).
+
+        T is invariant under rotating the whole robot about the base joint, so dM/dtheta_1
+        is exactly zero; with base_invariance the quadrature's roundoff there (~1e-18) is
+        replaced by that exact zero (so C of a single rigid joint is exactly 0).
+        """
         q = self._q(q)
         dM = np.zeros((self.n, self.n, self.n))
         for pts, w in self.particles:
             _, J, _, _, H = pts.eval(q, hessian=True)
             T = np.einsum("p,pdik,pdj->ijk", w, H, J)
             dM += T + T.transpose(1, 0, 2)
+        if base_invariance:
+            dM[:, :, 0] = 0.0
         return dM
 
     def coriolis(self, q, qd) -> np.ndarray:

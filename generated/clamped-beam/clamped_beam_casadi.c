@@ -34,6 +34,7 @@ extern "C" {
 #define casadi_f10 CASADI_PREFIX(f10)
 #define casadi_f11 CASADI_PREFIX(f11)
 #define casadi_f12 CASADI_PREFIX(f12)
+#define casadi_f13 CASADI_PREFIX(f13)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -370,8 +371,241 @@ CASADI_SYMBOL_EXPORT int clamped_beam_jac_work_bytes(casadi_int *sz_arg, casadi_
   return 0;
 }
 
-/* clamped_beam_jdot_qd:(q[11],qd[11])->(Jdot_qd) */
+/* clamped_beam_jdot:(q[11],qd[11])->(Jdot[1x11]) */
 static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25;
+  a00=arg[0]? arg[0][0] : 0;
+  a01=cos(a00);
+  a00=sin(a00);
+  a02=2.8048693021816171e+00;
+  a03=arg[0]? arg[0][1] : 0;
+  a03=(a02*a03);
+  a04=3.5134765262516248e+00;
+  a05=arg[0]? arg[0][2] : 0;
+  a05=(a04*a05);
+  a03=(a03+a05);
+  a05=4.0674957196482611e+00;
+  a06=arg[0]? arg[0][3] : 0;
+  a06=(a05*a06);
+  a03=(a03+a06);
+  a06=4.5458885403618039e+00;
+  a07=arg[0]? arg[0][4] : 0;
+  a07=(a06*a07);
+  a03=(a03+a07);
+  a07=4.9751278336932172e+00;
+  a08=arg[0]? arg[0][5] : 0;
+  a08=(a07*a08);
+  a03=(a03+a08);
+  a08=5.3685825752699738e+00;
+  a09=arg[0]? arg[0][6] : 0;
+  a09=(a08*a09);
+  a03=(a03+a09);
+  a09=5.7342749501927734e+00;
+  a10=arg[0]? arg[0][7] : 0;
+  a10=(a09*a10);
+  a03=(a03+a10);
+  a10=6.0775280271006142e+00;
+  a11=arg[0]? arg[0][8] : 0;
+  a11=(a10*a11);
+  a03=(a03+a11);
+  a11=6.4021138589959588e+00;
+  a12=arg[0]? arg[0][9] : 0;
+  a12=(a11*a12);
+  a03=(a03+a12);
+  a12=6.7108325103368873e+00;
+  a13=arg[0]? arg[0][10] : 0;
+  a13=(a12*a13);
+  a03=(a03+a13);
+  a13=(a03*a01);
+  a13=(a00+a13);
+  a14=casadi_sq(a13);
+  a15=(a03*a00);
+  a15=(a01-a15);
+  a16=casadi_sq(a15);
+  a14=(a14+a16);
+  a16=(a13/a14);
+  a17=arg[1]? arg[1][1] : 0;
+  a17=(a02*a17);
+  a18=arg[1]? arg[1][2] : 0;
+  a18=(a04*a18);
+  a17=(a17+a18);
+  a18=arg[1]? arg[1][3] : 0;
+  a18=(a05*a18);
+  a17=(a17+a18);
+  a18=arg[1]? arg[1][4] : 0;
+  a18=(a06*a18);
+  a17=(a17+a18);
+  a18=arg[1]? arg[1][5] : 0;
+  a18=(a07*a18);
+  a17=(a17+a18);
+  a18=arg[1]? arg[1][6] : 0;
+  a18=(a08*a18);
+  a17=(a17+a18);
+  a18=arg[1]? arg[1][7] : 0;
+  a18=(a09*a18);
+  a17=(a17+a18);
+  a18=arg[1]? arg[1][8] : 0;
+  a18=(a10*a18);
+  a17=(a17+a18);
+  a18=arg[1]? arg[1][9] : 0;
+  a18=(a11*a18);
+  a17=(a17+a18);
+  a18=arg[1]? arg[1][10] : 0;
+  a18=(a12*a18);
+  a17=(a17+a18);
+  a18=(a16*a17);
+  a19=arg[1]? arg[1][0] : 0;
+  a20=(a01*a19);
+  a21=(a01*a17);
+  a19=(a00*a19);
+  a22=(a03*a19);
+  a21=(a21-a22);
+  a21=(a20+a21);
+  a22=(a21/a14);
+  a23=(a16/a14);
+  a13=(2.*a13);
+  a13=(a13*a21);
+  a21=(2.*a15);
+  a24=(a00*a17);
+  a25=(a03*a20);
+  a24=(a24+a25);
+  a24=(a19+a24);
+  a21=(a21*a24);
+  a13=(a13-a21);
+  a23=(a23*a13);
+  a22=(a22-a23);
+  a23=(a03*a22);
+  a18=(a18+a23);
+  a18=(a01*a18);
+  a23=(a03*a16);
+  a23=(a23*a19);
+  a18=(a18-a23);
+  a16=(a16*a20);
+  a22=(a00*a22);
+  a16=(a16+a22);
+  a18=(a18+a16);
+  a15=(a15/a14);
+  a22=(a03*a15);
+  a22=(a22*a20);
+  a17=(a15*a17);
+  a24=(a24/a14);
+  a14=(a15/a14);
+  a14=(a14*a13);
+  a24=(a24+a14);
+  a03=(a03*a24);
+  a17=(a17-a03);
+  a00=(a00*a17);
+  a22=(a22+a00);
+  a18=(a18-a22);
+  a15=(a15*a19);
+  a01=(a01*a24);
+  a15=(a15+a01);
+  a18=(a18-a15);
+  if (res[0]!=0) res[0][0]=a18;
+  a16=(a16-a15);
+  a02=(a02*a16);
+  if (res[0]!=0) res[0][1]=a02;
+  a04=(a04*a16);
+  if (res[0]!=0) res[0][2]=a04;
+  a05=(a05*a16);
+  if (res[0]!=0) res[0][3]=a05;
+  a06=(a06*a16);
+  if (res[0]!=0) res[0][4]=a06;
+  a07=(a07*a16);
+  if (res[0]!=0) res[0][5]=a07;
+  a08=(a08*a16);
+  if (res[0]!=0) res[0][6]=a08;
+  a09=(a09*a16);
+  if (res[0]!=0) res[0][7]=a09;
+  a10=(a10*a16);
+  if (res[0]!=0) res[0][8]=a10;
+  a11=(a11*a16);
+  if (res[0]!=0) res[0][9]=a11;
+  a12=(a12*a16);
+  if (res[0]!=0) res[0][10]=a12;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int clamped_beam_jdot(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  return casadi_f2(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int clamped_beam_jdot_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void clamped_beam_jdot_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void clamped_beam_jdot_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void clamped_beam_jdot_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int clamped_beam_jdot_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int clamped_beam_jdot_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real clamped_beam_jdot_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* clamped_beam_jdot_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "qd";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* clamped_beam_jdot_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "Jdot";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* clamped_beam_jdot_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* clamped_beam_jdot_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int clamped_beam_jdot_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int clamped_beam_jdot_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* clamped_beam_jdot_qd:(q[11],qd[11])->(Jdot_qd) */
+static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -542,7 +776,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 
 CASADI_SYMBOL_EXPORT int clamped_beam_jdot_qd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f2(arg, res, iw, w, mem);
+  return casadi_f3(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int clamped_beam_jdot_qd_checkout(void) {
@@ -616,7 +850,7 @@ CASADI_SYMBOL_EXPORT int clamped_beam_jdot_qd_work_bytes(casadi_int *sz_arg, cas
 }
 
 /* clamped_beam_mass:(q[11])->(M[11x11]) */
-static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -1676,7 +1910,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 
 CASADI_SYMBOL_EXPORT int clamped_beam_mass(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f3(arg, res, iw, w, mem);
+  return casadi_f4(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int clamped_beam_mass_checkout(void) {
@@ -1748,7 +1982,7 @@ CASADI_SYMBOL_EXPORT int clamped_beam_mass_work_bytes(casadi_int *sz_arg, casadi
 }
 
 /* clamped_beam_coriolis:(q[11],qd[11])->(C[11x11]) */
-static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
@@ -3358,7 +3592,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 
 CASADI_SYMBOL_EXPORT int clamped_beam_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f4(arg, res, iw, w, mem);
+  return casadi_f5(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int clamped_beam_coriolis_checkout(void) {
@@ -3432,7 +3666,7 @@ CASADI_SYMBOL_EXPORT int clamped_beam_coriolis_work_bytes(casadi_int *sz_arg, ca
 }
 
 /* clamped_beam_bias:(q[11],qd[11])->(h[11]) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -4177,7 +4411,7 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 
 CASADI_SYMBOL_EXPORT int clamped_beam_bias(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f5(arg, res, iw, w, mem);
+  return casadi_f6(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int clamped_beam_bias_checkout(void) {
@@ -4251,7 +4485,7 @@ CASADI_SYMBOL_EXPORT int clamped_beam_bias_work_bytes(casadi_int *sz_arg, casadi
 }
 
 /* clamped_beam_bundle:(q[11],qd[11])->(M[11x11],h[11],p,J[1x11],Jdot_qd) */
-static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
@@ -6006,7 +6240,7 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 
 CASADI_SYMBOL_EXPORT int clamped_beam_bundle(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f6(arg, res, iw, w, mem);
+  return casadi_f7(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int clamped_beam_bundle_checkout(void) {
@@ -6088,7 +6322,7 @@ CASADI_SYMBOL_EXPORT int clamped_beam_bundle_work_bytes(casadi_int *sz_arg, casa
 }
 
 /* clamped_beam_rigid_fk:(theta)->(p) */
-static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1;
   a0=arg[0]? arg[0][0] : 0;
@@ -6101,7 +6335,7 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 
 CASADI_SYMBOL_EXPORT int clamped_beam_rigid_fk(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f7(arg, res, iw, w, mem);
+  return casadi_f8(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int clamped_beam_rigid_fk_checkout(void) {
@@ -6173,7 +6407,7 @@ CASADI_SYMBOL_EXPORT int clamped_beam_rigid_fk_work_bytes(casadi_int *sz_arg, ca
 }
 
 /* clamped_beam_rigid_jac:(theta)->(J_r) */
-static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0;
   a0=1.;
@@ -6183,7 +6417,7 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 
 CASADI_SYMBOL_EXPORT int clamped_beam_rigid_jac(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f8(arg, res, iw, w, mem);
+  return casadi_f9(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int clamped_beam_rigid_jac_checkout(void) {
@@ -6255,7 +6489,7 @@ CASADI_SYMBOL_EXPORT int clamped_beam_rigid_jac_work_bytes(casadi_int *sz_arg, c
 }
 
 /* clamped_beam_rigid_jdot_qd:(theta,thetad)->(Jdot_r_thetad) */
-static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0;
   a0=0.;
@@ -6265,7 +6499,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 
 CASADI_SYMBOL_EXPORT int clamped_beam_rigid_jdot_qd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f9(arg, res, iw, w, mem);
+  return casadi_f10(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int clamped_beam_rigid_jdot_qd_checkout(void) {
@@ -6339,7 +6573,7 @@ CASADI_SYMBOL_EXPORT int clamped_beam_rigid_jdot_qd_work_bytes(casadi_int *sz_ar
 }
 
 /* clamped_beam_rigid_mass:(theta)->(M_rr) */
-static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4;
   a0=arg[0]? arg[0][0] : 0;
@@ -6371,7 +6605,7 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int clamped_beam_rigid_mass(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f10(arg, res, iw, w, mem);
+  return casadi_f11(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int clamped_beam_rigid_mass_checkout(void) {
@@ -6443,7 +6677,7 @@ CASADI_SYMBOL_EXPORT int clamped_beam_rigid_mass_work_bytes(casadi_int *sz_arg, 
 }
 
 /* clamped_beam_rigid_coriolis:(theta,thetad)->(C_rr) */
-static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5, a6;
   a0=arg[0]? arg[0][0] : 0;
@@ -6478,7 +6712,7 @@ static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int clamped_beam_rigid_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f11(arg, res, iw, w, mem);
+  return casadi_f12(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int clamped_beam_rigid_coriolis_checkout(void) {
@@ -6552,7 +6786,7 @@ CASADI_SYMBOL_EXPORT int clamped_beam_rigid_coriolis_work_bytes(casadi_int *sz_a
 }
 
 /* clamped_beam_rigid_ik:(p,branch)->(theta,ok) */
-static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0;
   a0=arg[0]? arg[0][0] : 0;
@@ -6564,7 +6798,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int clamped_beam_rigid_ik(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f12(arg, res, iw, w, mem);
+  return casadi_f13(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int clamped_beam_rigid_ik_checkout(void) {

@@ -53,6 +53,24 @@ int clamped_beam_jac_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_i
 #define clamped_beam_jac_SZ_RES 1
 #define clamped_beam_jac_SZ_IW 0
 #define clamped_beam_jac_SZ_W 0
+int clamped_beam_jdot(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int clamped_beam_jdot_checkout(void);
+void clamped_beam_jdot_release(int mem);
+void clamped_beam_jdot_incref(void);
+void clamped_beam_jdot_decref(void);
+casadi_int clamped_beam_jdot_n_in(void);
+casadi_int clamped_beam_jdot_n_out(void);
+casadi_real clamped_beam_jdot_default_in(casadi_int i);
+const char* clamped_beam_jdot_name_in(casadi_int i);
+const char* clamped_beam_jdot_name_out(casadi_int i);
+const casadi_int* clamped_beam_jdot_sparsity_in(casadi_int i);
+const casadi_int* clamped_beam_jdot_sparsity_out(casadi_int i);
+int clamped_beam_jdot_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int clamped_beam_jdot_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define clamped_beam_jdot_SZ_ARG 2
+#define clamped_beam_jdot_SZ_RES 1
+#define clamped_beam_jdot_SZ_IW 0
+#define clamped_beam_jdot_SZ_W 0
 int clamped_beam_jdot_qd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int clamped_beam_jdot_qd_checkout(void);
 void clamped_beam_jdot_qd_release(int mem);

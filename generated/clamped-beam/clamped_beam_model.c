@@ -17,6 +17,8 @@ const mg_model clamped_beam_model = {
   { "clamped_beam_fk", clamped_beam_fk, 1, 1, 1, 1, 0, 5 },
   /* jac: J(q) = dp/dq */
   { "clamped_beam_jac", clamped_beam_jac, 1, 1, 1, 1, 0, 17 },
+  /* jdot: dJ/dt as a matrix (for modified outputs J S) */
+  { "clamped_beam_jdot", clamped_beam_jdot, 2, 1, 2, 1, 0, 26 },
   /* jdot_qd: dJ/dt qd */
   { "clamped_beam_jdot_qd", clamped_beam_jdot_qd, 2, 1, 2, 1, 0, 37 },
   /* mass: mass matrix M(q), armatures included */

@@ -37,6 +37,7 @@ typedef struct {
     /* full model: inputs (q[n_q]) or (q[n_q], qd[n_q]) */
     mg_function fk;        /* q -> p[n_out] */
     mg_function jac;       /* q -> J[n_out x n_q] */
+    mg_function jdot;      /* q, qd -> dJ/dt [n_out x n_q] */
     mg_function jdot_qd;   /* q, qd -> Jdot qd [n_out] */
     mg_function mass;      /* q -> M[n_q x n_q] */
     mg_function coriolis;  /* q, qd -> C[n_q x n_q] (Christoffel) */

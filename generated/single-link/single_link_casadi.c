@@ -34,6 +34,7 @@ extern "C" {
 #define casadi_f10 CASADI_PREFIX(f10)
 #define casadi_f11 CASADI_PREFIX(f11)
 #define casadi_f12 CASADI_PREFIX(f12)
+#define casadi_f13 CASADI_PREFIX(f13)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -336,8 +337,223 @@ CASADI_SYMBOL_EXPORT int single_link_jac_work_bytes(casadi_int *sz_arg, casadi_i
   return 0;
 }
 
-/* single_link_jdot_qd:(q[3],qd[3])->(Jdot_qd) */
+/* single_link_jdot:(q[3],qd[3])->(Jdot[1x3]) */
 static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26;
+  a00=arg[0]? arg[0][0] : 0;
+  a01=cos(a00);
+  a02=1.0149999999999999e+00;
+  a03=sin(a00);
+  a04=(a02*a03);
+  a05=2.8362421092484058e+00;
+  a06=arg[0]? arg[0][1] : 0;
+  a07=(a05*a06);
+  a08=3.5527751920062278e+00;
+  a09=arg[0]? arg[0][2] : 0;
+  a10=(a08*a09);
+  a07=(a07+a10);
+  a10=(a07*a01);
+  a04=(a04+a10);
+  a10=7.5000000000000178e-02;
+  a11=3.8667240753216165e+00;
+  a06=(a11*a06);
+  a12=2.3208881338372887e+01;
+  a09=(a12*a09);
+  a06=(a06+a09);
+  a00=(a00+a06);
+  a06=sin(a00);
+  a09=(a10*a06);
+  a04=(a04+a09);
+  a09=casadi_sq(a04);
+  a13=(a02*a01);
+  a14=(a07*a03);
+  a13=(a13-a14);
+  a00=cos(a00);
+  a14=(a10*a00);
+  a13=(a13+a14);
+  a14=casadi_sq(a13);
+  a09=(a09+a14);
+  a14=(a04/a09);
+  a15=arg[1]? arg[1][1] : 0;
+  a16=(a05*a15);
+  a17=arg[1]? arg[1][2] : 0;
+  a18=(a08*a17);
+  a16=(a16+a18);
+  a18=(a14*a16);
+  a19=arg[1]? arg[1][0] : 0;
+  a20=(a01*a19);
+  a21=(a02*a20);
+  a22=(a01*a16);
+  a23=(a03*a19);
+  a24=(a07*a23);
+  a22=(a22-a24);
+  a21=(a21+a22);
+  a15=(a11*a15);
+  a17=(a12*a17);
+  a15=(a15+a17);
+  a19=(a19+a15);
+  a15=(a00*a19);
+  a17=(a10*a15);
+  a21=(a21+a17);
+  a17=(a21/a09);
+  a22=(a14/a09);
+  a04=(2.*a04);
+  a04=(a04*a21);
+  a21=(2.*a13);
+  a24=(a02*a23);
+  a25=(a03*a16);
+  a26=(a07*a20);
+  a25=(a25+a26);
+  a24=(a24+a25);
+  a19=(a06*a19);
+  a25=(a10*a19);
+  a24=(a24+a25);
+  a21=(a21*a24);
+  a04=(a04-a21);
+  a22=(a22*a04);
+  a17=(a17-a22);
+  a22=(a07*a17);
+  a18=(a18+a22);
+  a18=(a01*a18);
+  a22=(a07*a14);
+  a22=(a22*a23);
+  a18=(a18-a22);
+  a22=(a02*a14);
+  a22=(a22*a20);
+  a21=(a02*a17);
+  a21=(a03*a21);
+  a22=(a22+a21);
+  a18=(a18+a22);
+  a22=(a10*a14);
+  a22=(a22*a15);
+  a15=(a10*a17);
+  a06=(a06*a15);
+  a22=(a22+a06);
+  a13=(a13/a09);
+  a06=(a10*a13);
+  a06=(a06*a19);
+  a24=(a24/a09);
+  a09=(a13/a09);
+  a09=(a09*a04);
+  a24=(a24+a09);
+  a10=(a10*a24);
+  a00=(a00*a10);
+  a06=(a06+a00);
+  a22=(a22-a06);
+  a18=(a18+a22);
+  a06=(a07*a13);
+  a06=(a06*a20);
+  a16=(a13*a16);
+  a07=(a07*a24);
+  a16=(a16-a07);
+  a16=(a03*a16);
+  a06=(a06+a16);
+  a18=(a18-a06);
+  a06=(a02*a13);
+  a06=(a06*a23);
+  a02=(a02*a24);
+  a02=(a01*a02);
+  a06=(a06+a02);
+  a18=(a18-a06);
+  if (res[0]!=0) res[0][0]=a18;
+  a11=(a11*a22);
+  a14=(a14*a20);
+  a03=(a03*a17);
+  a14=(a14+a03);
+  a13=(a13*a23);
+  a01=(a01*a24);
+  a13=(a13+a01);
+  a14=(a14-a13);
+  a05=(a05*a14);
+  a11=(a11+a05);
+  if (res[0]!=0) res[0][1]=a11;
+  a12=(a12*a22);
+  a08=(a08*a14);
+  a12=(a12+a08);
+  if (res[0]!=0) res[0][2]=a12;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int single_link_jdot(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  return casadi_f2(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int single_link_jdot_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void single_link_jdot_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void single_link_jdot_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void single_link_jdot_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int single_link_jdot_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int single_link_jdot_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real single_link_jdot_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* single_link_jdot_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "qd";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* single_link_jdot_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "Jdot";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* single_link_jdot_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* single_link_jdot_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int single_link_jdot_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int single_link_jdot_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* single_link_jdot_qd:(q[3],qd[3])->(Jdot_qd) */
+static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -481,7 +697,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 
 CASADI_SYMBOL_EXPORT int single_link_jdot_qd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f2(arg, res, iw, w, mem);
+  return casadi_f3(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int single_link_jdot_qd_checkout(void) {
@@ -555,7 +771,7 @@ CASADI_SYMBOL_EXPORT int single_link_jdot_qd_work_bytes(casadi_int *sz_arg, casa
 }
 
 /* single_link_mass:(q[3])->(M[3x3]) */
-static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -760,7 +976,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 
 CASADI_SYMBOL_EXPORT int single_link_mass(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f3(arg, res, iw, w, mem);
+  return casadi_f4(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int single_link_mass_checkout(void) {
@@ -832,7 +1048,7 @@ CASADI_SYMBOL_EXPORT int single_link_mass_work_bytes(casadi_int *sz_arg, casadi_
 }
 
 /* single_link_coriolis:(q[3],qd[3])->(C[3x3]) */
-static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -1105,7 +1321,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 
 CASADI_SYMBOL_EXPORT int single_link_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f4(arg, res, iw, w, mem);
+  return casadi_f5(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int single_link_coriolis_checkout(void) {
@@ -1179,7 +1395,7 @@ CASADI_SYMBOL_EXPORT int single_link_coriolis_work_bytes(casadi_int *sz_arg, cas
 }
 
 /* single_link_bias:(q[3],qd[3])->(h[3]) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -1387,7 +1603,7 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 
 CASADI_SYMBOL_EXPORT int single_link_bias(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f5(arg, res, iw, w, mem);
+  return casadi_f6(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int single_link_bias_checkout(void) {
@@ -1461,7 +1677,7 @@ CASADI_SYMBOL_EXPORT int single_link_bias_work_bytes(casadi_int *sz_arg, casadi_
 }
 
 /* single_link_bundle:(q[3],qd[3])->(M[3x3],h[3],p,J[1x3],Jdot_qd) */
-static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -1931,7 +2147,7 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 
 CASADI_SYMBOL_EXPORT int single_link_bundle(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f6(arg, res, iw, w, mem);
+  return casadi_f7(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int single_link_bundle_checkout(void) {
@@ -2013,7 +2229,7 @@ CASADI_SYMBOL_EXPORT int single_link_bundle_work_bytes(casadi_int *sz_arg, casad
 }
 
 /* single_link_rigid_fk:(theta)->(p) */
-static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4;
   a0=1.0149999999999999e+00;
@@ -2034,7 +2250,7 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 
 CASADI_SYMBOL_EXPORT int single_link_rigid_fk(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f7(arg, res, iw, w, mem);
+  return casadi_f8(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int single_link_rigid_fk_checkout(void) {
@@ -2106,7 +2322,7 @@ CASADI_SYMBOL_EXPORT int single_link_rigid_fk_work_bytes(casadi_int *sz_arg, cas
 }
 
 /* single_link_rigid_jac:(theta)->(J_r) */
-static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7;
   a0=arg[0]? arg[0][0] : 0;
@@ -2142,7 +2358,7 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 
 CASADI_SYMBOL_EXPORT int single_link_rigid_jac(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f8(arg, res, iw, w, mem);
+  return casadi_f9(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int single_link_rigid_jac_checkout(void) {
@@ -2214,7 +2430,7 @@ CASADI_SYMBOL_EXPORT int single_link_rigid_jac_work_bytes(casadi_int *sz_arg, ca
 }
 
 /* single_link_rigid_jdot_qd:(theta,thetad)->(Jdot_r_thetad) */
-static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16;
@@ -2286,7 +2502,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 
 CASADI_SYMBOL_EXPORT int single_link_rigid_jdot_qd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f9(arg, res, iw, w, mem);
+  return casadi_f10(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int single_link_rigid_jdot_qd_checkout(void) {
@@ -2360,7 +2576,7 @@ CASADI_SYMBOL_EXPORT int single_link_rigid_jdot_qd_work_bytes(casadi_int *sz_arg
 }
 
 /* single_link_rigid_mass:(theta)->(M_rr) */
-static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8;
   a0=arg[0]? arg[0][0] : 0;
@@ -2405,7 +2621,7 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int single_link_rigid_mass(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f10(arg, res, iw, w, mem);
+  return casadi_f11(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int single_link_rigid_mass_checkout(void) {
@@ -2477,7 +2693,7 @@ CASADI_SYMBOL_EXPORT int single_link_rigid_mass_work_bytes(casadi_int *sz_arg, c
 }
 
 /* single_link_rigid_coriolis:(theta,thetad)->(C_rr) */
-static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10;
   a00=arg[0]? arg[0][0] : 0;
@@ -2525,7 +2741,7 @@ static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int single_link_rigid_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f11(arg, res, iw, w, mem);
+  return casadi_f12(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int single_link_rigid_coriolis_checkout(void) {
@@ -2599,7 +2815,7 @@ CASADI_SYMBOL_EXPORT int single_link_rigid_coriolis_work_bytes(casadi_int *sz_ar
 }
 
 /* single_link_rigid_ik:(p,branch)->(theta,ok) */
-static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0;
   a0=arg[0]? arg[0][0] : 0;
@@ -2611,7 +2827,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int single_link_rigid_ik(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f12(arg, res, iw, w, mem);
+  return casadi_f13(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int single_link_rigid_ik_checkout(void) {

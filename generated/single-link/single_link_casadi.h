@@ -53,6 +53,24 @@ int single_link_jac_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_in
 #define single_link_jac_SZ_RES 1
 #define single_link_jac_SZ_IW 0
 #define single_link_jac_SZ_W 0
+int single_link_jdot(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int single_link_jdot_checkout(void);
+void single_link_jdot_release(int mem);
+void single_link_jdot_incref(void);
+void single_link_jdot_decref(void);
+casadi_int single_link_jdot_n_in(void);
+casadi_int single_link_jdot_n_out(void);
+casadi_real single_link_jdot_default_in(casadi_int i);
+const char* single_link_jdot_name_in(casadi_int i);
+const char* single_link_jdot_name_out(casadi_int i);
+const casadi_int* single_link_jdot_sparsity_in(casadi_int i);
+const casadi_int* single_link_jdot_sparsity_out(casadi_int i);
+int single_link_jdot_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int single_link_jdot_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define single_link_jdot_SZ_ARG 2
+#define single_link_jdot_SZ_RES 1
+#define single_link_jdot_SZ_IW 0
+#define single_link_jdot_SZ_W 0
 int single_link_jdot_qd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int single_link_jdot_qd_checkout(void);
 void single_link_jdot_qd_release(int mem);

@@ -17,6 +17,8 @@ const mg_model single_link_model = {
   { "single_link_fk", single_link_fk, 1, 1, 1, 1, 0, 10 },
   /* jac: J(q) = dp/dq */
   { "single_link_jac", single_link_jac, 1, 1, 1, 1, 0, 16 },
+  /* jdot: dJ/dt as a matrix (for modified outputs J S) */
+  { "single_link_jdot", single_link_jdot, 2, 1, 2, 1, 0, 27 },
   /* jdot_qd: dJ/dt qd */
   { "single_link_jdot_qd", single_link_jdot_qd, 2, 1, 2, 1, 0, 30 },
   /* mass: mass matrix M(q), armatures included */

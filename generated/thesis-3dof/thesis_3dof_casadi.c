@@ -34,6 +34,7 @@ extern "C" {
 #define casadi_f10 CASADI_PREFIX(f10)
 #define casadi_f11 CASADI_PREFIX(f11)
 #define casadi_f12 CASADI_PREFIX(f12)
+#define casadi_f13 CASADI_PREFIX(f13)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -479,8 +480,265 @@ CASADI_SYMBOL_EXPORT int thesis_3dof_jac_work_bytes(casadi_int *sz_arg, casadi_i
   return 0;
 }
 
-/* thesis_3dof_jdot_qd:(q[7],qd[7])->(Jdot_qd[3]) */
+/* thesis_3dof_jdot:(q[7],qd[7])->(Jdot[3x7]) */
 static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34;
+  a00=1.7499999999999999e-01;
+  a01=arg[0]? arg[0][0] : 0;
+  a02=1.5358430186452766e+01;
+  a03=arg[0]? arg[0][3] : 0;
+  a04=(a02*a03);
+  a05=9.2184489194879603e+01;
+  a06=arg[0]? arg[0][4] : 0;
+  a07=(a05*a06);
+  a04=(a04+a07);
+  a04=(a01+a04);
+  a07=arg[0]? arg[0][1] : 0;
+  a07=(a04+a07);
+  a08=2.0179168358467138e+01;
+  a09=arg[0]? arg[0][5] : 0;
+  a10=(a08*a09);
+  a11=1.2111956136920850e+02;
+  a12=arg[0]? arg[0][6] : 0;
+  a13=(a11*a12);
+  a10=(a10+a13);
+  a10=(a07+a10);
+  a13=arg[0]? arg[0][2] : 0;
+  a13=(a10+a13);
+  a14=cos(a13);
+  a15=arg[1]? arg[1][0] : 0;
+  a16=arg[1]? arg[1][3] : 0;
+  a17=(a02*a16);
+  a18=arg[1]? arg[1][4] : 0;
+  a19=(a05*a18);
+  a17=(a17+a19);
+  a17=(a15+a17);
+  a19=arg[1]? arg[1][1] : 0;
+  a19=(a17+a19);
+  a20=arg[1]? arg[1][5] : 0;
+  a21=(a08*a20);
+  a22=arg[1]? arg[1][6] : 0;
+  a23=(a11*a22);
+  a21=(a21+a23);
+  a21=(a19+a21);
+  a23=arg[1]? arg[1][2] : 0;
+  a23=(a21+a23);
+  a14=(a14*a23);
+  a14=(a00*a14);
+  a24=6.6000000000000003e-02;
+  a25=cos(a10);
+  a25=(a25*a21);
+  a25=(a24*a25);
+  a25=(a14+a25);
+  a26=cos(a07);
+  a27=4.9489410399140654e+00;
+  a20=(a27*a20);
+  a28=6.1992151149492285e+00;
+  a22=(a28*a22);
+  a20=(a20+a22);
+  a22=(a26*a20);
+  a09=(a27*a09);
+  a12=(a28*a12);
+  a09=(a09+a12);
+  a07=sin(a07);
+  a12=(a07*a19);
+  a29=(a09*a12);
+  a22=(a22-a29);
+  a22=(a25+a22);
+  a29=4.3900000000000000e-01;
+  a26=(a26*a19);
+  a19=(a29*a26);
+  a22=(a22+a19);
+  a19=7.6999999999999999e-02;
+  a30=cos(a04);
+  a30=(a30*a17);
+  a30=(a19*a30);
+  a30=(a22+a30);
+  a31=cos(a01);
+  a32=4.5153784748171137e+00;
+  a16=(a32*a16);
+  a33=5.6561196152962658e+00;
+  a18=(a33*a18);
+  a16=(a16+a18);
+  a18=(a31*a16);
+  a03=(a32*a03);
+  a06=(a33*a06);
+  a03=(a03+a06);
+  a01=sin(a01);
+  a06=(a01*a15);
+  a34=(a03*a06);
+  a18=(a18-a34);
+  a18=(a30+a18);
+  a34=4.2899999999999999e-01;
+  a31=(a31*a15);
+  a15=(a34*a31);
+  a18=(a18+a15);
+  a18=(-a18);
+  if (res[0]!=0) res[0][0]=a18;
+  a34=(a34*a06);
+  a03=(a03*a31);
+  a01=(a01*a16);
+  a03=(a03+a01);
+  a34=(a34+a03);
+  a04=sin(a04);
+  a04=(a04*a17);
+  a19=(a19*a04);
+  a29=(a29*a12);
+  a09=(a09*a26);
+  a07=(a07*a20);
+  a09=(a09+a07);
+  a29=(a29+a09);
+  a10=sin(a10);
+  a10=(a10*a21);
+  a24=(a24*a10);
+  a13=sin(a13);
+  a13=(a13*a23);
+  a00=(a00*a13);
+  a24=(a24+a00);
+  a29=(a29+a24);
+  a19=(a19+a29);
+  a34=(a34+a19);
+  a34=(-a34);
+  if (res[0]!=0) res[0][1]=a34;
+  a34=0.;
+  if (res[0]!=0) res[0][2]=a34;
+  a22=(-a22);
+  if (res[0]!=0) res[0][3]=a22;
+  a29=(-a29);
+  if (res[0]!=0) res[0][4]=a29;
+  if (res[0]!=0) res[0][5]=a34;
+  a14=(-a14);
+  if (res[0]!=0) res[0][6]=a14;
+  a00=(-a00);
+  if (res[0]!=0) res[0][7]=a00;
+  if (res[0]!=0) res[0][8]=a34;
+  a00=(a02*a30);
+  a14=(a32*a31);
+  a00=(a00+a14);
+  a00=(-a00);
+  if (res[0]!=0) res[0][9]=a00;
+  a02=(a02*a19);
+  a32=(a32*a06);
+  a02=(a02+a32);
+  a02=(-a02);
+  if (res[0]!=0) res[0][10]=a02;
+  if (res[0]!=0) res[0][11]=a34;
+  a30=(a05*a30);
+  a31=(a33*a31);
+  a30=(a30+a31);
+  a30=(-a30);
+  if (res[0]!=0) res[0][12]=a30;
+  a05=(a05*a19);
+  a33=(a33*a06);
+  a05=(a05+a33);
+  a05=(-a05);
+  if (res[0]!=0) res[0][13]=a05;
+  if (res[0]!=0) res[0][14]=a34;
+  a05=(a08*a25);
+  a33=(a27*a26);
+  a05=(a05+a33);
+  a05=(-a05);
+  if (res[0]!=0) res[0][15]=a05;
+  a08=(a08*a24);
+  a27=(a27*a12);
+  a08=(a08+a27);
+  a08=(-a08);
+  if (res[0]!=0) res[0][16]=a08;
+  if (res[0]!=0) res[0][17]=a34;
+  a25=(a11*a25);
+  a26=(a28*a26);
+  a25=(a25+a26);
+  a25=(-a25);
+  if (res[0]!=0) res[0][18]=a25;
+  a11=(a11*a24);
+  a28=(a28*a12);
+  a11=(a11+a28);
+  a11=(-a11);
+  if (res[0]!=0) res[0][19]=a11;
+  if (res[0]!=0) res[0][20]=a34;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int thesis_3dof_jdot(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  return casadi_f2(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int thesis_3dof_jdot_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void thesis_3dof_jdot_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void thesis_3dof_jdot_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void thesis_3dof_jdot_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int thesis_3dof_jdot_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int thesis_3dof_jdot_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real thesis_3dof_jdot_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* thesis_3dof_jdot_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "qd";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* thesis_3dof_jdot_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "Jdot";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* thesis_3dof_jdot_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* thesis_3dof_jdot_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int thesis_3dof_jdot_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int thesis_3dof_jdot_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* thesis_3dof_jdot_qd:(q[7],qd[7])->(Jdot_qd[3]) */
+static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -660,7 +918,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 
 CASADI_SYMBOL_EXPORT int thesis_3dof_jdot_qd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f2(arg, res, iw, w, mem);
+  return casadi_f3(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int thesis_3dof_jdot_qd_checkout(void) {
@@ -734,7 +992,7 @@ CASADI_SYMBOL_EXPORT int thesis_3dof_jdot_qd_work_bytes(casadi_int *sz_arg, casa
 }
 
 /* thesis_3dof_mass:(q[7])->(M[7x7]) */
-static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
@@ -1971,7 +2229,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 
 CASADI_SYMBOL_EXPORT int thesis_3dof_mass(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f3(arg, res, iw, w, mem);
+  return casadi_f4(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int thesis_3dof_mass_checkout(void) {
@@ -2043,7 +2301,7 @@ CASADI_SYMBOL_EXPORT int thesis_3dof_mass_work_bytes(casadi_int *sz_arg, casadi_
 }
 
 /* thesis_3dof_coriolis:(q[7],qd[7])->(C[7x7]) */
-static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
@@ -3815,7 +4073,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 
 CASADI_SYMBOL_EXPORT int thesis_3dof_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f4(arg, res, iw, w, mem);
+  return casadi_f5(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int thesis_3dof_coriolis_checkout(void) {
@@ -3889,7 +4147,7 @@ CASADI_SYMBOL_EXPORT int thesis_3dof_coriolis_work_bytes(casadi_int *sz_arg, cas
 }
 
 /* thesis_3dof_bias:(q[7],qd[7])->(h[7]) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -4743,7 +5001,7 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 
 CASADI_SYMBOL_EXPORT int thesis_3dof_bias(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f5(arg, res, iw, w, mem);
+  return casadi_f6(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int thesis_3dof_bias_checkout(void) {
@@ -4817,7 +5075,7 @@ CASADI_SYMBOL_EXPORT int thesis_3dof_bias_work_bytes(casadi_int *sz_arg, casadi_
 }
 
 /* thesis_3dof_bundle:(q[7],qd[7])->(M[7x7],h[7],p[3],J[3x7],Jdot_qd[3]) */
-static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
@@ -6844,7 +7102,7 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 
 CASADI_SYMBOL_EXPORT int thesis_3dof_bundle(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f6(arg, res, iw, w, mem);
+  return casadi_f7(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int thesis_3dof_bundle_checkout(void) {
@@ -6926,7 +7184,7 @@ CASADI_SYMBOL_EXPORT int thesis_3dof_bundle_work_bytes(casadi_int *sz_arg, casad
 }
 
 /* thesis_3dof_rigid_fk:(theta[3])->(p[3]) */
-static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8, a9;
   a0=4.2899999999999999e-01;
@@ -6971,7 +7229,7 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 
 CASADI_SYMBOL_EXPORT int thesis_3dof_rigid_fk(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f7(arg, res, iw, w, mem);
+  return casadi_f8(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int thesis_3dof_rigid_fk_checkout(void) {
@@ -7043,7 +7301,7 @@ CASADI_SYMBOL_EXPORT int thesis_3dof_rigid_fk_work_bytes(casadi_int *sz_arg, cas
 }
 
 /* thesis_3dof_rigid_jac:(theta[3])->(J_r[3x3]) */
-static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   a00=1.7499999999999999e-01;
@@ -7098,7 +7356,7 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 
 CASADI_SYMBOL_EXPORT int thesis_3dof_rigid_jac(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f8(arg, res, iw, w, mem);
+  return casadi_f9(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int thesis_3dof_rigid_jac_checkout(void) {
@@ -7170,7 +7428,7 @@ CASADI_SYMBOL_EXPORT int thesis_3dof_rigid_jac_work_bytes(casadi_int *sz_arg, ca
 }
 
 /* thesis_3dof_rigid_jdot_qd:(theta[3],thetad[3])->(Jdot_r_thetad[3]) */
-static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16;
@@ -7240,7 +7498,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 
 CASADI_SYMBOL_EXPORT int thesis_3dof_rigid_jdot_qd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f9(arg, res, iw, w, mem);
+  return casadi_f10(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int thesis_3dof_rigid_jdot_qd_checkout(void) {
@@ -7314,7 +7572,7 @@ CASADI_SYMBOL_EXPORT int thesis_3dof_rigid_jdot_qd_work_bytes(casadi_int *sz_arg
 }
 
 /* thesis_3dof_rigid_mass:(theta[3])->(M_rr[3x3]) */
-static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -7533,7 +7791,7 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int thesis_3dof_rigid_mass(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f10(arg, res, iw, w, mem);
+  return casadi_f11(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int thesis_3dof_rigid_mass_checkout(void) {
@@ -7605,7 +7863,7 @@ CASADI_SYMBOL_EXPORT int thesis_3dof_rigid_mass_work_bytes(casadi_int *sz_arg, c
 }
 
 /* thesis_3dof_rigid_coriolis:(theta[3],thetad[3])->(C_rr[3x3]) */
-static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -7862,7 +8120,7 @@ static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int thesis_3dof_rigid_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f11(arg, res, iw, w, mem);
+  return casadi_f12(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int thesis_3dof_rigid_coriolis_checkout(void) {
@@ -7936,7 +8194,7 @@ CASADI_SYMBOL_EXPORT int thesis_3dof_rigid_coriolis_work_bytes(casadi_int *sz_ar
 }
 
 /* thesis_3dof_rigid_ik:(p[3],branch)->(theta[3],ok) */
-static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8, a9;
   a0=arg[0]? arg[0][1] : 0;
@@ -7998,7 +8256,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int thesis_3dof_rigid_ik(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f12(arg, res, iw, w, mem);
+  return casadi_f13(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int thesis_3dof_rigid_ik_checkout(void) {

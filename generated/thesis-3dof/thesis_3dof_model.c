@@ -17,6 +17,8 @@ const mg_model thesis_3dof_model = {
   { "thesis_3dof_fk", thesis_3dof_fk, 1, 1, 1, 1, 0, 16 },
   /* jac: J(q) = dp/dq */
   { "thesis_3dof_jac", thesis_3dof_jac, 1, 1, 1, 1, 0, 28 },
+  /* jdot: dJ/dt as a matrix (for modified outputs J S) */
+  { "thesis_3dof_jdot", thesis_3dof_jdot, 2, 1, 2, 1, 0, 35 },
   /* jdot_qd: dJ/dt qd */
   { "thesis_3dof_jdot_qd", thesis_3dof_jdot_qd, 2, 1, 2, 1, 0, 42 },
   /* mass: mass matrix M(q), armatures included */

@@ -64,7 +64,7 @@ int main(void) {
   double M[NQ * NQ], Mp[NQ * NQ], Mm[NQ * NQ], C[NQ * NQ], h[NQ], Cqd[NQ];
   double p[NO], pp[NO], pm[NO], J[NO * NQ], Jfd[NO * NQ], Jp[NO * NQ], Jm[NO * NQ];
   double jd[NO], jdfd[NO];
-  double eM = 0, eSym = 0, eChol = 0, eH = 0, eSkew = 0, eJ = 0, eJd = 0, eB = 0, eR = 0;
+  double eJdm = 0, eM = 0, eSym = 0, eChol = 0, eH = 0, eSkew = 0, eJ = 0, eJd = 0, eB = 0, eR = 0;
   double sM = 0, sH = 0, sJ = 0, sJd = 0;
   const double eps = 1e-6;
   int s, i, j, k, bad = 0;
@@ -77,6 +77,14 @@ int main(void) {
     bad |= call1(&mdl->fk, &wk, q, 0, p);
     bad |= call1(&mdl->jac, &wk, q, 0, J);
     bad |= call1(&mdl->jdot_qd, &wk, q, qd, jd);
+    {
+      double Jd[NO * NQ], v;
+      bad |= call1(&mdl->jdot, &wk, q, qd, Jd);
+      for (k = 0; k < NO; ++k) {
+        for (v = 0, j = 0; j < NQ; ++j) v += Jd[k + NO * j] * qd[j];
+        if (fabs(v - jd[k]) / (1 + fabs(jd[k])) > eJdm) eJdm = fabs(v - jd[k]) / (1 + fabs(jd[k]));
+      }
+    }
     if (maxabs(M, NQ * NQ) > sM) sM = maxabs(M, NQ * NQ);
     if (maxabs(h, NQ) > sH) sH = maxabs(h, NQ);
     if (maxabs(J, NO * NQ) > sJ) sJ = maxabs(J, NO * NQ);
@@ -183,6 +191,7 @@ int main(void) {
   report("Mdot - 2C skew-symmetric (relative)", eSkew / (sM > 1 ? sM : 1), 1e-6);
   report("J against central differences of fk", eJ / (sJ > 1 ? sJ : 1), 1e-7);
   report("Jdot qd against central differences of J", eJd / (sJd > 1 ? sJd : 1), 1e-6);
+  report("Jdot matrix times qd = Jdot qd", eJdm, 1e-12);
   report("bundle against single functions", eB, 1e-12);
   report("rigid functions = full model at q_e = 0", eR, 1e-12);
   {
