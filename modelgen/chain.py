@@ -141,7 +141,7 @@ def _point(robot, bi, A: Segment, end: Segment, end_off: float, qe, x: float):
 @lru_cache(maxsize=16)
 def derive(robot: Robot) -> Derivation:
     """Cached: Robot is immutable, and the SX graphs are only read afterwards."""
-    N, n = robot.n_joints, robot.n_q
+    n = robot.n_q
     q, qd = ca.SX.sym("q", n), ca.SX.sym("qd", n)
     segs, (pos, phi) = _segments(robot, q)
     M = ca.SX.zeros(n, n)
@@ -156,12 +156,14 @@ def derive(robot: Robot) -> Derivation:
                 continue
             W = sum((s.G[jj, ll] * Js[ll] for ll in range(len(Js)) if s.G[jj, ll]),
                     ca.SX.zeros(2, n))
-            Wd = sum((s.G[jj, ll] * Jds[ll] for ll in range(len(Js)) if s.G[jj, ll]),
-                     ca.SX.zeros(2, n))
+            # The axis R(beta) e1 paired with itself gives J1^T dJ1/dt = 0 identically
+            # (beta is linear in q); leaving it out is exact and removes a roundoff of
+            # eps * inertia * betadot^2 that CasADi cannot simplify away.
+            cor = [ll for ll in range(len(Js)) if s.G[jj, ll] and not jj == ll == 1]
+            Wd = sum((s.G[jj, ll] * Jds[ll] for ll in cor), ca.SX.zeros(2, n))
             M += Jj.T @ W
             C += Jj.T @ Wd
-            h += Jj.T @ sum((s.G[jj, ll] * acc[ll] for ll in range(len(Js)) if s.G[jj, ll]),
-                            ca.SX.zeros(2))
+            h += Jj.T @ sum((s.G[jj, ll] * acc[ll] for ll in cor), ca.SX.zeros(2))
     for j, b in enumerate(robot.bodies):
         M[j, j] += b.armature
     M = ca.triu(M) + ca.triu(M, False).T   # exact symmetry; halves what CSE must find

@@ -120,8 +120,11 @@ def check_numref(cm: CModel, robot: Robot, pts, tol=1e-10) -> CheckResult:
     for q, qd in pts:
         ins = {"q": q, "qd": qd}
         col.compare("fk", ins, ref.fk(q), cm.call("fk", q))
-        col.compare("jac", ins, ref.jac(q), cm.call("jac", q))
-        col.compare("jdot_qd", ins, ref.jdot_qd(q, qd), cm.call("jdot_qd", q, qd))
+        Jq = ref.jac(q)
+        col.compare("jac", ins, Jq, cm.call("jac", q))
+        # Jdot qd ~ dJ/dq qd qd: against |J| |qd|^2 (it vanishes for a 1R angle output)
+        col.compare("jdot_qd", ins, ref.jdot_qd(q, qd), cm.call("jdot_qd", q, qd),
+                    scale=np.abs(Jq).max() * np.abs(qd).max() ** 2)
         Mq = ref.mass(q)
         col.compare("mass", ins, Mq, cm.call("mass", q))
         # Coriolis terms are differences of products of M-sized terms (a large tip
@@ -135,12 +138,16 @@ def check_numref(cm: CModel, robot: Robot, pts, tol=1e-10) -> CheckResult:
         th, thd = q[:N], qd[:N]
         rins = {"theta": th, "thetad": thd}
         col.compare("rigid_mass", rins, ref.rigid_mass(th), cm.call("rigid_mass", th))
+        Mr = ref.rigid_mass(th)
         col.compare("rigid_coriolis", rins, ref.rigid_coriolis(th, thd),
-                    cm.call("rigid_coriolis", th, thd))
+                    cm.call("rigid_coriolis", th, thd),
+                    scale=max(np.abs(Mr).max() * np.abs(thd).max(),
+                              np.abs(ref.rigid_coriolis(th, thd)).max()))
         col.compare("rigid_jac", rins, ref.rigid_jac(th), cm.call("rigid_jac", th))
         col.compare("rigid_fk", rins, ref.rigid_fk(th), cm.call("rigid_fk", th))
         col.compare("rigid_jdot_qd", rins, ref.rigid_jdot_qd(th, thd),
-                    cm.call("rigid_jdot_qd", th, thd))
+                    cm.call("rigid_jdot_qd", th, thd),
+                    scale=np.abs(ref.rigid_jac(th)).max() * np.abs(thd).max() ** 2)
     col.compare("K", {}, ref.K, cm.K)
     col.compare("D", {}, ref.D, cm.D)
     return col.res

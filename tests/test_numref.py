@@ -3,7 +3,6 @@ derivation (modelgen.chain), and checks of numref on its own (finite differences
 symmetry and definiteness, C qd = h, skew symmetry, energy, exact frequencies)."""
 from __future__ import annotations
 
-from dataclasses import replace
 from functools import lru_cache
 
 import casadi as ca
@@ -141,18 +140,7 @@ def test_kinematics_and_mass_match_casadi(name):
     assert max(worst.values()) < RTOL, worst
 
 
-# chain.py puts a rigid part's rotary inertia on the basis vector R(beta) e1, whose
-# acceleration -R e1 beta_dot^2 is then projected on J_e1 ~ R e2 dbeta/dq: a term that
-# cancels analytically but costs ~ eps * I * beta_dot^2 * |dbeta/dq| in floating point.
-# For the clamped beam (10 polynomial modes, psi_10'(l) ~ 800, tip I = 0.018) that is
-# ~1e-9 absolute, above 1e-10 relative (see test_clamped_beam_discrepancy_is_chain_roundoff).
-_CHAIN_ROUNDOFF = pytest.mark.xfail(
-    reason="chain.py rounding error in h and C from the tip rotary inertia term "
-           "(clamped-beam, 10 modes); numref is exact there", strict=False)
-
-
-@pytest.mark.parametrize("name", [pytest.param(n, marks=_CHAIN_ROUNDOFF)
-                                  if n == "clamped-beam" else n for n in NAMES])
+@pytest.mark.parametrize("name", NAMES)
 def test_bias_and_coriolis_match_casadi(name):
     nm, (_, full, _) = model(name), casadi_fns(name)
     worst = {"h": 0.0, "C": 0.0}
@@ -161,28 +149,6 @@ def test_bias_and_coriolis_match_casadi(name):
         worst["h"] = max(worst["h"], rel(nm.bias(q, qd), h))
         worst["C"] = max(worst["C"], rel(nm.coriolis(q, qd), C))
     assert max(worst.values()) < RTOL, worst
-
-
-def test_clamped_beam_discrepancy_is_chain_roundoff():
-    """Without the tip's rotary inertia chain.py and numref agree on h and C to 1e-10;
-    with it, the difference stays within the rounding bound of chain's cancelling term."""
-    base = robot("clamped-beam")
-    b = base.bodies[0]
-    no_inertia = replace(base, bodies=(replace(b, tip=replace(b.tip, inertia=0.0)),))
-    dv = derive(no_inertia)
-    f = ca.Function("f", [dv.q, dv.qd], [dv.C, dv.h])
-    nm = NumericModel(no_inertia)
-    for q, qd in configs("clamped-beam", 10):
-        C, h = map(_np, f(q, qd))
-        assert rel(nm.bias(q, qd), h) < RTOL
-        assert rel(nm.coriolis(q, qd), C) < RTOL
-    # the full robot: |h_numref - h_chain| below a few eps * I * beta_dot^2 * |dbeta/dq|
-    nm, (_, full, _) = model("clamped-beam"), casadi_fns("clamped-beam")
-    c = np.concatenate([[1.0], nm.shapes[0](b.arm.length, 1)[0]])  # beta = theta + psi'(l).q_e
-    for q, qd in configs("clamped-beam", 10):
-        _, _, h, *_ = map(_np, full(q, qd))
-        bound = 64 * np.finfo(float).eps * b.tip.inertia * (c @ qd) ** 2 * np.abs(c).sum()
-        assert np.abs(nm.bias(q, qd) - h.ravel()).max() < bound + RTOL * np.abs(h).max()
 
 
 @pytest.mark.parametrize("name", NAMES)

@@ -24,11 +24,11 @@ const mg_model clamped_beam_model = {
   /* mass: mass matrix M(q), armatures included */
   { "clamped_beam_mass", clamped_beam_mass, 1, 1, 1, 1, 0, 86 },
   /* coriolis: Christoffel Coriolis matrix C(q, qd) */
-  { "clamped_beam_coriolis", clamped_beam_coriolis, 2, 1, 2, 1, 0, 107 },
+  { "clamped_beam_coriolis", clamped_beam_coriolis, 2, 1, 2, 1, 0, 91 },
   /* bias: h = C(q, qd) qd */
-  { "clamped_beam_bias", clamped_beam_bias, 2, 1, 2, 1, 0, 63 },
+  { "clamped_beam_bias", clamped_beam_bias, 2, 1, 2, 1, 0, 61 },
   /* bundle: M, h, p, J, Jdot qd in one call */
-  { "clamped_beam_bundle", clamped_beam_bundle, 2, 5, 2, 5, 0, 149 },
+  { "clamped_beam_bundle", clamped_beam_bundle, 2, 5, 2, 5, 0, 139 },
   /* rigid_fk: rigid equivalent p_r(theta) */
   { "clamped_beam_rigid_fk", clamped_beam_rigid_fk, 1, 1, 1, 1, 0, 2 },
   /* rigid_jac: rigid equivalent J_r(theta) */
@@ -38,7 +38,7 @@ const mg_model clamped_beam_model = {
   /* rigid_mass: rigid equivalent M_rr(theta) */
   { "clamped_beam_rigid_mass", clamped_beam_rigid_mass, 1, 1, 1, 1, 0, 5 },
   /* rigid_coriolis: rigid equivalent C_rr(theta, thetad) */
-  { "clamped_beam_rigid_coriolis", clamped_beam_rigid_coriolis, 2, 1, 2, 1, 0, 7 },
+  { "clamped_beam_rigid_coriolis", clamped_beam_rigid_coriolis, 2, 1, 2, 1, 0, 5 },
   /* rigid_ik: closed-form inverse kinematics of the rigid equivalent */
   { "clamped_beam_rigid_ik", clamped_beam_rigid_ik, 2, 2, 2, 2, 0, 1 },
   CLAMPED_BEAM_SZ_ARG, CLAMPED_BEAM_SZ_RES, CLAMPED_BEAM_SZ_IW, CLAMPED_BEAM_SZ_W

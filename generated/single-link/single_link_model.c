@@ -28,7 +28,7 @@ const mg_model single_link_model = {
   /* bias: h = C(q, qd) qd */
   { "single_link_bias", single_link_bias, 2, 1, 2, 1, 0, 30 },
   /* bundle: M, h, p, J, Jdot qd in one call */
-  { "single_link_bundle", single_link_bundle, 2, 5, 2, 5, 0, 45 },
+  { "single_link_bundle", single_link_bundle, 2, 5, 2, 5, 0, 43 },
   /* rigid_fk: rigid equivalent p_r(theta) */
   { "single_link_rigid_fk", single_link_rigid_fk, 1, 1, 1, 1, 0, 5 },
   /* rigid_jac: rigid equivalent J_r(theta) */
@@ -38,7 +38,7 @@ const mg_model single_link_model = {
   /* rigid_mass: rigid equivalent M_rr(theta) */
   { "single_link_rigid_mass", single_link_rigid_mass, 1, 1, 1, 1, 0, 9 },
   /* rigid_coriolis: rigid equivalent C_rr(theta, thetad) */
-  { "single_link_rigid_coriolis", single_link_rigid_coriolis, 2, 1, 2, 1, 0, 11 },
+  { "single_link_rigid_coriolis", single_link_rigid_coriolis, 2, 1, 2, 1, 0, 10 },
   /* rigid_ik: closed-form inverse kinematics of the rigid equivalent */
   { "single_link_rigid_ik", single_link_rigid_ik, 2, 2, 2, 2, 0, 1 },
   SINGLE_LINK_SZ_ARG, SINGLE_LINK_SZ_RES, SINGLE_LINK_SZ_IW, SINGLE_LINK_SZ_W

@@ -24,11 +24,11 @@ const mg_model thesis_3dof_model = {
   /* mass: mass matrix M(q), armatures included */
   { "thesis_3dof_mass", thesis_3dof_mass, 1, 1, 1, 1, 0, 156 },
   /* coriolis: Christoffel Coriolis matrix C(q, qd) */
-  { "thesis_3dof_coriolis", thesis_3dof_coriolis, 2, 1, 2, 1, 0, 164 },
+  { "thesis_3dof_coriolis", thesis_3dof_coriolis, 2, 1, 2, 1, 0, 158 },
   /* bias: h = C(q, qd) qd */
-  { "thesis_3dof_bias", thesis_3dof_bias, 2, 1, 2, 1, 0, 89 },
+  { "thesis_3dof_bias", thesis_3dof_bias, 2, 1, 2, 1, 0, 88 },
   /* bundle: M, h, p, J, Jdot qd in one call */
-  { "thesis_3dof_bundle", thesis_3dof_bundle, 2, 5, 2, 5, 0, 220 },
+  { "thesis_3dof_bundle", thesis_3dof_bundle, 2, 5, 2, 5, 0, 215 },
   /* rigid_fk: rigid equivalent p_r(theta) */
   { "thesis_3dof_rigid_fk", thesis_3dof_rigid_fk, 1, 1, 1, 1, 0, 10 },
   /* rigid_jac: rigid equivalent J_r(theta) */
@@ -38,7 +38,7 @@ const mg_model thesis_3dof_model = {
   /* rigid_mass: rigid equivalent M_rr(theta) */
   { "thesis_3dof_rigid_mass", thesis_3dof_rigid_mass, 1, 1, 1, 1, 0, 31 },
   /* rigid_coriolis: rigid equivalent C_rr(theta, thetad) */
-  { "thesis_3dof_rigid_coriolis", thesis_3dof_rigid_coriolis, 2, 1, 2, 1, 0, 43 },
+  { "thesis_3dof_rigid_coriolis", thesis_3dof_rigid_coriolis, 2, 1, 2, 1, 0, 38 },
   /* rigid_ik: closed-form inverse kinematics of the rigid equivalent */
   { "thesis_3dof_rigid_ik", thesis_3dof_rigid_ik, 2, 2, 2, 2, 0, 10 },
   THESIS_3DOF_SZ_ARG, THESIS_3DOF_SZ_RES, THESIS_3DOF_SZ_IW, THESIS_3DOF_SZ_W
