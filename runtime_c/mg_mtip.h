@@ -1,0 +1,58 @@
+/* mg_mtip.h - modified-tip causal inverse of a flexible robot (THEORY section 3).
+ *
+ * One sample of the desired tip trajectory in, one sample of feedforward torque and joint
+ * reference out. The output is J_mu qdd + Jdot_mu qd + lambda J_mu qd with J_mu = [J_r, mu J_e];
+ * its inverse is integrated with ROS2, a linearly implicit Rosenbrock-W method that stays
+ * stable on the stiff feedforward model at the controller rate (docs/runtime.md).
+ *
+ * Usage:
+ *   mg_worksize ws = mg_mtip_work_size(&model);
+ *   double rw[ws.n_real]; mg_int iw[ws.n_int];          (or static arrays of known size)
+ *   mg_mtip ff; mg_mtip_params p = { 0.75, 30.0, D_ff, 1e-3 };
+ *   status = mg_mtip_init(&ff, &model, &p, theta0, rw, ws.n_real, iw, ws.n_int);
+ *   each tick: status = mg_mtip_step(&ff, p_d, pd_d, pdd_d, tau, theta_d, thetad_d, p_ff);
+ */
+#ifndef MG_MTIP_H
+#define MG_MTIP_H
+
+#include <stddef.h>
+#include "mg_model.h"
+#include "mg_status.h"
+#include "mg_work.h"
+
+typedef struct {
+    double mu;         /* fraction of the elastic tip motion kept in the output, (0, 1] */
+    double lambda;     /* output filter y = pdd + lambda pd, > 0 [1/s] */
+    const double *D;   /* n_q x n_q feedforward damping, column-major (see mg_damping) */
+    double Ts;         /* sample period [s] */
+} mg_mtip_params;
+
+typedef struct {
+    const mg_model *m;
+    int n, N, no;
+    double mu, lambda, Ts;
+    long k;            /* samples taken */
+    /* state z = (q, v) and the right-hand side F(z, y_prev) with its W = [[0 I],[Wq Wv]] */
+    double *D, *z, *F, *u, *p, *Wq, *Wv, *y_prev;
+    /* scratch */
+    double *M, *L, *Minv, *h, *J, *Jd, *C, *G, *dm, *a0, *t1, *t2, *X1, *X2, *X3, *T;
+    double *S, *k1, *k2, *z2, *F2, *zn, *Fn, *un, *pn, *Wqn, *Wvn, *mw, *jdq;
+    mg_int *piv_d, *piv_S, *miw;
+} mg_mtip;
+
+mg_worksize mg_mtip_work_size(const mg_model *m);
+int mg_mtip_init(mg_mtip *s, const mg_model *m, const mg_mtip_params *p,
+                 const double *theta0, double *rwork, size_t n_real, mg_int *iwork,
+                 size_t n_int);
+/* p_d may be NULL (unused by this inverse); pd_d, pdd_d have n_out entries. */
+int mg_mtip_step(mg_mtip *s, const double *p_d, const double *pd_d, const double *pdd_d,
+                 double *tau, double *theta_d, double *thetad_d, double *p_ff);
+/* Copies the inverse's state q (n_q) and v (n_q); either may be NULL. */
+void mg_mtip_state(const mg_mtip *s, double *q, double *v);
+
+/* D = blockdiag(rigid I_N, per arm d K_ee or, if zeta > 0, 2 zeta sqrt(K_ee)).
+ * work: at least 2 n_q^2 + n_q doubles. */
+int mg_damping(const mg_model *m, double d, double zeta, double rigid, double *D,
+               double *work, size_t n_work);
+
+#endif /* MG_MTIP_H */

@@ -1,0 +1,121 @@
+/* mg_rigid.c - see mg_rigid.h and docs/runtime.md */
+#include <math.h>
+#include <string.h>
+#include "mg_linalg.h"
+#include "mg_rigid.h"
+
+#define TWO_PI 6.283185307179586
+
+static void layout(mg_rigid *s, const mg_model *m, mg_arena *a) {
+    size_t N = (size_t)m->n_joints;
+    s->th = mg_take(a, N); s->thd = mg_take(a, N); s->Jr = mg_take(a, N * N);
+    s->LU = mg_take(a, N * N); s->Mr = mg_take(a, N * N); s->Cr = mg_take(a, N * N);
+    s->jd = mg_take(a, N); s->pr = mg_take(a, N); s->e = mg_take(a, N);
+    s->th_new = mg_take(a, N); s->thd_new = mg_take(a, N); s->thdd = mg_take(a, N);
+    s->mw = mg_take(a, (size_t)m->sz_w + 1);
+    s->piv = mg_take_int(a, N); s->miw = mg_take_int(a, (size_t)m->sz_iw + 1);
+}
+
+mg_worksize mg_rigid_work_size(const mg_model *m) {
+    mg_rigid s;
+    mg_arena a = {0, 0, 0, 0, 0, 0};
+    mg_worksize ws = {0, 0};
+    if (!m) return ws;
+    layout(&s, m, &a);
+    ws.n_real = a.used_r; ws.n_int = a.used_i;
+    return ws;
+}
+
+int mg_rigid_init(mg_rigid *s, const mg_model *m, const double *theta0, double *rwork,
+                  size_t n_real, mg_int *iwork, size_t n_int) {
+    mg_rigid t;
+    mg_arena a;
+    if (!s || !m || !theta0 || !rwork || !iwork) return MG_E_ARG;
+    if (m->n_out != m->n_joints || !m->rigid_fk.eval || !m->rigid_jac.eval ||
+        !m->rigid_mass.eval || !m->rigid_coriolis.eval || !m->rigid_jdot_qd.eval)
+        return MG_E_ARG;
+    if (!mg_all_finite(theta0, m->n_joints)) return MG_E_NONFINITE;
+    a.r = rwork; a.i = iwork; a.cap_r = n_real; a.cap_i = n_int; a.used_r = a.used_i = 0;
+    memset(&t, 0, sizeof t);
+    layout(&t, m, &a);
+    if (!mg_arena_ok(&a)) return MG_E_WORKSPACE;
+    t.m = m; t.N = m->n_joints; t.k = 0;
+    t.branch = (t.N >= 2 && sin(theta0[1]) < 0) ? -1.0 : 1.0;
+    memcpy(t.th, theta0, sizeof(double) * t.N);
+    memset(t.thd, 0, sizeof(double) * t.N);
+    *s = t;
+    return MG_OK;
+}
+
+/* theta with p_r(theta) = p, continuous with s->th (2 pi unwrapping) */
+static int ik(mg_rigid *s, const double *p, double *th) {
+    const mg_model *m = s->m;
+    int N = s->N, i, it, st;
+    const double *arg[2];
+    double *res[2], ok = 0;
+    if (m->rigid_ik.eval) {
+        arg[0] = p; arg[1] = &s->branch; res[0] = th; res[1] = &ok;
+        if ((st = mg_call(&m->rigid_ik, arg, res, s->miw, s->mw))) return st;
+        if (ok != 1.0) return MG_E_UNREACHABLE;
+        for (i = 0; i < N; ++i) th[i] += TWO_PI * floor((s->th[i] - th[i]) / TWO_PI + 0.5);
+        return mg_all_finite(th, N) ? MG_OK : MG_E_UNREACHABLE;
+    }
+    memcpy(th, s->th, sizeof(double) * N);
+    for (it = 0; it < 30; ++it) {
+        double err = 0;
+        arg[0] = th; res[0] = s->pr;
+        if ((st = mg_call(&m->rigid_fk, arg, res, s->miw, s->mw))) return st;
+        for (i = 0; i < N; ++i) { s->e[i] = p[i] - s->pr[i]; err += s->e[i] * s->e[i]; }
+        if (err < 1e-26) return MG_OK;
+        res[0] = s->LU;
+        if ((st = mg_call(&m->rigid_jac, arg, res, s->miw, s->mw))) return st;
+        if (mg_lu(N, s->LU, s->piv)) return MG_E_UNREACHABLE;
+        mg_lu_solve(N, s->LU, s->piv, s->e);
+        for (i = 0; i < N; ++i) th[i] += s->e[i];
+        if (!mg_all_finite(th, N)) return MG_E_UNREACHABLE;
+    }
+    return MG_E_UNREACHABLE;
+}
+
+int mg_rigid_step(mg_rigid *s, const double *p_d, const double *pd_d, const double *pdd_d,
+                  double *tau, double *theta_d, double *thetad_d, double *p_ff) {
+    const mg_model *m;
+    int N, i, st;
+    const double *arg[2];
+    double *res[1];
+    if (!s || !s->m || !p_d || !pd_d || !pdd_d || !tau || !theta_d || !thetad_d || !p_ff)
+        return MG_E_ARG;
+    m = s->m; N = s->N;
+    if (!mg_all_finite(p_d, N) || !mg_all_finite(pd_d, N) || !mg_all_finite(pdd_d, N))
+        return MG_E_NONFINITE;
+    if ((st = ik(s, p_d, s->th_new))) return st;
+    arg[0] = s->th_new;
+    res[0] = s->Jr;
+    if ((st = mg_call(&m->rigid_jac, arg, res, s->miw, s->mw))) return st;
+    memcpy(s->LU, s->Jr, sizeof(double) * N * N);
+    if ((st = mg_lu(N, s->LU, s->piv))) return st;
+    memcpy(s->thd_new, pd_d, sizeof(double) * N);
+    mg_lu_solve(N, s->LU, s->piv, s->thd_new);
+    arg[1] = s->thd_new;
+    res[0] = s->jd;
+    if ((st = mg_call(&m->rigid_jdot_qd, arg, res, s->miw, s->mw))) return st;
+    for (i = 0; i < N; ++i) s->thdd[i] = pdd_d[i] - s->jd[i];
+    mg_lu_solve(N, s->LU, s->piv, s->thdd);
+    res[0] = s->Mr;
+    if ((st = mg_call(&m->rigid_mass, arg, res, s->miw, s->mw))) return st;
+    res[0] = s->Cr;
+    if ((st = mg_call(&m->rigid_coriolis, arg, res, s->miw, s->mw))) return st;
+    res[0] = s->pr;
+    if ((st = mg_call(&m->rigid_fk, arg, res, s->miw, s->mw))) return st;
+    mg_gemv(N, N, 1.0, s->Mr, s->thdd, 0.0, s->e);
+    mg_gemv(N, N, 1.0, s->Cr, s->thd_new, 1.0, s->e);
+    if (!mg_all_finite(s->e, N) || !mg_all_finite(s->thd_new, N)) return MG_E_DIVERGED;
+    memcpy(s->th, s->th_new, sizeof(double) * N);
+    memcpy(s->thd, s->thd_new, sizeof(double) * N);
+    s->k += 1;
+    memcpy(tau, s->e, sizeof(double) * N);
+    memcpy(theta_d, s->th, sizeof(double) * N);
+    memcpy(thetad_d, s->thd, sizeof(double) * N);
+    memcpy(p_ff, s->pr, sizeof(double) * N);
+    return MG_OK;
+}

@@ -1,0 +1,28 @@
+/* mg_rigid.h - equivalent rigid inverse: the baseline feedforward of every thesis table.
+ * theta_d = IK(p_d), thetad_d = J_r^-1 pd_d, thetadd_d = J_r^-1 (pdd_d - Jdot_r thetad_d),
+ * tau = M_rr thetadd_d + C_rr thetad_d. Closed-form IK where the model has it (branch
+ * chosen at init from theta0), damped Newton from the previous solution otherwise. */
+#ifndef MG_RIGID_H
+#define MG_RIGID_H
+
+#include <stddef.h>
+#include "mg_model.h"
+#include "mg_status.h"
+#include "mg_work.h"
+
+typedef struct {
+    const mg_model *m;
+    int N;
+    double branch;
+    long k;
+    double *th, *thd, *Jr, *LU, *Mr, *Cr, *jd, *pr, *e, *th_new, *thd_new, *thdd, *mw;
+    mg_int *piv, *miw;
+} mg_rigid;
+
+mg_worksize mg_rigid_work_size(const mg_model *m);
+int mg_rigid_init(mg_rigid *s, const mg_model *m, const double *theta0, double *rwork,
+                  size_t n_real, mg_int *iwork, size_t n_int);
+int mg_rigid_step(mg_rigid *s, const double *p_d, const double *pd_d, const double *pdd_d,
+                  double *tau, double *theta_d, double *thetad_d, double *p_ff);
+
+#endif /* MG_RIGID_H */

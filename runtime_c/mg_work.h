@@ -1,0 +1,45 @@
+/* mg_work.h - carving a runtime's arrays out of the caller's workspace.
+ *
+ * Each runtime lays out its arrays with one function run twice: once with a counting
+ * arena (base pointers NULL) to answer the size query, once for real at init. */
+#ifndef MG_WORK_H
+#define MG_WORK_H
+
+#include <stddef.h>
+#include "mg_model.h"
+
+typedef struct {
+    size_t n_real;   /* doubles */
+    size_t n_int;    /* mg_int */
+} mg_worksize;
+
+typedef struct {
+    double *r; mg_int *i;
+    size_t cap_r, cap_i, used_r, used_i;
+} mg_arena;
+
+/* NULL while counting or when the workspace is exhausted (check mg_arena_ok). */
+static inline double *mg_take(mg_arena *a, size_t n) {
+    double *p = (a->r && a->used_r + n <= a->cap_r) ? a->r + a->used_r : NULL;
+    a->used_r += n;
+    return p;
+}
+
+static inline mg_int *mg_take_int(mg_arena *a, size_t n) {
+    mg_int *p = (a->i && a->used_i + n <= a->cap_i) ? a->i + a->used_i : NULL;
+    a->used_i += n;
+    return p;
+}
+
+static inline int mg_arena_ok(const mg_arena *a) {
+    return a->used_r <= a->cap_r && a->used_i <= a->cap_i;
+}
+
+/* Calls a generated function; MG_E_MODEL if it is missing or fails. */
+static inline int mg_call(const mg_function *f, const double **arg, double **res, mg_int *iw,
+                   double *w) {
+    if (!f->eval) return 6; /* MG_E_MODEL */
+    return f->eval(arg, res, iw, w, 0) ? 6 : 0;
+}
+
+#endif /* MG_WORK_H */
