@@ -1,0 +1,100 @@
+"""Natural frequencies and mode shapes of the undamped model, linearised at a configuration.
+
+At q* = [theta*; q_e = 0] the linearised undamped equations are M0 q'' + K q = 0 with
+M0 = M(q*) and K = blockdiag(0_N, K_ee) (THEORY sections 1 and 5). Two joint conditions:
+
+* ``joints="free"``: K v = w^2 M0 v on all n_q coordinates. Its N rigid-body modes are
+  w = 0 and are dropped. They are removed exactly rather than by thresholding small
+  eigenvalues: the theta rows of K vanish, so for w != 0 the theta block of a mode is
+  v_r = -M_rr^-1 M_re v_e and the elastic block solves K_ee v_e = w^2 S v_e with the
+  Schur complement S = M_ee - M_er M_rr^-1 M_re. The full vector [v_r; v_e] is
+  M0-orthonormal exactly when v_e is S-orthonormal (these are THEORY 5's [Phi; Q_e]).
+* ``joints="locked"``: the joints are clamped; only (M0_ee, K_ee) enters.
+
+Either way the generalised symmetric problem K_ee v = w^2 S v is solved with numpy only:
+Cholesky S = L L^T, then the ordinary symmetric eigenproblem of L^-1 K_ee L^-T.
+"""
+from __future__ import annotations
+
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from .bodies import stiffness
+from .chain import derive
+from .spec import Robot
+
+JOINTS = ("free", "locked")
+
+
+@lru_cache(maxsize=32)
+def _mass_function(robot: Robot) -> ca.Function:
+    """casadi.Function q -> M(q), built once per (frozen, hashable) Robot."""
+    dv = derive(robot)
+    return ca.Function(f"{robot.cname}_M", [dv.q], [dv.M])
+
+
+def mass_matrix(robot: Robot, config=None) -> np.ndarray:
+    """M0 = M(q*) with q* = [config (default zeros); q_e = 0]."""
+    N = robot.n_joints
+    if config is None:
+        theta = np.zeros(N)
+    else:
+        theta = np.asarray(config, dtype=float).reshape(-1)
+        if theta.size != N:
+            raise ValueError(f"config must hold the {N} joint angle(s) of robot "
+                             f"{robot.name!r}: expected length {N}, got {theta.size}")
+        if not np.all(np.isfinite(theta)):
+            raise ValueError(f"config must be finite, got {theta.tolist()}")
+    q = np.concatenate([theta, np.zeros(robot.n_elastic)])
+    M0 = np.array(_mass_function(robot)(q), dtype=float)
+    return 0.5 * (M0 + M0.T)
+
+
+def _gen_eigh(K: np.ndarray, M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """K v = lam M v for symmetric K and s.p.d. M; lam ascending, V M-orthonormal."""
+    L = np.linalg.cholesky(M)
+    Linv_K = np.linalg.solve(L, K)                 # L^-1 K
+    A = np.linalg.solve(L, Linv_K.T).T             # L^-1 K L^-T  (K symmetric)
+    lam, Y = np.linalg.eigh(0.5 * (A + A.T))
+    V = np.linalg.solve(L.T, Y)                    # v = L^-T y
+    return lam, V
+
+
+def mode_shapes(robot: Robot, config=None, joints: str | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """(omega, V): elastic natural frequencies (rad/s, ascending) and M0-orthonormal modes.
+
+    V has one column per frequency. For ``joints="free"`` its rows are all n_q
+    coordinates [theta; q_e]; for ``joints="locked"`` only the n_elastic coordinates q_e.
+    A robot without elastic coordinates gives an empty omega (and V with no columns).
+    """
+    joints = robot.joints if joints is None else joints
+    if joints not in JOINTS:
+        raise ValueError(f"joints must be one of {', '.join(JOINTS)}, got {joints!r}")
+    N, ne = robot.n_joints, robot.n_elastic
+    M0 = mass_matrix(robot, config)              # validates config even with ne = 0
+    rows = robot.n_q if joints == "free" else ne
+    if ne == 0:
+        return np.zeros(0), np.zeros((rows, 0))
+    Kee = stiffness(robot)[N:, N:]
+    Mrr, Mre, Mee = M0[:N, :N], M0[:N, N:], M0[N:, N:]
+    if joints == "free":
+        R = np.linalg.solve(Mrr, Mre)            # M_rr^-1 M_re
+        S = Mee - Mre.T @ R
+    else:
+        S = Mee
+    lam, Ve = _gen_eigh(Kee, 0.5 * (S + S.T))
+    omega = np.sqrt(np.maximum(lam, 0.0))
+    V = np.vstack([-R @ Ve, Ve]) if joints == "free" else Ve
+    return omega, V
+
+
+def natural_frequencies(robot: Robot, config=None, joints: str | None = None) -> np.ndarray:
+    """Elastic natural frequencies (rad/s, ascending) of the model linearised at config.
+
+    config: the N joint angles (default zeros); q_e = 0. joints: "free" (rigid-body
+    modes dropped) or "locked"; default the description's [analysis] joints.
+    """
+    return mode_shapes(robot, config, joints)[0]
