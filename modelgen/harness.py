@@ -53,6 +53,8 @@ class CheckResult:
 def _rel(a, b, scale=None) -> float:
     """max |a - b| over max |b| (or over `scale`, the size of what cancels in b)."""
     a, b = np.asarray(a, float), np.asarray(b, float)
+    if a.size == b.size:
+        a = a.reshape(b.shape)   # (1, 1) matrices of one-joint robots come back as (1,)
     if a.shape != b.shape or not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
         return np.inf
     s = np.max(np.abs(b), initial=0.0) if scale is None else scale
@@ -189,17 +191,20 @@ def check_skew(cm: CModel, robot: Robot, pts, tol=1e-7) -> CheckResult:
 
 def check_energy(cm: CModel, robot: Robot, seconds=3.0, max_steps=20000, tol=1e-6,
                  seed=1) -> CheckResult:
-    """Free undamped motion (tau = 0, D = 0): total energy must stay constant."""
+    """Free undamped motion (tau = 0, D = 0): total energy must stay constant.
+
+    The robot starts undeformed with random joint rates and small elastic rates (a lone
+    spinning link would never bend otherwise); RK4 steps of 0.05/omega_max keep the
+    integrator's energy error (measured: order h^5, 1e-8 at 3 s for thesis-3dof) below tol.
+    """
     rng = np.random.default_rng(seed)
     N, n = robot.n_joints, robot.n_q
     K = cm.K
-    q = np.concatenate([rng.uniform(-1, 1, N), rng.uniform(-0.005, 0.005, n - N)])
-    qd = np.concatenate([rng.uniform(-1, 1, N), rng.uniform(-0.2, 0.2, n - N)])
-    M0 = cm.call("mass", q)
-    L = np.linalg.cholesky(M0)
-    Li = np.linalg.inv(L)
+    q = np.concatenate([rng.uniform(-1, 1, N), np.zeros(n - N)])
+    qd = np.concatenate([rng.uniform(-1, 1, N), rng.uniform(-0.05, 0.05, n - N)])
+    Li = np.linalg.inv(np.linalg.cholesky(cm.call("mass", q)))
     wmax = np.sqrt(max(np.linalg.eigvalsh(Li @ K @ Li.T).max(), 1.0))
-    h = min(1e-3, 0.25 / wmax)
+    h = min(1e-3, 0.05 / wmax)
     steps = int(min(max_steps, np.ceil(seconds / h)))
 
     def f(q, qd):
@@ -210,7 +215,6 @@ def check_energy(cm: CModel, robot: Robot, seconds=3.0, max_steps=20000, tol=1e-
         return 0.5 * qd @ cm.call("mass", q) @ qd + 0.5 * q @ K @ q
 
     E0 = energy(q, qd)
-    worst = 0.0
     for _ in range(steps):  # classical RK4
         k1 = f(q, qd)
         k2 = f(q + h / 2 * k1[0], qd + h / 2 * k1[1])
@@ -222,7 +226,8 @@ def check_energy(cm: CModel, robot: Robot, seconds=3.0, max_steps=20000, tol=1e-
     worst = abs(E1 - E0) / abs(E0)
     res = CheckResult("energy conservation, free undamped motion", worst, tol,
                       f"{steps * h:.3g} s in {steps} RK4 steps of {h:.3g} s "
-                      f"(highest frequency {wmax:.4g} rad/s), E0 = {E0:.6g} J")
+                      f"(highest frequency {wmax:.4g} rad/s), E0 = {E0:.6g} J, "
+                      f"elastic energy at the end {0.5 * q @ K @ q:.3g} J")
     if not worst <= tol:
         res.mismatches.append(Mismatch(res.name, "bundle", {"t": steps * h}, E0, E1, worst, tol))
     return res

@@ -1,0 +1,468 @@
+"""Stability of the modified-tip inverse: Ã_μ, its eigenvalues, μ_max and stability maps.
+
+THEORY §2-3 (thesis §5.3, §6.2.1). The inverse's state is x = (v, q_e) with v = q̇ (n
+entries: θ̇ then q̇_e) and q_e (n_e entries), dimension n + n_e = N + 2 n_e; θ is not
+in x, only the configuration dependence on it is kept. With S_μ = diag(1_N, μ 1_{n_e}),
+J_μ = J S_μ, K_e = K[:, N:] (the q_e columns of K) and B = [I_N; 0]:
+
+    A   = [[−M⁻¹(D + C), −M⁻¹K_e], [[0 I], 0]]          b   = [M⁻¹B; 0]
+    C_μ = [−J_μ M⁻¹(D + C) + J̇ S_μ + λ J_μ, −J_μ M⁻¹K_e]   d_μ = J_μ M⁻¹B
+    Ã_μ = A − b d_μ⁻¹ C_μ
+
+D is the feedforward damping D_ff, C = C(q, v) the Christoffel Coriolis matrix and J̇ =
+J̇(q, v) the time derivative of J as a matrix; at rest (v = 0, q_e = 0, the default) both
+vanish. The output is y = d/dt(J_μ q̇) + λ J_μ q̇, so at rest the rows [J_μ, 0] are left
+eigenvectors of Ã_μ with eigenvalue −λ: N (= number of outputs, which must equal the
+number of joints) eigenvalues sit exactly at −λ and the other 2 n_e are the zero dynamics
+of the modified tip rate J_μ q̇. At μ = 0 those are the clamped-joint elastic modes
+(M_ee q̈_e + D_ee q̇_e + K_ee q_e = 0). Away from rest the J̇ S_μ v term moves the N
+eigenvalues off −λ (Ã_μ is then a frozen-coefficient matrix, not a linearisation).
+
+With D_ff block-diagonal, the joint damping D_rr acts in the actuated coordinates and
+the inverse cancels it: the spectrum of Ã_μ at rest depends on D_ee only; with D_ee = 0
+the zero dynamics found for thesis-3dof are purely imaginary (marginal, "unstable" here).
+
+Ã_μ does not depend on θ1: a base rotation rotates J's position rows, J_μ → T J_μ with T
+orthogonal, and d_μ⁻¹ C_μ is unchanged.
+
+Stability test ("Hurwitz"): every eigenvalue has Re < −δ with δ = `REL_MARGIN` · max(1,
+spectral radius) (s⁻¹). A matrix with non-finite entries or a d_μ whose condition number
+exceeds `MAX_COND` (singular configuration, e.g. θ2 = 0) counts as unstable.
+
+Everything numeric is batched with numpy: M and J come from the model's CasADi Functions
+evaluated with `Function.map` over all configurations at once, and the eigenvalues of
+all (configuration, μ) pairs of one scan or bisection step are computed in one
+`numpy.linalg.eigvals` call.
+"""
+from __future__ import annotations
+
+import csv
+import math
+import time
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from .bodies import damping as _damping
+from .bodies import stiffness
+from .spec import Robot
+
+REL_MARGIN = 1e-9     # Hurwitz margin, relative to max(1, spectral radius)
+MAX_COND = 1e12       # d_μ with a larger condition number counts as singular
+_CHUNK = 20000        # (configuration, μ) pairs per batched eigenvalue call
+
+
+# ------------------------------------------------------------ model evaluation
+
+@dataclass(frozen=True)
+class _Model:
+    fns: dict
+    K: np.ndarray
+    N: int
+    n: int
+    ne: int
+
+
+@lru_cache(maxsize=16)
+def _model(robot: Robot) -> _Model:
+    from .codegen import functions
+    N, n = robot.n_joints, robot.n_q
+    if robot.n_out != N:
+        raise ValueError(f"{robot.name}: the modified-tip inverse needs as many outputs as "
+                         f"joints (output {robot.output!r} has {robot.n_out}, the robot "
+                         f"has {N} joints)")
+    if robot.n_elastic == 0:
+        raise ValueError(f"{robot.name}: no elastic coordinates, nothing to analyse")
+    return _Model({g.slot: g.fn for g in functions(robot)}, stiffness(robot), N, n,
+                  n - N)
+
+
+def _eval_rest(mdl: _Model, thetas: np.ndarray):
+    """M (B, n, n) and J (B, m, n) at q = (θ, 0) for a batch of θ (B, N)."""
+    thetas = np.atleast_2d(np.asarray(thetas, dtype=float))
+    B, n = thetas.shape[0], mdl.n
+    Q = np.zeros((n, B))
+    Q[:mdl.N] = thetas.T
+    fm, fj = mdl.fns["mass"], mdl.fns["jac"]
+    if B == 1:
+        M = np.array(fm(Q))[None]
+        J = np.array(fj(Q))[None]
+    else:
+        M = np.array(fm.map(B)(Q)).reshape(n, B, n).transpose(1, 0, 2)
+        J = np.array(fj.map(B)(Q)).reshape(-1, B, n).transpose(1, 0, 2)
+    return M, J
+
+
+@dataclass
+class _Frozen:
+    """Per-configuration matrices that do not depend on μ (batch axis first)."""
+    G: np.ndarray       # M⁻¹B                        (B, n, N)
+    P: np.ndarray       # M⁻¹(D + C)                  (B, n, n)
+    Q: np.ndarray       # M⁻¹K_e                      (B, n, n_e)
+    J: np.ndarray       # J                           (B, N, n)
+    Jd: np.ndarray      # J̇ (matrix)                  (B, N, n)
+    N: int
+    ne: int
+
+    def take(self, idx):
+        return _Frozen(self.G[idx], self.P[idx], self.Q[idx], self.J[idx], self.Jd[idx],
+                       self.N, self.ne)
+
+
+def _freeze(mdl: _Model, M, J, D_ff, Ccor=None, Jdot=None) -> _Frozen:
+    D_ff = np.asarray(D_ff, dtype=float)
+    if D_ff.shape != (mdl.n, mdl.n):
+        raise ValueError(f"D_ff must be {mdl.n} x {mdl.n}, got {D_ff.shape}")
+    Dc = D_ff[None] if Ccor is None else D_ff[None] + Ccor
+    Minv = np.linalg.inv(M)
+    G = Minv[:, :, :mdl.N]
+    P = Minv @ Dc
+    Q = Minv @ mdl.K[:, mdl.N:]
+    Jd = np.zeros_like(J) if Jdot is None else np.broadcast_to(Jdot, J.shape)
+    return _Frozen(G, P, Q, J, Jd, mdl.N, mdl.ne)
+
+
+def _atilde(fz: _Frozen, mu: np.ndarray, lam: float):
+    """Ã_μ for a batch (one μ per entry); also a mask of entries with a usable d_μ."""
+    B, n, N, ne = fz.J.shape[0], fz.J.shape[2], fz.N, fz.ne
+    mu = np.broadcast_to(np.asarray(mu, dtype=float), (B,))
+    s = np.ones((B, 1, n))
+    s[:, 0, N:] = mu[:, None]
+    Jmu = fz.J * s
+    d = Jmu @ fz.G                                               # (B, N, N)
+    Cmu = np.concatenate([-Jmu @ fz.P + fz.Jd * s + lam * Jmu, -Jmu @ fz.Q], axis=2)
+    ok = np.isfinite(d).all(axis=(1, 2))
+    cond = np.full(B, np.inf)
+    cond[ok] = np.linalg.cond(d[ok])
+    ok &= cond < MAX_COND
+    X = np.full((B, N, n + ne), np.nan)
+    if ok.any():
+        X[ok] = np.linalg.solve(d[ok], Cmu[ok])
+    At = np.zeros((B, n + ne, n + ne))
+    At[:, :n, :n] = -fz.P
+    At[:, :n, n:] = -fz.Q
+    At[:, n:, N:n] = np.eye(ne)
+    At[:, :n, :] -= fz.G @ X
+    ok &= np.isfinite(At).all(axis=(1, 2))
+    return At, ok
+
+
+def _spectra(fz: _Frozen, mu, lam):
+    """Eigenvalues (B, n + n_e), NaN rows where Ã_μ is undefined."""
+    At, ok = _atilde(fz, mu, lam)
+    ev = np.full(At.shape[:2], np.nan + 0j)
+    if ok.any():
+        ev[ok] = np.linalg.eigvals(At[ok])
+    return ev
+
+
+def _hurwitz(ev: np.ndarray) -> np.ndarray:
+    """Row-wise stability test of eigenvalue arrays (NaN rows are unstable)."""
+    with np.errstate(invalid="ignore"):
+        rho = np.max(np.abs(ev), axis=-1)
+        smax = np.max(ev.real, axis=-1)
+        delta = REL_MARGIN * np.maximum(1.0, rho)
+        return np.isfinite(smax) & (smax < -delta)
+
+
+def _stable_pairs(fz: _Frozen, idx: np.ndarray, mu: np.ndarray, lam: float) -> np.ndarray:
+    """Stability of (configuration idx[k], μ[k]) pairs, chunked."""
+    out = np.zeros(len(idx), dtype=bool)
+    for a in range(0, len(idx), _CHUNK):
+        sl = slice(a, a + _CHUNK)
+        out[sl] = _hurwitz(_spectra(fz.take(idx[sl]), mu[sl], lam))
+    return out
+
+
+# ------------------------------------------------------------ single configuration
+
+def _state(robot: Robot, theta, qe, v):
+    mdl = _model(robot)
+    theta = np.asarray(theta, dtype=float).ravel()
+    if theta.size != mdl.N:
+        raise ValueError(f"theta must have {mdl.N} entries, got {theta.size}")
+    q = np.concatenate([theta, np.zeros(mdl.ne) if qe is None
+                        else np.asarray(qe, dtype=float).ravel()])
+    if q.size != mdl.n:
+        raise ValueError(f"qe must have {mdl.ne} entries")
+    v = np.zeros(mdl.n) if v is None else np.asarray(v, dtype=float).ravel()
+    if v.size != mdl.n:
+        raise ValueError(f"v must have {mdl.n} entries (θ̇ then q̇_e)")
+    return mdl, q, v
+
+
+def _frozen_at(robot, theta, D_ff, qe=None, v=None) -> _Frozen:
+    mdl, q, v = _state(robot, theta, qe, v)
+    f = mdl.fns
+    M = np.array(f["mass"](q))[None]
+    J = np.array(f["jac"](q))[None]
+    at_rest = not v.any()
+    Ccor = None if at_rest else np.array(f["coriolis"](q, v))[None]
+    Jdot = None if at_rest else np.array(f["jdot"](q, v))[None]
+    return _freeze(mdl, M, J, D_ff, Ccor, Jdot)
+
+
+def zero_dynamics_matrix(robot: Robot, theta, mu: float, lam: float, D_ff,
+                         qe=None, v=None) -> np.ndarray:
+    """Ã_μ = A − b d_μ⁻¹ C_μ at q = (θ, q_e), q̇ = v, in the state x = (v, q_e).
+
+    Shape (n + n_e) × (n + n_e). Defaults: at rest (q_e = 0, v = 0). Raises
+    numpy.linalg.LinAlgError if d_μ is singular (condition number above MAX_COND).
+    """
+    At, ok = _atilde(_frozen_at(robot, theta, D_ff, qe, v), np.array([mu]), lam)
+    if not ok[0]:
+        raise np.linalg.LinAlgError(f"d_mu is singular at theta={list(np.ravel(theta))}, "
+                                    f"mu={mu}")
+    return At[0]
+
+
+def eigenvalues(robot: Robot, theta, mu: float, lam: float, D_ff, qe=None,
+                v=None) -> np.ndarray:
+    """Eigenvalues of Ã_μ sorted by real part, then imaginary part (ascending)."""
+    ev = np.linalg.eigvals(zero_dynamics_matrix(robot, theta, mu, lam, D_ff, qe, v))
+    return ev[np.lexsort((ev.imag, ev.real))]
+
+
+def is_stable(ev) -> bool:
+    """The Hurwitz test used throughout (see the module docstring)."""
+    return bool(_hurwitz(np.asarray(ev)[None])[0])
+
+
+def max_real_part(robot: Robot, theta, mus, lam: float, D_ff) -> np.ndarray:
+    """max Re eig Ã_μ at rest for each μ in `mus` (thesis Figures 6.23-6.24); NaN where
+    d_μ is singular."""
+    mus = np.asarray(mus, dtype=float).ravel()
+    fz = _frozen_at(robot, theta, D_ff).take(np.zeros(mus.size, dtype=int))
+    return np.max(_spectra(fz, mus, lam).real, axis=1)
+
+
+# ------------------------------------------------------------ μ_max
+
+@dataclass(frozen=True)
+class MuScan:
+    """Result of a μ scan at one configuration (at rest).
+
+    intervals: the stable μ-intervals found in [0, mu_hi], ascending, as (lo, hi) pairs.
+        Each end is a μ that passed the Hurwitz test and lies within `tol` of a
+        stability boundary (bisection between neighbouring grid points), except ends
+        at 0 or mu_hi which are the scan limits themselves. An interval, or a gap
+        between two intervals, narrower than the grid step can be missed.
+    mu_max: the upper end of the stable interval that starts at μ = 0 (thesis Fig.
+        6.21: increase μ from 0 until the inverse turns unstable); every μ in
+        [0, mu_max] on the grid and in the bisection is stable. 0.0 if μ = 0 itself is
+        unstable (undamped model, or d_0 singular).
+    mu_top: the largest stable μ ≤ mu_hi (thesis Fig. 6.20: decrease μ from mu_hi
+        until stable), i.e. the upper end of the last interval; NaN if none.
+    """
+    theta: tuple
+    lam: float
+    mu_hi: float
+    tol: float
+    intervals: tuple
+    mu_max: float
+    mu_top: float
+
+    @property
+    def stable_at_zero(self) -> bool:
+        return bool(self.intervals) and self.intervals[0][0] == 0.0
+
+
+def _mu_grid(mu_hi: float, n_grid: int) -> np.ndarray:
+    if not mu_hi > 0:
+        raise ValueError(f"mu_hi must be positive, got {mu_hi}")
+    if n_grid < 2:
+        raise ValueError("n_grid must be at least 2")
+    return np.linspace(0.0, mu_hi, n_grid)
+
+
+def _scan_batch(fz: _Frozen, lam: float, mus: np.ndarray, tol: float):
+    """Scan every configuration of fz on the μ grid and bisect every boundary.
+
+    Returns a list (per configuration) of interval lists [(lo, hi), ...].
+    """
+    B, G = fz.J.shape[0], mus.size
+    idx = np.repeat(np.arange(B), G)
+    st = _stable_pairs(fz, idx, np.tile(mus, B), lam).reshape(B, G)
+    # boundaries between grid points k and k+1
+    cb, kb = np.nonzero(st[:, 1:] != st[:, :-1])
+    lo_stable = st[cb, kb]                                # stable side is the lower point
+    s_pt = np.where(lo_stable, mus[kb], mus[kb + 1])     # known stable μ
+    u_pt = np.where(lo_stable, mus[kb + 1], mus[kb])     # known unstable μ
+    n_iter = max(0, math.ceil(math.log2((mus[1] - mus[0]) / tol))) if len(cb) else 0
+    for _ in range(n_iter):
+        mid = 0.5 * (s_pt + u_pt)
+        ok = _stable_pairs(fz, cb, mid, lam)
+        s_pt = np.where(ok, mid, s_pt)
+        u_pt = np.where(ok, u_pt, mid)
+    out = []
+    bound = {}
+    for c, k, sp in zip(cb, kb, s_pt):
+        bound[(int(c), int(k))] = float(sp)
+    for c in range(B):
+        iv, start = [], None
+        for k in range(G):
+            if st[c, k] and start is None:
+                start = 0.0 if k == 0 else bound[(c, k - 1)]
+            if st[c, k] and (k == G - 1 or not st[c, k + 1]):
+                iv.append((start, float(mus[-1]) if k == G - 1 else bound[(c, k)]))
+                start = None
+        out.append(iv)
+    return out
+
+
+def _summary(iv):
+    mu_max = iv[0][1] if iv and iv[0][0] == 0.0 else 0.0
+    mu_top = iv[-1][1] if iv else math.nan
+    return mu_max, mu_top
+
+
+def mu_max(robot: Robot, theta, lam: float, D_ff, tol: float = 1e-4, mu_hi: float = 1.0,
+           n_grid: int = 201) -> MuScan:
+    """Stable μ-intervals and μ_max of the modified-tip inverse at θ, at rest.
+
+    μ is scanned on `n_grid` equally spaced points of [0, mu_hi] (both directions of the
+    thesis' search at once: from 0 up and from mu_hi down) and every change of stability
+    between neighbouring points is refined by bisection to `tol`. See MuScan.
+    """
+    mus = _mu_grid(mu_hi, n_grid)
+    fz = _frozen_at(robot, theta, D_ff)
+    iv = _scan_batch(fz, lam, mus, tol)[0]
+    mmax, mtop = _summary(iv)
+    return MuScan(tuple(float(t) for t in np.ravel(theta)), float(lam), float(mu_hi),
+                  float(tol), tuple(iv), mmax, mtop)
+
+
+# ------------------------------------------------------------ maps
+
+def describe_damping(robot: Robot, D_ff) -> str:
+    """A short label for D_ff: 'd = ..., D_rr = ... I', 'zeta = ...' or 'custom D_ff'."""
+    D = np.asarray(D_ff, dtype=float)
+    N = robot.n_joints
+    r = float(D[0, 0])
+    parts = []
+    rigid_ok = np.allclose(D[:N, :N], r * np.eye(N), rtol=1e-12, atol=1e-15)
+    K = stiffness(robot)
+    Kee, Dee = K[N:, N:], D[N:, N:]
+    elastic = None
+    if not Dee.any():
+        elastic = "d = 0"
+    else:
+        dd = float(np.sum(Dee * Kee) / np.sum(Kee * Kee))
+        if np.allclose(Dee, dd * Kee, rtol=1e-9, atol=1e-12 * np.abs(Dee).max()):
+            elastic = f"d = {dd:.4g} s"
+        else:
+            z1 = _damping(robot, d=0.0, zeta=1.0, rigid=0.0)[N:, N:]
+            zz = float(np.sum(Dee * z1) / np.sum(z1 * z1))
+            if np.allclose(Dee, zz * z1, rtol=1e-9, atol=1e-12 * np.abs(Dee).max()):
+                elastic = f"zeta = {zz:.4g}"
+    coupled = np.abs(D[:N, N:]).max(initial=0) > 0 or np.abs(D[N:, :N]).max(initial=0) > 0
+    if elastic is None or not rigid_ok or coupled:
+        return "custom D_ff"
+    parts.append(elastic)
+    parts.append(f"D_rr = {r:.4g} I")
+    return ", ".join(parts)
+
+
+@dataclass
+class StabilityMap:
+    """μ_max over a (θ2, θ3) grid; arrays are indexed [i2, i3]."""
+    robot: str
+    lam: float
+    damping: str
+    theta1: float
+    theta2: np.ndarray
+    theta3: np.ndarray
+    mu_max: np.ndarray        # see MuScan.mu_max
+    mu_top: np.ndarray        # see MuScan.mu_top
+    n_intervals: np.ndarray   # number of stable μ-intervals in [0, mu_hi]
+    mu_hi: float
+    tol: float
+    n_grid: int
+    seconds: float = 0.0
+    intervals: list = field(default_factory=list, repr=False)   # [i2][i3] -> intervals
+
+
+def stability_map(robot: Robot, lam: float, D_ff, theta2_grid, theta3_grid,
+                  theta1: float = 0.0, tol: float = 1e-4, mu_hi: float = 1.0,
+                  n_grid: int = 101, label: str | None = None) -> StabilityMap:
+    """μ_max (and the other MuScan summaries) at every (θ2, θ3) of the grid, at rest.
+
+    Joints beyond the third are held at 0. The robot needs at least three joints.
+    """
+    t0 = time.perf_counter()
+    mdl = _model(robot)
+    if mdl.N < 3:
+        raise ValueError(f"{robot.name}: a (theta2, theta3) map needs at least 3 joints")
+    t2 = np.asarray(theta2_grid, dtype=float).ravel()
+    t3 = np.asarray(theta3_grid, dtype=float).ravel()
+    T2, T3 = np.meshgrid(t2, t3, indexing="ij")
+    th = np.zeros((T2.size, mdl.N))
+    th[:, 0], th[:, 1], th[:, 2] = theta1, T2.ravel(), T3.ravel()
+    M, J = _eval_rest(mdl, th)
+    fz = _freeze(mdl, M, J, D_ff)
+    mus = _mu_grid(mu_hi, n_grid)
+    ivs = _scan_batch(fz, lam, mus, tol)
+    summ = np.array([_summary(iv) for iv in ivs]).reshape(T2.shape + (2,))
+    nint = np.array([len(iv) for iv in ivs]).reshape(T2.shape)
+    grid_iv = [[ivs[i * t3.size + j] for j in range(t3.size)] for i in range(t2.size)]
+    return StabilityMap(robot.name, float(lam),
+                        label if label is not None else describe_damping(robot, D_ff),
+                        float(theta1), t2, t3, summ[..., 0], summ[..., 1], nint,
+                        float(mu_hi), float(tol), int(n_grid),
+                        time.perf_counter() - t0, grid_iv)
+
+
+def write_map(result: StabilityMap, out_dir) -> tuple[Path, Path]:
+    """Write <robot>_stability.csv (one row per grid point) and <robot>_stability.png.
+
+    CSV columns: theta2_rad, theta3_rad, mu_max, mu_top, n_intervals, intervals
+    (the stable μ-intervals as 'lo:hi' separated by ';'). Returns both paths.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    stem = result.robot.replace("-", "_") + "_stability"
+    csv_path, png_path = out / f"{stem}.csv", out / f"{stem}.png"
+    with open(csv_path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow([f"# {result.robot}: modified-tip inverse, lambda = {result.lam:g} 1/s, "
+                    f"{result.damping}, theta1 = {result.theta1:g} rad, at rest; "
+                    f"mu in [0, {result.mu_hi:g}], {result.n_grid} grid points, "
+                    f"boundaries to {result.tol:g}"])
+        w.writerow(["theta2_rad", "theta3_rad", "mu_max", "mu_top", "n_intervals",
+                    "intervals"])
+        for i, a in enumerate(result.theta2):
+            for j, b in enumerate(result.theta3):
+                iv = result.intervals[i][j] if result.intervals else []
+                w.writerow([repr(float(a)), repr(float(b)), f"{result.mu_max[i, j]:.6g}",
+                            f"{result.mu_top[i, j]:.6g}", int(result.n_intervals[i, j]),
+                            ";".join(f"{lo:.6g}:{hi:.6g}" for lo, hi in iv)])
+
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 5.2), dpi=120)
+    try:
+        # μ_max = 0 (unstable already at μ = 0, e.g. the singular θ2 = 0) is drawn grey
+        # so that the colour scale resolves the rest of the map.
+        data = np.ma.masked_less_equal(result.mu_max.T, 0.0)
+        cmap = matplotlib.colormaps["viridis"].with_extremes(bad="0.6")
+        lo = float(data.min()) if data.count() else 0.0
+        hi = float(data.max()) if data.count() else result.mu_hi
+        if hi - lo < 1e-6:
+            lo, hi = lo - 0.5e-3, hi + 0.5e-3
+        mesh = ax.pcolormesh(result.theta2, result.theta3, data, shading="nearest",
+                             cmap=cmap, vmin=lo, vmax=hi)
+        cb = fig.colorbar(mesh, ax=ax)
+        cb.set_label(r"$\mu_{max}$ (grey: unstable at $\mu$ = 0)")
+        ax.set_xlabel(r"$\theta_2$ (rad)")
+        ax.set_ylabel(r"$\theta_3$ (rad)")
+        ax.set_title(f"{result.robot}: $\\mu_{{max}}$, $\\lambda$ = {result.lam:g} 1/s, "
+                     f"{result.damping}", fontsize=10)
+        fig.tight_layout()
+        fig.savefig(png_path)
+    finally:
+        plt.close(fig)
+    return csv_path, png_path
