@@ -91,6 +91,75 @@ def cmd_derive(args) -> int:
     return 0
 
 
+def cmd_simulate(args) -> int:
+    from .simulate import Settings, as_json, run, table, write
+    r = _robot(args)
+    st = Settings(ff=args.ff, model=args.model, mu=args.mu, lam=args.lam, d=args.damping,
+                  zeta=args.zeta, rigid=args.rigid_damping, Ts=args.Ts, kp=args.kp,
+                  kd=args.kd, tau_max=args.tau_max, quantum=args.quantum,
+                  theta_star=args.theta_star)
+    try:
+        res = run(r, args.manoeuvre, st)
+    except ValueError as e:          # manoeuvre/robot mismatch, bad CSV, unreachable
+        print(f"modelgen: error: {e}", file=sys.stderr)
+        return EXIT_INPUT
+    except RuntimeError as e:        # a C runtime status
+        print(f"modelgen: {e}", file=sys.stderr)
+        return EXIT_FAIL
+    if args.json:
+        print(json.dumps(as_json(res), indent=2))
+    else:
+        print(table(res))
+    if args.out:
+        files = write(res, Path(args.out))
+        if not args.json:
+            print(f"wrote {', '.join(f.name for f in files)} to {args.out}")
+    return 0
+
+
+def cmd_stability(args) -> int:
+    import numpy as np
+    from . import stability
+    from .bodies import damping
+    r = _robot(args)
+    D = damping(r, d=0.0 if args.zeta else args.damping, zeta=args.zeta,
+                rigid=args.rigid_damping)
+    if args.config is not None:
+        if len(args.config) != r.n_joints:
+            raise spec.SpecError(args.robot, "--config",
+                                 f"needs {r.n_joints} joint angles, got {len(args.config)}")
+        ev = stability.eigenvalues(r, args.config, args.mu, args.lam, D)
+        scan = stability.mu_max(r, args.config, args.lam, D)
+        if args.json:
+            print(json.dumps({"robot": r.name, "theta": args.config, "mu": args.mu,
+                              "lambda": args.lam, "eigenvalues": [[z.real, z.imag] for z in ev],
+                              "stable": stability.is_stable(ev), "mu_max": scan.mu_max,
+                              "mu_top": scan.mu_top, "intervals": scan.intervals}, indent=2))
+            return 0
+        print(f"{r.name}: eigenvalues of A~_mu at theta = {args.config}, mu = {args.mu:g}, "
+              f"lambda = {args.lam:g}, {stability.describe_damping(r, D)}")
+        for z in ev:
+            print(f"  {z.real:14.6f} {'+' if z.imag >= 0 else '-'} {abs(z.imag):12.6f} i")
+        print(f"  {'stable' if stability.is_stable(ev) else 'UNSTABLE'}; mu_max = "
+              f"{scan.mu_max:.4f}, stable intervals {[(round(a, 4), round(b, 4)) for a, b in scan.intervals]}")
+        return 0
+    g2 = np.linspace(args.theta2[0], args.theta2[1], args.grid)
+    g3 = np.linspace(args.theta3[0], args.theta3[1], args.grid)
+    res = stability.stability_map(r, args.lam, D, g2, g3)
+    out = Path(args.out or f"{r.cname}_stability")
+    csv_path, png = stability.write_map(res, out)
+    finite = res.mu_max[np.isfinite(res.mu_max)]
+    print(f"{r.name}: mu_max over a {args.grid} x {args.grid} (theta2, theta3) grid in "
+          f"{res.seconds:.1f} s: min {finite.min():.4f}, median {np.median(finite):.4f}, "
+          f"max {finite.max():.4f}; wrote {csv_path} and {png}")
+    return 0
+
+
+def cmd_stream(args) -> int:
+    from .stream import run_stream
+    return run_stream(_robot(args), args)
+
+
 def cmd_list(args) -> int:
     for name in spec.bundled():
         r = spec.load(name)
@@ -137,6 +206,60 @@ def parser() -> argparse.ArgumentParser:
     d.add_argument("--format", choices=("md", "tex"), default="md")
     d.add_argument("--out", help="write to a file instead of stdout")
     d.set_defaults(fn=cmd_derive)
+
+    def ff_args(sp):
+        sp.add_argument("--mu", type=float, default=0.75, help="modified-tip fraction (0, 1]")
+        sp.add_argument("--lambda", dest="lam", type=float, default=30.0,
+                        help="output filter y = pdd + lambda pd [1/s]")
+        sp.add_argument("--damping", type=float, default=0.03,
+                        help="feedforward D_ee = d K_ee, d in s (default 0.03)")
+        sp.add_argument("--zeta", type=float, default=0.0,
+                        help="modal feedforward damping 2 zeta Omega instead of d")
+        sp.add_argument("--rigid-damping", type=float, default=0.01,
+                        help="feedforward D_rr = r I (default 0.01)")
+
+    si = sub.add_parser("simulate", help="run a manoeuvre through the C runtimes")
+    robot_args(si)
+    si.add_argument("--manoeuvre", required=True,
+                    help="line, slew, circle, single-link-slew, or a CSV file of tip samples")
+    si.add_argument("--ff", choices=("modified-tip", "rigid"), default="modified-tip")
+    si.add_argument("--model", choices=("full", "modal"), default="full",
+                    help="modified tip: full model or modes frozen at --theta-star")
+    ff_args(si)
+    si.add_argument("--theta-star", type=float, nargs="+",
+                    help="modal model configuration (default: the manoeuvre's end)")
+    si.add_argument("--Ts", type=float, default=1e-3, help="controller period [s]")
+    si.add_argument("--kp", type=float, nargs="+")
+    si.add_argument("--kd", type=float, nargs="+")
+    si.add_argument("--tau-max", type=float, default=0.0, help="torque saturation [N m]")
+    si.add_argument("--quantum", type=float, default=0.0, help="encoder resolution [rad]")
+    si.add_argument("--out", help="write CSV time series and PNG plots here")
+    si.add_argument("--json", action="store_true")
+    si.set_defaults(fn=cmd_simulate)
+
+    sb = sub.add_parser("stability", help="modified-tip zero dynamics: eigenvalues, mu_max, maps")
+    robot_args(sb)
+    ff_args(sb)
+    sb.add_argument("--config", type=float, nargs="+", metavar="THETA",
+                    help="one configuration: eigenvalues and mu_max (else a map)")
+    sb.add_argument("--theta2", type=float, nargs=2, default=(-3.0, 3.0))
+    sb.add_argument("--theta3", type=float, nargs=2, default=(-3.0, 3.0))
+    sb.add_argument("--grid", type=int, default=41)
+    sb.add_argument("--out", help="folder for the map's CSV and PNG")
+    sb.add_argument("--json", action="store_true")
+    sb.set_defaults(fn=cmd_stability)
+
+    sr = sub.add_parser("stream", help="feedforward as a filter: tip samples on stdin, "
+                        "torques and joint references on stdout")
+    robot_args(sr)
+    sr.add_argument("--ff", choices=("modified-tip", "rigid"), default="modified-tip")
+    ff_args(sr)
+    sr.add_argument("--Ts", type=float, default=1e-3)
+    g = sr.add_mutually_exclusive_group(required=True)
+    g.add_argument("--theta0", type=float, nargs="+", help="start joint angles")
+    g.add_argument("--start", type=float, nargs="+", help="start tip output (rigid IK)")
+    sr.add_argument("--branch", type=float, default=-1.0, help="elbow branch for --start")
+    sr.set_defaults(fn=cmd_stream)
 
     ls = sub.add_parser("list", help="bundled robots")
     ls.set_defaults(fn=cmd_list)

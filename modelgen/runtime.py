@@ -22,7 +22,7 @@ SOURCES = ("mg_linalg.c", "mg_mtip.c", "mg_rigid.c", "mg_loop.c", "mg_sim.c")
 STATUS = {0: "ok", 1: "bad argument", 2: "non-finite input", 3: "singular matrix",
           4: "target unreachable", 5: "state diverged", 6: "model function failed",
           7: "workspace too small"}
-FF = {"modified-tip": 0, "rigid": 1}
+FF = {"modified-tip": 0, "rigid": 1, "modified-tip-modal": 2}
 
 _P = ctypes.POINTER(ctypes.c_double)
 
@@ -42,6 +42,12 @@ class _WS(ctypes.Structure):
 class _MtipParams(ctypes.Structure):
     _fields_ = [("mu", ctypes.c_double), ("lam", ctypes.c_double), ("D", _P),
                 ("Ts", ctypes.c_double)]
+
+
+class _ModalParams(ctypes.Structure):
+    _fields_ = [("mu", ctypes.c_double), ("lam", ctypes.c_double), ("Ts", ctypes.c_double),
+                ("d", ctypes.c_double), ("zeta", ctypes.c_double), ("rigid", ctypes.c_double),
+                ("theta_star", _P)]
 
 
 class _LoopParams(ctypes.Structure):
@@ -105,8 +111,12 @@ class Runtime:
         return D.reshape((n, n), order="F")
 
     def simulate(self, samples, ff="modified-tip", theta0=None, mu=0.75, lam=30.0, D=None,
-                 Ts=1e-3, Kp=None, Kd=None, tau_max=0.0, quantum=0.0, loop=True):
-        """Run a manoeuvre; samples = (p_d, pd_d, pdd_d), each K x n_out."""
+                 Ts=1e-3, Kp=None, Kd=None, tau_max=0.0, quantum=0.0, loop=True,
+                 modal_damping=(0.0, 0.0, 0.0), theta_star=None):
+        """Run a manoeuvre; samples = (p_d, pd_d, pdd_d), each K x n_out.
+
+        ff "modified-tip" uses the full model with damping matrix D; "modified-tip-modal"
+        freezes the modes at theta_star with modal_damping = (d, zeta, rigid)."""
         r = self.robot
         p_d, pd_d, pdd_d = (np.ascontiguousarray(np.asarray(a, float)) for a in samples)
         K = p_d.shape[0]
@@ -116,7 +126,12 @@ class Runtime:
         th0 = np.ascontiguousarray(np.asarray(theta0, float))
         Dm = np.asfortranarray(self.damping() if D is None else np.asarray(D, float))
         Dflat = np.ascontiguousarray(Dm.ravel(order="F"))
-        mp = _MtipParams(mu, lam, _ptr(Dflat), Ts)
+        if ff == "modified-tip-modal":
+            ts = np.ascontiguousarray(np.asarray(theta0 if theta_star is None else theta_star,
+                                                 float))
+            mp = _ModalParams(mu, lam, Ts, *modal_damping, _ptr(ts))
+        else:
+            mp = _MtipParams(mu, lam, _ptr(Dflat), Ts)
         out = {k: np.zeros((K, w)) for k, w in (("tau_ff", N), ("theta_d", N),
                                                   ("thetad_d", N), ("p_ff", no))}
         lp = None

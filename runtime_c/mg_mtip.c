@@ -8,6 +8,7 @@
 
 static void layout(mg_mtip *s, const mg_model *m, mg_arena *a) {
     size_t n = (size_t)m->n_q, N = (size_t)m->n_joints, no = (size_t)m->n_out;
+    size_t ne = (size_t)m->n_elastic;
     s->D = mg_take(a, n * n); s->z = mg_take(a, 2 * n); s->F = mg_take(a, 2 * n);
     s->u = mg_take(a, N); s->p = mg_take(a, no); s->Wq = mg_take(a, n * n);
     s->Wv = mg_take(a, n * n); s->y_prev = mg_take(a, no);
@@ -21,6 +22,10 @@ static void layout(mg_mtip *s, const mg_model *m, mg_arena *a) {
     s->Fn = mg_take(a, 2 * n); s->un = mg_take(a, N); s->pn = mg_take(a, no);
     s->Wqn = mg_take(a, n * n); s->Wvn = mg_take(a, n * n);
     s->mw = mg_take(a, (size_t)m->sz_w + 1); s->jdq = mg_take(a, no);
+    s->qf = mg_take(a, n); s->vf = mg_take(a, n); s->Mr = mg_take(a, N * N);
+    s->Cr = mg_take(a, N * N); s->ev = mg_take(a, 3 * n * n + n);
+    s->Phi = mg_take(a, N * ne); s->Qe = mg_take(a, ne * ne); s->Om2 = mg_take(a, ne);
+    s->B = mg_take(a, n * N); s->Km = mg_take(a, n * n);
     s->piv_d = mg_take_int(a, N); s->piv_S = mg_take_int(a, n);
     s->miw = mg_take_int(a, (size_t)m->sz_iw + 1);
 }
@@ -43,23 +48,73 @@ static void project(mg_mtip *s, double *X) {
     mg_gemm(n, n, N, -1.0, s->G, s->T, 1.0, X);
 }
 
-/* F(z, y), the output u and tip p; W (Wq, Wv) too when Wq != NULL. */
-static int rhs(mg_mtip *s, const double *z, const double *y, double *F, double *u,
-               double *p, double *Wq, double *Wv) {
+/* The model terms at z, in the coordinates of the inverse: M, h = C v (without damping),
+ * C (when want_C), J_mu and Jdot_mu (in s->J, s->Jd), the tip p. The damping s->D, the
+ * stiffness (model K or s->Km) and the input matrix s->B are constant.
+ * Full model: q itself, J_mu = J S_mu. Modal model (THEORY 5): q = eta = (eta_r, eta_e),
+ * M = diag(M_rr(eta_r), I), C = diag(C_rr, 0), J_mu = [J_r, J_r Phi + mu J_e Q_e]. */
+static int terms(mg_mtip *s, const double *z, double *p, int want_C) {
     const mg_model *m = s->m;
-    int n = s->n, N = s->N, no = s->no, i, j, st;
+    int n = s->n, N = s->N, no = s->no, ne = s->ne, i, j, st;
     const double *q = z, *v = z + n;
     const double *arg[2];
     double *res[5];
-    arg[0] = q; arg[1] = v;
-    res[0] = s->M; res[1] = s->h; res[2] = p; res[3] = s->J; res[4] = s->jdq;
-    if ((st = mg_call(&m->bundle, arg, res, s->miw, s->mw))) return st;
-    res[0] = s->Jd;
-    if ((st = mg_call(&m->jdot, arg, res, s->miw, s->mw))) return st;
-    if (Wq) {
-        res[0] = s->C;
-        if ((st = mg_call(&m->coriolis, arg, res, s->miw, s->mw))) return st;
+    if (!s->modal) {
+        arg[0] = q; arg[1] = v;
+        res[0] = s->M; res[1] = s->h; res[2] = p; res[3] = s->J; res[4] = s->jdq;
+        if ((st = mg_call(&m->bundle, arg, res, s->miw, s->mw))) return st;
+        res[0] = s->Jd;
+        if ((st = mg_call(&m->jdot, arg, res, s->miw, s->mw))) return st;
+        if (want_C) {
+            res[0] = s->C;
+            if ((st = mg_call(&m->coriolis, arg, res, s->miw, s->mw))) return st;
+        }
+        for (j = N; j < n; ++j)
+            for (i = 0; i < no; ++i) { s->J[i + no * j] *= s->mu; s->Jd[i + no * j] *= s->mu; }
+        return MG_OK;
     }
+    /* modal: rigid terms at eta_r, J and Jdot of the full model at (eta_r, 0) */
+    for (i = 0; i < n; ++i) { s->qf[i] = i < N ? q[i] : 0.0; s->vf[i] = i < N ? v[i] : 0.0; }
+    arg[0] = q; arg[1] = v;
+    res[0] = s->Mr;
+    if ((st = mg_call(&m->rigid_mass, arg, res, s->miw, s->mw))) return st;
+    res[0] = s->Cr;
+    if ((st = mg_call(&m->rigid_coriolis, arg, res, s->miw, s->mw))) return st;
+    arg[0] = s->qf; arg[1] = s->vf;
+    res[0] = s->T;   /* full J at (eta_r, 0) */
+    if ((st = mg_call(&m->jac, arg, res, s->miw, s->mw))) return st;
+    res[0] = s->X2;  /* full Jdot there, no x n */
+    if ((st = mg_call(&m->jdot, arg, res, s->miw, s->mw))) return st;
+    for (i = 0; i < n * n; ++i) { s->M[i] = 0.0; s->C[i] = 0.0; }
+    for (j = 0; j < N; ++j)
+        for (i = 0; i < N; ++i) { s->M[i + n * j] = s->Mr[i + N * j]; s->C[i + n * j] = s->Cr[i + N * j]; }
+    for (i = N; i < n; ++i) s->M[i + n * i] = 1.0;
+    mg_gemv(N, N, 1.0, s->Cr, v, 0.0, s->h);
+    for (i = N; i < n; ++i) s->h[i] = 0.0;
+    /* J_mu = [J_r, J_r Phi + mu J_e Qe], Jdot_mu likewise */
+    memcpy(s->J, s->T, sizeof(double) * no * N);
+    memcpy(s->Jd, s->X2, sizeof(double) * no * N);
+    if (ne) {
+        mg_gemm(no, ne, N, 1.0, s->T, s->Phi, 0.0, s->J + no * N);
+        mg_gemm(no, ne, ne, s->mu, s->T + no * N, s->Qe, 1.0, s->J + no * N);
+        mg_gemm(no, ne, N, 1.0, s->X2, s->Phi, 0.0, s->Jd + no * N);
+        mg_gemm(no, ne, ne, s->mu, s->X2 + no * N, s->Qe, 1.0, s->Jd + no * N);
+    }
+    /* the tip of the full model at q = E eta = (eta_r + Phi eta_e, Qe eta_e) */
+    for (i = 0; i < N; ++i) s->qf[i] = q[i];
+    mg_gemv(N, ne, 1.0, s->Phi, q + N, 1.0, s->qf);
+    mg_gemv(ne, ne, 1.0, s->Qe, q + N, 0.0, s->qf + N);
+    arg[0] = s->qf; res[0] = p;
+    return mg_call(&m->fk, arg, res, s->miw, s->mw);
+}
+
+/* F(z, y), the output u and tip p; W (Wq, Wv) too when Wq != NULL. */
+static int rhs(mg_mtip *s, const double *z, const double *y, double *F, double *u,
+               double *p, double *Wq, double *Wv) {
+    int n = s->n, N = s->N, no = s->no, i, j, st;
+    const double *q = z, *v = z + n;
+    const double *K = s->modal ? s->Km : s->m->K;
+    if ((st = terms(s, z, p, Wq != NULL))) return st;
     memcpy(s->L, s->M, sizeof(double) * n * n);
     if ((st = mg_chol(n, s->L))) return st;
     for (j = 0; j < n; ++j) {
@@ -67,15 +122,12 @@ static int rhs(mg_mtip *s, const double *z, const double *y, double *F, double *
         for (i = 0; i < n; ++i) c[i] = i == j;
         mg_chol_solve(n, s->L, c);
     }
-    memcpy(s->G, s->Minv, sizeof(double) * n * N);
+    mg_gemm(n, N, n, 1.0, s->Minv, s->B, 0.0, s->G);
     /* a0 = -M^-1 (h + D v + K q) */
     for (i = 0; i < n; ++i) s->t1[i] = s->h[i];
     mg_gemv(n, n, 1.0, s->D, v, 1.0, s->t1);
-    mg_gemv(n, n, 1.0, m->K, q, 1.0, s->t1);
+    mg_gemv(n, n, 1.0, K, q, 1.0, s->t1);
     mg_gemv(n, n, -1.0, s->Minv, s->t1, 0.0, s->a0);
-    /* J_mu = J S_mu and Jd S_mu, in place */
-    for (j = N; j < n; ++j)
-        for (i = 0; i < no; ++i) { s->J[i + no * j] *= s->mu; s->Jd[i + no * j] *= s->mu; }
     mg_gemm(no, N, n, 1.0, s->J, s->G, 0.0, s->dm);
     if ((st = mg_lu(N, s->dm, s->piv_d))) return st;
     /* u = d^-1 (y - Jd S v - lambda J_mu v - J_mu a0) */
@@ -89,7 +141,7 @@ static int rhs(mg_mtip *s, const double *z, const double *y, double *F, double *
     mg_gemv(n, N, 1.0, s->G, u, 1.0, F + n);
     if (Wq) {
         /* Wq = -P M^-1 K, Wv = -P M^-1 (C + D) - G d^-1 (Jd S + lambda J_mu) */
-        mg_gemm(n, n, n, 1.0, s->Minv, m->K, 0.0, s->X1);
+        mg_gemm(n, n, n, 1.0, s->Minv, K, 0.0, s->X1);
         for (i = 0; i < n * n; ++i) s->X2[i] = s->C[i] + s->D[i];
         mg_gemm(n, n, n, 1.0, s->Minv, s->X2, 0.0, s->X3);
         project(s, s->X1);
@@ -141,34 +193,130 @@ int mg_damping(const mg_model *m, double d, double zeta, double rigid, double *D
     return MG_OK;
 }
 
+static int check_model(const mg_model *m) {
+    if (m->n_out != m->n_joints || !m->bundle.eval || !m->jdot.eval || !m->coriolis.eval ||
+        !m->jac.eval || !m->fk.eval || !m->rigid_mass.eval || !m->rigid_coriolis.eval)
+        return MG_E_ARG;
+    if (m->bundle.sz_arg > 2 || m->bundle.sz_res > 5) return MG_E_ARG;
+    return MG_OK;
+}
+
+/* everything but the model coordinates: parameters, workspace, initial state */
+static int init_common(mg_mtip *t, const mg_model *m, double mu, double lambda, double Ts,
+                       const double *theta0, double *rwork, size_t n_real, mg_int *iwork,
+                       size_t n_int) {
+    mg_arena a;
+    int i, st;
+    if ((st = check_model(m))) return st;
+    if (!mg_all_finite(&mu, 1) || !mg_all_finite(&lambda, 1) || !mg_all_finite(&Ts, 1) ||
+        !mg_all_finite(theta0, m->n_joints))
+        return MG_E_NONFINITE;
+    if (!(mu > 0 && mu <= 1) || !(lambda > 0) || !(Ts > 0)) return MG_E_ARG;
+    a.r = rwork; a.i = iwork; a.cap_r = n_real; a.cap_i = n_int; a.used_r = a.used_i = 0;
+    memset(t, 0, sizeof *t);
+    layout(t, m, &a);
+    if (!mg_arena_ok(&a)) return MG_E_WORKSPACE;
+    t->m = m; t->n = m->n_q; t->N = m->n_joints; t->no = m->n_out; t->ne = m->n_elastic;
+    t->mu = mu; t->lambda = lambda; t->Ts = Ts; t->k = 0;
+    for (i = 0; i < 2 * t->n; ++i) t->z[i] = 0.0;
+    memcpy(t->z, theta0, sizeof(double) * t->N);
+    for (i = 0; i < t->n * t->N; ++i) t->B[i] = 0.0;
+    for (i = 0; i < t->N; ++i) t->B[i + t->n * i] = 1.0;
+    return MG_OK;
+}
+
 int mg_mtip_init(mg_mtip *s, const mg_model *m, const mg_mtip_params *p,
                  const double *theta0, double *rwork, size_t n_real, mg_int *iwork,
                  size_t n_int) {
     mg_mtip t;
-    mg_arena a;
-    int n, i;
+    int st;
     if (!s || !m || !p || !p->D || !theta0 || !rwork || !iwork) return MG_E_ARG;
-    if (m->n_out != m->n_joints || !m->bundle.eval || !m->jdot.eval || !m->coriolis.eval)
-        return MG_E_ARG;
-    if (m->bundle.sz_arg > 2 || m->bundle.sz_res > 5 || m->jdot.sz_res > 5 ||
-        m->coriolis.sz_res > 5)
-        return MG_E_ARG;
-    if (!mg_all_finite(&p->mu, 1) || !mg_all_finite(&p->lambda, 1) ||
-        !mg_all_finite(&p->Ts, 1) || !mg_all_finite(theta0, m->n_joints) ||
-        !mg_all_finite(p->D, m->n_q * m->n_q))
-        return MG_E_NONFINITE;
-    if (!(p->mu > 0 && p->mu <= 1) || !(p->lambda > 0) || !(p->Ts > 0)) return MG_E_ARG;
-    a.r = rwork; a.i = iwork; a.cap_r = n_real; a.cap_i = n_int; a.used_r = a.used_i = 0;
-    memset(&t, 0, sizeof t);
-    layout(&t, m, &a);
-    if (!mg_arena_ok(&a)) return MG_E_WORKSPACE;
-    t.m = m; n = t.n = m->n_q; t.N = m->n_joints; t.no = m->n_out;
-    t.mu = p->mu; t.lambda = p->lambda; t.Ts = p->Ts; t.k = 0;
-    memcpy(t.D, p->D, sizeof(double) * n * n);
-    for (i = 0; i < 2 * n; ++i) t.z[i] = 0.0;
-    memcpy(t.z, theta0, sizeof(double) * t.N);
+    if (!mg_all_finite(p->D, m->n_q * m->n_q)) return MG_E_NONFINITE;
+    if ((st = init_common(&t, m, p->mu, p->lambda, p->Ts, theta0, rwork, n_real, iwork,
+                          n_int)))
+        return st;
+    memcpy(t.D, p->D, sizeof(double) * t.n * t.n);
     *s = t;
     return MG_OK;
+}
+
+/* Joints-free modes of M(q*) at q* = (theta_star, 0): K v = w^2 M v via L^-1 K L^-T. The
+ * n_e largest are the elastic modes [Phi; Qe], M-orthonormal. */
+static int modes(mg_mtip *t, const double *theta_star) {
+    const mg_model *m = t->m;
+    int n = t->n, N = t->N, ne = t->ne, i, j, r, st;
+    double *L = t->ev, *A = t->ev + n * n, *V = t->ev + 2 * n * n, *w = t->ev + 3 * n * n;
+    const double *arg[1];
+    double *res[1];
+    for (i = 0; i < n; ++i) t->qf[i] = i < N ? theta_star[i] : 0.0;
+    arg[0] = t->qf; res[0] = L;
+    if ((st = mg_call(&m->mass, arg, res, t->miw, t->mw))) return st;
+    if ((st = mg_chol(n, L))) return st;
+    for (j = 0; j < n; ++j) { /* A = L^-1 K */
+        double *c = A + n * j;
+        for (i = 0; i < n; ++i) c[i] = m->K[i + n * j];
+        for (i = 0; i < n; ++i) {
+            for (r = 0; r < i; ++r) c[i] -= L[i + n * r] * c[r];
+            c[i] /= L[i + n * i];
+        }
+    }
+    for (i = 0; i < n; ++i) { /* A <- A L^-T, row by row */
+        for (j = 0; j < n; ++j) t->t1[j] = A[i + n * j];
+        for (j = 0; j < n; ++j) {
+            for (r = 0; r < j; ++r) t->t1[j] -= L[j + n * r] * t->t1[r];
+            t->t1[j] /= L[j + n * j];
+        }
+        for (j = 0; j < n; ++j) A[i + n * j] = t->t1[j];
+    }
+    for (j = 0; j < n; ++j)
+        for (i = j + 1; i < n; ++i) A[i + n * j] = A[j + n * i] = 0.5 * (A[i + n * j] + A[j + n * i]);
+    if ((st = mg_sym_eig(n, A, w, V))) return st;
+    if (ne && !(w[N] > 0)) return MG_E_SINGULAR;
+    for (j = 0; j < ne; ++j) { /* v = L^-T V[:, N + j] */
+        double *c = V + n * (N + j);
+        for (i = n - 1; i >= 0; --i) {
+            for (r = i + 1; r < n; ++r) c[i] -= L[r + n * i] * c[r];
+            c[i] /= L[i + n * i];
+        }
+        for (i = 0; i < N; ++i) t->Phi[i + N * j] = c[i];
+        for (i = 0; i < ne; ++i) t->Qe[i + ne * j] = c[N + i];
+        t->Om2[j] = w[N + j];
+    }
+    return MG_OK;
+}
+
+int mg_mtip_init_modal(mg_mtip *s, const mg_model *m, const mg_mtip_modal_params *p,
+                       const double *theta0, double *rwork, size_t n_real, mg_int *iwork,
+                       size_t n_int) {
+    mg_mtip t;
+    int st, i, j, n, N;
+    if (!s || !m || !p || !p->theta_star || !theta0 || !rwork || !iwork) return MG_E_ARG;
+    if (!mg_all_finite(&p->d, 1) || !mg_all_finite(&p->zeta, 1) ||
+        !mg_all_finite(&p->rigid, 1) || !mg_all_finite(p->theta_star, m->n_joints))
+        return MG_E_NONFINITE;
+    if (p->d < 0 || p->zeta < 0 || p->rigid < 0) return MG_E_ARG;
+    if ((st = init_common(&t, m, p->mu, p->lambda, p->Ts, theta0, rwork, n_real, iwork,
+                          n_int)))
+        return st;
+    if ((st = modes(&t, p->theta_star))) return st;
+    n = t.n; N = t.N;
+    t.modal = 1;
+    for (i = 0; i < n * n; ++i) { t.D[i] = 0.0; t.Km[i] = 0.0; }
+    for (i = 0; i < N; ++i) t.D[i + n * i] = p->rigid;
+    for (j = 0; j < t.ne; ++j) {
+        double om2 = t.Om2[j];
+        t.Km[(N + j) * (n + 1)] = om2;
+        t.D[(N + j) * (n + 1)] = p->zeta > 0 ? 2 * p->zeta * sqrt(om2) : p->d * om2;
+        for (i = 0; i < N; ++i) t.B[(N + j) + n * i] = t.Phi[i + N * j]; /* B = [I; Phi^T] */
+    }
+    *s = t;
+    return MG_OK;
+}
+
+void mg_mtip_modal_frequencies(const mg_mtip *s, double *omega) {
+    int j;
+    if (!s || !omega || !s->modal) return;
+    for (j = 0; j < s->ne; ++j) omega[j] = sqrt(s->Om2[j]);
 }
 
 /* (I - g W) (a, b) = (r1, r2) with W = [[0 I],[Wq Wv]]: reduced to the n x n matrix S */
@@ -223,6 +371,10 @@ int mg_mtip_step(mg_mtip *s, const double *p_d, const double *pd_d, const double
     memcpy(tau, s->u, sizeof(double) * N);
     memcpy(theta_d, s->z, sizeof(double) * N);
     memcpy(thetad_d, s->z + n, sizeof(double) * N);
+    if (s->modal) { /* theta = eta_r + Phi eta_e */
+        mg_gemv(N, s->ne, 1.0, s->Phi, s->z + N, 1.0, theta_d);
+        mg_gemv(N, s->ne, 1.0, s->Phi, s->z + n + N, 1.0, thetad_d);
+    }
     memcpy(p_ff, s->p, sizeof(double) * no);
     return MG_OK;
 }

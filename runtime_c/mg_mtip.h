@@ -28,15 +28,27 @@ typedef struct {
 } mg_mtip_params;
 
 typedef struct {
+    double mu, lambda, Ts; /* as in mg_mtip_params */
+    double d;          /* elastic damping D_ee = d Omega^2 (stiffness-proportional) ... */
+    double zeta;       /* ... or, if > 0, D_ee = 2 zeta Omega (modal) */
+    double rigid;      /* D_rr = rigid I */
+    const double *theta_star; /* N joint angles the modes are frozen at */
+} mg_mtip_modal_params;
+
+typedef struct {
     const mg_model *m;
-    int n, N, no;
+    int n, N, no, ne, modal;
     double mu, lambda, Ts;
     long k;            /* samples taken */
+    /* modal model (THEORY 5): Phi (N x ne), Qe (ne x ne), Omega^2 (ne), and the constant
+       modal B = [I; Phi^T], K_m = diag(0, Omega^2) */
+    double *Phi, *Qe, *Om2, *B, *Km;
     /* state z = (q, v) and the right-hand side F(z, y_prev) with its W = [[0 I],[Wq Wv]] */
     double *D, *z, *F, *u, *p, *Wq, *Wv, *y_prev;
     /* scratch */
     double *M, *L, *Minv, *h, *J, *Jd, *C, *G, *dm, *a0, *t1, *t2, *X1, *X2, *X3, *T;
-    double *S, *k1, *k2, *z2, *F2, *zn, *Fn, *un, *pn, *Wqn, *Wvn, *mw, *jdq;
+    double *S, *k1, *k2, *z2, *F2, *zn, *Fn, *un, *pn, *Wqn, *Wvn, *mw, *jdq, *qf, *vf, *Mr,
+        *Cr, *ev;
     mg_int *piv_d, *piv_S, *miw;
 } mg_mtip;
 
@@ -44,6 +56,13 @@ mg_worksize mg_mtip_work_size(const mg_model *m);
 int mg_mtip_init(mg_mtip *s, const mg_model *m, const mg_mtip_params *p,
                  const double *theta0, double *rwork, size_t n_real, mg_int *iwork,
                  size_t n_int);
+/* The modal variant: elastic modes of M(theta_star, 0) frozen, chosen at run time.
+ * The step's theta_d = eta_r + Phi eta_e; p_ff = p(E eta) of the full model. */
+int mg_mtip_init_modal(mg_mtip *s, const mg_model *m, const mg_mtip_modal_params *p,
+                       const double *theta0, double *rwork, size_t n_real, mg_int *iwork,
+                       size_t n_int);
+/* Natural frequencies Omega (n_elastic, ascending) of a modal inverse. */
+void mg_mtip_modal_frequencies(const mg_mtip *s, double *omega);
 /* p_d may be NULL (unused by this inverse); pd_d, pdd_d have n_out entries. */
 int mg_mtip_step(mg_mtip *s, const double *p_d, const double *pd_d, const double *pdd_d,
                  double *tau, double *theta_d, double *thetad_d, double *p_ff);

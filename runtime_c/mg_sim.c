@@ -9,7 +9,7 @@ mg_worksize mg_sim_work_size(const mg_model *m) {
     return r;
 }
 
-int mg_simulate(const mg_model *m, int ff, const mg_mtip_params *mp, const mg_loop_params *lp,
+int mg_simulate(const mg_model *m, int ff, const void *ff_params, const mg_loop_params *lp,
                 const double *theta0, long K, const double *p_d, const double *pd_d,
                 const double *pdd_d, double *tau_ff, double *theta_d, double *thetad_d,
                 double *p_ff, double *tau, double *p_tip, double *q, long *done,
@@ -24,7 +24,9 @@ int mg_simulate(const mg_model *m, int ff, const mg_mtip_params *mp, const mg_lo
         !p_ff || !done || !rwork || !iwork || K < 0)
         return MG_E_ARG;
     if (lp && (!tau || !p_tip || !q)) return MG_E_ARG;
-    if (ff != MG_FF_MODIFIED_TIP && ff != MG_FF_RIGID) return MG_E_ARG;
+    if (ff != MG_FF_MODIFIED_TIP && ff != MG_FF_RIGID && ff != MG_FF_MODIFIED_TIP_MODAL)
+        return MG_E_ARG;
+    if (ff != MG_FF_RIGID && !ff_params) return MG_E_ARG;
     *done = 0;
     N = m->n_joints; no = m->n_out; n = m->n_q;
     wf = ff == MG_FF_RIGID ? mg_rigid_work_size(m) : mg_mtip_work_size(m);
@@ -32,8 +34,12 @@ int mg_simulate(const mg_model *m, int ff, const mg_mtip_params *mp, const mg_lo
     if (wf.n_real + wl.n_real > n_real || wf.n_int + wl.n_int > n_int) return MG_E_WORKSPACE;
     if (ff == MG_FF_RIGID)
         st = mg_rigid_init(&rg, m, theta0, rwork, wf.n_real, iwork, wf.n_int);
+    else if (ff == MG_FF_MODIFIED_TIP)
+        st = mg_mtip_init(&mt, m, (const mg_mtip_params *)ff_params, theta0, rwork, wf.n_real,
+                          iwork, wf.n_int);
     else
-        st = mg_mtip_init(&mt, m, mp, theta0, rwork, wf.n_real, iwork, wf.n_int);
+        st = mg_mtip_init_modal(&mt, m, (const mg_mtip_modal_params *)ff_params, theta0, rwork,
+                                wf.n_real, iwork, wf.n_int);
     if (st) return st;
     if (lp && (st = mg_loop_init(&lo, m, lp, theta0, rwork + wf.n_real, wl.n_real,
                                  iwork + wf.n_int, wl.n_int)))

@@ -9,15 +9,16 @@
 #include "mg_mtip.h"
 #include "mg_rigid.h"
 
-enum { MG_FF_MODIFIED_TIP = 0, MG_FF_RIGID = 1 };
+enum { MG_FF_MODIFIED_TIP = 0, MG_FF_RIGID = 1, MG_FF_MODIFIED_TIP_MODAL = 2 };
 
 /* Arrays are row-major by sample: sample k of a quantity with d entries at [k d].
  * Inputs p_d, pd_d, pdd_d: K x n_out. Outputs tau_ff, theta_d, thetad_d: K x N,
  * p_ff: K x n_out; with lp != NULL also tau: K x N, p_tip: K x n_out, q: K x n_q (plant).
  * Returns the first non-zero step status (outputs filled up to that sample) and the
- * number of samples completed in *done. */
+ * number of samples completed in *done. ff_params: mg_mtip_params for MG_FF_MODIFIED_TIP,
+ * mg_mtip_modal_params for MG_FF_MODIFIED_TIP_MODAL, ignored (may be NULL) for MG_FF_RIGID. */
 mg_worksize mg_sim_work_size(const mg_model *m);
-int mg_simulate(const mg_model *m, int ff, const mg_mtip_params *mp, const mg_loop_params *lp,
+int mg_simulate(const mg_model *m, int ff, const void *ff_params, const mg_loop_params *lp,
                 const double *theta0, long K, const double *p_d, const double *pd_d,
                 const double *pdd_d, double *tau_ff, double *theta_d, double *thetad_d,
                 double *p_ff, double *tau, double *p_tip, double *q, long *done,
