@@ -46,42 +46,49 @@ static int plant_rhs(mg_loop *s, const double *z, double *f) {
     return MG_OK;
 }
 
-/* largest natural frequency of M(q0)^-1 K (free joints), via L^-1 K L^-T */
-static int omega_max(mg_loop *s) {
-    const mg_model *m = s->m;
-    int n = s->n, i, j, st;
-    double *L = s->pw, *A = s->pw + n * n, *V = s->pw + 2 * n * n, *w = s->pw + 3 * n * n;
-    const double *arg[1];
-    double *res[1];
-    arg[0] = s->z; res[0] = L;
-    if ((st = mg_call(&m->mass, arg, res, s->miw, s->mw))) return st;
-    if ((st = mg_chol(n, L))) return st;
-    for (j = 0; j < n; ++j) { /* A = L^-1 K, column by column (forward substitution) */
+/* largest eigenvalue of L^-1 X L^-T for symmetric X, M(q0) = L L^T already in L */
+static int top_eig(mg_loop *s, const double *L, const double *X, double *top) {
+    int n = s->n, i, j, r, st;
+    double *A = s->pw + n * n, *V = s->pw + 2 * n * n, *w = s->pw + 3 * n * n;
+    for (j = 0; j < n; ++j) { /* A = L^-1 X, column by column (forward substitution) */
         double *c = A + n * j;
-        for (i = 0; i < n; ++i) c[i] = m->K[i + n * j];
+        for (i = 0; i < n; ++i) c[i] = X[i + n * j];
         for (i = 0; i < n; ++i) {
-            int r;
             for (r = 0; r < i; ++r) c[i] -= L[i + n * r] * c[r];
             c[i] /= L[i + n * i];
         }
     }
-    for (i = 0; i < n; ++i) { /* A <- A L^-T : rows solved the same way */
-        double *row = V; /* reuse V as a row buffer */
-        for (j = 0; j < n; ++j) row[j] = A[i + n * j];
+    for (i = 0; i < n; ++i) { /* A <- A L^-T, row by row (V as the row buffer) */
+        for (j = 0; j < n; ++j) V[j] = A[i + n * j];
         for (j = 0; j < n; ++j) {
-            int r;
-            for (r = 0; r < j; ++r) row[j] -= L[j + n * r] * row[r];
-            row[j] /= L[j + n * j];
+            for (r = 0; r < j; ++r) V[j] -= L[j + n * r] * V[r];
+            V[j] /= L[j + n * j];
         }
-        for (j = 0; j < n; ++j) A[i + n * j] = row[j];
+        for (j = 0; j < n; ++j) A[i + n * j] = V[j];
     }
     for (j = 0; j < n; ++j) /* symmetrise against roundoff */
-        for (i = j + 1; i < n; ++i) {
-            double a = 0.5 * (A[i + n * j] + A[j + n * i]);
-            A[i + n * j] = A[j + n * i] = a;
-        }
+        for (i = j + 1; i < n; ++i) A[i + n * j] = A[j + n * i] = 0.5 * (A[i + n * j] + A[j + n * i]);
     if ((st = mg_sym_eig(n, A, w, V))) return st;
-    s->omega_max = sqrt(w[n - 1] > 0 ? w[n - 1] : 0);
+    *top = w[n - 1] > 0 ? w[n - 1] : 0;
+    return MG_OK;
+}
+
+/* A bound on the plant's spectral radius at q0: omega_max + delta_max, with omega_max^2 and
+ * delta_max the largest eigenvalues of M^-1 K and M^-1 D (|s| <= a + sqrt(b) for every
+ * root of s^2 + a s + b = 0 with 0 <= a <= delta_max, 0 <= b <= omega_max^2). */
+static int rate_bound(mg_loop *s, double *rho) {
+    const mg_model *m = s->m;
+    double *L = s->pw, k2, dmax;
+    const double *arg[1];
+    double *res[1];
+    int st;
+    arg[0] = s->z; res[0] = L;
+    if ((st = mg_call(&m->mass, arg, res, s->miw, s->mw))) return st;
+    if ((st = mg_chol(s->n, L))) return st;
+    if ((st = top_eig(s, L, m->K, &k2))) return st;
+    if ((st = top_eig(s, L, m->D, &dmax))) return st;
+    s->omega_max = sqrt(k2);
+    *rho = s->omega_max + dmax;
     return MG_OK;
 }
 
@@ -90,7 +97,7 @@ int mg_loop_init(mg_loop *s, const mg_model *m, const mg_loop_params *p, const d
     mg_loop t;
     mg_arena a;
     int i, st;
-    double ns;
+    double ns, rho;
     if (!s || !m || !p || !p->Kp || !p->Kd || !theta0 || !rwork || !iwork) return MG_E_ARG;
     if (!m->bundle.eval || !m->mass.eval || !m->fk.eval || m->bundle.sz_res > 5) return MG_E_ARG;
     if (!mg_all_finite(p->Kp, m->n_joints) || !mg_all_finite(p->Kd, m->n_joints) ||
@@ -108,8 +115,8 @@ int mg_loop_init(mg_loop *s, const mg_model *m, const mg_loop_params *p, const d
     memcpy(t.Kd, p->Kd, sizeof(double) * t.N);
     for (i = 0; i < 2 * t.n; ++i) t.z[i] = 0.0;
     memcpy(t.z, theta0, sizeof(double) * t.N);
-    if ((st = omega_max(&t))) return st;
-    ns = ceil(t.Ts * t.omega_max / 0.5);
+    if ((st = rate_bound(&t, &rho))) return st;
+    ns = ceil(t.Ts * rho / 0.5);
     if (!(ns < 1e6)) return MG_E_ARG;
     t.nsub = ns < 1 ? 1 : (int)ns;
     *s = t;

@@ -1,0 +1,99 @@
+/* Times the runtime step functions for one model over the line-type manoeuvre built in
+ * (a quintic between the first and last sample given on the command line).
+ * Build: cc -O2 -DMODEL_HEADER='"<m>_model.h"' -DMODEL=<m>_model -I gen -I runtime_c ...
+ * argv: theta0[N] p_start[n_out] p_end[n_out] theta_star[N]
+ * Prints, per kind, the median over REPEATS runs of the mean time per step (ns). */
+#define _POSIX_C_SOURCE 199309L
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+#include MODEL_HEADER
+#include "mg_loop.h"
+#include "mg_mtip.h"
+#include "mg_rigid.h"
+
+#define MAXN 32
+#define RW 65536
+#define IW 1024
+#define STEPS 2500
+#define REPEATS 7
+
+static double now(void) {
+  struct timespec t;
+  clock_gettime(CLOCK_MONOTONIC, &t);
+  return t.tv_sec + 1e-9 * t.tv_nsec;
+}
+
+static int cmp(const void *a, const void *b) {
+  double x = *(const double *)a, y = *(const double *)b;
+  return (x > y) - (x < y);
+}
+
+static double p_s[MAXN], p_f[MAXN], P[STEPS][MAXN], PD[STEPS][MAXN], PDD[STEPS][MAXN];
+
+static void make_samples(int no) {
+  int k, i;
+  for (k = 0; k < STEPS; ++k) {
+    double t = k * 1e-3, tf = 1.5, s = t / tf > 1 ? 1 : t / tf;
+    double a = s * s * s * (10 - 15 * s + 6 * s * s);
+    double b = t < tf ? 30 * s * s * (1 - 2 * s + s * s) / tf : 0;
+    double c = t < tf ? 60 * s * (1 - 3 * s + 2 * s * s) / (tf * tf) : 0;
+    for (i = 0; i < no; ++i) {
+      P[k][i] = p_s[i] + (p_f[i] - p_s[i]) * a;
+      PD[k][i] = (p_f[i] - p_s[i]) * b;
+      PDD[k][i] = (p_f[i] - p_s[i]) * c;
+    }
+  }
+}
+
+static double rw[RW], rw2[RW], D[MAXN * MAXN], dw[2 * MAXN * MAXN + MAXN];
+static mg_int iw[IW], iw2[IW];
+
+int main(int argc, char **argv) {
+  const mg_model *m = &MODEL;
+  int N = m->n_joints, no = m->n_out, i, r, kind, st;
+  long k;
+  double th0[MAXN], ths[MAXN], tau[MAXN], th[MAXN], thd[MAXN], pff[MAXN], t[REPEATS];
+  const char *names[4] = {"modified-tip full", "modified-tip modal", "rigid inverse",
+                          "plant + PD loop"};
+  if (argc != 1 + 2 * N + 2 * no) { fprintf(stderr, "bad arguments\n"); return 2; }
+  for (i = 0; i < N; ++i) th0[i] = atof(argv[1 + i]);
+  for (i = 0; i < no; ++i) { p_s[i] = atof(argv[1 + N + i]); p_f[i] = atof(argv[1 + N + no + i]); }
+  for (i = 0; i < N; ++i) ths[i] = atof(argv[1 + N + 2 * no + i]);
+  make_samples(no);
+  st = mg_damping(m, 0.03, 0, 0.01, D, dw, sizeof dw / sizeof dw[0]);
+  if (st) return 1;
+  for (kind = 0; kind < 4; ++kind) {
+    for (r = 0; r < REPEATS; ++r) {
+      mg_mtip ff; mg_rigid rg; mg_loop lo;
+      double t0, Kp[MAXN], Kd[MAXN];
+      for (i = 0; i < N; ++i) { Kp[i] = 50; Kd[i] = 20; tau[i] = 0; th[i] = th0[i]; thd[i] = 0; }
+      if (kind == 0) {
+        mg_mtip_params p; p.mu = 0.75; p.lambda = 30; p.D = D; p.Ts = 1e-3;
+        st = mg_mtip_init(&ff, m, &p, th0, rw, RW, iw, IW);
+      } else if (kind == 1) {
+        mg_mtip_modal_params p; p.mu = 0.75; p.lambda = 30; p.Ts = 1e-3; p.d = 0; p.zeta = 0.5;
+        p.rigid = 0.01; p.theta_star = ths;
+        st = mg_mtip_init_modal(&ff, m, &p, th0, rw, RW, iw, IW);
+      } else if (kind == 2) {
+        st = mg_rigid_init(&rg, m, th0, rw, RW, iw, IW);
+      } else {
+        mg_loop_params lp; lp.Kp = Kp; lp.Kd = Kd; lp.Ts = 1e-3; lp.tau_max = 0; lp.quantum = 0;
+        st = mg_loop_init(&lo, m, &lp, th0, rw2, RW, iw2, IW);
+      }
+      if (st) { fprintf(stderr, "%s init: %s\n", names[kind], mg_status_str(st)); return 1; }
+      t0 = now();
+      for (k = 0; k < STEPS; ++k) {
+        if (kind <= 1) st = mg_mtip_step(&ff, P[k], PD[k], PDD[k], tau, th, thd, pff);
+        else if (kind == 2) st = mg_rigid_step(&rg, P[k], PD[k], PDD[k], tau, th, thd, pff);
+        else st = mg_loop_step(&lo, tau, th, thd, pff, NULL, NULL);
+        if (st) { fprintf(stderr, "%s step %ld: %s\n", names[kind], k, mg_status_str(st)); return 1; }
+      }
+      t[r] = (now() - t0) / STEPS * 1e9;
+    }
+    qsort(t, REPEATS, sizeof t[0], cmp);
+    printf("%s: median_ns %.0f min_ns %.0f max_ns %.0f\n", names[kind], t[REPEATS / 2], t[0],
+           t[REPEATS - 1]);
+  }
+  return 0;
+}

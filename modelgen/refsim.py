@@ -1,0 +1,466 @@
+"""Independent numpy/scipy reference of the C runtimes, written from docs/runtime.md.
+
+Sample by sample, exactly the algorithms of the contract:
+
+* `ModifiedTip`   modified-tip inverse of the full model, ROS2 (Rosenbrock-W) integrator
+* `RigidInverse`  equivalent rigid inverse (closed-form IK, no integration)
+* `PDLoop`        decoupled PD joint loop with ZOH around the full plant, RK4 sub-steps
+* `simulate`      feedforward -> PD -> plant per tick; `metrics` error norms
+
+The model matrices (M, C, h, J, dJ/dt, p, K and the rigid equivalents) come from the
+CasADi functions of `codegen.functions(robot)`, the same expressions the generated C
+holds; everything algorithmic (the right-hand side, W, the ROS2 stages, the PD loop, the
+plant integrator) is written here in numpy and shares no code with runtime_c/.
+The ROS2 stages solve the full 2n x 2n system (I - gamma h W) k = r by LU; the contract's
+n x n reduction is the same algebra (tests/test_refsim.py checks the two agree).
+"""
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+from scipy.linalg import LinAlgError, cho_factor, cho_solve, lu_factor, lu_solve
+
+from . import codegen
+from .bodies import damping, stiffness
+from .kinematics import Unreachable, has_closed_form
+from .spec import Robot
+
+GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
+
+
+class RuntimeFailure(RuntimeError):
+    """A step failed; `code` is the mg_status name (MG_E_SINGULAR, MG_E_DIVERGED, ...)."""
+
+    def __init__(self, code: str, msg: str):
+        self.code = code
+        super().__init__(f"{code}: {msg}")
+
+
+# ------------------------------------------------------------------ model access
+
+class _Model:
+    """numpy views of the generated CasADi functions of one robot (cached per robot)."""
+
+    def __init__(self, robot: Robot):
+        self.robot = robot
+        f = {g.slot: g.fn for g in codegen.functions(robot)}
+        self.f = f
+        self.N, self.n, self.m = robot.n_joints, robot.n_q, robot.n_out
+        self.K = stiffness(robot)
+        self.D_plant = damping(robot)
+        q, v = ca.SX.sym("q", self.n), ca.SX.sym("v", self.n)
+        # one call for everything a step needs at one state (same expressions, inlined)
+        self._full = ca.Function("ev", [q, v], [f["mass"](q), f["coriolis"](q, v),
+                                                f["bias"](q, v), f["jac"](q),
+                                                f["jdot"](q, v), f["fk"](q)], {"cse": True})
+        self._dyn = ca.Function("dyn", [q, v], [f["mass"](q), f["bias"](q, v)], {"cse": True})
+        th, thd = ca.SX.sym("th", self.N), ca.SX.sym("thd", self.N)
+        self._rigid = ca.Function("rig", [th, thd], [
+            f["rigid_fk"](th), f["rigid_jac"](th), f["rigid_jdot_qd"](th, thd),
+            f["rigid_mass"](th), f["rigid_coriolis"](th, thd)], {"cse": True})
+
+    def full(self, q, v):
+        M, C, h, J, Jd, p = self._full(q, v)
+        return (np.array(M), np.array(C), np.array(h).ravel(), np.array(J), np.array(Jd),
+                np.array(p).ravel())
+
+    def dyn(self, q, v):
+        M, h = self._dyn(q, v)
+        return np.array(M), np.array(h).ravel()
+
+    def fk(self, q):
+        return np.array(self.f["fk"](q)).ravel()
+
+    def rigid(self, th, thd):
+        p, J, Jdqd, M, C = self._rigid(th, thd)
+        return (np.array(p).ravel(), np.array(J), np.array(Jdqd).ravel(), np.array(M),
+                np.array(C))
+
+    def ik(self, p, branch):
+        if "rigid_ik" not in self.f:
+            raise RuntimeFailure("MG_E_ARG", f"{self.robot.name}: no closed-form IK")
+        th, ok = self.f["rigid_ik"](p, branch)
+        if float(ok) != 1:
+            raise Unreachable(f"{self.robot.name}: IK target {np.asarray(p).tolist()} is "
+                              f"outside the workspace (MG_E_UNREACHABLE)")
+        return np.array(th).ravel()
+
+    def omega_max(self, q0) -> float:
+        """Largest natural frequency of M(q0)^-1 K (free joints), rad/s."""
+        M, _ = self.dyn(q0, np.zeros(self.n))
+        lam = np.linalg.eigvals(np.linalg.solve(M, self.K))
+        return float(np.sqrt(max(0.0, np.max(lam.real))))
+
+    def rate_bound(self, q0) -> float:
+        """omega_max + delta_max, delta_max the largest eigenvalue of M(q0)^-1 D: a bound
+        on the plant's spectral radius (|s| <= a + sqrt(b) for s^2 + a s + b = 0)."""
+        M, _ = self.dyn(q0, np.zeros(self.n))
+        dl = np.linalg.eigvals(np.linalg.solve(M, self.D_plant))
+        return self.omega_max(q0) + float(max(0.0, np.max(dl.real)))
+
+
+@lru_cache(maxsize=8)
+def model(robot: Robot) -> _Model:
+    return _Model(robot)
+
+
+def _chol(M):
+    try:
+        return cho_factor(M)
+    except LinAlgError:
+        raise RuntimeFailure("MG_E_SINGULAR", "M is not positive definite") from None
+
+
+def _vec(x, n, what):
+    x = np.asarray(x, dtype=float).ravel()
+    if x.size != n:
+        raise RuntimeFailure("MG_E_ARG", f"{what} must have {n} entries, got {x.size}")
+    if not np.all(np.isfinite(x)):
+        raise RuntimeFailure("MG_E_NONFINITE", f"{what} is not finite: {x.tolist()}")
+    return x
+
+
+# ------------------------------------------------------------------ modified tip
+
+class ModifiedTip:
+    """Modified-tip inverse of the full model, integrated by ROS2 (docs/runtime.md).
+
+    step(p_d, pd_d, pdd_d) -> (tau_ff, theta_d, thetad_d, p_ff) for the sample t_k; the
+    first call only initialises. Attributes q, v hold the state at the last t_k.
+    """
+
+    def __init__(self, robot: Robot, mu: float, lam: float, D_ff, theta0, Ts: float):
+        self.md = md = model(robot)
+        N, n = md.N, md.n
+        if md.m != N:
+            raise RuntimeFailure("MG_E_ARG", f"the inverse needs n_out = N joints "
+                                 f"({md.m} != {N})")
+        if not (0 < mu <= 1) or not (lam > 0) or not (Ts > 0):
+            raise RuntimeFailure("MG_E_ARG", f"need 0 < mu <= 1, lam > 0, Ts > 0 "
+                                 f"(mu={mu}, lam={lam}, Ts={Ts})")
+        D_ff = np.asarray(D_ff, dtype=float)
+        if D_ff.shape != (n, n):
+            raise RuntimeFailure("MG_E_ARG", f"D_ff must be {n} x {n}")
+        self.mu, self.lam, self.D, self.Ts = float(mu), float(lam), D_ff, float(Ts)
+        self.S = np.concatenate([np.ones(N), np.full(n - N, mu)])     # diag of S_mu
+        self.B = np.vstack([np.eye(N), np.zeros((n - N, N))])
+        self.q = np.concatenate([_vec(theta0, N, "theta0"), np.zeros(n - N)])
+        self.v = np.zeros(n)
+        self.k = 0
+        self._cache = None       # (F, u, W, p) at the current state with y_{k}
+        self.y_prev = None
+
+    # --- the right-hand side and W at one state
+    def _eval(self, q, v, y, want_W=False):
+        md, N, n = self.md, self.md.N, self.md.n
+        M, C, h, J, Jd, p = md.full(q, v)
+        c = _chol(M)
+        K, D, S, lam = md.K, self.D, self.S, self.lam
+        a0 = -cho_solve(c, h + D @ v + K @ q)
+        G = cho_solve(c, self.B)                       # M^-1 B
+        Jmu = J * S                                    # J S_mu (columns scaled)
+        dmu = Jmu @ G
+        try:
+            dlu = lu_factor(dmu, check_finite=True)
+        except (LinAlgError, ValueError):
+            raise RuntimeFailure("MG_E_SINGULAR", "d_mu is singular") from None
+        if np.linalg.cond(dmu) > 1e14:
+            raise RuntimeFailure("MG_E_SINGULAR", "d_mu is singular")
+        JdS = Jd * S
+        u = lu_solve(dlu, y - JdS @ v - lam * (Jmu @ v) - Jmu @ a0)
+        qdd = a0 + G @ u
+        F = np.concatenate([v, qdd])
+        W = None
+        if want_W:
+            Gd = G @ lu_solve(dlu, np.eye(N))            # G d_mu^-1 (n x N)
+            P = np.eye(n) - Gd @ Jmu
+            MiK = cho_solve(c, K)
+            MiCD = cho_solve(c, C + D)
+            Wq = -P @ MiK
+            Wv = -P @ MiCD - Gd @ (JdS + lam * Jmu)
+            W = np.block([[np.zeros((n, n)), np.eye(n)], [Wq, Wv]])
+        return F, u, W, p, Jmu
+
+    def rhs(self, q, v, y):
+        """F(z, y) and W(z) (for tests)."""
+        F, u, W, _, _ = self._eval(q, v, np.asarray(y, float), want_W=True)
+        return F, u, W
+
+    def modified_velocity(self):
+        """J_mu(q) v at the current state (tracks pd_d: d/dt e = -lam e)."""
+        return self.pd_mu.copy()
+
+    def step(self, p_d, pd_d, pdd_d):
+        m = self.md.m
+        p_d, pd_d, pdd_d = (_vec(p_d, m, "p_d"), _vec(pd_d, m, "pd_d"),
+                            _vec(pdd_d, m, "pdd_d"))
+        y = pdd_d + self.lam * pd_d
+        n, h = self.md.n, self.Ts
+        if self.k == 0:
+            F, u, W, p, Jmu = self._eval(self.q, self.v, y, want_W=True)
+        else:
+            F1, _, W, _, _ = self._cache            # F(z_n, y_{k-1}) and W(z_n)
+            z = np.concatenate([self.q, self.v])
+            lu = lu_factor(np.eye(2 * n) - GAMMA * h * W)
+            k1 = lu_solve(lu, F1)
+            z1 = z + h * k1
+            F2, _, _, _, _ = self._eval(z1[:n], z1[n:], y)
+            k2 = lu_solve(lu, F2 - 2 * k1)
+            znew = z + 1.5 * h * k1 + 0.5 * h * k2
+            if not np.all(np.isfinite(znew)):
+                raise RuntimeFailure("MG_E_DIVERGED", f"state not finite at k = {self.k}")
+            F, u, W, p, Jmu = self._eval(znew[:n], znew[n:], y, want_W=True)
+            self.q, self.v = znew[:n], znew[n:]
+        self._cache = (F, u, W, p, None)
+        self.pd_mu = Jmu @ self.v          # modified tip velocity J_mu v at t_k
+        self.y_prev = y
+        self.k += 1
+        N = self.md.N
+        return u.copy(), self.q[:N].copy(), self.v[:N].copy(), p.copy()
+
+
+# ------------------------------------------------------------------ rigid inverse
+
+class RigidInverse:
+    """Equivalent rigid inverse: closed-form IK, J_r^-1, M_rr, C_rr (no state)."""
+
+    def __init__(self, robot: Robot, theta0):
+        self.md = md = model(robot)
+        if md.m != md.N:
+            raise RuntimeFailure("MG_E_ARG", "the inverse needs n_out = N")
+        if not has_closed_form(robot):
+            raise RuntimeFailure("MG_E_ARG", f"{robot.name}: no closed-form IK")
+        th0 = _vec(theta0, md.N, "theta0")
+        # elbow branch fixed at init: the sign of sin(theta_2) (2- and 3-joint chains)
+        self.branch = (1.0 if np.sin(th0[1]) >= 0 else -1.0) if md.N >= 2 else 1.0
+        self.th_prev = th0.copy()
+        self.k = 0
+
+    def step(self, p_d, pd_d, pdd_d):
+        md = self.md
+        m = md.m
+        p_d, pd_d, pdd_d = (_vec(p_d, m, "p_d"), _vec(pd_d, m, "pd_d"),
+                            _vec(pdd_d, m, "pdd_d"))
+        th = md.ik(p_d, self.branch)
+        th = th + 2 * np.pi * np.floor((self.th_prev - th) / (2 * np.pi) + 0.5)  # unwrap
+        p_r, Jr, _, _, _ = md.rigid(th, np.zeros(md.N))
+        try:
+            lu = lu_factor(Jr)
+        except (LinAlgError, ValueError):
+            raise RuntimeFailure("MG_E_SINGULAR", "J_r is singular") from None
+        if np.linalg.cond(Jr) > 1e14:
+            raise RuntimeFailure("MG_E_SINGULAR", "J_r is singular")
+        thd = lu_solve(lu, pd_d)
+        _, _, Jrdthd, Mrr, Crr = md.rigid(th, thd)
+        thdd = lu_solve(lu, pdd_d - Jrdthd)
+        tau = Mrr @ thdd + Crr @ thd
+        self.k += 1
+        self.th_prev = th
+        return tau, th, thd, p_r
+
+
+# ------------------------------------------------------------------ PD loop + plant
+
+class PDLoop:
+    """Decoupled PD with ZOH around the full plant (description damping), RK4 sub-steps.
+
+    step(tau_ff, theta_d, thetad_d) -> (tau_applied, p_tip, theta, qe): tau_k from the
+    measurement at t_k, then the plant is integrated to t_{k+1}. The returned p_tip,
+    theta, qe are of the plant state at t_k (the one measured for tau_k), so that they
+    pair with the desired sample p_d(t_k); `state` holds the state at t_{k+1}.
+    """
+
+    def __init__(self, robot: Robot, Kp, Kd, Ts: float, theta0, tau_max: float = 0.0,
+                 quantum: float = 0.0, D=None):
+        self.md = md = model(robot)
+        N, n = md.N, md.n
+        self.Kp = self._gain(Kp, N, "Kp")
+        self.Kd = self._gain(Kd, N, "Kd")
+        if not Ts > 0 or tau_max < 0 or quantum < 0:
+            raise RuntimeFailure("MG_E_ARG", "need Ts > 0, tau_max >= 0, quantum >= 0")
+        self.Ts, self.tau_max, self.quantum = float(Ts), float(tau_max), float(quantum)
+        self.D = md.D_plant if D is None else np.asarray(D, float)
+        self.q = np.concatenate([_vec(theta0, N, "theta0"), np.zeros(n - N)])
+        self.v = np.zeros(n)
+        self.n_sub = max(1, math.ceil(self.Ts * md.rate_bound(self.q) / 0.5))
+        self.B = np.vstack([np.eye(N), np.zeros((n - N, N))])
+        self.th_m_prev = None
+        self.k = 0
+
+    @staticmethod
+    def _gain(G, N, what):
+        G = np.asarray(G, dtype=float)
+        if G.ndim == 0:
+            G = np.full(N, float(G))
+        if G.ndim == 1:
+            G = np.diag(G)
+        if G.shape != (N, N):
+            raise RuntimeFailure("MG_E_ARG", f"{what} must be {N} x {N} or diagonal")
+        return G
+
+    def _acc(self, q, v, tau):
+        M, h = self.md.dyn(q, v)
+        return cho_solve(_chol(M), self.B @ tau - h - self.D @ v - self.md.K @ q)
+
+    def step(self, tau_ff, theta_d, thetad_d):
+        N = self.md.N
+        tau_ff = _vec(tau_ff, N, "tau_ff")
+        theta_d = _vec(theta_d, N, "theta_d")
+        thetad_d = _vec(thetad_d, N, "thetad_d")
+        th = self.q[:N]
+        if self.quantum > 0:
+            th_m = np.round(th / self.quantum) * self.quantum
+            thd_m = (np.zeros(N) if self.th_m_prev is None
+                     else (th_m - self.th_m_prev) / self.Ts)
+            self.th_m_prev = th_m
+        else:
+            th_m, thd_m = th.copy(), self.v[:N].copy()
+        tau = tau_ff + self.Kp @ (theta_d - th_m) + self.Kd @ (thetad_d - thd_m)
+        if self.tau_max > 0:
+            tau = np.clip(tau, -self.tau_max, self.tau_max)
+        p_tip = self.md.fk(self.q)
+        rec = (tau.copy(), p_tip, self.q[:N].copy(), self.q[N:].copy())
+        # classical RK4, n_sub equal sub-steps, tau held (ZOH)
+        q, v = self.q, self.v
+        hs = self.Ts / self.n_sub
+        for _ in range(self.n_sub):
+            a1 = self._acc(q, v, tau)
+            q2, v2 = q + hs / 2 * v, v + hs / 2 * a1
+            a2 = self._acc(q2, v2, tau)
+            q3, v3 = q + hs / 2 * v2, v + hs / 2 * a2
+            a3 = self._acc(q3, v3, tau)
+            q4, v4 = q + hs * v3, v + hs * a3
+            a4 = self._acc(q4, v4, tau)
+            q = q + hs / 6 * (v + 2 * v2 + 2 * v3 + v4)
+            v = v + hs / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+            raise RuntimeFailure("MG_E_DIVERGED", f"plant state not finite at k = {self.k}")
+        self.q, self.v = q, v
+        self.k += 1
+        return rec
+
+    @property
+    def state(self):
+        return self.q.copy(), self.v.copy()
+
+
+# ------------------------------------------------------------------ simulate + metrics
+
+THESIS_GAINS = {"thesis-3dof": (np.array([125.0, 75.0, 60.0]), np.array([100.0, 50.0, 25.0])),
+                "single-link": (np.array([15.0]), np.array([25.0]))}
+
+
+def simulate(robot: Robot, traj, ff: str = "modified-tip", mu: float = 0.75,
+             lam: float = 30.0, d: float = 0.03, zeta: float = 0.0,
+             rigid_damping: float = 0.01, Kp=None, Kd=None, theta0=None,
+             branch: float | None = None, tau_max: float = 0.0, quantum: float = 0.0,
+             closed_loop: bool = True) -> dict:
+    """Run feedforward -> PD -> plant over every sample of `traj` (t, p_d, pd_d, pdd_d).
+
+    theta0 defaults to the rigid IK of p_d(0) on `branch` (default: traj.branch, else +1).
+    Returns time series (rows = samples t_k): t, p_d, p_ff, tau_ff, theta_d, thetad_d
+    (and pd_mu = J_mu v of the modified-tip model), and if closed_loop tau, p, theta, qe
+    (the plant at t_k, measured for tau_k) and n_sub.
+    """
+    t, p_d, pd_d, pdd_d = traj
+    t = np.asarray(t, float)
+    Ts = float(getattr(traj, "Ts", t[1] - t[0]))
+    md = model(robot)
+    if p_d.shape[1] != md.m:
+        raise ValueError(f"trajectory has {p_d.shape[1]} output coordinates, robot "
+                         f"{robot.name!r} has n_out = {md.m}")
+    if branch is None:
+        branch = getattr(traj, "branch", 1.0)
+    if theta0 is None:
+        theta0 = md.ik(p_d[0], branch)
+    theta0 = np.asarray(theta0, float)
+    if ff == "modified-tip":
+        D_ff = damping(robot, d=0.0 if zeta else d, zeta=zeta, rigid=rigid_damping)
+        inv = ModifiedTip(robot, mu, lam, D_ff, theta0, Ts)
+    elif ff == "rigid":
+        inv = RigidInverse(robot, theta0)
+    else:
+        raise ValueError(f"ff must be 'modified-tip' or 'rigid', got {ff!r}")
+    if Kp is None or Kd is None:
+        Kp0, Kd0 = THESIS_GAINS.get(robot.name, (None, None))
+        Kp = Kp0 if Kp is None else Kp
+        Kd = Kd0 if Kd is None else Kd
+    loop = PDLoop(robot, Kp, Kd, Ts, theta0, tau_max, quantum) if closed_loop else None
+    K, N, n = t.size, md.N, md.n
+    out = {"t": t, "p_d": np.asarray(p_d), "p_ff": np.empty((K, md.m)),
+           "tau_ff": np.empty((K, N)), "theta_d": np.empty((K, N)),
+           "thetad_d": np.empty((K, N))}
+    if closed_loop:
+        out.update(tau=np.empty((K, N)), p=np.empty((K, md.m)), theta=np.empty((K, N)),
+                   qe=np.empty((K, n - N)), n_sub=loop.n_sub)
+    if ff == "modified-tip":
+        out["pd_mu"] = np.empty((K, md.m))
+    for k in range(K):
+        tau_ff, th_d, thd_d, p_ff = inv.step(p_d[k], pd_d[k], pdd_d[k])
+        out["tau_ff"][k], out["theta_d"][k], out["thetad_d"][k], out["p_ff"][k] = \
+            tau_ff, th_d, thd_d, p_ff
+        if ff == "modified-tip":
+            out["pd_mu"][k] = inv.pd_mu
+        if closed_loop:
+            tau, p, th, qe = loop.step(tau_ff, th_d, thd_d)
+            out["tau"][k], out["p"][k], out["theta"][k], out["qe"][k] = tau, p, th, qe
+    return out
+
+
+def metrics(t, p_d, p, tau=None) -> dict:
+    """Per-coordinate L_inf = max|e|, L2 = sqrt(int e^2 dt) (trapezoid), final error;
+    and peak |tau| per joint if tau is given."""
+    t = np.asarray(t, float)
+    e = np.asarray(p, float) - np.asarray(p_d, float)
+    if e.ndim == 1:
+        e = e[:, None]
+    out = {"Linf": np.max(np.abs(e), axis=0),
+           "L2": np.sqrt(np.trapezoid(e * e, t, axis=0) if hasattr(np, "trapezoid")
+                         else np.trapz(e * e, t, axis=0)),
+           "final": e[-1].copy()}
+    if tau is not None:
+        out["tau_peak"] = np.max(np.abs(np.asarray(tau, float)), axis=0)
+    return out
+
+
+# ------------------------------------------------------------------ thesis comparison
+
+THESIS_L2_LINE = {   # x, y, phi; x 1e-2 m or rad (THEORY section 7)
+    "modified-tip FF": (0.49, 0.88, 0.96),
+    "modified-tip simulation": (0.80, 1.04, 1.59),
+    "modified-tip experiment": (0.88, 2.26, 3.32),
+    "rigid FF experiment": (1.93, 6.75, 9.64),
+}
+
+
+def line_table(Ts: float = 1e-3, mu: float = 0.75, lam: float = 30.0, d: float = 0.03,
+               rigid_damping: float = 0.01) -> tuple[str, dict]:
+    """The Table-6.8-style comparison for the line manoeuvre on thesis-3dof."""
+    from . import manoeuvres, spec
+    robot = spec.load("thesis-3dof")
+    traj = manoeuvres.get("line", robot, Ts)
+    mt = simulate(robot, traj, "modified-tip", mu, lam, d, rigid_damping=rigid_damping)
+    rg = simulate(robot, traj, "rigid")
+    rows = {"modified-tip FF": metrics(mt["t"], mt["p_d"], mt["p_ff"], mt["tau_ff"]),
+            "modified-tip closed loop": metrics(mt["t"], mt["p_d"], mt["p"], mt["tau"]),
+            "rigid FF closed loop": metrics(rg["t"], rg["p_d"], rg["p"], rg["tau"])}
+    lines = [f"line manoeuvre, thesis-3dof, Ts = {Ts:g} s, mu = {mu}, lam = {lam}, "
+             f"d = {d}, D_rr = {rigid_damping} I (x 1e-2 m or rad)",
+             f"{'':26s} {'Linf x':>8s} {'Linf y':>8s} {'Linf phi':>8s} "
+             f"{'L2 x':>8s} {'L2 y':>8s} {'L2 phi':>8s}   peak |tau| (N m)"]
+    for name, r in rows.items():
+        lines.append(f"{name:26s} " + " ".join(f"{100 * v:8.3f}" for v in r["Linf"])
+                     + " " + " ".join(f"{100 * v:8.3f}" for v in r["L2"])
+                     + "   " + " ".join(f"{v:.2f}" for v in r["tau_peak"]))
+    lines.append("thesis (L2 only):")
+    for name, v in THESIS_L2_LINE.items():
+        lines.append(f"{name:26s} {'':8s} {'':8s} {'':8s} "
+                     + " ".join(f"{x:8.2f}" for x in v))
+    return "\n".join(lines), rows
+
+
+if __name__ == "__main__":
+    print(line_table()[0])
