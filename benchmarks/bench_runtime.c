@@ -11,6 +11,7 @@
 #include "mg_loop.h"
 #include "mg_mtip.h"
 #include "mg_rigid.h"
+#include "mg_sdre.h"
 
 #define MAXN 32
 #define RW 65536
@@ -54,8 +55,8 @@ int main(int argc, char **argv) {
   int N = m->n_joints, no = m->n_out, i, r, kind, st;
   long k;
   double th0[MAXN], ths[MAXN], tau[MAXN], th[MAXN], thd[MAXN], pff[MAXN], t[REPEATS];
-  const char *names[4] = {"modified-tip full", "modified-tip modal", "rigid inverse",
-                          "plant + PD loop"};
+  const char *names[6] = {"modified-tip full", "modified-tip modal", "rigid inverse",
+                          "plant + PD loop", "inner-outer full", "inner-outer modal"};
   if (argc != 1 + 2 * N + 2 * no) { fprintf(stderr, "bad arguments\n"); return 2; }
   for (i = 0; i < N; ++i) th0[i] = atof(argv[1 + i]);
   for (i = 0; i < no; ++i) { p_s[i] = atof(argv[1 + N + i]); p_f[i] = atof(argv[1 + N + no + i]); }
@@ -63,7 +64,7 @@ int main(int argc, char **argv) {
   make_samples(no);
   st = mg_damping(m, 0.03, 0, 0.01, D, dw, sizeof dw / sizeof dw[0]);
   if (st) return 1;
-  for (kind = 0; kind < 4; ++kind) {
+  for (kind = 0; kind < 6; ++kind) {
     for (r = 0; r < REPEATS; ++r) {
       mg_mtip ff; mg_rigid rg; mg_loop lo;
       double t0, Kp[MAXN], Kd[MAXN];
@@ -77,6 +78,14 @@ int main(int argc, char **argv) {
         st = mg_mtip_init_modal(&ff, m, &p, th0, rw, RW, iw, IW);
       } else if (kind == 2) {
         st = mg_rigid_init(&rg, m, th0, rw, RW, iw, IW);
+      } else if (kind == 4) {
+        mg_io_params p; p.lambda = 30; p.Ts = 1e-3; p.D = D; p.sigma_min = 0.05; p.delta = 1e-6;
+        st = mg_io_init(&ff, m, &p, th0, rw, RW, iw, IW);
+      } else if (kind == 5) {
+        mg_io_params p; mg_mtip_modal_params q;
+        p.lambda = 30; p.Ts = 1e-3; p.D = D; p.sigma_min = 0.05; p.delta = 1e-6;
+        q.mu = 1; q.lambda = 30; q.Ts = 1e-3; q.d = 0; q.zeta = 0.5; q.rigid = 0.01; q.theta_star = ths;
+        st = mg_io_init_modal(&ff, m, &p, &q, th0, rw, RW, iw, IW);
       } else {
         mg_loop_params lp; lp.Kp = Kp; lp.Kd = Kd; lp.Ts = 1e-3; lp.tau_max = 0; lp.quantum = 0;
         st = mg_loop_init(&lo, m, &lp, th0, rw2, RW, iw2, IW);
@@ -84,7 +93,7 @@ int main(int argc, char **argv) {
       if (st) { fprintf(stderr, "%s init: %s\n", names[kind], mg_status_str(st)); return 1; }
       t0 = now();
       for (k = 0; k < STEPS; ++k) {
-        if (kind <= 1) st = mg_mtip_step(&ff, P[k], PD[k], PDD[k], tau, th, thd, pff);
+        if (kind <= 1 || kind >= 4) st = mg_mtip_step(&ff, P[k], PD[k], PDD[k], tau, th, thd, pff);
         else if (kind == 2) st = mg_rigid_step(&rg, P[k], PD[k], PDD[k], tau, th, thd, pff);
         else st = mg_loop_step(&lo, tau, th, thd, pff, NULL, NULL);
         if (st) { fprintf(stderr, "%s step %ld: %s\n", names[kind], k, mg_status_str(st)); return 1; }
@@ -94,6 +103,26 @@ int main(int argc, char **argv) {
     qsort(t, REPEATS, sizeof t[0], cmp);
     printf("%s: median_ns %.0f min_ns %.0f max_ns %.0f\n", names[kind], t[REPEATS / 2], t[0],
            t[REPEATS - 1]);
+  }
+  { /* one SDRE solve on the full-model A~, b d^-1 at the start (at rest: unstable zeros) */
+    static double A[MAXN * MAXN], Bt[MAXN * MAXN], P[MAXN * MAXN], cw[40000];
+    mg_mtip ff; mg_io_params p; int nx, rank;
+    p.lambda = 30; p.Ts = 1e-3; p.D = D; p.sigma_min = 0.05; p.delta = 1e-6;
+    st = mg_io_init(&ff, m, &p, th0, rw, RW, iw, IW);
+    for (k = 0; k < 1 && !st; ++k) st = mg_mtip_step(&ff, PD[k], PD[k], PDD[k], tau, th, thd, pff);
+    if (st) return 1;
+    nx = ff.nx;
+    for (i = 0; i < nx * nx; ++i) A[i] = ff.Atl[i];
+    for (i = 0; i < nx * N; ++i) Bt[i] = ff.Bt[i];
+    for (r = 0; r < REPEATS; ++r) {
+      double t0 = now();
+      for (k = 0; k < 2000; ++k) st |= mg_care0(nx, N, A, Bt, 1e-6, P, &rank, cw, sizeof cw / sizeof cw[0]);
+      t[r] = (now() - t0) / 2000 * 1e9;
+    }
+    if (st) return 1;
+    qsort(t, REPEATS, sizeof t[0], cmp);
+    printf("SDRE solve (n = %d, rank %d): median_ns %.0f min_ns %.0f max_ns %.0f\n", nx, rank,
+           t[REPEATS / 2], t[0], t[REPEATS - 1]);
   }
   return 0;
 }

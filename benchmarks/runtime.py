@@ -53,6 +53,14 @@ def main():
     for line in out.strip().splitlines():
         name, rest = line.split(":")
         c[name] = float(rest.split()[1]) / 1e3
+    io_times = []
+    for _ in range(3):
+        inv = refsim.InnerOuter(r, 30.0, damping(r, d=0.03, rigid=0.01), th0, 1e-3)
+        t0 = time.perf_counter()
+        for k in range(a.ref_steps // 3):
+            inv.step(tr.p[k], tr.pd[k], tr.pdd[k])
+        io_times.append((time.perf_counter() - t0) / (a.ref_steps // 3) * 1e6)
+    io_ref = statistics.median(io_times)
     # numpy reference: the first ref-steps samples of the same manoeuvre, 3 repeats
     D = damping(r, d=0.03, rigid=0.01)
     times = []
@@ -68,10 +76,14 @@ def main():
     print(f"thesis-3dof, {a.modes} modes per arm (state dimension {r.n_q + r.n_elastic}), "
           f"line manoeuvre, Ts = 1 ms")
     for name, us in c.items():
-        print(f"  C {name:<20} {us:8.2f} us per step (median of 7 x 2500 steps)")
+        what = "per solve (median of 7 x 2000)" if name.startswith("SDRE") else \
+            "per step (median of 7 x 2500 steps)"
+        print(f"  C {name:<26} {us:8.2f} us {what}")
     print(f"  numpy reference modified-tip full {ref:8.1f} us per step "
           f"(median of 3 x {a.ref_steps} steps)")
     print(f"  ratio reference / C (modified-tip full): {ref / c['modified-tip full']:.0f}x")
+    print(f"  numpy+scipy reference inner-outer full {io_ref:8.1f} us per step; ratio to C "
+          f"{io_ref / c['inner-outer full']:.0f}x")
     print(f"  closed-loop line simulation (modified tip + plant, 2501 ticks) wall "
           f"{statistics.median(walls) * 1e3:.1f} ms median of 5; first run incl. nothing "
           f"else {res.wall_s * 1e3:.1f} ms")

@@ -222,9 +222,10 @@ def parser() -> argparse.ArgumentParser:
     robot_args(si)
     si.add_argument("--manoeuvre", required=True,
                     help="line, slew, circle, single-link-slew, or a CSV file of tip samples")
-    si.add_argument("--ff", choices=("modified-tip", "rigid"), default="modified-tip")
+    si.add_argument("--ff", choices=("modified-tip", "inner-outer", "rigid"),
+                    default="modified-tip")
     si.add_argument("--model", choices=("full", "modal"), default="full",
-                    help="modified tip: full model or modes frozen at --theta-star")
+                    help="full model, or modes frozen at --theta-star (modified tip, inner-outer)")
     ff_args(si)
     si.add_argument("--theta-star", type=float, nargs="+",
                     help="modal model configuration (default: the manoeuvre's end)")
@@ -252,7 +253,8 @@ def parser() -> argparse.ArgumentParser:
     sr = sub.add_parser("stream", help="feedforward as a filter: tip samples on stdin, "
                         "torques and joint references on stdout")
     robot_args(sr)
-    sr.add_argument("--ff", choices=("modified-tip", "rigid"), default="modified-tip")
+    sr.add_argument("--ff", choices=("modified-tip", "inner-outer", "rigid"),
+                    default="modified-tip")
     ff_args(sr)
     sr.add_argument("--Ts", type=float, default=1e-3)
     g = sr.add_mutually_exclusive_group(required=True)

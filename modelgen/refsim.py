@@ -464,3 +464,102 @@ def line_table(Ts: float = 1e-3, mu: float = 0.75, lam: float = 30.0, d: float =
 
 if __name__ == "__main__":
     print(line_table()[0])
+
+
+# ------------------------------------------------------------------ SDRE inner-outer
+
+def care0(A, B, delta=1e-6):
+    """Stabilising P of P A + A^T P - P B B^T P = 0 (Q = 0) by scipy's ordered complex
+    Schur form and Lyapunov solver: the reference for runtime_c/mg_sdre.c. Returns
+    (P, rank); raises RuntimeFailure("MG_E_SINGULAR") for an unreachable unstable mode."""
+    import scipy.linalg as sla
+    T, Z, sdim = sla.schur(A, output="complex", sort=lambda x: x.real <= delta)
+    r = A.shape[0] - sdim
+    if r == 0:
+        return np.zeros_like(A), 0
+    Z2, T22 = Z[:, sdim:], T[sdim:, sdim:]
+    F = Z2.conj().T @ B
+    Y = sla.solve_continuous_lyapunov(T22, F @ F.conj().T)
+    Y = 0.5 * (Y + Y.conj().T)
+    w = np.linalg.eigvalsh(Y)
+    if not w.min() > 1e-13 * max(w.max(), 1e-300):
+        raise RuntimeFailure("MG_E_SINGULAR", "an unstable mode is not reachable (Y singular)")
+    P = (Z2 @ np.linalg.solve(Y, Z2.conj().T)).real
+    return 0.5 * (P + P.T), r
+
+
+def clamped_inverse(d, s_min):
+    U, s, Vt = np.linalg.svd(d)
+    return (Vt.T / np.maximum(s, s_min)) @ U.T, int(np.sum(s < s_min))
+
+
+class InnerOuter:
+    """THEORY section 4 per sample, in numpy/scipy (docs/runtime.md timing and ROS2 step):
+    A, b, C, d at the state; d's singular values raised to sigma_min; the SDRE solved once
+    per sample at the new state (the previous P kept if it fails); c^ = C x + Bt^T P x;
+    static inner inverse A~ xb = -Bt y, y^ = Bt^T P xb + y; u = d^-1 (y^ - c^);
+    W = the closed loop A~ - Bt Bt^T P. Bt = b d^-1. `terms` can be overridden (modal)."""
+
+    def __init__(self, robot: Robot, lam, D_ff, theta0, Ts, sigma_min=0.05, delta=1e-6):
+        self.md = model(robot)
+        md = self.md
+        self.N, self.n, self.ne = md.N, md.n, md.n - md.N
+        self.lam, self.Ts, self.smin, self.delta = lam, Ts, sigma_min, delta
+        self.D = np.asarray(D_ff, float)
+        self.K = md.K
+        self.B = np.vstack([np.eye(self.N), np.zeros((self.ne, self.N))])
+        self.z = np.r_[np.asarray(theta0, float), np.zeros(self.ne), np.zeros(self.n)]
+        self.P = np.zeros((self.n + self.ne,) * 2)
+        self.k, self.yprev, self.failures = 0, None, 0
+
+    def terms(self, z):
+        q, v = z[:self.n], z[self.n:]
+        M, C, h, J, Jd, p = self.md.full(q, v)
+        return M, C, J, Jd, p
+
+    def _eval(self, z, y, new_P):
+        n, N, ne = self.n, self.N, self.ne
+        q, v = z[:n], z[n:]
+        M, C, J, Jd, p = self.terms(z)
+        Mi = np.linalg.inv(M)
+        G = Mi @ self.B
+        X3, X1 = Mi @ (C + self.D), Mi @ self.K
+        A = np.zeros((n + ne, n + ne))
+        A[:n, :n], A[:n, n:] = -X3, -X1[:, N:]
+        A[n:, N:n] = np.eye(ne)
+        b = np.vstack([G, np.zeros((ne, N))])
+        Cx = np.hstack([-J @ X3 + Jd + self.lam * J, -J @ X1[:, N:]])
+        dinv, clamped = clamped_inverse(J @ G, self.smin)
+        Bt = b @ dinv
+        At = A - Bt @ Cx
+        P = self.P
+        if new_P:
+            try:
+                P, _ = care0(At, Bt, self.delta)
+            except RuntimeFailure:
+                self.failures += 1
+        x = np.r_[v, q[N:]]
+        chat = Cx @ x + Bt.T @ P @ x
+        xb = np.linalg.solve(At, -Bt @ y)
+        yhat = Bt.T @ P @ xb + y
+        u = dinv @ (yhat - chat)
+        vdot = -Mi @ (C @ v + self.D @ v + self.K @ q) + G @ u
+        Acl = At - Bt @ Bt.T @ P
+        W = np.zeros((2 * n, 2 * n))
+        W[:n, n:] = np.eye(n)
+        W[n:, n:] = Acl[:n, :n]
+        W[n:, N:n] = Acl[:n, n:]
+        return np.r_[v, vdot], u, W, P, p
+
+    def step(self, p_d, pd_d, pdd_d):
+        y = np.asarray(pdd_d, float) + self.lam * np.asarray(pd_d, float)
+        h, g = self.Ts, (1 + 1 / np.sqrt(2)) * self.Ts
+        if self.k:
+            F0, _, W, _, _ = self._eval(self.z, self.yprev, False)
+            A = np.eye(2 * self.n) - g * W
+            k1 = np.linalg.solve(A, F0)
+            k2 = np.linalg.solve(A, self._eval(self.z + h * k1, y, False)[0] - 2 * k1)
+            self.z = self.z + h * (1.5 * k1 + 0.5 * k2)
+        _, u, _, self.P, p = self._eval(self.z, y, True)
+        self.yprev, self.k = y, self.k + 1
+        return u, self.z[:self.N].copy(), self.z[self.n:self.n + self.N].copy(), p

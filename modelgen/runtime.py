@@ -18,11 +18,13 @@ from .cbuild import STRICT, BuildError, _Model, compiler
 from .spec import Robot
 
 RUNTIME = codegen.RUNTIME
-SOURCES = ("mg_linalg.c", "mg_mtip.c", "mg_rigid.c", "mg_loop.c", "mg_sim.c")
+SOURCES = ("mg_linalg.c", "mg_svd.c", "mg_sdre.c", "mg_mtip.c", "mg_rigid.c", "mg_loop.c",
+           "mg_sim.c")
 STATUS = {0: "ok", 1: "bad argument", 2: "non-finite input", 3: "singular matrix",
           4: "target unreachable", 5: "state diverged", 6: "model function failed",
           7: "workspace too small"}
-FF = {"modified-tip": 0, "rigid": 1, "modified-tip-modal": 2}
+FF = {"modified-tip": 0, "rigid": 1, "modified-tip-modal": 2, "inner-outer": 3,
+      "inner-outer-modal": 4}
 
 _P = ctypes.POINTER(ctypes.c_double)
 
@@ -48,6 +50,15 @@ class _ModalParams(ctypes.Structure):
     _fields_ = [("mu", ctypes.c_double), ("lam", ctypes.c_double), ("Ts", ctypes.c_double),
                 ("d", ctypes.c_double), ("zeta", ctypes.c_double), ("rigid", ctypes.c_double),
                 ("theta_star", _P)]
+
+
+class _IOParams(ctypes.Structure):
+    _fields_ = [("lam", ctypes.c_double), ("Ts", ctypes.c_double), ("D", _P),
+                ("sigma_min", ctypes.c_double), ("delta", ctypes.c_double)]
+
+
+class _IOModalParams(ctypes.Structure):
+    _fields_ = [("io", _IOParams), ("modal", _ModalParams)]
 
 
 class _LoopParams(ctypes.Structure):
@@ -112,7 +123,8 @@ class Runtime:
 
     def simulate(self, samples, ff="modified-tip", theta0=None, mu=0.75, lam=30.0, D=None,
                  Ts=1e-3, Kp=None, Kd=None, tau_max=0.0, quantum=0.0, loop=True,
-                 modal_damping=(0.0, 0.0, 0.0), theta_star=None):
+                 modal_damping=(0.0, 0.0, 0.0), theta_star=None, sigma_min=0.05,
+                 delta=1e-6):
         """Run a manoeuvre; samples = (p_d, pd_d, pdd_d), each K x n_out.
 
         ff "modified-tip" uses the full model with damping matrix D; "modified-tip-modal"
@@ -126,10 +138,15 @@ class Runtime:
         th0 = np.ascontiguousarray(np.asarray(theta0, float))
         Dm = np.asfortranarray(self.damping() if D is None else np.asarray(D, float))
         Dflat = np.ascontiguousarray(Dm.ravel(order="F"))
+        ts = np.ascontiguousarray(np.asarray(theta0 if theta_star is None else theta_star,
+                                             float))
         if ff == "modified-tip-modal":
-            ts = np.ascontiguousarray(np.asarray(theta0 if theta_star is None else theta_star,
-                                                 float))
             mp = _ModalParams(mu, lam, Ts, *modal_damping, _ptr(ts))
+        elif ff == "inner-outer":
+            mp = _IOParams(lam, Ts, _ptr(Dflat), sigma_min, delta)
+        elif ff == "inner-outer-modal":
+            mp = _IOModalParams(_IOParams(lam, Ts, _ptr(Dflat), sigma_min, delta),
+                                _ModalParams(1.0, lam, Ts, *modal_damping, _ptr(ts)))
         else:
             mp = _MtipParams(mu, lam, _ptr(Dflat), Ts)
         out = {k: np.zeros((K, w)) for k, w in (("tau_ff", N), ("theta_d", N),

@@ -20,7 +20,7 @@ from .spec import Robot
 
 # thesis PD gains (THEORY section 7), by number of joints
 DEFAULT_GAINS = {3: ([125.0, 75.0, 60.0], [100.0, 50.0, 25.0]), 1: ([15.0], [25.0])}
-FF_KINDS = ("modified-tip", "rigid")
+FF_KINDS = ("modified-tip", "inner-outer", "rigid")
 
 
 @dataclass
@@ -82,9 +82,9 @@ def run(robot: Robot, manoeuvre: str, s: Settings, rt: Runtime | None = None) ->
     theta0 = kinematics.ik(robot, traj.p[0], branch=branch)
     kind = s.ff
     kw = {}
-    if s.ff == "modified-tip":
+    if s.ff in ("modified-tip", "inner-outer"):
         if s.model == "modal":
-            kind = "modified-tip-modal"
+            kind = s.ff + "-modal"
             ts = s.theta_star if s.theta_star is not None else kinematics.ik(
                 robot, traj.p[-1], branch=branch, guess=theta0)
             kw = dict(modal_damping=(s.d if not s.zeta else 0.0, s.zeta, s.rigid),
@@ -114,9 +114,11 @@ def table(res: Result) -> str:
     feedforward alone and the closed loop; peak torque per joint."""
     r, s = res.robot, res.settings
     lab, un = _labels(r), _units(r)
-    desc = (f"{s.ff}" + (f" ({s.model} model, mu = {s.mu:g}, lambda = {s.lam:g}, "
+    desc = (f"{s.ff}" + (f" ({s.model} model, "
+                         + (f"mu = {s.mu:g}, " if s.ff == "modified-tip" else "")
+                         + f"lambda = {s.lam:g}, "
                          + (f"zeta = {s.zeta:g}" if s.zeta else f"d = {s.d:g}") + ")"
-                         if s.ff == "modified-tip" else ""))
+                         if s.ff != "rigid" else ""))
     lines = [f"{r.name}, manoeuvre {res.traj.name}, feedforward {desc}, "
              f"T = {res.traj.T:g} s, Ts = {s.Ts:g} s",
              f"{'tip error (x 1e-2)':<26}{'feedforward':>14}{'closed loop':>14}"]

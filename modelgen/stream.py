@@ -22,7 +22,8 @@ def build_stream(robot: Robot) -> Path:
     write(render(robot), d / "gen", force=True)
     cmd = [compiler(), *STRICT, "-O2", f'-DMODEL_HEADER="{m}_model.h"', f"-DMODEL={m}_model",
            "-I", str(RUNTIME), "-I", str(d / "gen"), "-o", str(exe), str(RUNTIME / "mg_stream.c"),
-           *[str(RUNTIME / s) for s in ("mg_linalg.c", "mg_mtip.c", "mg_rigid.c")],
+           *[str(RUNTIME / s) for s in ("mg_linalg.c", "mg_svd.c", "mg_sdre.c", "mg_mtip.c",
+                                        "mg_rigid.c")],
            str(d / "gen" / f"{m}_casadi.c"), str(d / "gen" / f"{m}_model.c"), "-lm"]
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode:

@@ -3,6 +3,8 @@
 #include <string.h>
 #include "mg_linalg.h"
 #include "mg_mtip.h"
+#include "mg_sdre.h"
+#include "mg_svd.h"
 
 #define GAMMA 1.7071067811865475 /* 1 + 1/sqrt(2) */
 
@@ -26,6 +28,15 @@ static void layout(mg_mtip *s, const mg_model *m, mg_arena *a) {
     s->Cr = mg_take(a, N * N); s->ev = mg_take(a, 3 * n * n + n);
     s->Phi = mg_take(a, N * ne); s->Qe = mg_take(a, ne * ne); s->Om2 = mg_take(a, ne);
     s->B = mg_take(a, n * N); s->Km = mg_take(a, n * n);
+    {   /* inner-outer */
+        size_t nx = n + ne;
+        s->Ax = mg_take(a, nx * nx); s->bx = mg_take(a, nx * N); s->Cx = mg_take(a, N * nx);
+        s->dinv = mg_take(a, N * N); s->Atl = mg_take(a, nx * nx); s->Alu = mg_take(a, nx * nx);
+        s->Bt = mg_take(a, nx * N); s->P = mg_take(a, nx * nx); s->Pn = mg_take(a, nx * nx);
+        s->xv = mg_take(a, nx); s->xb = mg_take(a, nx); s->px = mg_take(a, nx);
+        s->cw = mg_take(a, mg_care0_work_size((int)nx, (int)N));
+        s->sw = mg_take(a, 3 * N * N + N); s->piv_x = mg_take_int(a, nx);
+    }
     s->piv_d = mg_take_int(a, N); s->piv_S = mg_take_int(a, n);
     s->miw = mg_take_int(a, (size_t)m->sz_iw + 1);
 }
@@ -109,7 +120,7 @@ static int terms(mg_mtip *s, const double *z, double *p, int want_C) {
 }
 
 /* F(z, y), the output u and tip p; W (Wq, Wv) too when Wq != NULL. */
-static int rhs(mg_mtip *s, const double *z, const double *y, double *F, double *u,
+static int rhs_mtip(mg_mtip *s, const double *z, const double *y, double *F, double *u,
                double *p, double *Wq, double *Wv) {
     int n = s->n, N = s->N, no = s->no, i, j, st;
     const double *q = z, *v = z + n;
@@ -154,6 +165,117 @@ static int rhs(mg_mtip *s, const double *z, const double *y, double *F, double *
     }
     if (!mg_all_finite(F, 2 * n) || !mg_all_finite(u, N)) return MG_E_DIVERGED;
     return MG_OK;
+}
+
+/* The inner-outer right-hand side. With Wq != NULL (the output evaluation at a new
+ * state) the SDRE is solved there into s->Pn (the previous P kept if the solve fails);
+ * otherwise (stage 2 of the step) the step's P, s->P, is used. */
+static int rhs_io(mg_mtip *s, const double *z, const double *y, double *F, double *u,
+                  double *p, double *Wq, double *Wv) {
+    int n = s->n, N = s->N, no = s->no, ne = s->ne, nx = s->nx, i, j, st, rank = 0;
+    const double *q = z, *v = z + n;
+    const double *K = s->modal ? s->Km : s->m->K;
+    double *Pu;
+    if ((st = terms(s, z, p, 1))) return st;
+    memcpy(s->L, s->M, sizeof(double) * n * n);
+    if ((st = mg_chol(n, s->L))) return st;
+    for (j = 0; j < n; ++j) {
+        double *c = s->Minv + n * j;
+        for (i = 0; i < n; ++i) c[i] = i == j;
+        mg_chol_solve(n, s->L, c);
+    }
+    mg_gemm(n, N, n, 1.0, s->Minv, s->B, 0.0, s->G);
+    for (i = 0; i < n * n; ++i) s->X2[i] = s->C[i] + s->D[i];
+    mg_gemm(n, n, n, 1.0, s->Minv, s->X2, 0.0, s->X3);   /* M^-1 (C + D) */
+    mg_gemm(n, n, n, 1.0, s->Minv, K, 0.0, s->X1);       /* M^-1 K */
+    /* A, b, C(x) on x = (v, q_e) (THEORY 2) */
+    for (i = 0; i < nx * nx; ++i) s->Ax[i] = 0.0;
+    for (i = 0; i < nx * N; ++i) s->bx[i] = 0.0;
+    for (j = 0; j < n; ++j)
+        for (i = 0; i < n; ++i) s->Ax[i + nx * j] = -s->X3[i + n * j];
+    for (j = 0; j < ne; ++j) {
+        for (i = 0; i < n; ++i) s->Ax[i + nx * (n + j)] = -s->X1[i + n * (N + j)];
+        s->Ax[(n + j) + nx * (N + j)] = 1.0;
+    }
+    for (j = 0; j < N; ++j)
+        for (i = 0; i < n; ++i) s->bx[i + nx * j] = s->G[i + n * j];
+    mg_gemm(no, n, n, -1.0, s->J, s->X3, 0.0, s->T);     /* -J M^-1 (C + D) */
+    for (i = 0; i < no * n; ++i) s->T[i] += s->Jd[i] + s->lambda * s->J[i];
+    for (j = 0; j < n; ++j)
+        for (i = 0; i < no; ++i) s->Cx[i + no * j] = s->T[i + no * j];
+    mg_gemm(no, n, n, -1.0, s->J, s->X1, 0.0, s->T);     /* -J M^-1 K */
+    for (j = 0; j < ne; ++j)
+        for (i = 0; i < no; ++i) s->Cx[i + no * (n + j)] = s->T[i + no * (N + j)];
+    /* d = J M^-1 B with singular values clamped; Bt = b d^-1; A~ = A - Bt C */
+    mg_gemm(no, N, n, 1.0, s->J, s->G, 0.0, s->dm);
+    {
+        int c = 0;
+        if ((st = mg_clamped_inverse(N, s->dm, s->sigma_min, s->dinv, &c, s->sw))) return st;
+        if (Wq && c) s->clamped_samples++;
+    }
+    mg_gemm(nx, N, N, 1.0, s->bx, s->dinv, 0.0, s->Bt);
+    memcpy(s->Atl, s->Ax, sizeof(double) * nx * nx);
+    mg_gemm(nx, nx, N, -1.0, s->Bt, s->Cx, 1.0, s->Atl);
+    if (Wq) {
+        st = mg_care0(nx, N, s->Atl, s->Bt, s->delta, s->Pn, &rank,
+                      s->cw, mg_care0_work_size(nx, N));
+        if (st) { memcpy(s->Pn, s->P, sizeof(double) * nx * nx); s->sdre_failures++; }
+        else s->sdre_rank = rank;
+        Pu = s->Pn;
+    } else {
+        Pu = s->P;
+    }
+    /* c^ = C x + Bt^T P x;  static inner inverse A~ xb = -Bt y, y^ = Bt^T P xb + y */
+    for (i = 0; i < n; ++i) s->xv[i] = v[i];
+    for (i = 0; i < ne; ++i) s->xv[n + i] = q[N + i];
+    memcpy(s->Alu, s->Atl, sizeof(double) * nx * nx);
+    if ((st = mg_lu(nx, s->Alu, s->piv_x))) return st;
+    mg_gemv(nx, N, -1.0, s->Bt, y, 0.0, s->xb);
+    mg_lu_solve(nx, s->Alu, s->piv_x, s->xb);
+    /* c^ = C x + Bt^T P x  (in jdq, free after terms) */
+    mg_gemv(nx, nx, 1.0, Pu, s->xv, 0.0, s->px);
+    mg_gemv(no, nx, 1.0, s->Cx, s->xv, 0.0, s->jdq);
+    for (i = 0; i < no; ++i)
+        for (j = 0; j < nx; ++j) s->jdq[i] += s->Bt[j + nx * i] * s->px[j];
+    /* y^ - c^ = y + Bt^T P xb - c^  (in a0), u = d^-1 (y^ - c^) */
+    mg_gemv(nx, nx, 1.0, Pu, s->xb, 0.0, s->px);
+    for (i = 0; i < no; ++i) {
+        double acc = y[i] - s->jdq[i];
+        for (j = 0; j < nx; ++j) acc += s->Bt[j + nx * i] * s->px[j];
+        s->a0[i] = acc;
+    }
+    mg_gemv(N, N, 1.0, s->dinv, s->a0, 0.0, u);
+    /* vdot = -M^-1 (h + D v + K q) + M^-1 B u */
+    for (i = 0; i < n; ++i) s->t1[i] = s->h[i];
+    mg_gemv(n, n, 1.0, s->D, v, 1.0, s->t1);
+    mg_gemv(n, n, 1.0, K, q, 1.0, s->t1);
+    for (i = 0; i < n; ++i) F[i] = v[i];
+    mg_gemv(n, n, -1.0, s->Minv, s->t1, 0.0, F + n);
+    mg_gemv(n, N, 1.0, s->G, u, 1.0, F + n);
+    if (Wq) { /* W from the closed loop A~ - Bt Bt^T P, in z = (q, v) coordinates */
+        for (j = 0; j < nx; ++j)
+            for (i = 0; i < N; ++i) {
+                double acc = 0;
+                int k;
+                for (k = 0; k < nx; ++k) acc += s->Bt[k + nx * i] * Pu[k + nx * j];
+                s->Cx[i + N * j] = acc;
+            }
+        memcpy(s->Alu, s->Atl, sizeof(double) * nx * nx);
+        mg_gemm(nx, nx, N, -1.0, s->Bt, s->Cx, 1.0, s->Alu);
+        for (j = 0; j < n; ++j)
+            for (i = 0; i < n; ++i) {
+                Wv[i + n * j] = s->Alu[i + nx * j];
+                Wq[i + n * j] = j < N ? 0.0 : s->Alu[i + nx * (n + j - N)];
+            }
+        if (!mg_all_finite(Wq, n * n) || !mg_all_finite(Wv, n * n)) return MG_E_DIVERGED;
+    }
+    if (!mg_all_finite(F, 2 * n) || !mg_all_finite(u, N)) return MG_E_DIVERGED;
+    return MG_OK;
+}
+
+static int rhs(mg_mtip *s, const double *z, const double *y, double *F, double *u,
+               double *p, double *Wq, double *Wv) {
+    return s->io ? rhs_io(s, z, y, F, u, p, Wq, Wv) : rhs_mtip(s, z, y, F, u, p, Wq, Wv);
 }
 
 int mg_damping(const mg_model *m, double d, double zeta, double rigid, double *D,
@@ -313,6 +435,40 @@ int mg_mtip_init_modal(mg_mtip *s, const mg_model *m, const mg_mtip_modal_params
     return MG_OK;
 }
 
+static int io_setup(mg_mtip *t, const mg_io_params *p) {
+    int i;
+    if (!mg_all_finite(&p->sigma_min, 1) || !mg_all_finite(&p->delta, 1)) return MG_E_NONFINITE;
+    if (!(p->sigma_min > 0) || p->delta < 0) return MG_E_ARG;
+    t->io = 1; t->mu = 1.0; t->nx = t->n + t->ne;
+    t->sigma_min = p->sigma_min; t->delta = p->delta;
+    for (i = 0; i < t->nx * t->nx; ++i) { t->P[i] = 0.0; t->Pn[i] = 0.0; }
+    return MG_OK;
+}
+
+int mg_io_init(mg_mtip *s, const mg_model *m, const mg_io_params *p, const double *theta0,
+               double *rwork, size_t n_real, mg_int *iwork, size_t n_int) {
+    mg_mtip_params mp;
+    int st;
+    if (!p) return MG_E_ARG;
+    mp.mu = 1.0; mp.lambda = p->lambda; mp.D = p->D; mp.Ts = p->Ts;
+    if ((st = mg_mtip_init(s, m, &mp, theta0, rwork, n_real, iwork, n_int))) return st;
+    if ((st = io_setup(s, p))) { s->m = 0; return st; }
+    return MG_OK;
+}
+
+int mg_io_init_modal(mg_mtip *s, const mg_model *m, const mg_io_params *p,
+                     const mg_mtip_modal_params *mp, const double *theta0, double *rwork,
+                     size_t n_real, mg_int *iwork, size_t n_int) {
+    mg_mtip_modal_params q;
+    int st;
+    if (!p || !mp) return MG_E_ARG;
+    q = *mp;
+    q.mu = 1.0; q.lambda = p->lambda; q.Ts = p->Ts;
+    if ((st = mg_mtip_init_modal(s, m, &q, theta0, rwork, n_real, iwork, n_int))) return st;
+    if ((st = io_setup(s, p))) { s->m = 0; return st; }
+    return MG_OK;
+}
+
 void mg_mtip_modal_frequencies(const mg_mtip *s, double *omega) {
     int j;
     if (!s || !omega || !s->modal) return;
@@ -366,6 +522,7 @@ int mg_mtip_step(mg_mtip *s, const double *p_d, const double *pd_d, const double
     sw = s->Wv; s->Wv = s->Wvn; s->Wvn = sw;
     sw = s->u; s->u = s->un; s->un = sw;
     sw = s->p; s->p = s->pn; s->pn = sw;
+    if (s->io) { sw = s->P; s->P = s->Pn; s->Pn = sw; }
     memcpy(s->y_prev, y, sizeof(double) * no);
     s->k += 1;
     memcpy(tau, s->u, sizeof(double) * N);

@@ -35,9 +35,24 @@ typedef struct {
     const double *theta_star; /* N joint angles the modes are frozen at */
 } mg_mtip_modal_params;
 
+/* SDRE inner-outer factorised inverse (THEORY 4): the true tip (mu = 1), d's singular
+ * values raised to sigma_min, the Q = 0 SDRE solved once per sample (mg_sdre.h). */
+typedef struct {
+    double lambda, Ts;
+    const double *D;   /* full model: n_q x n_q feedforward damping */
+    double sigma_min;  /* d's singular values below this are raised to it (thesis: 0.05) */
+    double delta;      /* eigenvalues of A~ with Re <= delta count as stable [1/s] */
+} mg_io_params;
+
 typedef struct {
     const mg_model *m;
-    int n, N, no, ne, modal;
+    int n, N, no, ne, modal, io;
+    /* inner-outer: x = (v, q_e) of dimension nx; the last P (kept when a solve fails) */
+    int nx, sdre_rank;
+    long sdre_failures, clamped_samples;
+    double sigma_min, delta;
+    double *Ax, *bx, *Cx, *dinv, *Atl, *Alu, *Bt, *P, *Pn, *xv, *xb, *px, *cw, *sw;
+    mg_int *piv_x;
     double mu, lambda, Ts;
     long k;            /* samples taken */
     /* modal model (THEORY 5): Phi (N x ne), Qe (ne x ne), Omega^2 (ne), and the constant
@@ -61,6 +76,13 @@ int mg_mtip_init(mg_mtip *s, const mg_model *m, const mg_mtip_params *p,
 int mg_mtip_init_modal(mg_mtip *s, const mg_model *m, const mg_mtip_modal_params *p,
                        const double *theta0, double *rwork, size_t n_real, mg_int *iwork,
                        size_t n_int);
+/* The inner-outer inverse, full model (damping matrix p->D) or modal (modes frozen at
+ * mp->theta_star, damping from mp; mp->mu is ignored); stepped by mg_mtip_step. */
+int mg_io_init(mg_mtip *s, const mg_model *m, const mg_io_params *p, const double *theta0,
+               double *rwork, size_t n_real, mg_int *iwork, size_t n_int);
+int mg_io_init_modal(mg_mtip *s, const mg_model *m, const mg_io_params *p,
+                     const mg_mtip_modal_params *mp, const double *theta0, double *rwork,
+                     size_t n_real, mg_int *iwork, size_t n_int);
 /* Natural frequencies Omega (n_elastic, ascending) of a modal inverse. */
 void mg_mtip_modal_frequencies(const mg_mtip *s, double *omega);
 /* p_d may be NULL (unused by this inverse); pd_d, pdd_d have n_out entries. */

@@ -24,8 +24,7 @@ int mg_simulate(const mg_model *m, int ff, const void *ff_params, const mg_loop_
         !p_ff || !done || !rwork || !iwork || K < 0)
         return MG_E_ARG;
     if (lp && (!tau || !p_tip || !q)) return MG_E_ARG;
-    if (ff != MG_FF_MODIFIED_TIP && ff != MG_FF_RIGID && ff != MG_FF_MODIFIED_TIP_MODAL)
-        return MG_E_ARG;
+    if (ff < MG_FF_MODIFIED_TIP || ff > MG_FF_INNER_OUTER_MODAL) return MG_E_ARG;
     if (ff != MG_FF_RIGID && !ff_params) return MG_E_ARG;
     *done = 0;
     N = m->n_joints; no = m->n_out; n = m->n_q;
@@ -37,9 +36,16 @@ int mg_simulate(const mg_model *m, int ff, const void *ff_params, const mg_loop_
     else if (ff == MG_FF_MODIFIED_TIP)
         st = mg_mtip_init(&mt, m, (const mg_mtip_params *)ff_params, theta0, rwork, wf.n_real,
                           iwork, wf.n_int);
-    else
+    else if (ff == MG_FF_MODIFIED_TIP_MODAL)
         st = mg_mtip_init_modal(&mt, m, (const mg_mtip_modal_params *)ff_params, theta0, rwork,
                                 wf.n_real, iwork, wf.n_int);
+    else if (ff == MG_FF_INNER_OUTER)
+        st = mg_io_init(&mt, m, (const mg_io_params *)ff_params, theta0, rwork, wf.n_real,
+                        iwork, wf.n_int);
+    else
+        st = mg_io_init_modal(&mt, m, &((const mg_io_modal_params *)ff_params)->io,
+                              &((const mg_io_modal_params *)ff_params)->modal, theta0, rwork,
+                              wf.n_real, iwork, wf.n_int);
     if (st) return st;
     if (lp && (st = mg_loop_init(&lo, m, lp, theta0, rwork + wf.n_real, wl.n_real,
                                  iwork + wf.n_int, wl.n_int)))

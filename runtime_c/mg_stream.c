@@ -1,7 +1,8 @@
 /* mg_stream.c - the feedforward as a filter: tip samples on stdin, torques out.
  *
  * Built per model by `modelgen stream` (-DMODEL_HEADER="<m>_model.h" -DMODEL=<m>_model).
- * argv: ff (modified-tip | rigid), mu, lambda, d, zeta, rigid_damping, Ts, theta0[N].
+ * argv: ff (modified-tip | inner-outer | rigid), mu, lambda, d, zeta, rigid_damping, Ts,
+ * theta0[N] (inner-outer: full model, d's singular values clamped at 0.05).
  * Each input line: p_d, pd_d, pdd_d (n_out numbers each; spaces or commas; '#' comments).
  * Each output line: tau_ff[N] theta_d[N] thetad_d[N] p_ff[n_out], or on a bad sample
  * a message on stderr naming the line (the controller would hold its last torque).
@@ -37,7 +38,7 @@ int main(int argc, char **argv) {
     static double rw[RW], D[MAXN * MAXN], dw[2 * MAXN * MAXN + MAXN];
     static mg_int iw[IW];
     const mg_model *m = &MODEL;
-    int N = m->n_joints, no = m->n_out, n = m->n_q, rigid, i, st, bad = 0;
+    int N = m->n_joints, no = m->n_out, n = m->n_q, rigid, io, i, st, bad = 0;
     double x[3 * MAXN], th0[MAXN], tau[MAXN], th[MAXN], thd[MAXN], pff[MAXN];
     char line[4096];
     long ln = 0;
@@ -46,12 +47,13 @@ int main(int argc, char **argv) {
     mg_mtip_params p;
     mg_worksize ws;
     if (argc != 8 + N || n > MAXN) {
-        fprintf(stderr, "usage: %s modified-tip|rigid mu lambda d zeta rigid_damping Ts theta0[%d]\n",
+        fprintf(stderr, "usage: %s modified-tip|inner-outer|rigid mu lambda d zeta rigid_damping Ts theta0[%d]\n",
                 argv[0], N);
         return 2;
     }
     rigid = strcmp(argv[1], "rigid") == 0;
-    if (!rigid && strcmp(argv[1], "modified-tip") != 0) {
+    io = strcmp(argv[1], "inner-outer") == 0;
+    if (!rigid && !io && strcmp(argv[1], "modified-tip") != 0) {
         fprintf(stderr, "unknown feedforward '%s'\n", argv[1]);
         return 2;
     }
@@ -64,7 +66,13 @@ int main(int argc, char **argv) {
         st = mg_damping(m, atof(argv[4]), atof(argv[5]), atof(argv[6]), D, dw,
                         sizeof dw / sizeof dw[0]);
         p.mu = atof(argv[2]); p.lambda = atof(argv[3]); p.D = D; p.Ts = atof(argv[7]);
-        if (!st) st = mg_mtip_init(&mt, m, &p, th0, rw, RW, iw, IW);
+        if (!st && io) {
+            mg_io_params q;
+            q.lambda = p.lambda; q.Ts = p.Ts; q.D = D; q.sigma_min = 0.05; q.delta = 1e-6;
+            st = mg_io_init(&mt, m, &q, th0, rw, RW, iw, IW);
+        } else if (!st) {
+            st = mg_mtip_init(&mt, m, &p, th0, rw, RW, iw, IW);
+        }
     }
     if (st) { fprintf(stderr, "init: %s\n", mg_status_str(st)); return 2; }
     while (fgets(line, sizeof line, stdin)) {

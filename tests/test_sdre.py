@@ -1,0 +1,145 @@
+"""runtime_c/mg_sdre.c (the Q = 0 Riccati solver) and the inner-outer inverse step,
+against scipy: solve_continuous_are where it is valid, an ordered-Schur numpy reference
+(refsim.care0) everywhere; residual, symmetry, semi-definiteness, rank, closed loop."""
+import ctypes
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+
+from modelgen import kinematics, manoeuvres, refsim, spec, stability
+from modelgen.bodies import damping
+from modelgen.runtime import Runtime
+
+TH = spec.load("thesis-3dof")
+P_ = ctypes.POINTER(ctypes.c_double)
+
+
+@pytest.fixture(scope="module")
+def rt():
+    r = Runtime(TH)
+    L = r.lib
+    L.mg_care0_work_size.restype = ctypes.c_size_t
+    L.mg_care0.argtypes = [ctypes.c_int, ctypes.c_int, P_, P_, ctypes.c_double, P_,
+                           ctypes.POINTER(ctypes.c_int), P_, ctypes.c_size_t]
+    return r
+
+
+def care0_c(rt, A, B, delta=1e-6):
+    n, m = B.shape
+    A, B = np.asfortranarray(A, float), np.asfortranarray(B, float)
+    P = np.full((n, n), -7.0, order="F")
+    w = np.zeros(rt.lib.mg_care0_work_size(n, m))
+    r = ctypes.c_int(-1)
+    st = rt.lib.mg_care0(n, m, A.ctypes.data_as(P_), B.ctypes.data_as(P_), delta,
+                         P.ctypes.data_as(P_), ctypes.byref(r), w.ctypes.data_as(P_), w.size)
+    return st, np.array(P), r.value
+
+
+def check_solution(A, B, P, r, delta, tol):
+    S = B @ B.T
+    scale = max(1.0, np.abs(A).max() * np.abs(P).max(), np.abs(P @ S @ P).max())
+    assert np.abs(P @ A + A.T @ P - P @ S @ P).max() <= tol * scale
+    assert np.array_equal(P, P.T)
+    assert np.linalg.eigvalsh(P).min() >= -tol * max(1.0, np.abs(P).max())
+    ev = np.linalg.eigvals(A)
+    assert r == np.sum(ev.real > delta)
+    if r:
+        assert np.linalg.matrix_rank(P, tol=1e-9 * np.abs(P).max()) == r
+    assert np.linalg.eigvals(A - S @ P).real.max() <= max(delta, 1e-9) + 1e-9
+
+
+def _cond_Y(A, B, delta):
+    T, Z, sdim = sla.schur(A, output="complex", sort=lambda x: x.real <= delta)
+    if sdim == A.shape[0]:
+        return 1.0
+    F = Z[:, sdim:].conj().T @ B
+    return np.linalg.cond(sla.solve_continuous_lyapunov(T[sdim:, sdim:], F @ F.conj().T))
+
+
+def test_random_matrices_against_schur_reference_and_scipy(rt):
+    rng = np.random.default_rng(1)
+    checked_scipy = 0
+    for _ in range(200):
+        n, m = int(rng.integers(1, 14)), int(rng.integers(1, 4))
+        A, B = rng.normal(size=(n, n)), rng.normal(size=(n, m))
+        st, P, r = care0_c(rt, A, B)
+        assert st == 0
+        kappa = _cond_Y(A, B, 1e-6)
+        check_solution(A, B, P, r, 1e-6, 1e-13 * kappa + 1e-11)
+        Pr, rr = refsim.care0(A, B)
+        assert rr == r
+        assert np.abs(P - Pr).max() <= (1e-12 * kappa + 1e-11) * max(1, np.abs(Pr).max())
+        ev = np.linalg.eigvals(A)
+        if np.abs(ev.real).min() > 0.05 and kappa < 1e6:   # scipy's CARE is valid here
+            Ps = sla.solve_continuous_are(A, B, np.zeros((n, n)), np.eye(m))
+            assert np.abs(P - Ps).max() <= 1e-8 * max(1, np.abs(Ps).max())
+            checked_scipy += 1
+    assert checked_scipy > 50
+
+
+def test_hurwitz_gives_zero_and_uncontrollable_unstable_mode_fails(rt):
+    A = np.diag([-1.0, -2.0, -3.0])
+    st, P, r = care0_c(rt, A, np.ones((3, 1)))
+    assert st == 0 and r == 0 and not P.any()
+    A = np.diag([-1.0, 2.0, 0.5])
+    B = np.array([[1.0], [0.0], [1.0]])             # the +2 mode is unreachable
+    st, P, r = care0_c(rt, A, B)
+    assert st == 3 and np.all(P == -7.0)            # MG_E_SINGULAR, P untouched
+    with pytest.raises(refsim.RuntimeFailure):
+        refsim.care0(A, B)
+
+
+def test_near_imaginary_axis(rt):
+    """Re lambda <= delta counts as stable; a pair just outside gives a finite, valid P.
+    (scipy's CARE silently returns a non-stabilising P with eigenvalues on the axis.)"""
+    rng = np.random.default_rng(2)
+    for eps in (0.0, 1e-9, 1e-7, 1e-5, 1e-3):
+        R = np.array([[eps, 5.0], [-5.0, eps]])
+        Q, _ = np.linalg.qr(rng.normal(size=(5, 5)))
+        A = Q @ sla.block_diag(R, np.diag([-1.0, -0.5, 2.0])) @ Q.T
+        B = rng.normal(size=(5, 2))
+        st, P, r = care0_c(rt, A, B, delta=1e-6)
+        assert st == 0 and np.all(np.isfinite(P))
+        assert r == (3 if eps > 1e-6 else 1)
+        check_solution(A, B, P, r, 1e-6, 1e-9 * _cond_Y(A, B, 1e-6))
+
+
+def test_real_matrices_along_the_line_manoeuvre(rt):
+    """A~ of the thesis-3dof inverse (full model, mu = 1) along the line: eigenvalues
+    cross the axis as the configuration changes; P is right at every sample."""
+    tr = manoeuvres.get("line", TH)
+    D = damping(TH, d=0.03, rigid=0.01)
+    ranks = set()
+    for k in range(0, len(tr.t), 125):
+        th = kinematics.ik(TH, tr.p[k], branch=-1)
+        At = stability.zero_dynamics_matrix(TH, th, 1.0, 30.0, D)
+        io = refsim.InnerOuter(TH, 30.0, D, th, 1e-3)
+        Bt = None
+        z = np.r_[th, np.zeros(TH.n_q + TH.n_elastic)]
+        M, C, J, Jd, p = io.terms(z)
+        G = np.linalg.solve(M, io.B)
+        dinv, _ = refsim.clamped_inverse(J @ G, 0.05)
+        Bt = np.vstack([G, np.zeros((TH.n_elastic, TH.n_joints))]) @ dinv
+        st, P, r = care0_c(rt, At, Bt)
+        assert st == 0
+        ranks.add(r)
+        check_solution(At, Bt, P, r, 1e-6, 1e-10 * _cond_Y(At, Bt, 1e-6))
+        Pr, rr = refsim.care0(At, Bt)
+        assert rr == r and np.abs(P - Pr).max() <= 1e-8 * max(1, np.abs(Pr).max())
+    assert max(ranks) > 0      # the true tip is nonminimum phase: unstable zeros exist
+
+
+def test_inner_outer_step_matches_reference(rt):
+    tr = manoeuvres.get("line", TH)
+    th0 = kinematics.ik(TH, tr.p[0], branch=-1)
+    D = damping(TH, d=0.03, rigid=0.01)
+    K = 400
+    c = rt.simulate((tr.p[:K], tr.pd[:K], tr.pdd[:K]), ff="inner-outer", theta0=th0, lam=30,
+                    D=D, loop=False)
+    ref = refsim.InnerOuter(TH, 30.0, D, th0, 1e-3)
+    out = [ref.step(tr.p[k], tr.pd[k], tr.pdd[k]) for k in range(K)]
+    for i, key in enumerate(("tau_ff", "theta_d", "thetad_d", "p_ff")):
+        b = np.array([o[i] for o in out])
+        err = (np.abs(c[key] - b) / (np.abs(b).max(axis=0) + 1e-300)).max()
+        assert err < 1e-7, (key, err)
