@@ -8,7 +8,8 @@ CFLAGS ?= -std=c99 -O2 -Wall -Wextra -Werror -pedantic
 LDLIBS ?= -lm
 MODEL = ../generated/thesis-3dof
 RT = ../runtime_c
-RT_SRC = $(RT)/mg_linalg.c $(RT)/mg_mtip.c $(RT)/mg_rigid.c $(RT)/mg_loop.c $(RT)/mg_sim.c
+RT_SRC = $(RT)/mg_linalg.c $(RT)/mg_svd.c $(RT)/mg_sdre.c $(RT)/mg_mtip.c $(RT)/mg_rigid.c \
+         $(RT)/mg_loop.c $(RT)/mg_sim.c
 CPPFLAGS = -I$(MODEL) -I$(RT)
 
 all: controller
