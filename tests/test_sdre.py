@@ -143,3 +143,63 @@ def test_inner_outer_step_matches_reference(rt):
         b = np.array([o[i] for o in out])
         err = (np.abs(c[key] - b) / (np.abs(b).max(axis=0) + 1e-300)).max()
         assert err < 1e-7, (key, err)
+
+
+class ModalInnerOuter(refsim.InnerOuter):
+    """The numpy inner-outer with THEORY section 5's modal terms (modes by scipy eigh)."""
+
+    def __init__(self, robot, lam, zeta, rigid, theta_star, theta0, Ts):
+        super().__init__(robot, lam, np.zeros((robot.n_q,) * 2), theta0, Ts)
+        N, n = self.N, self.n
+        f = {g.slot: g.fn for g in __import__("modelgen.codegen").codegen.functions(robot)}
+        self.f = f
+        qs = np.r_[theta_star, np.zeros(n - N)]
+        w, V = sla.eigh(self.md.K, np.array(f["mass"](qs)))
+        self.Phi, self.Qe, Om2 = V[:N, N:], V[N:, N:], w[N:]
+        self.K = np.diag(np.r_[np.zeros(N), Om2])
+        self.D = np.diag(np.r_[rigid * np.ones(N), 2 * zeta * np.sqrt(Om2)])
+        self.B = np.vstack([np.eye(N), self.Phi.T])
+
+    def terms(self, z):
+        N, n, f = self.N, self.n, self.f
+        er, v = z[:N], z[n:]
+        qf, vf = np.r_[er, np.zeros(n - N)], np.r_[v[:N], np.zeros(n - N)]
+        M = sla.block_diag(np.array(f["rigid_mass"](er)), np.eye(n - N))
+        C = sla.block_diag(np.array(f["rigid_coriolis"](er, v[:N])), np.zeros((n - N,) * 2))
+        J, Jd = np.array(f["jac"](qf)), np.array(f["jdot"](qf, vf))
+        Jm = np.hstack([J[:, :N], J[:, :N] @ self.Phi + J[:, N:] @ self.Qe])
+        Jdm = np.hstack([Jd[:, :N], Jd[:, :N] @ self.Phi + Jd[:, N:] @ self.Qe])
+        qE = np.r_[er + self.Phi @ z[N:n], self.Qe @ z[N:n]]
+        return M, C, Jm, Jdm, np.array(f["fk"](qE)).ravel()
+
+    def step(self, p_d, pd_d, pdd_d):
+        u, _, _, p = super().step(p_d, pd_d, pdd_d)
+        N, n = self.N, self.n
+        return u, self.z[:N] + self.Phi @ self.z[N:n], self.z[n:n + N] + self.Phi @ self.z[n + N:], p
+
+
+def test_modal_inner_outer_matches_reference(rt):
+    tr = manoeuvres.get("line", TH)
+    th0 = kinematics.ik(TH, tr.p[0], branch=-1)
+    ths = kinematics.ik(TH, tr.p[-1], branch=-1)
+    K = 300
+    c = rt.simulate((tr.p[:K], tr.pd[:K], tr.pdd[:K]), ff="inner-outer-modal", theta0=th0,
+                    lam=30, modal_damping=(0.0, 0.5, 0.01), theta_star=ths, loop=False)
+    ref = ModalInnerOuter(TH, 30.0, 0.5, 0.01, ths, th0, 1e-3)
+    out = [ref.step(tr.p[k], tr.pd[k], tr.pdd[k]) for k in range(K)]
+    for i, key in enumerate(("tau_ff", "theta_d", "thetad_d", "p_ff")):
+        b = np.array([o[i] for o in out])
+        err = (np.abs(c[key] - b) / (np.abs(b).max(axis=0) + 1e-300)).max()
+        assert err < 1e-7, (key, err)
+
+
+def test_modal_inner_outer_line_magnitudes(rt):
+    """thesis-3dof, modal, zeta = 0.5, lambda = 30, line: the tip reaches close to the end
+    point and the errors have the magnitude of THEORY section 7 (feedforward L_inf y 2.53,
+    phi 0.053; simulation y 4.32, phi 3.00; x 1e-2)."""
+    from modelgen.simulate import Settings, run
+    res = run(TH, "line", Settings(ff="inner-outer", model="modal", zeta=0.5), rt)
+    ff, cl = res.ff_metrics, res.cl_metrics
+    assert np.all(np.abs(cl["final"][:2]) < 0.02)            # within 2 cm of the end point
+    assert ff["Linf"][1] < 2 * 0.0253 and ff["Linf"][2] < 2 * 0.00053 * 10
+    assert cl["Linf"][1] < 2 * 0.0432 and cl["Linf"][2] < 2 * 0.0300
