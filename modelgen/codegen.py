@@ -53,13 +53,14 @@ class GenFunction:
         return self.fn.name()
 
 
-@lru_cache(maxsize=16)
-def functions(robot: Robot) -> tuple[GenFunction, ...]:
-    """The CasADi functions of a model, named <model>_<slot>, CSE applied (cached)."""
+@lru_cache(maxsize=32)
+def functions(robot: Robot, cse: bool = True) -> tuple[GenFunction, ...]:
+    """The CasADi functions of a model, named <model>_<slot> (cached). cse=False gives
+    the same outputs without common-subexpression elimination, for operation counts."""
     dv = derive(robot)
     m = robot.cname
     q, qd = dv.q, dv.qd
-    opts = {"cse": True}
+    opts = {"cse": True} if cse else {}
     d = ca.densify
 
     def F(slot, ins, outs, names_in, names_out, doc):

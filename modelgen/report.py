@@ -13,7 +13,6 @@ dates, no absolute paths), so two documents can be diffed.
 """
 from __future__ import annotations
 
-import inspect
 import math
 import re
 from dataclasses import dataclass
@@ -30,9 +29,8 @@ from sympy.printing.str import StrPrinter
 from . import __version__
 from . import shapes
 from .bodies import body_integrals
-from .chain import Derivation, derive, rigid_expressions
+from .chain import Derivation, derive
 from .codegen import GenFunction, functions
-from .kinematics import closed_form_ik, has_closed_form
 from .spec import Robot
 
 FORMATS = ("md", "tex")
@@ -458,42 +456,10 @@ class OpCount:
     nodes_after: int
 
 
-def _uncse_outputs(robot: Robot, dv: Derivation) -> dict:
-    """The outputs codegen.functions builds each slot from, before CSE."""
-    q, qd = dv.q, dv.qd
-    th, thd, Mrr, Crr, Jr, Jrd, pr = rigid_expressions(dv)
-    out = {"fk": ([q], [dv.p]), "jac": ([q], [dv.J]),
-           "jdot": ([q, qd], [ca.jtimes(dv.J, q, qd)]), "jdot_qd": ([q, qd], [dv.Jdqd]),
-           "mass": ([q], [dv.M]), "coriolis": ([q, qd], [dv.C]), "bias": ([q, qd], [dv.h]),
-           "bundle": ([q, qd], [dv.M, dv.h, dv.p, dv.J, dv.Jdqd]),
-           "rigid_fk": ([th], [pr]), "rigid_jac": ([th], [Jr]),
-           "rigid_jdot_qd": ([th, thd], [Jrd]), "rigid_mass": ([th], [Mrr]),
-           "rigid_coriolis": ([th, thd], [Crr])}
-    if has_closed_form(robot):
-        p, br, thik, ok = closed_form_ik(robot)
-        out["rigid_ik"] = ([p, br], [thik, ok])
-    return out
-
-
 def uncse_functions(robot: Robot) -> dict:
-    """slot -> the generated function's outputs built without CSE.
-
-    A CSE'd casadi.Function cannot give back its original graph (evaluating it
-    symbolically returns the shared one), so the outputs are rebuilt: by codegen itself
-    when `functions` takes a `cse` flag, else from the same derivation expressions
-    (tests check both agree numerically with the generated functions).
-    """
-    if "cse" in inspect.signature(functions).parameters:
-        return {g.slot: g.fn for g in functions(robot, cse=False)}
-    dv = derive(robot)
-    out = {}
-    for g in functions(robot):
-        spec = _uncse_outputs(robot, dv).get(g.slot)
-        if spec is not None:
-            ins, outs = spec
-            out[g.slot] = ca.Function(g.fn.name() + "_nocse", ins,
-                                      [ca.densify(o) for o in outs])
-    return out
+    """slot -> the generated function's outputs built without CSE (by codegen itself: a
+    CSE'd casadi.Function cannot give back its original graph)."""
+    return {g.slot: g.fn for g in functions(robot, cse=False)}
 
 
 def _same_signature(f: ca.Function, g: GenFunction) -> bool:
