@@ -126,7 +126,8 @@ def test_real_matrices_along_the_line_manoeuvre(rt):
         ranks.add(r)
         check_solution(At, Bt, P, r, 1e-6, 1e-10 * _cond_Y(At, Bt, 1e-6))
         Pr, rr = refsim.care0(At, Bt)
-        assert rr == r and np.abs(P - Pr).max() <= 1e-8 * max(1, np.abs(Pr).max())
+        kappa = _cond_Y(At, Bt, 1e-6)
+        assert rr == r and np.abs(P - Pr).max() <= (1e-12 * kappa + 1e-9) * max(1, np.abs(Pr).max())
     assert max(ranks) > 0      # the true tip is nonminimum phase: unstable zeros exist
 
 
