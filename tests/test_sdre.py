@@ -204,3 +204,29 @@ def test_modal_inner_outer_line_magnitudes(rt):
     assert np.all(np.abs(cl["final"][:2]) < 0.02)            # within 2 cm of the end point
     assert ff["Linf"][1] < 2 * 0.0253 and ff["Linf"][2] < 2 * 0.00053 * 10
     assert cl["Linf"][1] < 2 * 0.0432 and cl["Linf"][2] < 2 * 0.0300
+
+
+def test_eigenvalue_crossing_the_axis(rt):
+    """Sweeping mu through mu_max moves zeros of A~_mu across the imaginary axis: the
+    rank of P follows the unstable count, and P shrinks continuously to 0 as an eigenvalue
+    reaches the axis (Y ~ |F|^2 / 2 Re(lambda)), never garbage."""
+    D = damping(TH, d=0.03, rigid=0.01)
+    th = np.array([0.0, 1.2, -1.5])
+    G = np.linalg.solve(np.array(refsim.model(TH).dyn(np.r_[th, np.zeros(4)], np.zeros(7))[0]),
+                        np.vstack([np.eye(3), np.zeros((4, 3))]))
+    scan = stability.mu_max(TH, th, 30.0, D)
+    ranks, sizes = [], []
+    for mu in np.linspace(scan.mu_max - 0.01, 1.0, 41):
+        At = stability.zero_dynamics_matrix(TH, th, mu, 30.0, D)
+        J = np.array(refsim.model(TH).full(np.r_[th, np.zeros(4)], np.zeros(7))[3])
+        Jmu = J.copy()
+        Jmu[:, 3:] *= mu
+        Bt = np.vstack([G, np.zeros((4, 3))]) @ np.linalg.inv(Jmu @ G)
+        st, P, r = care0_c(rt, At, Bt)
+        assert st == 0 and np.all(np.isfinite(P))
+        check_solution(At, Bt, P, r, 1e-6, 1e-9 * _cond_Y(At, Bt, 1e-6))
+        ranks.append(r)
+        sizes.append(np.abs(P).max())
+    assert ranks[0] == 0 and ranks[-1] > 0 and sorted(ranks) == ranks
+    first = ranks.index(next(r for r in ranks if r > 0))
+    assert sizes[first] < sizes[-1]          # small P just after the crossing, growing after
