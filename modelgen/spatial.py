@@ -1,0 +1,754 @@
+"""Rigid spatial serial arms (from URDF): CasADi SX derivation, C generation, checks.
+
+Conventions (those of Pinocchio, against which the tests compare):
+- body i frame = body i-1 frame * (R0_i, p0_i) * rotation(axis_i, q_i); the root link is
+  the world frame; gravity is a world vector (default [0, 0, -9.81]).
+- M(q) joint-space inertia, h(q, qd) Coriolis and centrifugal torques, g(q) gravity
+  torques, tau = M qdd + h + g (inverse dynamics), nle = h + g.
+- pose of the end frame: position p (3) and rotation matrix R (3 x 3, world <- end).
+- Jacobian 6 x n of the end frame, rows [linear; angular], both in world axes, linear
+  part the velocity of the end frame's origin: Pinocchio's LOCAL_WORLD_ALIGNED.
+
+Derivation (see `derive`): the spatial algebra is written out scalar by scalar on Python
+lists whose constant entries stay Python floats, so every zero of the URDF's offsets and
+axes folds away before CasADi sees it, and each joint transform is applied in two stages
+(the constant origin, then an elementary rotation about a coordinate axis; a general
+axis is first rotated onto z by a constant change of the body frame). Inverse
+dynamics, h, g and h + g are recursive Newton-Euler (O(n)); M is the composite rigid
+body algorithm in local frames (O(n^2)). `formulations()` builds the alternatives
+(tau = M qdd + h + g, M = sum J_i^T I_i J_i) so their cost can be compared: see
+`benchmarks/pinocchio_bench.py` and the numbers in the module's tests.
+
+Plant/model mismatch: `mass_s(q, s)` and `nle_s(q, qd, s)` take a per-body factor s
+(n entries) multiplying each body's whole spatial inertia (mass, first moment, rotational
+inertia: the link's mass scaled with its centre of mass and radius of gyration kept).
+M, h and g are linear in the inertias, so one generated model serves any mismatch at run
+time; with s = 1 the products by 1.0 are exact, i.e. the plant equals the nominal model
+bit for bit.
+"""
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from . import __version__
+from .urdf import RigidArm
+
+# descriptor slots, in the order of mg_rigid_model (runtime_c/mg_rigid_model.h)
+SLOTS = ("mass", "bias", "gravity_torque", "nle", "id", "fk", "jac", "mass_s", "nle_s")
+DOCS = {
+    "mass": "q -> M[n x n] joint-space inertia",
+    "bias": "q, qd -> h[n] Coriolis and centrifugal torques",
+    "gravity_torque": "q -> g[n] gravity torques",
+    "nle": "q, qd -> h + g [n]",
+    "id": "q, qd, qdd -> tau = M qdd + h + g [n] (inverse dynamics)",
+    "fk": "q -> p[3], R[3 x 3] end frame position and orientation (world)",
+    "jac": "q -> J[6 x n] end frame Jacobian, rows [linear; angular], world axes",
+    "mass_s": "q, s -> M with body i's spatial inertia scaled by s[i]",
+    "nle_s": "q, qd, s -> h + g with body i's spatial inertia scaled by s[i]",
+}
+RUNTIME = Path(__file__).resolve().parent.parent / "runtime_c"
+
+
+# ------------------------------------------------------------------ 3-vector algebra
+# vectors: lists of 3 entries, each a Python float or a CasADi SX scalar
+
+def _add(a, b):
+    return [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+
+
+def _sub(a, b):
+    return [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+
+
+def _scale(s, a):
+    return [s * a[0], s * a[1], s * a[2]]
+
+
+def _cross(a, b):
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _mv(R, v):
+    """R v for R a 3x3 list of rows."""
+    return [R[i][0] * v[0] + R[i][1] * v[1] + R[i][2] * v[2] for i in range(3)]
+
+
+def _mtv(R, v):
+    """R^T v."""
+    return [R[0][i] * v[0] + R[1][i] * v[1] + R[2][i] * v[2] for i in range(3)]
+
+
+def _mm(A, B):
+    return [[A[i][0] * B[0][j] + A[i][1] * B[1][j] + A[i][2] * B[2][j] for j in range(3)]
+            for i in range(3)]
+
+
+def _sym_rot(R, S):
+    """R S R^T for symmetric S, computing the upper triangle once."""
+    A = _mm(R, S)
+    out = [[0.0] * 3 for _ in range(3)]
+    for a in range(3):
+        for b in range(a, 3):
+            out[a][b] = A[a][0] * R[b][0] + A[a][1] * R[b][1] + A[a][2] * R[b][2]
+            out[b][a] = out[a][b]
+    return out
+
+
+def _rot(k, c, s):
+    """Rotation by angle t about coordinate axis k, given c = cos t, s = sin t."""
+    if k == 0:
+        return [[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]]
+    if k == 1:
+        return [[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]
+    return [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+
+
+def _unit(k, s=1.0):
+    e = [0.0, 0.0, 0.0]
+    e[k] = s
+    return e
+
+
+def _consts(A):
+    return [[float(v) for v in row] for row in np.asarray(A, float)]
+
+
+# ------------------------------------------------------------------ the chain, normalised
+
+@dataclass(frozen=True)
+class _Link:
+    R0: list      # constant rotation parent body -> this body's origin frame
+    p0: list      # origin in the parent body frame
+    k: int        # joint axis = sign * e_k in the body frame
+    sign: float
+    m: float
+    h: list       # first moment m c (body frame)
+    Io: list      # rotational inertia about the body origin (3x3)
+
+
+def _axis_frame(a: np.ndarray) -> np.ndarray:
+    """A rotation Ra with Ra e_z = a (a unit), entries snapped."""
+    from .urdf import _snap
+    z = np.asarray(a, float)
+    t = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(t, z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    return _snap(np.column_stack([x, y, z]))
+
+
+def chain(arm: RigidArm):
+    """Bodies with coordinate-axis joints: (links, Re, pe) with the end frame moved along."""
+    links = []
+    Rprev = np.eye(3)   # change of frame applied to the previous body (x_new = Rprev^T x_old)
+    for b in arm.bodies:
+        a = np.array(b.axis)
+        R0 = Rprev.T @ b.R0m
+        p0 = Rprev.T @ np.array(b.p0)
+        k = int(np.argmax(np.abs(a)))
+        if abs(abs(a[k]) - 1.0) < 1e-15 and np.all(np.delete(a, k) == 0):
+            Ra, sign = np.eye(3), float(np.sign(a[k]))
+        else:
+            Ra, k, sign = _axis_frame(a), 2, 1.0
+        R0 = R0 @ Ra
+        com = Ra.T @ np.array(b.com)
+        Ic = Ra.T @ b.Ic @ Ra
+        m = b.mass
+        Io = Ic + m * (com @ com * np.eye(3) - np.outer(com, com))
+        Io = 0.5 * (Io + Io.T)
+        links.append(_Link(_consts(R0), [float(v) for v in p0], k, sign, float(m),
+                           [float(v) for v in m * com], _consts(Io)))
+        Rprev = Ra
+    Re = Rprev.T @ np.array(arm.Re)
+    pe = Rprev.T @ np.array(arm.pe)
+    return links, _consts(Re), [float(v) for v in pe]
+
+
+# ------------------------------------------------------------------ transforms (two stages)
+
+def _joint_cs(L: _Link, qi):
+    return ca.cos(qi), L.sign * ca.sin(qi)
+
+
+def _motion_in(L: _Link, cs, w, v):
+    """Motion vector (w, v) of the parent body (at its origin, its axes) -> this body."""
+    w1 = _mtv(L.R0, w)
+    v1 = _mtv(L.R0, _add(v, _cross(w, L.p0)))
+    E = _rot(L.k, *cs)
+    return _mtv(E, w1), _mtv(E, v1)
+
+
+def _force_out(L: _Link, cs, n, f):
+    """Force (n about this origin, f) of this body -> the parent body's origin and axes."""
+    E = _rot(L.k, *cs)
+    n1, f1 = _mv(E, n), _mv(E, f)
+    fp = _mv(L.R0, f1)
+    return _add(_mv(L.R0, n1), _cross(L.p0, fp)), fp
+
+
+def _inertia_out(L: _Link, cs, m, h, Io):
+    """Spatial inertia (m, h, Io) in this body frame -> the parent body frame."""
+    E = _rot(L.k, *cs)
+    h1, I1 = _mv(E, h), _sym_rot(E, Io)
+    u = _mv(L.R0, h1)
+    I2 = _sym_rot(L.R0, I1)
+    p = L.p0
+    up = _dot(u, p)
+    pp = _dot(p, p)
+    out = [[0.0] * 3 for _ in range(3)]
+    for a in range(3):
+        for b in range(a, 3):
+            d = 1.0 if a == b else 0.0
+            out[a][b] = (I2[a][b] - (p[a] * u[b] + u[a] * p[b]) + 2.0 * up * d
+                         - m * (p[a] * p[b] - pp * d))
+            out[b][a] = out[a][b]
+    return m, _add(u, _scale(m, p)), out
+
+
+# ------------------------------------------------------------------ algorithms
+
+def rnea(links, q, qd, qdd, gravity, scale=None):
+    """Recursive Newton-Euler: tau for (q, qd, qdd); qd or qdd may be None (zero)."""
+    n = len(links)
+    w, v = [0.0] * 3, [0.0] * 3
+    aw, av = [0.0] * 3, [-float(x) for x in gravity]   # base acceleration -g
+    cs = [_joint_cs(L, q[i]) for i, L in enumerate(links)]
+    forces = []
+    for i, L in enumerate(links):
+        w, v = _motion_in(L, cs[i], w, v)
+        aw, av = _motion_in(L, cs[i], aw, av)
+        if qd is not None:
+            wj = _unit(L.k, L.sign * qd[i])
+            w = _add(w, wj)
+            # a += v x (S qd)
+            aw, av = _add(aw, _cross(w, wj)), _add(av, _cross(v, wj))
+        if qdd is not None:
+            aw = _add(aw, _unit(L.k, L.sign * qdd[i]))
+        # f = I a + v x* (I v)
+        n_ = _add(_mv(L.Io, aw), _cross(L.h, av))
+        f_ = _sub(_scale(L.m, av), _cross(L.h, aw))
+        if qd is not None:
+            mn = _add(_mv(L.Io, w), _cross(L.h, v))
+            mf = _sub(_scale(L.m, v), _cross(L.h, w))
+            n_ = _add(n_, _add(_cross(w, mn), _cross(v, mf)))
+            f_ = _add(f_, _cross(w, mf))
+        if scale is not None:
+            n_, f_ = _scale(scale[i], n_), _scale(scale[i], f_)
+        forces.append([n_, f_])
+    tau = [None] * n
+    for i in range(n - 1, -1, -1):
+        L = links[i]
+        n_, f_ = forces[i]
+        tau[i] = L.sign * n_[L.k]
+        if i > 0:
+            np_, fp = _force_out(L, cs[i], n_, f_)
+            forces[i - 1][0] = _add(forces[i - 1][0], np_)
+            forces[i - 1][1] = _add(forces[i - 1][1], fp)
+    return tau
+
+
+def crba(links, q, scale=None):
+    """Composite rigid body algorithm in local frames: M as an n x n list."""
+    n = len(links)
+    cs = [_joint_cs(L, q[i]) for i, L in enumerate(links)]
+    comp = []
+    for i, L in enumerate(links):
+        s = 1.0 if scale is None else scale[i]
+        comp.append([s * L.m, _scale(s, L.h), [[s * x for x in row] for row in L.Io]])
+    M = [[0.0] * n for _ in range(n)]
+    for i in range(n - 1, -1, -1):
+        L = links[i]
+        m, h, Io = comp[i]
+        e = _unit(L.k, L.sign)
+        nF, fF = _mv(Io, e), _cross(e, h)        # F = Ic S
+        M[i][i] = L.sign * nF[L.k]
+        for j in range(i, 0, -1):
+            nF, fF = _force_out(links[j], cs[j], nF, fF)
+            Lp = links[j - 1]
+            M[i][j - 1] = M[j - 1][i] = Lp.sign * nF[Lp.k]
+        if i > 0:
+            mp, hp, Ip = _inertia_out(L, cs[i], m, h, Io)
+            c = comp[i - 1]
+            c[0] = c[0] + mp
+            c[1] = _add(c[1], hp)
+            c[2] = [[c[2][a][b] + Ip[a][b] for b in range(3)] for a in range(3)]
+    return M
+
+
+def jtmj(links, q):
+    """M = sum_i J_i^T I_i J_i with body Jacobians J_i in body frames (the alternative)."""
+    n = len(links)
+    cs = [_joint_cs(L, q[i]) for i, L in enumerate(links)]
+    cols = []     # columns of the current body Jacobian: (w, v)
+    M = [[0.0] * n for _ in range(n)]
+    for i, L in enumerate(links):
+        cols = [_motion_in(L, cs[i], w, v) for w, v in cols]
+        cols.append((_unit(L.k, L.sign), [0.0] * 3))
+        IJ = [(_add(_mv(L.Io, w), _cross(L.h, v)), _sub(_scale(L.m, v), _cross(L.h, w)))
+              for w, v in cols]
+        for a in range(i + 1):
+            for b in range(a, i + 1):
+                val = _dot(cols[a][0], IJ[b][0]) + _dot(cols[a][1], IJ[b][1])
+                M[a][b] = M[a][b] + val
+                M[b][a] = M[a][b]
+    return M
+
+
+def kinematics(links, Re, pe, q):
+    """World pose (p, R) of the end frame and its 6 x n Jacobian (LOCAL_WORLD_ALIGNED)."""
+    R = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    p = [0.0] * 3
+    axes, origins = [], []
+    for i, L in enumerate(links):
+        p = _add(p, _mv(R, L.p0))
+        R = _mm(_mm(R, L.R0), _rot(L.k, *_joint_cs(L, q[i])))
+        axes.append([L.sign * R[r][L.k] for r in range(3)])
+        origins.append(p)
+    pE = _add(p, _mv(R, pe))
+    RE = _mm(R, Re)
+    J = []
+    for z, o in zip(axes, origins):
+        J.append(_cross(z, _sub(pE, o)) + z)
+    return pE, RE, J
+
+
+# ------------------------------------------------------------------ derivation
+
+@dataclass
+class Derivation:
+    q: ca.SX
+    qd: ca.SX
+    qdd: ca.SX
+    s: ca.SX
+    M: ca.SX
+    h: ca.SX
+    g: ca.SX
+    nle: ca.SX
+    tau: ca.SX
+    p: ca.SX
+    R: ca.SX
+    J: ca.SX
+    M_s: ca.SX
+    nle_s: ca.SX
+
+
+def _col(xs):
+    return ca.vertcat(*[ca.SX(x) if isinstance(x, float) else x for x in xs])
+
+
+def _mat(rows):
+    return ca.vertcat(*[ca.horzcat(*[ca.SX(x) if isinstance(x, float) else x for x in r])
+                        for r in rows])
+
+
+@lru_cache(maxsize=16)
+def derive(arm: RigidArm, mass: str = "crba", inverse: str = "rnea") -> Derivation:
+    """SX expressions of the arm; `mass` crba|jtmj, `inverse` rnea|mhg (M qdd + h + g)."""
+    links, Re, pe = chain(arm)
+    n = len(links)
+    q, qd, qdd, s = (ca.SX.sym(nm, n) for nm in ("q", "qd", "qdd", "s"))
+    qs, qds, qdds, ss = ([x[i] for i in range(n)] for x in (q, qd, qdd, s))
+    gvec = arm.gravity
+    zero = (0.0, 0.0, 0.0)
+    M = _mat(crba(links, qs) if mass == "crba" else jtmj(links, qs))
+    h = _col(rnea(links, qs, qds, None, zero))
+    g = _col(rnea(links, qs, None, None, gvec))
+    nle = _col(rnea(links, qs, qds, None, gvec))
+    if inverse == "rnea":
+        tau = _col(rnea(links, qs, qds, qdds, gvec))
+    else:
+        tau = ca.mtimes(M, qdd) + nle
+    pE, RE, Jc = kinematics(links, Re, pe, qs)
+    J = ca.horzcat(*[_col(c) for c in Jc])
+    M_s = _mat(crba(links, qs, ss))
+    nle_s = _col(rnea(links, qs, qds, None, gvec, ss))
+    return Derivation(q, qd, qdd, s, M, h, g, nle, tau, _col(pE), _mat(RE), J, M_s, nle_s)
+
+
+@dataclass
+class GenFunction:
+    slot: str
+    fn: ca.Function
+    doc: str
+
+    @property
+    def cname(self):
+        return self.fn.name()
+
+
+@lru_cache(maxsize=16)
+def functions(arm: RigidArm, mass: str = "crba", inverse: str = "rnea") -> tuple:
+    """The CasADi functions <model>_<slot> (SLOTS order), CSE applied."""
+    d = derive(arm, mass, inverse)
+    m = arm.cname
+    opts = {"cse": True}
+    q, qd, qdd, s = d.q, d.qd, d.qdd, d.s
+
+    def F(slot, ins, outs, ni, no):
+        return GenFunction(slot, ca.Function(f"{m}_{slot}", ins, [ca.densify(o) for o in outs],
+                                             ni, no, opts), DOCS[slot])
+
+    return (
+        F("mass", [q], [d.M], ["q"], ["M"]),
+        F("bias", [q, qd], [d.h], ["q", "qd"], ["h"]),
+        F("gravity_torque", [q], [d.g], ["q"], ["g"]),
+        F("nle", [q, qd], [d.nle], ["q", "qd"], ["nle"]),
+        F("id", [q, qd, qdd], [d.tau], ["q", "qd", "qdd"], ["tau"]),
+        F("fk", [q], [d.p, d.R], ["q"], ["p", "R"]),
+        F("jac", [q], [d.J], ["q"], ["J"]),
+        F("mass_s", [q, s], [d.M_s], ["q", "s"], ["M"]),
+        F("nle_s", [q, qd, s], [d.nle_s], ["q", "qd", "s"], ["nle"]),
+    )
+
+
+def formulations(arm: RigidArm) -> dict:
+    """Instruction counts after CSE of the alternative formulations (for the review)."""
+    out = {}
+    for mass in ("crba", "jtmj"):
+        f = functions(arm, mass, "rnea")
+        out[f"M: {mass}"] = f[0].fn.n_instructions()
+    for inv in ("rnea", "mhg"):
+        f = functions(arm, "crba", inv)
+        out[f"id: {inv}"] = f[4].fn.n_instructions()
+    return out
+
+
+def evaluate(arm: RigidArm):
+    """Numeric callables of the CasADi functions (numpy in, numpy out)."""
+    fns = {g.slot: g.fn for g in functions(arm)}
+
+    class _E:
+        def __getattr__(self, slot):
+            f = fns[slot]
+
+            def call(*a):
+                r = f(*a)
+                if isinstance(r, (list, tuple)):
+                    return tuple(np.array(x) for x in r)
+                x = np.array(r)
+                return x.ravel() if x.shape[1] == 1 else x
+            return call
+    return _E()
+
+
+# ------------------------------------------------------------------ C generation
+
+def _templates():
+    from .codegen import _env
+    return _env()
+
+
+def render(arm: RigidArm, mass: str = "crba", inverse: str = "rnea") -> dict:
+    """All files of the output folder for a rigid arm, name -> bytes (deterministic)."""
+    from .codegen import MANIFEST, _manifest, _silence_unused
+    fns = functions(arm, mass, inverse)
+    m = arm.cname
+    files: dict[str, bytes] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        cg = ca.CodeGenerator(f"{m}_casadi", {"with_header": True, "prefix": f"{m}_",
+                                              "casadi_real": "double"})
+        for g in fns:
+            cg.add(g.fn)
+        cg.generate(tmp + os.sep)
+        for name in (f"{m}_casadi.c", f"{m}_casadi.h"):
+            files[name] = Path(tmp, name).read_bytes()
+    files[f"{m}_casadi.c"] = _silence_unused(files[f"{m}_casadi.c"])
+    links, _, _ = chain(arm)
+    ctx = dict(arm=arm, robot=arm, m=m, M=m.upper(), fns=fns, slots=SLOTS, version=__version__,
+               present={g.slot: g for g in fns}, gravity=list(arm.gravity),
+               masses=[b.mass for b in arm.bodies], formulation=f"M: {mass}, id: {inverse}",
+               sz={k: max(int(getattr(g.fn, f"sz_{k}")()) for g in fns)
+                   for k in ("arg", "res", "iw", "w")})
+    env = _templates()
+    for tpl, name in (("rigid_model.h.j2", f"{m}_model.h"), ("rigid_model.c.j2", f"{m}_model.c"),
+                      ("rigid_selftest.c.j2", f"{m}_selftest.c"),
+                      ("rigid_Makefile.j2", "Makefile"),
+                      ("CMakeLists.txt.j2", "CMakeLists.txt")):
+        files[name] = env.get_template(tpl).render(**ctx).encode()
+    for h in ("mg_model.h", "mg_rigid_model.h"):
+        files[h] = (RUNTIME / h).read_bytes()
+    files[MANIFEST] = _manifest(files)
+    return files
+
+
+def generate(arm: RigidArm, dest: Path, force: bool = False) -> dict:
+    """Render and write the folder atomically (modelgen.codegen.write)."""
+    from .codegen import write
+    files = render(arm)
+    write(files, Path(dest), force)
+    return files
+
+
+# ------------------------------------------------------------------ compiled C (ctypes)
+
+def _struct():
+    import ctypes
+    from .cbuild import _Fn
+    P = ctypes.POINTER
+
+    class RigidModelStruct(ctypes.Structure):
+        """ctypes mirror of mg_rigid_model (runtime_c/mg_rigid_model.h)."""
+        _fields_ = ([("name", ctypes.c_char_p), ("n", ctypes.c_int),
+                     ("gravity", P(ctypes.c_double)), ("body_mass", P(ctypes.c_double)),
+                     ("joint_names", P(ctypes.c_char_p)), ("end_frame", ctypes.c_char_p)]
+                    + [(s, _Fn) for s in SLOTS]
+                    + [(k, ctypes.c_int) for k in ("sz_arg", "sz_res", "sz_iw", "sz_w")])
+    return RigidModelStruct
+
+
+RigidModelStruct = _struct()
+
+
+def build_shared(src_dir: Path, arm: RigidArm, out: Path, extra=("-O2",)) -> Path:
+    """Compile <m>_casadi.c and <m>_model.c of a generated folder into a shared library."""
+    import subprocess
+    from .cbuild import STRICT, BuildError, compiler
+    m = arm.cname
+    srcs = [str(Path(src_dir) / f"{m}_casadi.c"), str(Path(src_dir) / f"{m}_model.c")]
+    cmd = [compiler(), *STRICT, *extra, "-fPIC", "-shared", "-o", str(out), *srcs, "-lm"]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0:
+        raise BuildError(f"compiling {src_dir} failed:\n$ {' '.join(cmd)}\n{r.stderr}")
+    return Path(out)
+
+
+class RigidCModel:
+    """A compiled rigid model read through its descriptor; call(slot, *inputs)."""
+
+    def __init__(self, lib_path: Path, arm: RigidArm):
+        import ctypes
+        from .cbuild import _EVAL, BuildError
+        self.arm = arm
+        self.lib = ctypes.CDLL(str(lib_path))
+        self.desc = d = RigidModelStruct.in_dll(self.lib, f"{arm.cname}_model")
+        if d.n != arm.n:
+            raise BuildError(f"descriptor has n = {d.n}, the arm {arm.n}")
+        self.iw = (ctypes.c_longlong * max(d.sz_iw, 1))()
+        self.w = (ctypes.c_double * max(d.sz_w, 1))()
+        n = arm.n
+        self.shapes = {"mass": [(n, n)], "bias": [(n, 1)], "gravity_torque": [(n, 1)],
+                       "nle": [(n, 1)], "id": [(n, 1)], "fk": [(3, 1), (3, 3)],
+                       "jac": [(6, n)], "mass_s": [(n, n)], "nle_s": [(n, 1)]}
+        self._fns = {s: (_EVAL(getattr(d, s).eval), getattr(d, s)) for s in SLOTS
+                     if getattr(d, s).eval}
+        self.gravity = np.ctypeslib.as_array(d.gravity, (3,)).copy()
+        self.body_mass = np.ctypeslib.as_array(d.body_mass, (n,)).copy()
+        self.joint_names = [d.joint_names[i].decode() for i in range(n)]
+        self.end_frame = d.end_frame.decode()
+
+    def has(self, slot):
+        return slot in self._fns
+
+    def call(self, slot, *inputs):
+        import ctypes
+        fn, meta = self._fns[slot]
+        if len(inputs) != meta.n_in:
+            raise ValueError(f"{slot} takes {meta.n_in} inputs")
+        ins = [np.ascontiguousarray(np.asarray(x, dtype=float).ravel()) for x in inputs]
+        outs = [np.zeros(r * c) for r, c in self.shapes[slot]]
+        P = ctypes.POINTER(ctypes.c_double)
+        arg = (P * max(meta.sz_arg, 1))(*[a.ctypes.data_as(P) for a in ins])
+        res = (P * max(meta.sz_res, 1))(*[o.ctypes.data_as(P) for o in outs])
+        rc = fn(arg, res, self.iw, self.w, 0)
+        if rc != 0:
+            raise RuntimeError(f"{meta.name.decode()} returned {rc}")
+        shaped = [o.reshape(shp, order="F") for o, shp in zip(outs, self.shapes[slot])]
+        shaped = [o.ravel() if o.shape[1] == 1 else o for o in shaped]
+        return shaped[0] if len(shaped) == 1 else tuple(shaped)
+
+
+# ------------------------------------------------------------------ references and checks
+
+def pinocchio_model(arm: RigidArm):
+    """Pinocchio's model of the same URDF (buildModelFromUrdf, the arm's locked joints
+    locked at zero by buildReducedModel), gravity set to the arm's; None without pinocchio.
+    Raises ValueError when the Pinocchio model's joints are not the arm's."""
+    try:
+        import pinocchio as pin
+    except ImportError:
+        return None
+    model = pin.buildModelFromUrdf(str(arm.source))
+    if arm.locked:
+        model = pin.buildReducedModel(model, [model.getJointId(j) for j in arm.locked],
+                                      pin.neutral(model))
+    names = [model.names[i] for i in range(1, model.njoints)]
+    if names != list(arm.joint_names):
+        raise ValueError(f"Pinocchio's joints {names} are not the arm's {list(arm.joint_names)}"
+                         " (joints before the end frame's chain, or a different end frame)")
+    if model.nq != arm.n:
+        raise ValueError("continuous joints: Pinocchio's q is (cos, sin) per joint")
+    model.gravity.linear = np.asarray(arm.gravity, float)
+    return model
+
+
+def pinocchio_reference(model, arm: RigidArm, q, qd, qdd):
+    """M, h, g, nle, tau, p, R, J from Pinocchio at one state."""
+    import pinocchio as pin
+    data = model.createData()
+    M = pin.crba(model, data, q)
+    M = np.triu(M) + np.triu(M, 1).T
+    tau = pin.rnea(model, data, q, qd, qdd)
+    nle = pin.nonLinearEffects(model, data, q, qd)
+    g = pin.computeGeneralizedGravity(model, data, q)
+    fid = model.getFrameId(arm.end)
+    pin.framesForwardKinematics(model, data, q)
+    oM = data.oMf[fid]
+    pin.computeJointJacobians(model, data, q)
+    J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+    return dict(mass=M, bias=nle - g, gravity_torque=g, nle=nle, id=tau,
+                p=np.array(oM.translation), R=np.array(oM.rotation), jac=np.array(J))
+
+
+def samples(arm: RigidArm, count: int, seed: int = 0):
+    """Random (q, qd, qdd): joints over their limits (or the circle), |qd| <= 2, |qdd| <= 5."""
+    rng = np.random.default_rng(seed)
+    lo = np.array([b.lower if b.lower is not None else -np.pi for b in arm.bodies])
+    hi = np.array([b.upper if b.upper is not None else np.pi for b in arm.bodies])
+    lo, hi = np.maximum(lo, -np.pi), np.minimum(hi, np.pi)
+    for _ in range(count):
+        yield rng.uniform(lo, hi), rng.uniform(-2, 2, arm.n), rng.uniform(-5, 5, arm.n)
+
+
+def _outputs(src, q, qd, qdd):
+    """Every quantity from a RigidCModel-like object with call(slot, ...)."""
+    p, R = src.call("fk", q)
+    return dict(mass=src.call("mass", q), bias=src.call("bias", q, qd),
+                gravity_torque=src.call("gravity_torque", q), nle=src.call("nle", q, qd),
+                id=src.call("id", q, qd, qdd), p=p, R=R, jac=src.call("jac", q))
+
+
+class _CasadiSource:
+    def __init__(self, arm):
+        self.f = {g.slot: g.fn for g in functions(arm)}
+
+    def call(self, slot, *ins):
+        r = self.f[slot](*ins)
+        r = [np.array(x) for x in (r if isinstance(r, (list, tuple)) else [r])]
+        r = [x.ravel() if x.shape[1] == 1 else x for x in r]
+        return r[0] if len(r) == 1 else tuple(r)
+
+
+def check(arm: RigidArm, gen_dir: Path | None = None, n_samples: int = 20, seed: int = 0,
+          tol: float = 1e-10) -> list:
+    """`modelgen check` for a rigid arm: compile, load, compare (harness.CheckResult list).
+
+    C against CasADi evaluation (1e-12); against Pinocchio (crba, rnea, nonLinearEffects,
+    computeGeneralizedGravity, frame placement, getFrameJacobian LOCAL_WORLD_ALIGNED) at
+    `tol` relative when pinocchio imports (else a result saying it was skipped); h against
+    the Lagrangian identity by central differences; J against central differences of the
+    pose; the scaled plant functions at s = 1 equal to the nominal ones."""
+    from .codegen import write
+    from .harness import CheckResult, _Collector
+    results = []
+    with tempfile.TemporaryDirectory(prefix="modelgen-check-") as tmp:
+        if gen_dir is None:
+            gen_dir = Path(tmp) / arm.cname
+            write(render(arm), gen_dir)
+        cm = RigidCModel(build_shared(gen_dir, arm, Path(tmp) / f"lib{arm.cname}.so"), arm)
+        pts = list(samples(arm, n_samples, seed))
+        ref = _CasadiSource(arm)
+        col = _Collector("C vs CasADi evaluation", 1e-12)
+        for q, qd, qdd in pts:
+            a, b = _outputs(cm, q, qd, qdd), _outputs(ref, q, qd, qdd)
+            for k in a:
+                col.compare(k, {"q": q, "qd": qd, "qdd": qdd}, b[k], a[k])
+        s1 = np.ones(arm.n)
+        for q, qd, _ in pts:
+            col.compare("mass_s(s=1)", {"q": q}, cm.call("mass", q), cm.call("mass_s", q, s1),
+                        tol=0.0)
+            col.compare("nle_s(s=1)", {"q": q, "qd": qd}, cm.call("nle", q, qd),
+                        cm.call("nle_s", q, qd, s1), tol=0.0)
+        results.append(col.res)
+        try:
+            pm = pinocchio_model(arm)
+        except ValueError as e:
+            pm = None
+            results.append(CheckResult("C vs Pinocchio", 0.0, tol, f"not comparable: {e}"))
+        if pm is None and not results[-1].name == "C vs Pinocchio":
+            results.append(CheckResult("C vs Pinocchio", 0.0, tol,
+                                       "skipped: pinocchio is not installed (pip install pin)"))
+        elif pm is not None:
+            col = _Collector("C vs Pinocchio (crba, rnea, frames)", tol)
+            for q, qd, qdd in pts:
+                a, b = _outputs(cm, q, qd, qdd), pinocchio_reference(pm, arm, q, qd, qdd)
+                for k in a:
+                    col.compare(k, {"q": q, "qd": qd, "qdd": qdd}, b[k], a[k])
+            results.append(col.res)
+        col = _Collector("h and J vs central differences", 1e-6)
+        eps = 1e-6
+        for q, qd, _ in pts:
+            Md = (cm.call("mass", q + eps * qd) - cm.call("mass", q - eps * qd)) / (2 * eps)
+            dT = np.array([(qd @ cm.call("mass", q + eps * e) @ qd
+                            - qd @ cm.call("mass", q - eps * e) @ qd) / (4 * eps)
+                           for e in np.eye(arm.n)])
+            M = cm.call("mass", q)
+            col.compare("bias (Lagrange)", {"q": q, "qd": qd}, Md @ qd - dT, cm.call("bias", q, qd),
+                        scale=np.abs(M).max() * np.abs(qd).max() ** 2)
+            J = cm.call("jac", q)
+            Jfd = np.zeros((6, arm.n))
+            for j, e in enumerate(np.eye(arm.n)):
+                pp, Rp = cm.call("fk", q + eps * e)
+                pm_, Rm = cm.call("fk", q - eps * e)
+                W = (Rp - Rm) / (2 * eps) @ cm.call("fk", q)[1].T
+                Jfd[:3, j] = (pp - pm_) / (2 * eps)
+                Jfd[3:, j] = [W[2, 1], W[0, 2], W[1, 0]]
+            col.compare("jac", {"q": q}, Jfd, J, scale=max(1.0, np.abs(J).max()))
+        results.append(col.res)
+    return results
+
+
+# ------------------------------------------------------------------ review document
+
+def report(arm: RigidArm, fmt: str = "md") -> str:
+    """`modelgen derive` for a rigid arm: the chain, the lumped inertials, the operation
+    counts of the formulations (Markdown; fmt "tex" gives the same tables in LaTeX)."""
+    links, Re, pe = chain(arm)
+    counts = formulations(arm)
+    fns = functions(arm)
+    rows = []
+    for i, (b, L) in enumerate(zip(arm.bodies, links)):
+        ax = "xyz"[L.k]
+        rows.append((i + 1, b.joint, b.kind, f"{'-' if L.sign < 0 else '+'}{ax}",
+                     ", ".join(f"{v:.6g}" for v in L.p0), f"{b.mass:.6g}",
+                     ", ".join(f"{v:.6g}" for v in b.com),
+                     ", ".join(b.lumped) or "-"))
+    head = ["#", "joint", "type", "axis (body frame)", "origin p0 [m]", "mass [kg]",
+            "com [m]", "lumped links"]
+    if fmt == "tex":
+        def tab(h, rs):
+            esc = lambda s: str(s).replace("_", r"\_")
+            out = [r"\begin{tabular}{" + "l" * len(h) + "}", " & ".join(map(esc, h)) + r" \\ \hline"]
+            out += [" & ".join(map(esc, r)) + r" \\" for r in rs]
+            return "\n".join(out + [r"\end{tabular}"])
+        title = lambda s: f"\\section*{{{s}}}"
+    else:
+        def tab(h, rs):
+            out = ["| " + " | ".join(h) + " |", "|" + "---|" * len(h)]
+            out += ["| " + " | ".join(map(str, r)) + " |" for r in rs]
+            return "\n".join(out)
+        title = lambda s: f"## {s}"
+    lines = [("# " if fmt != "tex" else "") + f"{arm.name}: rigid serial arm from {arm.source}",
+             "", arm.description, "",
+             f"{arm.n} joints, root link {arm.root}, end frame {arm.end}, gravity "
+             f"{list(arm.gravity)} m/s^2.",
+             *(f"Note: {s}." for s in arm.notes), "",
+             title("Chain (after lumping fixed and locked links)"), "", tab(head, rows), "",
+             "Body i frame = body i-1 frame * (R0_i, p0_i) * rotation about the axis by q_i; "
+             "general axes are rotated onto z by a constant change of body frame.", "",
+             title("Formulations (CasADi instructions after CSE)"), "",
+             tab(["formulation", "instructions"], sorted(counts.items())), "",
+             title("Generated functions"), "",
+             tab(["function", "instructions", "what"],
+                 [(g.cname, g.fn.n_instructions(), g.doc) for g in fns]), ""]
+    return "\n".join(lines)

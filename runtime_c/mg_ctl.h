@@ -1,0 +1,79 @@
+/* mg_ctl.h - model-based joint control laws of Khosla and Kanade (1988) around a
+ * simulated rigid plant, against a generated rigid arm (mg_rigid_model.h).
+ *
+ * With e = q_d - q, ed = qd_d - qd, constant diagonal gains Kp, Kv and the constant
+ * diagonal inertia J (THEORY section 8; hats: the generated model):
+ *   CT    tau = M^(q) (qdd_d + Kv ed + Kp e) + h^(q, qd) + g^(q)      = id(q, qd, u)
+ *   FED   tau = M^(q_d) qdd_d + h^(q_d, qd_d) + g^(q_d) + J (Kp e + Kv ed)
+ *                                                                   = id(q_d, qd_d, qdd_d) + ...
+ *   RFED  tau = J (Kp e + Kv ed + qdd_d) + h^(q_d, qd_d) + g^(q_d)     = ... + nle(q_d, qd_d)
+ * Each law costs one generated call (id or nle) per tick.
+ *
+ * The plant is the same arm with body i's whole spatial inertia scaled by plant_scale[i]
+ * (NULL: all 1, the exact model; mass_s / nle_s of the descriptor, so any mismatch runs
+ * from one generated model). Sampling: the state is measured exactly at t_k, tau_k is
+ * held over [t_k, t_k + Ts) (zero-order hold) while the plant
+ *   M_s(q) qdd = tau - nle_s(q, qd)
+ * is integrated by nsub classical RK4 sub-steps.
+ *
+ * Conventions of every modelgen runtime: caller-owned workspace (mg_ctl_work_size), no
+ * allocation, status codes of mg_status.h; on any error the state and the caller's
+ * outputs are left exactly as they were, and no output is ever NaN. */
+#ifndef MG_CTL_H
+#define MG_CTL_H
+
+#include <stddef.h>
+#include "mg_rigid_model.h"
+#include "mg_status.h"
+#include "mg_work.h"
+
+enum { MG_CTL_CT = 0, MG_CTL_FED = 1, MG_CTL_RFED = 2 };
+
+#define MG_CTL_TS_DEFAULT 2e-3  /* 500 Hz, the paper's sampling period */
+#define MG_CTL_NSUB_DEFAULT 4
+
+typedef struct {
+    int law;                   /* MG_CTL_CT, MG_CTL_FED or MG_CTL_RFED */
+    const double *Kp, *Kv;     /* n gains each (>= 0) */
+    const double *J;           /* n: constant diagonal inertia (FED, RFED; may be NULL for CT) */
+    double Ts;                 /* controller period [s]; 0: MG_CTL_TS_DEFAULT */
+    int nsub;                  /* RK4 sub-steps per period; 0: MG_CTL_NSUB_DEFAULT */
+    const double *plant_scale; /* n body inertia factors (> 0) of the plant; NULL: exact */
+    double tau_max;            /* |tau_i| <= tau_max; 0: no saturation */
+} mg_ctl_params;
+
+typedef struct {
+    const mg_rigid_model *m;
+    int n, law, nsub;
+    double Ts, tau_max;
+    long k;
+    double *Kp, *Kv, *J, *scale, *z, *zs, *zt, *k1, *k2, *k3, *k4, *M, *b, *tau, *u, *mw;
+    mg_int *miw;
+} mg_ctl;
+
+mg_worksize mg_ctl_work_size(const mg_rigid_model *m);
+
+/* Plant state q0, qd0 (qd0 may be NULL: at rest). */
+int mg_ctl_init(mg_ctl *s, const mg_rigid_model *m, const mg_ctl_params *p, const double *q0,
+                const double *qd0, double *rwork, size_t n_real, mg_int *iwork, size_t n_int);
+
+/* The control law alone (what a real controller calls each tick): tau from the measured
+ * q, qd and the reference q_d, qd_d, qdd_d. Does not touch the plant. */
+int mg_ctl_torque(mg_ctl *s, const double *q, const double *qd, const double *q_d,
+                  const double *qd_d, const double *qdd_d, double *tau);
+
+/* One controller tick around the plant: outputs the torque applied over [t_k, t_k+1) and
+ * the plant state at t_k (before the step). q and qd may be NULL. */
+int mg_ctl_step(mg_ctl *s, const double *q_d, const double *qd_d, const double *qdd_d,
+                double *tau, double *q, double *qd);
+
+/* A whole run of K ticks; arrays row-major by sample (sample k of an n-vector at [k n]).
+ * Inputs q_d, qd_d, qdd_d; outputs tau, q, qd (plant at t_k). Returns the first non-zero
+ * step status (outputs filled up to that sample) and the samples completed in *done.
+ * The workspace is mg_ctl_work_size's. */
+int mg_ctl_run(const mg_rigid_model *m, const mg_ctl_params *p, const double *q0,
+               const double *qd0, long K, const double *q_d, const double *qd_d,
+               const double *qdd_d, double *tau, double *q, double *qd, long *done,
+               double *rwork, size_t n_real, mg_int *iwork, size_t n_int);
+
+#endif /* MG_CTL_H */

@@ -1,0 +1,258 @@
+"""URDF import: accepted chains, lumping, end frames, locking, and every refusal named."""
+import math
+
+import numpy as np
+import pytest
+
+from modelgen import urdf
+from modelgen.spec import SpecError
+
+INERTIAL = ('<inertial><origin xyz="{c}" rpy="{r}"/><mass value="{m}"/>'
+            '<inertia ixx="{ixx}" ixy="0" ixz="0" iyy="{iyy}" iyz="0" izz="{izz}"/></inertial>')
+
+
+def link(name, m="1.0", c="0.1 0 0", r="0 0 0", ixx="0.01", iyy="0.02", izz="0.03",
+         inertial=True):
+    body = INERTIAL.format(m=m, c=c, r=r, ixx=ixx, iyy=iyy, izz=izz) if inertial else ""
+    return f'<link name="{name}">{body}</link>'
+
+
+def joint(name, parent, child, kind="revolute", xyz="0 0 0.1", rpy="0 0 0", axis="0 0 1",
+          extra=""):
+    ax = f'<axis xyz="{axis}"/>' if axis is not None else ""
+    return (f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
+            f'<origin xyz="{xyz}" rpy="{rpy}"/>{ax}{extra}</joint>')
+
+
+def robot(*parts, name="t"):
+    return f'<robot name="{name}">' + "".join(parts) + "</robot>"
+
+
+def chain3(**over):
+    """base -> l1 -> l2 -> l3 (revolute z, y, x) + a fixed tool."""
+    parts = {
+        "links": [link("base"), link("l1"), link("l2"), link("l3"), link("tool", m="0", c="0 0 0",
+                                                                         ixx="0", iyy="0", izz="0")],
+        "joints": [joint("j1", "base", "l1"), joint("j2", "l1", "l2", axis="0 1 0"),
+                   joint("j3", "l2", "l3", axis="1 0 0", rpy="0.1 0.2 0.3")]}
+    parts.update(over)
+    if len(parts["joints"]) == 1:
+        parts["joints"] = parts["joints"] + [joint("j2", "l1", "l2"), joint("j3", "l2", "l3")]
+    tool = joint("jt", "l3", "tool", kind="fixed", axis=None, xyz="0.05 0 0")
+    return robot(*parts["links"], *parts["joints"], tool)
+
+
+def err(text, **kw) -> SpecError:
+    with pytest.raises(SpecError) as e:
+        urdf.loads(text, "test.urdf", **kw)
+    return e.value
+
+
+def test_serial_chain_parsed():
+    a = urdf.loads(chain3(), "test.urdf")
+    assert a.n == 3 and a.joint_names == ("j1", "j2", "j3") and a.end == "l3"
+    assert a.root == "base" and a.cname == "t"
+    b = a.bodies[2]
+    assert b.axis == (1.0, 0.0, 0.0) and b.lumped == ("tool",)
+    R = np.array(b.R0)
+    assert np.allclose(R @ R.T, np.eye(3), atol=1e-15)
+    assert np.allclose(R, urdf.rpy_matrix((0.1, 0.2, 0.3)))
+    a2 = urdf.loads(chain3(), "test.urdf", end="tool")
+    assert a2.end == "tool" and a2.pe == (0.05, 0.0, 0.0)
+
+
+def test_rpy_convention_is_urdf_fixed_axis():
+    r, p, y = 0.3, -0.4, 1.1
+    Rx = np.array([[1, 0, 0], [0, math.cos(r), -math.sin(r)], [0, math.sin(r), math.cos(r)]])
+    Ry = np.array([[math.cos(p), 0, math.sin(p)], [0, 1, 0], [-math.sin(p), 0, math.cos(p)]])
+    Rz = np.array([[math.cos(y), -math.sin(y), 0], [math.sin(y), math.cos(y), 0], [0, 0, 1]])
+    assert np.allclose(urdf.rpy_matrix((r, p, y)), Rz @ Ry @ Rx, atol=1e-15)
+    # exact right angles snap (cos(pi/2) = 6e-17 becomes 0)
+    assert urdf.rpy_matrix((math.pi / 2, 0, 0))[1, 1] == 0.0
+
+
+def test_lumping_keeps_mass_and_centroid():
+    txt = chain3(links=[link("base"), link("l1"), link("l2"), link("l3", m="2", c="0 0 0"),
+                        link("tool", m="1", c="0 0 0", ixx="0.01", iyy="0.01", izz="0.01")])
+    a = urdf.loads(txt, "test.urdf")
+    b = a.bodies[2]
+    assert b.mass == 3.0
+    assert np.allclose(b.com, (0.05 / 3, 0, 0))
+    Ic = np.array(b.inertia)
+    # parallel axis: 2 kg at 0 and 1 kg at 0.05 about the combined centroid
+    d1, d2 = 0.05 / 3, 0.05 - 0.05 / 3
+    assert Ic[1, 1] == pytest.approx(0.02 + 0.01 + 2 * d1 ** 2 + d2 ** 2, rel=1e-14)
+    assert Ic[0, 0] == pytest.approx(0.01 + 0.01, rel=1e-14)
+
+
+def test_continuous_and_general_axis_accepted():
+    txt = chain3(joints=[joint("j1", "base", "l1", kind="continuous"),
+                         joint("j2", "l1", "l2", axis="1 1 0"),
+                         joint("j3", "l2", "l3", axis="0 0 -2")])
+    a = urdf.loads(txt, "test.urdf")
+    assert a.bodies[0].kind == "continuous"
+    assert np.allclose(a.bodies[1].axis, (2 ** -0.5, 2 ** -0.5, 0))
+    assert a.bodies[2].axis == (0.0, 0.0, -1.0)
+
+
+def test_explicit_lock_and_after_end():
+    a = urdf.loads(chain3(), "test.urdf", lock=["j3"])
+    assert a.n == 2 and a.locked == ("j3",) and set(a.bodies[1].lumped) == {"l3", "tool"}
+    e = err(chain3(), end="l2")
+    assert e.key == "joint[name=j3]" and "after the end frame" in e.message
+    a = urdf.loads(chain3(), "test.urdf", end="l2", lock=["j3"])
+    assert a.n == 2 and a.end == "l2"
+    e = err(chain3(), lock=["nope"])
+    assert e.key == "lock[nope]"
+    e = err(chain3(), end="nope")
+    assert e.key == "end[nope]" and "no link" in e.message
+    e = err(chain3(), end="base")
+    assert "no revolute" in e.message
+
+
+@pytest.mark.parametrize("kind", ["floating", "planar", "prismatic"])
+def test_unsupported_joint_on_the_chain_named(kind):
+    txt = chain3(joints=[joint("j1", "base", "l1"), joint("bad", "l1", "l2", kind=kind),
+                         joint("j3", "l2", "l3")])
+    e = err(txt)
+    assert e.key == "joint[name=bad]" and kind in e.message
+    assert e.source == "test.urdf" and str(e).startswith("test.urdf: joint[name=bad]: ")
+
+
+def test_prismatic_after_end_frame_locked_before_it_refused():
+    fingers = [link("f1", m="0.1", c="0 0 0"), link("f2", m="0.1", c="0 0 0")]
+    js = [joint("j1", "base", "l1"), joint("j2", "l1", "l2"), joint("j3", "l2", "l3"),
+          joint("jt", "l3", "tool", kind="fixed", axis=None),
+          joint("pf1", "l3", "f1", kind="prismatic", axis="0 1 0"),
+          joint("pf2", "l3", "f2", kind="prismatic", axis="0 -1 0",
+                extra='<mimic joint="pf1"/>')]
+    base = [link("base"), link("l1"), link("l2"), link("l3"),
+            link("tool", m="0", c="0 0 0", ixx="0", iyy="0", izz="0")]
+    a = urdf.loads(robot(*base, *fingers, *js), "t.urdf", end="tool")
+    assert a.n == 3 and a.locked == ("pf1", "pf2") and a.notes
+    assert a.bodies[2].mass == pytest.approx(1.2)
+    # a prismatic joint hanging off an earlier body is before the end frame
+    js2 = js[:4] + [joint("pf1", "l2", "f1", kind="prismatic", axis="0 1 0")]
+    e = err(robot(*base, fingers[0], *js2))
+    assert e.key == "joint[name=pf1]" and "prismatic" in e.message and "before" in e.message
+
+
+def test_branching_tree_named():
+    txt = robot(link("base"), link("l1"), link("a"), link("b"),
+                joint("j1", "base", "l1"), joint("ja", "l1", "a"), joint("jb", "l1", "b"))
+    e = err(txt)
+    assert e.key == "link[name=l1]" and "branches" in e.message and "ja" in e.message
+    # choosing the end frame on one branch still refuses the moving other branch
+    e = err(txt, end="a")
+    assert e.key == "link[name=l1]" and "jb" in e.message
+    a = urdf.loads(txt, "t.urdf", end="a", lock=["jb"])
+    assert a.joint_names == ("j1", "ja")
+    # fixed side branches are lumped, not refused
+    txt2 = robot(link("base"), link("l1"), link("a"), link("s"),
+                 joint("j1", "base", "l1"), joint("ja", "l1", "a"),
+                 joint("js", "l1", "s", kind="fixed", axis=None))
+    a = urdf.loads(txt2, "t.urdf")
+    assert a.n == 2 and a.bodies[0].lumped == ("s",)
+
+
+def test_closed_loop_and_cycles_named():
+    txt = robot(link("base"), link("l1"), link("l2"), link("l3"),
+                joint("j1", "base", "l1"), joint("j2", "l1", "l2"), joint("j3", "base", "l3"),
+                joint("j4", "l3", "l2"))
+    e = err(txt)
+    assert e.key == "link[name=l2]" and "closed kinematic loop" in e.message
+    e = err(robot(link("a"), link("b"), joint("j1", "a", "b"), joint("j2", "b", "a")))
+    assert "cycle" in e.message
+    e = err(robot(link("base"), link("l1"), link("x"), link("y"), joint("j1", "base", "l1"),
+                  joint("j2", "x", "y"), joint("j3", "y", "x")))
+    assert "cycle" in e.message or "not connected" in e.message
+    e = err(robot(link("base"), link("l1"), link("other"), joint("j1", "base", "l1")))
+    assert "several root links" in e.message
+
+
+def test_missing_inertial_on_moving_link_named():
+    txt = chain3(links=[link("base"), link("l1"), link("l2", inertial=False), link("l3"),
+                        link("tool", inertial=False)])
+    e = err(txt)
+    assert e.key == "link[name=l2]" and "<inertial>" in e.message and "j2" in e.message
+
+
+@pytest.mark.parametrize("field,value,key,words", [
+    ("m", "nan", "link[name=l2]/inertial/mass", "finite"),
+    ("m", "-1", "link[name=l2]/inertial/mass", "negative"),
+    ("m", "abc", "link[name=l2]/inertial/mass", "not a number"),
+    ("ixx", "-0.01", "link[name=l2]/inertial/inertia", "positive definite"),
+    ("izz", "0.5", "link[name=l2]/inertial/inertia", None),   # accepted: PD
+    ("c", "0 1", "link[name=l2]/inertial/origin", "expected 3 numbers"),
+    ("c", "0 x 1", "link[name=l2]/inertial/origin", "not a number"),
+    ("c", "0 inf 1", "link[name=l2]/inertial/origin", "finite"),
+])
+def test_bad_inertials_named(field, value, key, words):
+    txt = chain3(links=[link("base"), link("l1"), link("l2", **{field: value}), link("l3"),
+                        link("tool", m="0", c="0 0 0", ixx="0", iyy="0", izz="0")])
+    if words is None:
+        urdf.loads(txt, "t.urdf")
+        return
+    e = err(txt)
+    assert e.key == key and words in e.message
+
+
+def test_massless_link_with_inertia_refused():
+    txt = chain3(links=[link("base"), link("l1"), link("l2", m="0"), link("l3"),
+                        link("tool", m="0", c="0 0 0", ixx="0", iyy="0", izz="0")])
+    e = err(txt)
+    assert e.key == "link[name=l2]/inertial/inertia" and "massless" in e.message
+
+
+def test_bad_joints_named():
+    e = err(chain3(joints=[joint("j1", "base", "l1", kind="hinge")]))
+    assert e.key == "joint[name=j1]" and "unknown joint type 'hinge'" in e.message
+    e = err(chain3(joints=[joint("j1", "base", "l1", xyz="0 0 nan")]))
+    assert e.key == "joint[name=j1]/origin" and "finite" in e.message
+    e = err(chain3(joints=[joint("j1", "base", "l1", axis="0 0 0")]))
+    assert e.key == "joint[name=j1]/axis" and "zero" in e.message
+    e = err(chain3(joints=[joint("j1", "base", "missing")]))
+    assert e.key == "joint[name=j1]/child" and "not defined" in e.message
+    e = err(robot(link("base"), link("l1"), joint("j1", "base", "l1"), joint("j1", "base", "l1")))
+    assert e.key == "joint[name=j1]" and "twice" in e.message
+    e = err(chain3(joints=[joint("j1", "base", "l1",
+                                 extra='<limit lower="1" upper="-1" effort="1" velocity="1"/>')]))
+    assert e.key == "joint[name=j1]/limit"
+
+
+def test_bad_files_named(tmp_path):
+    e = err("<robot><link name='a'>")
+    assert "invalid XML" in e.message
+    e = err("<sdf/>")
+    assert "must be <robot>" in e.message
+    with pytest.raises(SpecError) as ei:
+        urdf.load(tmp_path / "none.urdf")
+    assert "cannot read" in str(ei.value)
+    with pytest.raises(SpecError):
+        urdf.resolve("no-such-arm")
+
+
+def test_bundled_dd_arm():
+    a = urdf.load("dd-arm")
+    assert a.n == 3 and a.end == "tool" and "DD Arm II" in a.description
+    assert urdf.is_urdf("dd-arm") and urdf.is_urdf("x/y.URDF") and not urdf.is_urdf("thesis-3dof")
+    assert "dd-arm" in urdf.bundled()
+
+
+def _erd():
+    try:
+        return urdf.resolve("ur5")
+    except SpecError as e:
+        pytest.skip(f"example-robot-data is not installed: {e}")
+
+
+def test_bundled_ur5_and_panda_from_example_robot_data():
+    p = _erd()
+    assert p.is_file() and "example-robot-data" in str(p)
+    assert "modelgen" not in str(p.parent)      # never copied into the repository
+    ur5 = urdf.load("ur5")
+    assert ur5.n == 6 and ur5.end == "tool0" and ur5.locked == ()
+    panda = urdf.load("panda")
+    assert panda.n == 7 and panda.end == "panda_hand_tcp"
+    assert panda.locked == ("panda_finger_joint1", "panda_finger_joint2")
+    assert {"panda_hand", "panda_leftfinger", "panda_rightfinger"} <= set(panda.bodies[-1].lumped)
