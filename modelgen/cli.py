@@ -12,7 +12,27 @@ from . import spec
 EXIT_FAIL, EXIT_INPUT = 1, 2
 
 
-def _robot(args):
+def _is_arm(r) -> bool:
+    from .urdf import RigidArm
+    return isinstance(r, RigidArm)
+
+
+def _robot(args, urdf_ok: bool = True):
+    """The description named by args.robot: a planar flexible Robot (TOML) or, for a
+    .urdf path or a bundled rigid arm, a spatial RigidArm."""
+    from . import urdf
+    if urdf.is_urdf(args.robot):
+        if not urdf_ok:
+            raise spec.SpecError(args.robot, args.cmd, "applies to planar flexible robots "
+                                 "(TOML descriptions), not to rigid URDF arms")
+        for flag, val in (("--modes", getattr(args, "modes", None)),
+                          ("--rigid", getattr(args, "rigid", False) or None)):
+            if val is not None:
+                raise spec.SpecError(args.robot, flag, "does not apply to a rigid URDF arm")
+        return urdf.load(args.robot, end=getattr(args, "end", None),
+                         lock=tuple(getattr(args, "lock", None) or ()))
+    if getattr(args, "end", None) or getattr(args, "lock", None):
+        raise spec.SpecError(args.robot, "--end/--lock", "apply to URDF arms only")
     r = spec.load(args.robot)
     if getattr(args, "modes", None) is not None:
         if args.modes < 1:
@@ -24,26 +44,31 @@ def _robot(args):
 
 
 def cmd_generate(args) -> int:
-    from . import codegen
+    from . import codegen, spatial
     r = _robot(args)
+    arm = _is_arm(r)
     t0 = time.perf_counter()
-    files = codegen.render(r)
+    files = spatial.render(r) if arm else codegen.render(r)
     t1 = time.perf_counter()
     codegen.write(files, Path(args.out), force=args.force)
     print(f"{r.name}: wrote {len(files)} files to {args.out} "
           f"(derivation and codegen {t1 - t0:.2f} s)")
-    print(f"  q: {r.n_joints} joints + {r.n_elastic} elastic coordinates; output {r.output}")
+    if arm:
+        print(f"  q: {r.n} revolute joints; end frame {r.end}")
+    else:
+        print(f"  q: {r.n_joints} joints + {r.n_elastic} elastic coordinates; output {r.output}")
     print(f"  {'function':<28} instructions after CSE")
-    for g in codegen.functions(r):
+    for g in (spatial.functions(r) if arm else codegen.functions(r)):
         print(f"  {g.cname:<28} {g.fn.n_instructions():>8}")
     return 0
 
 
 def cmd_check(args) -> int:
-    from . import harness
+    from . import harness, spatial
     r = _robot(args)
-    results = harness.run(r, Path(args.dir) if args.dir else None, n_samples=args.samples,
-                          seed=args.seed)
+    run = spatial.check if _is_arm(r) else harness.run
+    results = run(r, Path(args.dir) if args.dir else None, n_samples=args.samples,
+                  seed=args.seed)
     bad = 0
     for res in results:
         print(f"{'ok  ' if res.ok else 'FAIL'} {res.name}: worst {res.worst:.3g} "
@@ -59,7 +84,7 @@ def cmd_check(args) -> int:
 
 def cmd_modes(args) -> int:
     from .modes import natural_frequencies
-    r = _robot(args)
+    r = _robot(args, urdf_ok=False)
     config = args.config
     if config is not None and len(config) != r.n_joints:
         raise spec.SpecError(args.robot, "--config",
@@ -80,9 +105,10 @@ def cmd_modes(args) -> int:
 
 
 def cmd_derive(args) -> int:
+    from . import spatial
     from .report import render
     r = _robot(args)
-    text = render(r, args.format)
+    text = spatial.report(r, args.format) if _is_arm(r) else render(r, args.format)
     if args.out:
         Path(args.out).write_text(text)
         print(f"wrote {args.out}")
@@ -91,9 +117,42 @@ def cmd_derive(args) -> int:
     return 0
 
 
+def cmd_simulate_arm(args, r) -> int:
+    from . import control
+    if not args.loop:
+        raise spec.SpecError(args.robot, "--loop", "a rigid URDF arm needs --loop ct|fed|rfed|all")
+    loops = ("ct", "rfed", "fed") if args.loop == "all" else (args.loop,)
+    try:
+        res = control.compare(r, loops, trajectory_name=args.trajectory,
+                              mass_scale=args.mass_scale or 1.0,
+                              Ts=args.Ts if args.Ts is not None else 2e-3, kp=args.kp,
+                              kv=args.kv, nsub=args.nsub)
+    except ValueError as e:
+        print(f"modelgen: error: {e}", file=sys.stderr)
+        return EXIT_INPUT
+    except control.ControlError as e:
+        print(f"modelgen: {e}", file=sys.stderr)
+        return EXIT_FAIL
+    print(json.dumps(control.as_json(res), indent=2) if args.json else control.table(res))
+    if args.out:
+        files = control.write(res, Path(args.out))
+        if not args.json:
+            print(f"wrote {', '.join(Path(f).name for f in files)} to {args.out}")
+    return 0
+
+
 def cmd_simulate(args) -> int:
     from .simulate import Settings, as_json, run, table, write
     r = _robot(args)
+    if _is_arm(r):
+        return cmd_simulate_arm(args, r)
+    if args.loop or args.mass_scale:
+        raise spec.SpecError(args.robot, "--loop/--mass-scale", "apply to rigid URDF arms")
+    if not args.manoeuvre:
+        raise spec.SpecError(args.robot, "--manoeuvre", "required (line, slew, circle, "
+                             "single-link-slew or a CSV file)")
+    if args.Ts is None:
+        args.Ts = 1e-3
     st = Settings(ff=args.ff, model=args.model, mu=args.mu, lam=args.lam, d=args.damping,
                   zeta=args.zeta, rigid=args.rigid_damping, Ts=args.Ts, kp=args.kp,
                   kd=args.kd, tau_max=args.tau_max, quantum=args.quantum,
@@ -121,7 +180,7 @@ def cmd_stability(args) -> int:
     import numpy as np
     from . import stability
     from .bodies import damping
-    r = _robot(args)
+    r = _robot(args, urdf_ok=False)
     D = damping(r, d=0.0 if args.zeta else args.damping, zeta=args.zeta,
                 rigid=args.rigid_damping)
     if args.config is not None:
@@ -157,13 +216,20 @@ def cmd_stability(args) -> int:
 
 def cmd_stream(args) -> int:
     from .stream import run_stream
-    return run_stream(_robot(args), args)
+    return run_stream(_robot(args, urdf_ok=False), args)
 
 
 def cmd_list(args) -> int:
+    from . import urdf
     for name in spec.bundled():
         r = spec.load(name)
         print(f"{name:<16} {r.n_joints} joints, {r.n_elastic} elastic  {r.description}")
+    for name in urdf.bundled():
+        try:
+            a = urdf.load(name)
+            print(f"{name:<16} {a.n} joints, rigid (URDF, end frame {a.end})")
+        except spec.SpecError as e:
+            print(f"{name:<16} unavailable: {e}")
     return 0
 
 
@@ -179,6 +245,8 @@ def parser() -> argparse.ArgumentParser:
             sp.add_argument("--modes", type=int, help="assumed modes per flexible arm "
                             "(overrides the description)")
         sp.add_argument("--rigid", action="store_true", help="the equivalent rigid robot")
+        sp.add_argument("--end", metavar="LINK", help="URDF: the end frame (default: last link)")
+        sp.add_argument("--lock", metavar="JOINT", nargs="+", help="URDF: joints locked at 0")
 
     g = sub.add_parser("generate", help="write C code, descriptor and build files")
     robot_args(g)
@@ -220,7 +288,7 @@ def parser() -> argparse.ArgumentParser:
 
     si = sub.add_parser("simulate", help="run a manoeuvre through the C runtimes")
     robot_args(si)
-    si.add_argument("--manoeuvre", required=True,
+    si.add_argument("--manoeuvre",
                     help="line, slew, circle, single-link-slew, or a CSV file of tip samples")
     si.add_argument("--ff", choices=("modified-tip", "inner-outer", "rigid"),
                     default="modified-tip")
@@ -229,9 +297,17 @@ def parser() -> argparse.ArgumentParser:
     ff_args(si)
     si.add_argument("--theta-star", type=float, nargs="+",
                     help="modal model configuration (default: the manoeuvre's end)")
-    si.add_argument("--Ts", type=float, default=1e-3, help="controller period [s]")
+    si.add_argument("--Ts", type=float, default=None,
+                    help="controller period [s] (1e-3; 2e-3 for the rigid-arm loops)")
     si.add_argument("--kp", type=float, nargs="+")
     si.add_argument("--kd", type=float, nargs="+")
+    si.add_argument("--loop", choices=("ct", "fed", "rfed", "all"),
+                    help="rigid URDF arms: computed torque, feedforward, reduced feedforward")
+    si.add_argument("--trajectory", default="khosla-t1", help="rigid URDF arms: joint trajectory")
+    si.add_argument("--mass-scale", type=float, nargs="+",
+                    help="rigid URDF arms: plant body inertias x S (one or per body)")
+    si.add_argument("--kv", type=float, nargs="+", help="rigid URDF arms: velocity gains")
+    si.add_argument("--nsub", type=int, default=4, help="rigid URDF arms: plant RK4 sub-steps")
     si.add_argument("--tau-max", type=float, default=0.0, help="torque saturation [N m]")
     si.add_argument("--quantum", type=float, default=0.0, help="encoder resolution [rad]")
     si.add_argument("--out", help="write CSV time series and PNG plots here")

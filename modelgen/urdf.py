@@ -379,6 +379,10 @@ def parse(root: ET.Element, source: str, end: str | None = None, lock=(),
             path.append(kids[0])
             cur = kids[0].child
         if not any(moves(j) for j in path):
+            for j in joints.values():  # name the joint that would have moved, if any
+                if j.kind in ("floating", "planar", "prismatic"):
+                    c.fail(j.key, f"{j.kind} joints are not supported (fixed-base serial "
+                           "chains of revolute, continuous and fixed joints only)")
             c.fail("robot", "no revolute or continuous joint: nothing moves")
         last = max(i for i, j in enumerate(path) if moves(j))
         endname = path[last].child
