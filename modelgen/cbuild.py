@@ -63,8 +63,32 @@ _EVAL = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.POINTER(ctypes.POINTER(ctypes.c_do
                          ctypes.c_int)
 
 
-class CModel:
-    """A compiled model; `call(slot, *inputs)` returns the outputs as numpy arrays."""
+class CallsThroughDescriptor:
+    """call(slot, *inputs) for any compiled descriptor: needs self._fns (slot -> (ctypes
+    function, mg_function meta)), self.shapes (slot -> output shapes), self.iw, self.w."""
+
+    def has(self, slot: str) -> bool:
+        return slot in self._fns
+
+    def call(self, slot: str, *inputs):
+        fn, meta = self._fns[slot]
+        if len(inputs) != meta.n_in:
+            raise ValueError(f"{slot} takes {meta.n_in} inputs")
+        ins = [np.ascontiguousarray(np.asarray(x, dtype=float).ravel()) for x in inputs]
+        outs = [np.zeros(r * c) for r, c in self.shapes[slot]]
+        P = ctypes.POINTER(ctypes.c_double)
+        arg = (P * max(meta.sz_arg, 1))(*[a.ctypes.data_as(P) for a in ins])
+        res = (P * max(meta.sz_res, 1))(*[o.ctypes.data_as(P) for o in outs])
+        rc = fn(arg, res, self.iw, self.w, 0)
+        if rc != 0:
+            raise RuntimeError(f"{meta.name.decode()} returned {rc}")
+        shaped = [o.reshape(shp, order="F") for o, shp in zip(outs, self.shapes[slot])]
+        shaped = [o.ravel() if o.shape[1] == 1 else o for o in shaped]
+        return shaped[0] if len(shaped) == 1 else tuple(shaped)
+
+
+class CModel(CallsThroughDescriptor):
+    """A compiled planar model; `call(slot, *inputs)` returns the outputs as numpy arrays."""
 
     def __init__(self, lib_path: Path, robot: Robot):
         self.robot = robot
@@ -93,21 +117,3 @@ class CModel:
             if f.eval:
                 self._fns[s] = (_EVAL(f.eval), f)
 
-    def has(self, slot: str) -> bool:
-        return slot in self._fns
-
-    def call(self, slot: str, *inputs):
-        fn, meta = self._fns[slot]
-        if len(inputs) != meta.n_in:
-            raise ValueError(f"{slot} takes {meta.n_in} inputs")
-        ins = [np.ascontiguousarray(np.asarray(x, dtype=float).ravel()) for x in inputs]
-        outs = [np.zeros(r * c) for r, c in self.shapes[slot]]
-        P = ctypes.POINTER(ctypes.c_double)
-        arg = (P * max(meta.sz_arg, 1))(*[a.ctypes.data_as(P) for a in ins])
-        res = (P * max(meta.sz_res, 1))(*[o.ctypes.data_as(P) for o in outs])
-        rc = fn(arg, res, self.iw, self.w, 0)
-        if rc != 0:
-            raise RuntimeError(f"{meta.name.decode()} returned {rc}")
-        shaped = [o.reshape(shp, order="F") for o, shp in zip(outs, self.shapes[slot])]
-        shaped = [o.ravel() if o.shape[1] == 1 else o for o in shaped]
-        return shaped[0] if len(shaped) == 1 else tuple(shaped)

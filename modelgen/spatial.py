@@ -38,6 +38,8 @@ import casadi as ca
 import numpy as np
 
 from . import __version__
+from .cbuild import CallsThroughDescriptor, build_shared
+from .codegen import GenFunction
 from .urdf import RigidArm
 
 # descriptor slots, in the order of mg_rigid_model (runtime_c/mg_rigid_model.h)
@@ -376,17 +378,6 @@ def derive(arm: RigidArm, mass: str = "crba", inverse: str = "rnea") -> Derivati
     return Derivation(q, qd, qdd, s, M, h, g, nle, tau, _col(pE), _mat(RE), J, M_s, nle_s)
 
 
-@dataclass
-class GenFunction:
-    slot: str
-    fn: ca.Function
-    doc: str
-
-    @property
-    def cname(self):
-        return self.fn.name()
-
-
 @lru_cache(maxsize=16)
 def functions(arm: RigidArm, mass: str = "crba", inverse: str = "rnea") -> tuple:
     """The CasADi functions <model>_<slot> (SLOTS order), CSE applied."""
@@ -510,20 +501,7 @@ def _struct():
 RigidModelStruct = _struct()
 
 
-def build_shared(src_dir: Path, arm: RigidArm, out: Path, extra=("-O2",)) -> Path:
-    """Compile <m>_casadi.c and <m>_model.c of a generated folder into a shared library."""
-    import subprocess
-    from .cbuild import STRICT, BuildError, compiler
-    m = arm.cname
-    srcs = [str(Path(src_dir) / f"{m}_casadi.c"), str(Path(src_dir) / f"{m}_model.c")]
-    cmd = [compiler(), *STRICT, *extra, "-fPIC", "-shared", "-o", str(out), *srcs, "-lm"]
-    r = subprocess.run(cmd, capture_output=True, text=True)
-    if r.returncode != 0:
-        raise BuildError(f"compiling {src_dir} failed:\n$ {' '.join(cmd)}\n{r.stderr}")
-    return Path(out)
-
-
-class RigidCModel:
+class RigidCModel(CallsThroughDescriptor):
     """A compiled rigid model read through its descriptor; call(slot, *inputs)."""
 
     def __init__(self, lib_path: Path, arm: RigidArm):
@@ -546,26 +524,6 @@ class RigidCModel:
         self.body_mass = np.ctypeslib.as_array(d.body_mass, (n,)).copy()
         self.joint_names = [d.joint_names[i].decode() for i in range(n)]
         self.end_frame = d.end_frame.decode()
-
-    def has(self, slot):
-        return slot in self._fns
-
-    def call(self, slot, *inputs):
-        import ctypes
-        fn, meta = self._fns[slot]
-        if len(inputs) != meta.n_in:
-            raise ValueError(f"{slot} takes {meta.n_in} inputs")
-        ins = [np.ascontiguousarray(np.asarray(x, dtype=float).ravel()) for x in inputs]
-        outs = [np.zeros(r * c) for r, c in self.shapes[slot]]
-        P = ctypes.POINTER(ctypes.c_double)
-        arg = (P * max(meta.sz_arg, 1))(*[a.ctypes.data_as(P) for a in ins])
-        res = (P * max(meta.sz_res, 1))(*[o.ctypes.data_as(P) for o in outs])
-        rc = fn(arg, res, self.iw, self.w, 0)
-        if rc != 0:
-            raise RuntimeError(f"{meta.name.decode()} returned {rc}")
-        shaped = [o.reshape(shp, order="F") for o, shp in zip(outs, self.shapes[slot])]
-        shaped = [o.ravel() if o.shape[1] == 1 else o for o in shaped]
-        return shaped[0] if len(shaped) == 1 else tuple(shaped)
 
 
 # ------------------------------------------------------------------ references and checks
