@@ -6,9 +6,11 @@ check that passes through it also checks the descriptor's layout and work sizes.
 from __future__ import annotations
 
 import ctypes
+import hashlib
 import os
 import shutil
 import subprocess
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -117,3 +119,33 @@ class CModel(CallsThroughDescriptor):
             if f.eval:
                 self._fns[s] = (_EVAL(f.eval), f)
 
+
+
+_built: dict[str, Path] = {}
+_build_tmp = tempfile.TemporaryDirectory(prefix="modelgen-build-")
+
+
+def build_with_runtime(files: dict[str, bytes], cname: str, sources, what: str,
+                       extra=("-O2",), main: str | None = None, defines=()) -> Path:
+    """Generated model files + runtime_c `sources` compiled strict into a shared library,
+    or with `main` (a runtime_c file with main()) into an executable. Cached per process
+    by the content of everything that goes in."""
+    from .codegen import RUNTIME, write
+    srcs = [RUNTIME / s for s in sources] + ([RUNTIME / main] if main else [])
+    key = hashlib.sha256(b"".join(files[k] for k in sorted(files))
+                         + repr((extra, main, defines)).encode()
+                         + b"".join(p.read_bytes() for p in sorted(RUNTIME.glob("*.[ch]")))
+                         ).hexdigest()
+    if key in _built:
+        return _built[key]
+    d = Path(_build_tmp.name) / key[:16]
+    write(files, d / "gen", force=True)
+    out = d / (f"{cname}_{main[:-2]}" if main else f"lib{cname}_rt.so")
+    cmd = [compiler(), *STRICT, *extra, *(() if main else ("-fPIC", "-shared")), *defines,
+           "-I", str(RUNTIME), "-I", str(d / "gen"), "-o", str(out), *map(str, srcs),
+           str(d / "gen" / f"{cname}_casadi.c"), str(d / "gen" / f"{cname}_model.c"), "-lm"]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode:
+        raise BuildError(f"building {what} failed:\n$ {' '.join(cmd)}\n{r.stderr}")
+    _built[key] = out
+    return out

@@ -12,18 +12,15 @@ from __future__ import annotations
 
 import csv
 import ctypes
-import hashlib
 import json
-import subprocess
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from . import codegen, spatial, urdf
-from .cbuild import STRICT, BuildError, compiler
+from . import spatial, urdf
+from .cbuild import BuildError, build_with_runtime
 
 RUNTIME = spatial.RUNTIME
 SOURCES = ("mg_linalg.c", "mg_ctl.c")
@@ -63,30 +60,10 @@ class _Params(ctypes.Structure):
 
 # ------------------------------------------------------------------ building
 
-_cache: dict[str, Path] = {}
-_tmp = tempfile.TemporaryDirectory(prefix="modelgen-ctl-")
-
-
 def build(arm: urdf.RigidArm, extra=("-O2",)) -> Path:
     """Shared library of mg_ctl + mg_linalg + the arm's generated C (cached per process)."""
-    files = spatial.render(arm)
-    key = hashlib.sha256(b"".join(files[k] for k in sorted(files)) + repr(extra).encode()
-                         + b"".join((RUNTIME / s).read_bytes() for s in SOURCES)
-                         + (RUNTIME / "mg_ctl.h").read_bytes()).hexdigest()
-    if key in _cache:
-        return _cache[key]
-    d = Path(_tmp.name) / key[:16]
-    codegen.write(files, d / "gen", force=True)
-    m = arm.cname
-    lib = d / f"libctl_{m}.so"
-    cmd = [compiler(), *STRICT, *extra, "-fPIC", "-shared", "-I", str(RUNTIME),
-           "-I", str(d / "gen"), "-o", str(lib), *[str(RUNTIME / s) for s in SOURCES],
-           str(d / "gen" / f"{m}_casadi.c"), str(d / "gen" / f"{m}_model.c"), "-lm"]
-    r = subprocess.run(cmd, capture_output=True, text=True)
-    if r.returncode:
-        raise BuildError(f"building the control runtime failed:\n{' '.join(cmd)}\n{r.stderr}")
-    _cache[key] = lib
-    return lib
+    return build_with_runtime(spatial.render(arm), arm.cname, SOURCES, "the control runtime",
+                              extra)
 
 
 def _ptr(a: np.ndarray):

@@ -6,15 +6,12 @@ allocates the caller-owned workspace and shapes the arrays.
 from __future__ import annotations
 
 import ctypes
-import hashlib
-import subprocess
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from . import codegen
-from .cbuild import STRICT, BuildError, _Model, compiler
+from .cbuild import _Model, build_with_runtime
 from .spec import Robot
 
 RUNTIME = codegen.RUNTIME
@@ -66,30 +63,9 @@ class _LoopParams(ctypes.Structure):
                 ("quantum", ctypes.c_double)]
 
 
-_cache: dict[str, Path] = {}
-_tmp = tempfile.TemporaryDirectory(prefix="modelgen-rt-")
-
-
 def build(robot: Robot, extra=("-O2",)) -> Path:
     """Shared library of runtime_c + the robot's generated C (cached per process)."""
-    files = codegen.render(robot)
-    key = hashlib.sha256(b"".join(files[k] for k in sorted(files)) + repr(extra).encode()
-                         + b"".join((RUNTIME / s).read_bytes() for s in SOURCES)).hexdigest()
-    if key in _cache:
-        return _cache[key]
-    d = Path(_tmp.name) / key[:16]
-    codegen.write(files, d / "gen", force=True)
-    m = robot.cname
-    lib = d / f"librt_{m}.so"
-    cmd = [compiler(), *STRICT, *extra, "-fPIC", "-shared", "-I", str(RUNTIME),
-           "-I", str(d / "gen"), "-o", str(lib),
-           *[str(RUNTIME / s) for s in SOURCES],
-           str(d / "gen" / f"{m}_casadi.c"), str(d / "gen" / f"{m}_model.c"), "-lm"]
-    r = subprocess.run(cmd, capture_output=True, text=True)
-    if r.returncode:
-        raise BuildError(f"building the runtime failed:\n{' '.join(cmd)}\n{r.stderr}")
-    _cache[key] = lib
-    return lib
+    return build_with_runtime(codegen.render(robot), robot.cname, SOURCES, "the runtime", extra)
 
 
 class Runtime:

@@ -7,28 +7,18 @@ import sys
 from pathlib import Path
 
 from . import kinematics
-from .cbuild import STRICT, BuildError, compiler
-from .codegen import RUNTIME, render, write
-from .runtime import _tmp
+from .cbuild import build_with_runtime
+from .codegen import render
 from .spec import Robot
+
+STREAM_SOURCES = ("mg_linalg.c", "mg_svd.c", "mg_sdre.c", "mg_mtip.c", "mg_rigid.c")
 
 
 def build_stream(robot: Robot) -> Path:
     m = robot.cname
-    d = Path(_tmp.name) / f"stream-{m}"
-    exe = d / f"{m}_stream"
-    if exe.exists():
-        return exe
-    write(render(robot), d / "gen", force=True)
-    cmd = [compiler(), *STRICT, "-O2", f'-DMODEL_HEADER="{m}_model.h"', f"-DMODEL={m}_model",
-           "-I", str(RUNTIME), "-I", str(d / "gen"), "-o", str(exe), str(RUNTIME / "mg_stream.c"),
-           *[str(RUNTIME / s) for s in ("mg_linalg.c", "mg_svd.c", "mg_sdre.c", "mg_mtip.c",
-                                        "mg_rigid.c")],
-           str(d / "gen" / f"{m}_casadi.c"), str(d / "gen" / f"{m}_model.c"), "-lm"]
-    r = subprocess.run(cmd, capture_output=True, text=True)
-    if r.returncode:
-        raise BuildError(f"building the stream program failed:\n{r.stderr}")
-    return exe
+    return build_with_runtime(render(robot), m, STREAM_SOURCES, "the stream program",
+                              main="mg_stream.c",
+                              defines=(f'-DMODEL_HEADER="{m}_model.h"', f"-DMODEL={m}_model"))
 
 
 def run_stream(robot: Robot, args) -> int:
