@@ -82,6 +82,152 @@ static void rot_cols(cm *M, int k, int i0, int i1, double c, cx s) {
     }
 }
 
+/* Householder reduction of the real n x n H (in place) to upper Hessenberg form; the
+ * orthogonal transformation is accumulated into Z (if not NULL, initialised by the caller) */
+static void hessenberg(int n, double *H, double *Z, double *v) {
+    int i, j, k;
+    for (k = 0; k + 2 < n; ++k) {
+        double alpha = 0, vv, beta;
+        for (i = k + 1; i < n; ++i) alpha += H[i + n * k] * H[i + n * k];
+        alpha = sqrt(alpha);
+        if (alpha == 0) continue;
+        if (H[k + 1 + n * k] > 0) alpha = -alpha;
+        for (i = 0; i < n; ++i) v[i] = i <= k ? 0 : H[i + n * k];
+        v[k + 1] -= alpha;
+        vv = 0;
+        for (i = k + 1; i < n; ++i) vv += v[i] * v[i];
+        if (vv == 0) continue;
+        beta = 2 / vv;
+        for (j = 0; j < n; ++j) { /* H <- (I - beta v v^T) H */
+            double s = 0;
+            for (i = k + 1; i < n; ++i) s += v[i] * H[i + n * j];
+            s *= beta;
+            for (i = k + 1; i < n; ++i) H[i + n * j] -= s * v[i];
+        }
+        for (i = 0; i < n; ++i) { /* H <- H (I - beta v v^T), Z likewise */
+            double s = 0, t = 0;
+            for (j = k + 1; j < n; ++j) s += H[i + n * j] * v[j];
+            s *= beta;
+            for (j = k + 1; j < n; ++j) H[i + n * j] -= s * v[j];
+            if (!Z) continue;
+            for (j = k + 1; j < n; ++j) t += Z[i + n * j] * v[j];
+            t *= beta;
+            for (j = k + 1; j < n; ++j) Z[i + n * j] -= t * v[j];
+        }
+        for (i = k + 2; i < n; ++i) H[i + n * k] = 0;
+    }
+}
+
+/* Eigenvalues of the real upper Hessenberg n x n matrix a (destroyed) by the Francis
+ * double-shift QR algorithm (EISPACK hqr), real arithmetic: the cheap first pass of
+ * mg_care0. 1-based indices through the macro, as in the classic formulation. */
+#define AH(i, j) a[((i) - 1) + n * ((j) - 1)]
+static int hqr(int n, double *a, double *wr, double *wi) {
+    int nn, m, l, k, j, its, i, mmin;
+    double z = 0, y, x, w, v, u, t, s, r = 0, q = 0, p = 0, anorm = 0;
+    for (i = 1; i <= n; ++i)
+        for (j = (i > 1 ? i - 1 : 1); j <= n; ++j) anorm += fabs(AH(i, j));
+    nn = n;
+    t = 0.0;
+    while (nn >= 1) {
+        its = 0;
+        do {
+            for (l = nn; l >= 2; --l) {
+                s = fabs(AH(l - 1, l - 1)) + fabs(AH(l, l));
+                if (s == 0.0) s = anorm;
+                if (fabs(AH(l, l - 1)) <= EPS * s) { AH(l, l - 1) = 0.0; break; }
+            }
+            x = AH(nn, nn);
+            if (l == nn) {
+                wr[nn - 1] = x + t; wi[nn - 1] = 0.0; --nn;
+            } else {
+                y = AH(nn - 1, nn - 1);
+                w = AH(nn, nn - 1) * AH(nn - 1, nn);
+                if (l == nn - 1) {
+                    p = 0.5 * (y - x);
+                    q = p * p + w;
+                    z = sqrt(fabs(q));
+                    x += t;
+                    if (q >= 0.0) {
+                        z = p + (p >= 0 ? z : -z);
+                        wr[nn - 2] = wr[nn - 1] = x + z;
+                        if (z != 0.0) wr[nn - 1] = x - w / z;
+                        wi[nn - 2] = wi[nn - 1] = 0.0;
+                    } else {
+                        wr[nn - 2] = wr[nn - 1] = x + p;
+                        wi[nn - 2] = -z; wi[nn - 1] = z;
+                    }
+                    nn -= 2;
+                } else {
+                    if (its == 60) return MG_E_SINGULAR;
+                    if (its == 10 || its == 20) { /* exceptional shift */
+                        t += x;
+                        for (i = 1; i <= nn; ++i) AH(i, i) -= x;
+                        s = fabs(AH(nn, nn - 1)) + fabs(AH(nn - 1, nn - 2));
+                        y = x = 0.75 * s;
+                        w = -0.4375 * s * s;
+                    }
+                    ++its;
+                    for (m = nn - 2; m >= l; --m) {
+                        z = AH(m, m);
+                        r = x - z;
+                        s = y - z;
+                        p = (r * s - w) / AH(m + 1, m) + AH(m, m + 1);
+                        q = AH(m + 1, m + 1) - z - r - s;
+                        r = AH(m + 2, m + 1);
+                        s = fabs(p) + fabs(q) + fabs(r);
+                        p /= s; q /= s; r /= s;
+                        if (m == l) break;
+                        u = fabs(AH(m, m - 1)) * (fabs(q) + fabs(r));
+                        v = fabs(p) * (fabs(AH(m - 1, m - 1)) + fabs(z) + fabs(AH(m + 1, m + 1)));
+                        if (u <= EPS * v) break;
+                    }
+                    for (i = m + 2; i <= nn; ++i) {
+                        AH(i, i - 2) = 0.0;
+                        if (i != m + 2) AH(i, i - 3) = 0.0;
+                    }
+                    for (k = m; k <= nn - 1; ++k) {
+                        if (k != m) {
+                            p = AH(k, k - 1);
+                            q = AH(k + 1, k - 1);
+                            r = 0.0;
+                            if (k != nn - 1) r = AH(k + 2, k - 1);
+                            if ((x = fabs(p) + fabs(q) + fabs(r)) != 0.0) { p /= x; q /= x; r /= x; }
+                        }
+                        s = sqrt(p * p + q * q + r * r);
+                        if (p < 0) s = -s;
+                        if (s != 0.0) {
+                            if (k == m) {
+                                if (l != m) AH(k, k - 1) = -AH(k, k - 1);
+                            } else {
+                                AH(k, k - 1) = -s * x;
+                            }
+                            p += s;
+                            x = p / s; y = q / s; z = r / s;
+                            q /= p; r /= p;
+                            for (j = k; j <= nn; ++j) {
+                                p = AH(k, j) + q * AH(k + 1, j);
+                                if (k != nn - 1) { p += r * AH(k + 2, j); AH(k + 2, j) -= p * z; }
+                                AH(k + 1, j) -= p * y;
+                                AH(k, j) -= p * x;
+                            }
+                            mmin = nn < k + 3 ? nn : k + 3;
+                            for (i = l; i <= mmin; ++i) {
+                                p = x * AH(i, k) + y * AH(i, k + 1);
+                                if (k != nn - 1) { p += z * AH(i, k + 2); AH(i, k + 2) -= p * r; }
+                                AH(i, k + 1) -= p * q;
+                                AH(i, k) -= p;
+                            }
+                        }
+                    }
+                }
+            }
+        } while (nn >= 1 && l < nn - 1);
+    }
+    return MG_OK;
+}
+#undef AH
+
 /* Real Hessenberg reduction A = Q H Q^T (Householder), then the complex QR algorithm
  * with Wilkinson shifts: T = Z^H A Z upper triangular, Z unitary. With Z == NULL only
  * the eigenvalues are wanted (diag T): rotations then touch the active window only. */
@@ -94,36 +240,7 @@ static int schur(int n, const double *A, cm *T, cm *Z, double *v) {
         for (i = 0; i < n * n; ++i) { Z->re[i] = 0; Z->im[i] = 0; }
         for (i = 0; i < n; ++i) Z->re[i + n * i] = 1;
     }
-    for (k = 0; k + 2 < n; ++k) { /* Householder on column k below the subdiagonal */
-        double alpha = 0, vv, beta;
-        for (i = k + 1; i < n; ++i) alpha += T->re[i + n * k] * T->re[i + n * k];
-        alpha = sqrt(alpha);
-        if (alpha == 0) continue;
-        if (T->re[k + 1 + n * k] > 0) alpha = -alpha;
-        for (i = 0; i < n; ++i) v[i] = i <= k ? 0 : T->re[i + n * k];
-        v[k + 1] -= alpha;
-        vv = 0;
-        for (i = k + 1; i < n; ++i) vv += v[i] * v[i];
-        if (vv == 0) continue;
-        beta = 2 / vv;
-        for (j = 0; j < n; ++j) { /* H <- (I - beta v v^T) H */
-            double s = 0;
-            for (i = k + 1; i < n; ++i) s += v[i] * T->re[i + n * j];
-            s *= beta;
-            for (i = k + 1; i < n; ++i) T->re[i + n * j] -= s * v[i];
-        }
-        for (i = 0; i < n; ++i) { /* H <- H (I - beta v v^T), Z likewise */
-            double s = 0, t = 0;
-            for (j = k + 1; j < n; ++j) s += T->re[i + n * j] * v[j];
-            s *= beta;
-            for (j = k + 1; j < n; ++j) T->re[i + n * j] -= s * v[j];
-            if (!want) continue;
-            for (j = k + 1; j < n; ++j) t += Z->re[i + n * j] * v[j];
-            t *= beta;
-            for (j = k + 1; j < n; ++j) Z->re[i + n * j] -= t * v[j];
-        }
-        for (i = k + 2; i < n; ++i) T->re[i + n * k] = 0;
-    }
+    hessenberg(n, T->re, want ? Z->re : NULL, v);
     for (i = 0; i < n * n; ++i) anorm = fmax(anorm, fabs(T->re[i]));
     if (!(anorm < 1e300)) return MG_E_NONFINITE;
     hi = n - 1;
@@ -356,16 +473,12 @@ size_t mg_care0_work_size(int n, int m) {
 
 int mg_eigenvalues(int n, const double *A, double *wr, double *wi, double *work,
                    size_t n_work) {
-    cm T, Z;
-    int i, st;
     if (n <= 0 || !A || !wr || !wi || !work) return MG_E_ARG;
-    if (n_work < mg_care0_work_size(n, 1)) return MG_E_WORKSPACE;
+    if (n_work < (size_t)n * n + n) return MG_E_WORKSPACE;
     if (!mg_all_finite(A, n * n)) return MG_E_NONFINITE;
-    T.n = Z.n = n;
-    T.re = work; T.im = work + n * n; Z.re = work + 2 * n * n; Z.im = work + 3 * n * n;
-    if ((st = schur(n, A, &T, NULL, work + 4 * n * n))) return st;
-    for (i = 0; i < n; ++i) { wr[i] = T.re[i + n * i]; wi[i] = T.im[i + n * i]; }
-    return MG_OK;
+    memcpy(work, A, sizeof(double) * n * n);
+    hessenberg(n, work, NULL, work + n * n);
+    return hqr(n, work, wr, wi);
 }
 
 int mg_care0(int n, int m, const double *A, const double *B, double delta, double *P,
@@ -382,10 +495,13 @@ int mg_care0(int n, int m, const double *A, const double *B, double delta, doubl
     Qr = Z.im + n * n; Qi = Qr + n * n; Yr = Qi + n * n; Yi = Yr + n * n;
     Lr = Yi + n * n; Li = Lr + n * n; Wr = Li + n * n; Wi = Wr + n * n;
     v = Wi + n * n; lr = v + n; li = lr + n; Fr = li + n; Fi = Fr + n * m; lw = Fi + n * m;
-    /* eigenvalues first (cheap: no Schur vectors) */
-    if ((st = schur(n, A, &T, NULL, v))) return st;
+    /* eigenvalues first, cheaply: real Hessenberg + Francis double-shift QR (T.re, T.im
+       serve as scratch and as wr/wi) */
+    memcpy(T.re, A, sizeof(double) * n * n);
+    hessenberg(n, T.re, NULL, v);
+    if ((st = hqr(n, T.re, Z.re, Z.im))) return st;
     for (r = 0, i = 0; i < n; ++i)
-        if (T.re[i * (n + 1)] > delta) { lr[r] = T.re[i * (n + 1)]; li[r] = T.im[i * (n + 1)]; ++r; }
+        if (Z.re[i] > delta) { lr[r] = Z.re[i]; li[r] = Z.im[i]; ++r; }
     if (r == 0) { for (i = 0; i < n * n; ++i) P[i] = 0; if (rank) *rank = 0; return MG_OK; }
     if (r <= KRON_MAX)
         fast = !left_subspace(n, m, A, B, lr, li, r, Qr, Qi, Yr, Yi, lw);

@@ -230,3 +230,22 @@ def test_eigenvalue_crossing_the_axis(rt):
     assert ranks[0] == 0 and ranks[-1] > 0 and sorted(ranks) == ranks
     first = ranks.index(next(r for r in ranks if r > 0))
     assert sizes[first] < sizes[-1]          # small P just after the crossing, growing after
+
+
+def test_eigenvalues_against_numpy(rt):
+    """mg_eigenvalues (Hessenberg + Francis double-shift QR, the solver's first pass)."""
+    L = rt.lib
+    L.mg_eigenvalues.argtypes = [ctypes.c_int, P_, P_, P_, P_, ctypes.c_size_t]
+    rng = np.random.default_rng(3)
+    for t in range(300):
+        n = int(rng.integers(1, 20))
+        A = rng.normal(size=(n, n)) * 10 ** rng.uniform(-3, 3)
+        A = np.triu(A) if t % 5 == 0 else (A + A.T if t % 7 == 0 else A)
+        A = np.asfortranarray(A)
+        wr, wi, w = np.zeros(n), np.zeros(n), np.zeros(n * n + n)
+        assert L.mg_eigenvalues(n, A.ctypes.data_as(P_), wr.ctypes.data_as(P_),
+                                wi.ctypes.data_as(P_), w.ctypes.data_as(P_), w.size) == 0
+        ref = np.linalg.eigvals(A)
+        got = wr + 1j * wi
+        err = max(np.abs(ref - g).min() for g in got) / max(1.0, np.abs(ref).max())
+        assert err < 1e-12
