@@ -185,6 +185,24 @@ def _exchange(a: Path, b: Path) -> bool:
     return r == 0
 
 
+def _remove_stale(dest: Path) -> None:
+    """Remove the temp folders of earlier runs into dest that died (SIGKILL, power loss)
+    before their cleanup: `.NAME.tmp-XXXXXXXX` (mkdtemp) and `.NAME.old-PID-NS` (the
+    fallback without renameat2). Called with the lock held, when no other run into dest
+    has a temp folder. A fallback run that died between its two renames left no dest:
+    its `.old-` folder, the previous output, is put back first."""
+    pat = re.compile(rf"^\.{re.escape(dest.name)}\.(tmp-[a-z0-9_]{{8}}|old-\d+-\d+)$")
+    stale = [p for p in dest.parent.iterdir()
+             if pat.match(p.name) and p.is_dir() and not p.is_symlink()]
+    olds = sorted((p for p in stale if pat.match(p.name).group(1).startswith("old-")),
+                  key=lambda p: p.stat().st_mtime)
+    if olds and not os.path.lexists(dest):
+        os.rename(olds[-1], dest)
+        stale.remove(olds[-1])
+    for p in stale:
+        shutil.rmtree(p, ignore_errors=True)
+
+
 def write(files: dict[str, bytes], dest: Path, force: bool = False) -> None:
     """Write the folder atomically; refuse to replace files modelgen did not write."""
     dest = Path(dest).absolute()
@@ -194,6 +212,7 @@ def write(files: dict[str, bytes], dest: Path, force: bool = False) -> None:
     lock_path = dest.parent / f".{dest.name}.modelgen-lock"
     with open(lock_path, "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)   # concurrent runs into one folder serialise
+        _remove_stale(dest)
         if dest.exists():
             owned = _owned(dest)
             present = {p.name for p in dest.iterdir()}

@@ -152,6 +152,7 @@ int mg_loop_step(mg_loop *s, const double *tau_ff, const double *theta_d,
     if (p_tip) { /* pw is free after init */
         arg[0] = s->z; res[0] = s->pw;
         if ((st = mg_call(&m->fk, arg, res, s->miw, s->mw))) return st;
+        if (!mg_all_finite(s->pw, m->n_out)) return MG_E_DIVERGED;
     }
     /* RK4 sub-steps into zs; the state is committed only if every stage succeeded */
     hs = s->Ts / s->nsub;

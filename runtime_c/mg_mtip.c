@@ -82,7 +82,7 @@ static int terms(mg_mtip *s, const double *z, double *p, int want_C) {
         }
         for (j = N; j < n; ++j)
             for (i = 0; i < no; ++i) { s->J[i + no * j] *= s->mu; s->Jd[i + no * j] *= s->mu; }
-        return MG_OK;
+        return mg_all_finite(p, no) ? MG_OK : MG_E_DIVERGED; /* p_ff is an output too */
     }
     /* modal: rigid terms at eta_r, J and Jdot of the full model at (eta_r, 0) */
     for (i = 0; i < n; ++i) { s->qf[i] = i < N ? q[i] : 0.0; s->vf[i] = i < N ? v[i] : 0.0; }
@@ -116,7 +116,8 @@ static int terms(mg_mtip *s, const double *z, double *p, int want_C) {
     mg_gemv(N, ne, 1.0, s->Phi, q + N, 1.0, s->qf);
     mg_gemv(ne, ne, 1.0, s->Qe, q + N, 0.0, s->qf + N);
     arg[0] = s->qf; res[0] = p;
-    return mg_call(&m->fk, arg, res, s->miw, s->mw);
+    if ((st = mg_call(&m->fk, arg, res, s->miw, s->mw))) return st;
+    return mg_all_finite(p, no) ? MG_OK : MG_E_DIVERGED;
 }
 
 /* F(z, y), the output u and tip p; W (Wq, Wv) too when Wq != NULL. */
@@ -210,7 +211,8 @@ static int rhs_io(mg_mtip *s, const double *z, const double *y, double *F, doubl
     mg_gemm(no, N, n, 1.0, s->J, s->G, 0.0, s->dm);
     {
         int c = 0;
-        if ((st = mg_clamped_inverse(N, s->dm, s->sigma_min, s->dinv, &c, s->sw))) return st;
+        if ((st = mg_clamped_inverse(N, s->dm, s->sigma_min, s->dinv, &c, s->sw)))
+            return st == MG_E_NONFINITE ? MG_E_DIVERGED : st; /* d of a blown-up state */
         if (Wq && c) s->clamped_samples++;
     }
     mg_gemm(nx, N, N, 1.0, s->bx, s->dinv, 0.0, s->Bt);
@@ -281,12 +283,23 @@ static int rhs(mg_mtip *s, const double *z, const double *y, double *F, double *
 int mg_damping(const mg_model *m, double d, double zeta, double rigid, double *D,
                double *work, size_t n_work) {
     int n, N, i, j, b, off;
+    double kmax = 0, big;
     if (!m || !D || !work) return MG_E_ARG;
     n = m->n_q; N = m->n_joints;
     if (n_work < (size_t)(2 * n * n + n)) return MG_E_WORKSPACE;
-    if (!(d >= 0 && zeta >= 0 && rigid >= 0) || !mg_all_finite(&d, 1) ||
-        !mg_all_finite(&zeta, 1) || !mg_all_finite(&rigid, 1))
-        return MG_E_ARG;
+    if (!mg_all_finite(&d, 1) || !mg_all_finite(&zeta, 1) || !mg_all_finite(&rigid, 1))
+        return MG_E_NONFINITE;
+    if (!(d >= 0 && zeta >= 0 && rigid >= 0)) return MG_E_ARG;
+    /* D must come out finite (D is left unchanged on error): every entry of d K_ee is at
+       most d max|K_ee|, of 2 zeta sqrt(K_ee) at most 2 zeta n sqrt(n max|K_ee|) */
+    for (j = N; j < n; ++j)
+        for (i = N; i < n; ++i) {
+            double a = fabs(m->K[i + n * j]);
+            if (!(a <= 1e300)) return MG_E_ARG;
+            if (a > kmax) kmax = a;
+        }
+    big = zeta > 0 ? 2 * zeta * n * sqrt(n * kmax) : d * kmax;
+    if (!mg_all_finite(&big, 1)) return MG_E_ARG;
     for (i = 0; i < n * n; ++i) D[i] = 0.0;
     for (i = 0; i < N; ++i) D[i + n * i] = rigid;
     off = N;
@@ -431,14 +444,21 @@ int mg_mtip_init_modal(mg_mtip *s, const mg_model *m, const mg_mtip_modal_params
         t.D[(N + j) * (n + 1)] = p->zeta > 0 ? 2 * p->zeta * sqrt(om2) : p->d * om2;
         for (i = 0; i < N; ++i) t.B[(N + j) + n * i] = t.Phi[i + N * j]; /* B = [I; Phi^T] */
     }
+    if (!mg_all_finite(t.D, n * n)) return MG_E_ARG; /* d or zeta so large D_ee overflows */
     *s = t;
     return MG_OK;
 }
 
-static int io_setup(mg_mtip *t, const mg_io_params *p) {
-    int i;
+/* checked before the caller's struct is written, which an error must leave unchanged */
+static int io_check(const mg_io_params *p) {
     if (!mg_all_finite(&p->sigma_min, 1) || !mg_all_finite(&p->delta, 1)) return MG_E_NONFINITE;
     if (!(p->sigma_min > 0) || p->delta < 0) return MG_E_ARG;
+    return MG_OK;
+}
+
+static int io_setup(mg_mtip *t, const mg_io_params *p) {
+    int i, st = io_check(p);
+    if (st) return st;
     t->io = 1; t->mu = 1.0; t->nx = t->n + t->ne;
     t->sigma_min = p->sigma_min; t->delta = p->delta;
     for (i = 0; i < t->nx * t->nx; ++i) { t->P[i] = 0.0; t->Pn[i] = 0.0; }
@@ -450,6 +470,7 @@ int mg_io_init(mg_mtip *s, const mg_model *m, const mg_io_params *p, const doubl
     mg_mtip_params mp;
     int st;
     if (!p) return MG_E_ARG;
+    if ((st = io_check(p))) return st;
     mp.mu = 1.0; mp.lambda = p->lambda; mp.D = p->D; mp.Ts = p->Ts;
     if ((st = mg_mtip_init(s, m, &mp, theta0, rwork, n_real, iwork, n_int))) return st;
     if ((st = io_setup(s, p))) { s->m = 0; return st; }
@@ -462,6 +483,7 @@ int mg_io_init_modal(mg_mtip *s, const mg_model *m, const mg_io_params *p,
     mg_mtip_modal_params q;
     int st;
     if (!p || !mp) return MG_E_ARG;
+    if ((st = io_check(p))) return st;
     q = *mp;
     q.mu = 1.0; q.lambda = p->lambda; q.Ts = p->Ts;
     if ((st = mg_mtip_init_modal(s, m, &q, theta0, rwork, n_real, iwork, n_int))) return st;
@@ -485,8 +507,8 @@ static void wsolve(mg_mtip *s, double g, const double *r, double *out) {
     for (i = 0; i < n; ++i) out[i] = r[i] + g * b[i];
 }
 
-int mg_mtip_step(mg_mtip *s, const double *p_d, const double *pd_d, const double *pdd_d,
-                 double *tau, double *theta_d, double *thetad_d, double *p_ff) {
+static int step(mg_mtip *s, const double *p_d, const double *pd_d, const double *pdd_d,
+                double *tau, double *theta_d, double *thetad_d, double *p_ff) {
     int n, N, no, i, st;
     double *y, h, g;
     double *sw;
@@ -534,6 +556,16 @@ int mg_mtip_step(mg_mtip *s, const double *p_d, const double *pd_d, const double
     }
     memcpy(p_ff, s->p, sizeof(double) * no);
     return MG_OK;
+}
+
+int mg_mtip_step(mg_mtip *s, const double *p_d, const double *pd_d, const double *pdd_d,
+                 double *tau, double *theta_d, double *thetad_d, double *p_ff) {
+    /* the inner-outer counters are state too: a failed sample leaves them as they were */
+    long fails = s ? s->sdre_failures : 0, clamped = s ? s->clamped_samples : 0;
+    int rank = s ? s->sdre_rank : 0;
+    int st = step(s, p_d, pd_d, pdd_d, tau, theta_d, thetad_d, p_ff);
+    if (st && s) { s->sdre_failures = fails; s->clamped_samples = clamped; s->sdre_rank = rank; }
+    return st;
 }
 
 void mg_mtip_state(const mg_mtip *s, double *q, double *v) {

@@ -77,6 +77,23 @@ static int ik(mg_rigid *s, const double *p, double *th) {
     return MG_E_UNREACHABLE;
 }
 
+/* J_r (LU in s->LU) too close to singular to invert: reciprocal condition number (1-norm)
+ * below sqrt(eps). There the closed-form IK of a stretched or folded arm is roundoff
+ * (theta_2 ~ sqrt(eps) instead of 0) and J_r^-1 turns it into torques of 1e20 N m. */
+static int ill_conditioned(mg_rigid *s) {
+    int N = s->N, i, j;
+    double an = 0, in = 0;
+    for (j = 0; j < N; ++j) {
+        double c = 0;
+        for (i = 0; i < N; ++i) { c += fabs(s->Jr[i + N * j]); s->e[i] = i == j; }
+        if (c > an) an = c;
+        mg_lu_solve(N, s->LU, s->piv, s->e);
+        for (c = 0, i = 0; i < N; ++i) c += fabs(s->e[i]);
+        if (c > in) in = c;
+    }
+    return !(an * in * 1.4901161193847656e-08 < 1.0);
+}
+
 int mg_rigid_step(mg_rigid *s, const double *p_d, const double *pd_d, const double *pdd_d,
                   double *tau, double *theta_d, double *thetad_d, double *p_ff) {
     const mg_model *m;
@@ -94,6 +111,7 @@ int mg_rigid_step(mg_rigid *s, const double *p_d, const double *pd_d, const doub
     if ((st = mg_call(&m->rigid_jac, arg, res, s->miw, s->mw))) return st;
     memcpy(s->LU, s->Jr, sizeof(double) * N * N);
     if ((st = mg_lu(N, s->LU, s->piv))) return st;
+    if (ill_conditioned(s)) return MG_E_SINGULAR;
     memcpy(s->thd_new, pd_d, sizeof(double) * N);
     mg_lu_solve(N, s->LU, s->piv, s->thd_new);
     arg[1] = s->thd_new;
@@ -109,7 +127,8 @@ int mg_rigid_step(mg_rigid *s, const double *p_d, const double *pd_d, const doub
     if ((st = mg_call(&m->rigid_fk, arg, res, s->miw, s->mw))) return st;
     mg_gemv(N, N, 1.0, s->Mr, s->thdd, 0.0, s->e);
     mg_gemv(N, N, 1.0, s->Cr, s->thd_new, 1.0, s->e);
-    if (!mg_all_finite(s->e, N) || !mg_all_finite(s->thd_new, N)) return MG_E_DIVERGED;
+    if (!mg_all_finite(s->e, N) || !mg_all_finite(s->thd_new, N) || !mg_all_finite(s->pr, N))
+        return MG_E_DIVERGED;
     memcpy(s->th, s->th_new, sizeof(double) * N);
     memcpy(s->thd, s->thd_new, sizeof(double) * N);
     s->k += 1;
