@@ -67,7 +67,8 @@ _EVAL = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.POINTER(ctypes.POINTER(ctypes.c_do
 
 class CallsThroughDescriptor:
     """call(slot, *inputs) for any compiled descriptor: needs self._fns (slot -> (ctypes
-    function, mg_function meta)), self.shapes (slot -> output shapes), self.iw, self.w."""
+    function, mg_function meta)), self.shapes (slot -> output shapes: (r,) for vectors,
+    (r, c) for matrices, even 1 x 1 ones), self.iw, self.w."""
 
     def has(self, slot: str) -> bool:
         return slot in self._fns
@@ -77,7 +78,7 @@ class CallsThroughDescriptor:
         if len(inputs) != meta.n_in:
             raise ValueError(f"{slot} takes {meta.n_in} inputs")
         ins = [np.ascontiguousarray(np.asarray(x, dtype=float).ravel()) for x in inputs]
-        outs = [np.zeros(r * c) for r, c in self.shapes[slot]]
+        outs = [np.zeros(int(np.prod(shp))) for shp in self.shapes[slot]]
         P = ctypes.POINTER(ctypes.c_double)
         arg = (P * max(meta.sz_arg, 1))(*[a.ctypes.data_as(P) for a in ins])
         res = (P * max(meta.sz_res, 1))(*[o.ctypes.data_as(P) for o in outs])
@@ -85,7 +86,6 @@ class CallsThroughDescriptor:
         if rc != 0:
             raise RuntimeError(f"{meta.name.decode()} returned {rc}")
         shaped = [o.reshape(shp, order="F") for o, shp in zip(outs, self.shapes[slot])]
-        shaped = [o.ravel() if o.shape[1] == 1 else o for o in shaped]
         return shaped[0] if len(shaped) == 1 else tuple(shaped)
 
 
@@ -109,11 +109,11 @@ class CModel(CallsThroughDescriptor):
         self._fns = {}
         N, no = robot.n_joints, robot.n_out
         self.shapes = {
-            "fk": [(no, 1)], "jac": [(no, n)], "jdot": [(no, n)], "jdot_qd": [(no, 1)], "mass": [(n, n)],
-            "coriolis": [(n, n)], "bias": [(n, 1)],
-            "bundle": [(n, n), (n, 1), (no, 1), (no, n), (no, 1)],
-            "rigid_fk": [(no, 1)], "rigid_jac": [(no, N)], "rigid_jdot_qd": [(no, 1)],
-            "rigid_mass": [(N, N)], "rigid_coriolis": [(N, N)], "rigid_ik": [(N, 1), (1, 1)]}
+            "fk": [(no,)], "jac": [(no, n)], "jdot": [(no, n)], "jdot_qd": [(no,)],
+            "mass": [(n, n)], "coriolis": [(n, n)], "bias": [(n,)],
+            "bundle": [(n, n), (n,), (no,), (no, n), (no,)],
+            "rigid_fk": [(no,)], "rigid_jac": [(no, N)], "rigid_jdot_qd": [(no,)],
+            "rigid_mass": [(N, N)], "rigid_coriolis": [(N, N)], "rigid_ik": [(N,), (1,)]}
         for s in FUNCTIONS:
             f = getattr(d, s)
             if f.eval:

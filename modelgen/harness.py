@@ -168,9 +168,13 @@ def check_finite_differences(cm: CModel, robot: Robot, pts, tol=1e-7) -> CheckRe
         col.compare("jac", ins, Jfd.reshape(robot.n_out, n), np.asarray(cm.call("jac", q)).reshape(robot.n_out, n))
         Jp = np.asarray(cm.call("jac", q + eps * qd)).reshape(robot.n_out, n)
         Jm = np.asarray(cm.call("jac", q - eps * qd)).reshape(robot.n_out, n)
-        col.compare("jdot_qd", ins, (Jp - Jm) @ qd / (2 * eps), cm.call("jdot_qd", q, qd),
-                    tol=1e-6)
-        col.compare("jdot", ins, (Jp - Jm) / (2 * eps), cm.call("jdot", q, qd), tol=1e-6)
+        # against |J| |qd| (|qd|^2): Jdot vanishes identically for a 1R angle output
+        sJ = np.abs(Jfd).max() * np.abs(qd).max()
+        Jd_fd = (Jp - Jm) / (2 * eps)
+        col.compare("jdot_qd", ins, Jd_fd @ qd, cm.call("jdot_qd", q, qd), tol=1e-6,
+                    scale=max(sJ * np.abs(qd).max(), np.abs(Jd_fd @ qd).max()))
+        col.compare("jdot", ins, Jd_fd, cm.call("jdot", q, qd), tol=1e-6,
+                    scale=max(sJ, np.abs(Jd_fd).max()))
     return col.res
 
 
@@ -189,13 +193,14 @@ def check_skew(cm: CModel, robot: Robot, pts, tol=1e-7) -> CheckResult:
     return col.res
 
 
-def check_energy(cm: CModel, robot: Robot, seconds=3.0, max_steps=20000, tol=1e-6,
+def check_energy(cm: CModel, robot: Robot, seconds=3.0, max_steps=40000, tol=1e-6,
                  seed=1) -> CheckResult:
     """Free undamped motion (tau = 0, D = 0): total energy must stay constant.
 
     The robot starts undeformed with random joint rates and small elastic rates (a lone
-    spinning link would never bend otherwise); RK4 steps of 0.05/omega_max keep the
-    integrator's energy error (measured: order h^5, 1e-8 at 3 s for thesis-3dof) below tol.
+    spinning link would never bend otherwise). RK4 damps a mode of frequency w by
+    (w h)^6 / 72 of its energy per step: steps of 0.02/omega_max keep that below 1e-12, so
+    even 40000 steps with all the energy in the top mode stay below tol / 20.
     """
     rng = np.random.default_rng(seed)
     N, n = robot.n_joints, robot.n_q
@@ -204,7 +209,7 @@ def check_energy(cm: CModel, robot: Robot, seconds=3.0, max_steps=20000, tol=1e-
     qd = np.concatenate([rng.uniform(-1, 1, N), rng.uniform(-0.05, 0.05, n - N)])
     Li = np.linalg.inv(np.linalg.cholesky(cm.call("mass", q)))
     wmax = np.sqrt(max(np.linalg.eigvalsh(Li @ K @ Li.T).max(), 1.0))
-    h = min(1e-3, 0.05 / wmax)
+    h = min(1e-3, 0.02 / wmax)
     steps = int(min(max_steps, np.ceil(seconds / h)))
 
     def f(q, qd):

@@ -515,9 +515,9 @@ class RigidCModel(CallsThroughDescriptor):
         self.iw = (ctypes.c_longlong * max(d.sz_iw, 1))()
         self.w = (ctypes.c_double * max(d.sz_w, 1))()
         n = arm.n
-        self.shapes = {"mass": [(n, n)], "bias": [(n, 1)], "gravity_torque": [(n, 1)],
-                       "nle": [(n, 1)], "id": [(n, 1)], "fk": [(3, 1), (3, 3)],
-                       "jac": [(6, n)], "mass_s": [(n, n)], "nle_s": [(n, 1)]}
+        self.shapes = {"mass": [(n, n)], "bias": [(n,)], "gravity_torque": [(n,)],
+                       "nle": [(n,)], "id": [(n,)], "fk": [(3,), (3, 3)],
+                       "jac": [(6, n)], "mass_s": [(n, n)], "nle_s": [(n,)]}
         self._fns = {s: (_EVAL(getattr(d, s).eval), getattr(d, s)) for s in SLOTS
                      if getattr(d, s).eval}
         self.gravity = np.ctypeslib.as_array(d.gravity, (3,)).copy()

@@ -215,6 +215,10 @@ def parse(data: dict, source: str = "<memory>") -> Robot:
     if not isinstance(name, str) or not _NAME.match(name):
         r.fail("name", f"must be a string of letters, digits, '-' or '_' starting with a "
                f"letter (it prefixes every C symbol), got {name!r}")
+    cname = name.replace("-", "_")
+    if cname == "mg" or cname.startswith("mg_"):
+        r.fail("name", f"{name!r}: the C prefix 'mg' is the runtime's own (mg_model.h, "
+               "mg_rigid_model.h, mg_*): choose another name")
     desc = data.get("description", "")
     if not isinstance(desc, str):
         r.fail("description", f"must be a string, got {desc!r}")
@@ -262,6 +266,9 @@ def parse(data: dict, source: str = "<memory>") -> Robot:
                f"(which ends {reach!r} m from its joint)")
     default_out = {1: "angle", 2: "position"}.get(nb, "pose")
     output = r.choice(ee, "output", "end_effector", OUTPUTS, default_out)
+    if output == "angle" and ee_body == 1 and ee_x == 0.0:
+        r.fail("end_effector.x", "the angle output atan2(y, x) of a point on the first "
+               "joint's axis is undefined: x must be > 0")
 
     dmp = r.table(data.get("damping", {}), "damping", {"d", "zeta", "rigid"})
     damping = Damping(d=r.number(dmp, "d", "damping", required=False, default=0.0, nonneg=True),

@@ -310,7 +310,7 @@ def test_random_files_exit_2_and_nothing_written(raw):
 def valid_description(draw):
     """A physically sensible description: 1-3 bodies, arms with 1-3 modes (at most 4
     elastic coordinates in all, to bound the C size), optional tips and payload. Three
-    corners are left to the xfail tests below: one rigid joint alone (n_q = 1), an
+    corners have tests of their own below: one rigid joint alone (n_q = 1), an
     end-effector on the first joint's axis, and a hub far lighter than its arm."""
     f = lambda lo, hi: draw(st.floats(lo, hi))  # noqa: E731
     nb = draw(st.integers(1, 3))
@@ -327,7 +327,7 @@ def valid_description(draw):
         return p
 
     for i in range(nb):
-        b = {"hub": part(inertia_lo=0.01)}   # a motor's rotor at least (see the xfail)
+        b = {"hub": part(inertia_lo=0.01)}   # a motor's rotor at least
         if budget and (draw(st.booleans()) or nb == 1):
             k = draw(st.integers(1, min(3, budget)))
             budget -= k
@@ -365,10 +365,6 @@ def test_random_valid_descriptions_generate_and_pass_check(data):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="harness.check_energy's drift exceeds its 1e-6 "
-                   "tolerance (3.3e-6) for a hub much lighter than its arm, although the "
-                   "model passes the CasADi, numpy-reference, finite-difference and skew "
-                   "checks: the energy check's step or tolerance is not robust there")
 def test_light_hub_passes_the_energy_check():
     data = {"name": "A", "body": [{"hub": {"mass": 0.1, "inertia": 0.0001, "com": 0.0,
                                            "length": 0.0},
@@ -382,16 +378,11 @@ ONE_RIGID_JOINT = {"name": "one", "body": [{"hub": {"length": 0.3, "mass": 1.0,
                                                      "inertia": 0.05, "com": 0.15}}]}
 
 
-@pytest.mark.xfail(strict=True, raises=Exception, reason="`modelgen check` of a robot with "
-                   "n_q = 1 crashes: cbuild.CModel.call flattens the 1 x 1 mass matrix and "
-                   "harness.check_energy's cholesky raises LinAlgError")
 def test_one_rigid_joint_passes_check():
     results = harness.run(spec.parse(ONE_RIGID_JOINT, "one.toml"), n_samples=3)
     assert all(r.ok for r in results)
 
 
-@pytest.mark.xfail(strict=True, reason="spec accepts an angle output at a point on the first "
-                   "joint's axis (x = 0): atan2(0, 0) has no derivative, C and reference differ")
 def test_end_effector_on_the_base_axis_is_rejected():
     data = {"name": "axis", "body": [{"hub": {"length": 0.0, "mass": 1.0, "inertia": 0.05},
                                       "arm": {"length": 0.3, "mass": 0.2, "EI": 10.0,
@@ -402,9 +393,6 @@ def test_end_effector_on_the_base_axis_is_rejected():
     assert e.value.key == "end_effector.x"
 
 
-@pytest.mark.xfail(strict=True, reason="spec accepts the name 'mg', whose C prefix collides "
-                   "with the runtime: <name>_model.h overwrites mg_model.h and the "
-                   "descriptor `mg_model` redeclares the typedef (fix in spec._NAME)")
 def test_name_colliding_with_the_runtime_prefix_is_rejected():
     data = copy.deepcopy(TWO_LINK)
     data["name"] = "mg"
