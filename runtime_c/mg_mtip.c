@@ -120,13 +120,10 @@ static int terms(mg_mtip *s, const double *z, double *p, int want_C) {
     return mg_all_finite(p, no) ? MG_OK : MG_E_DIVERGED;
 }
 
-/* F(z, y), the output u and tip p; W (Wq, Wv) too when Wq != NULL. */
-static int rhs_mtip(mg_mtip *s, const double *z, const double *y, double *F, double *u,
-               double *p, double *Wq, double *Wv) {
-    int n = s->n, N = s->N, no = s->no, i, j, st;
-    const double *q = z, *v = z + n;
-    const double *K = s->modal ? s->Km : s->m->K;
-    if ((st = terms(s, z, p, Wq != NULL))) return st;
+/* M^-1 (s->Minv, via Cholesky: MG_E_SINGULAR if M is not positive definite) and
+ * G = M^-1 B, from s->M as left by terms() */
+static int invert_mass(mg_mtip *s) {
+    int n = s->n, i, j, st;
     memcpy(s->L, s->M, sizeof(double) * n * n);
     if ((st = mg_chol(n, s->L))) return st;
     for (j = 0; j < n; ++j) {
@@ -134,7 +131,18 @@ static int rhs_mtip(mg_mtip *s, const double *z, const double *y, double *F, dou
         for (i = 0; i < n; ++i) c[i] = i == j;
         mg_chol_solve(n, s->L, c);
     }
-    mg_gemm(n, N, n, 1.0, s->Minv, s->B, 0.0, s->G);
+    mg_gemm(n, s->N, n, 1.0, s->Minv, s->B, 0.0, s->G);
+    return MG_OK;
+}
+
+/* F(z, y), the output u and tip p; W (Wq, Wv) too when Wq != NULL. */
+static int rhs_mtip(mg_mtip *s, const double *z, const double *y, double *F, double *u,
+               double *p, double *Wq, double *Wv) {
+    int n = s->n, N = s->N, no = s->no, i, j, st;
+    const double *q = z, *v = z + n;
+    const double *K = s->modal ? s->Km : s->m->K;
+    if ((st = terms(s, z, p, Wq != NULL))) return st;
+    if ((st = invert_mass(s))) return st;
     /* a0 = -M^-1 (h + D v + K q) */
     for (i = 0; i < n; ++i) s->t1[i] = s->h[i];
     mg_gemv(n, n, 1.0, s->D, v, 1.0, s->t1);
@@ -178,14 +186,7 @@ static int rhs_io(mg_mtip *s, const double *z, const double *y, double *F, doubl
     const double *K = s->modal ? s->Km : s->m->K;
     double *Pu;
     if ((st = terms(s, z, p, 1))) return st;
-    memcpy(s->L, s->M, sizeof(double) * n * n);
-    if ((st = mg_chol(n, s->L))) return st;
-    for (j = 0; j < n; ++j) {
-        double *c = s->Minv + n * j;
-        for (i = 0; i < n; ++i) c[i] = i == j;
-        mg_chol_solve(n, s->L, c);
-    }
-    mg_gemm(n, N, n, 1.0, s->Minv, s->B, 0.0, s->G);
+    if ((st = invert_mass(s))) return st;
     for (i = 0; i < n * n; ++i) s->X2[i] = s->C[i] + s->D[i];
     mg_gemm(n, n, n, 1.0, s->Minv, s->X2, 0.0, s->X3);   /* M^-1 (C + D) */
     mg_gemm(n, n, n, 1.0, s->Minv, K, 0.0, s->X1);       /* M^-1 K */
