@@ -126,11 +126,9 @@ def _env() -> jinja2.Environment:
     return env
 
 
-def render(robot: Robot) -> dict[str, bytes]:
-    """All files of the output folder, name -> bytes (deterministic)."""
-    dv = derive(robot)
-    fns = functions(robot)
-    m = robot.cname
+def casadi_sources(m: str, fns) -> dict[str, bytes]:
+    """<m>_casadi.c and .h from CasADi's code generator, internal symbols prefixed <m>_,
+    unused parameters marked used (warning-free under -Wextra)."""
     files: dict[str, bytes] = {}
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator(f"{m}_casadi", {"with_header": True, "prefix": f"{m}_",
@@ -141,6 +139,15 @@ def render(robot: Robot) -> dict[str, bytes]:
         for name in (f"{m}_casadi.c", f"{m}_casadi.h"):
             files[name] = Path(tmp, name).read_bytes()
     files[f"{m}_casadi.c"] = _silence_unused(files[f"{m}_casadi.c"])
+    return files
+
+
+def render(robot: Robot) -> dict[str, bytes]:
+    """All files of the output folder, name -> bytes (deterministic)."""
+    dv = derive(robot)
+    fns = functions(robot)
+    m = robot.cname
+    files = casadi_sources(m, fns)
     ctx = dict(robot=robot, m=m, M=m.upper(), fns=fns, slots=FUNCTIONS,
                present={g.slot: g for g in fns}, K=dv.K, D=dv.D, version=__version__,
                armature=[b.armature for b in robot.bodies],

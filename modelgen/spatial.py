@@ -28,7 +28,6 @@ bit for bit.
 """
 from __future__ import annotations
 
-import os
 import tempfile
 from dataclasses import dataclass
 from functools import lru_cache
@@ -442,19 +441,10 @@ def _templates():
 
 def render(arm: RigidArm, mass: str = "crba", inverse: str = "rnea") -> dict:
     """All files of the output folder for a rigid arm, name -> bytes (deterministic)."""
-    from .codegen import MANIFEST, _manifest, _silence_unused
+    from .codegen import MANIFEST, _manifest, casadi_sources
     fns = functions(arm, mass, inverse)
     m = arm.cname
-    files: dict[str, bytes] = {}
-    with tempfile.TemporaryDirectory() as tmp:
-        cg = ca.CodeGenerator(f"{m}_casadi", {"with_header": True, "prefix": f"{m}_",
-                                              "casadi_real": "double"})
-        for g in fns:
-            cg.add(g.fn)
-        cg.generate(tmp + os.sep)
-        for name in (f"{m}_casadi.c", f"{m}_casadi.h"):
-            files[name] = Path(tmp, name).read_bytes()
-    files[f"{m}_casadi.c"] = _silence_unused(files[f"{m}_casadi.c"])
+    files = casadi_sources(m, fns)
     links, _, _ = chain(arm)
     ctx = dict(arm=arm, robot=arm, m=m, M=m.upper(), fns=fns, slots=SLOTS, version=__version__,
                present={g.slot: g for g in fns}, gravity=list(arm.gravity),
