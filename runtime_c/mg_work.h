@@ -7,6 +7,7 @@
 
 #include <stddef.h>
 #include "mg_model.h"
+#include "mg_status.h"
 
 typedef struct {
     size_t n_real;   /* doubles */
@@ -38,8 +39,8 @@ static inline int mg_arena_ok(const mg_arena *a) {
 /* Calls a generated function; MG_E_MODEL if it is missing or fails. */
 static inline int mg_call(const mg_function *f, const double **arg, double **res, mg_int *iw,
                    double *w) {
-    if (!f->eval) return 6; /* MG_E_MODEL */
-    return f->eval(arg, res, iw, w, 0) ? 6 : 0;
+    if (!f->eval) return MG_E_MODEL;
+    return f->eval(arg, res, iw, w, 0) ? MG_E_MODEL : MG_OK;
 }
 
 #endif /* MG_WORK_H */
