@@ -4,11 +4,11 @@
 #include "mg_batch.h"
 #include "mg_status.h"
 
-int mg_eval_batch(const mg_function *f, long K, const double *const *in,
-                  const long *in_stride, double *const *out, const long *out_stride,
-                  mg_int *iw, double *w, long *done) {
-    const double *arg[MG_BATCH_MAX];
-    double *res[MG_BATCH_MAX];
+int mg_eval_batch(const mg_function *f, long K, const mg_real *const *in,
+                  const long *in_stride, mg_real *const *out, const long *out_stride,
+                  mg_int *iw, mg_real *w, long *done) {
+    const mg_real *arg[MG_BATCH_MAX];
+    mg_real *res[MG_BATCH_MAX];
     long k;
     int j;
     if (!f || !f->eval || !in || !in_stride || !out || !out_stride || !done || K < 0)

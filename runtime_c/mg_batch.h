@@ -20,9 +20,9 @@ extern "C" {
 
 #define MG_BATCH_MAX 16
 
-int mg_eval_batch(const mg_function *f, long K, const double *const *in,
-                  const long *in_stride, double *const *out, const long *out_stride,
-                  mg_int *iw, double *w, long *done);
+int mg_eval_batch(const mg_function *f, long K, const mg_real *const *in,
+                  const long *in_stride, mg_real *const *out, const long *out_stride,
+                  mg_int *iw, mg_real *w, long *done);
 
 #ifdef __cplusplus
 }

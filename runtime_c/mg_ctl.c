@@ -54,7 +54,7 @@ static int model_ok(const mg_rigid_model *m) {
            fn_ok(&m->nle_s, 3);
 }
 
-static int nonneg_finite(const double *x, int n) {
+static int nonneg_finite(const mg_real *x, int n) {
     int i;
     if (!mg_all_finite(x, n)) return 0;
     for (i = 0; i < n; ++i)
@@ -62,8 +62,8 @@ static int nonneg_finite(const double *x, int n) {
     return 1;
 }
 
-int mg_ctl_init(mg_ctl *s, const mg_rigid_model *m, const mg_ctl_params *p, const double *q0,
-                const double *qd0, double *rwork, size_t n_real, mg_int *iwork, size_t n_int) {
+int mg_ctl_init(mg_ctl *s, const mg_rigid_model *m, const mg_ctl_params *p, const mg_real *q0,
+                const mg_real *qd0, mg_real *rwork, size_t n_real, mg_int *iwork, size_t n_int) {
     mg_ctl t;
     mg_arena a;
     int i, n;
@@ -95,9 +95,9 @@ int mg_ctl_init(mg_ctl *s, const mg_rigid_model *m, const mg_ctl_params *p, cons
     t.tau_max = p->tau_max;
     for (i = 0; i < n; ++i) {
         t.Kp[i] = p->Kp[i]; t.Kd[i] = p->Kd[i];
-        t.J[i] = p->J ? p->J[i] : 0.0;
-        t.scale[i] = p->plant_scale ? p->plant_scale[i] : 1.0;
-        t.z[i] = q0[i]; t.z[n + i] = qd0 ? qd0[i] : 0.0;
+        t.J[i] = p->J ? p->J[i] : MG_R(0.0);
+        t.scale[i] = p->plant_scale ? p->plant_scale[i] : MG_R(1.0);
+        t.z[i] = q0[i]; t.z[n + i] = qd0 ? qd0[i] : MG_R(0.0);
     }
     *s = t;
     return MG_OK;
@@ -105,12 +105,12 @@ int mg_ctl_init(mg_ctl *s, const mg_rigid_model *m, const mg_ctl_params *p, cons
 
 /* the law into s->tau (s->u as scratch); nothing else changes. s->tau is scratch too:
    the caller's tau receives it only on success */
-static int law(mg_ctl *s, const double *q, const double *qd, const double *q_d,
-               const double *qd_d, const double *qdd_d) {
+static int law(mg_ctl *s, const mg_real *q, const mg_real *qd, const mg_real *q_d,
+               const mg_real *qd_d, const mg_real *qdd_d) {
     const mg_rigid_model *m = s->m;
     int n = s->n, i, st;
-    const double *arg[3];
-    double *res[1];
+    const mg_real *arg[3];
+    mg_real *res[1];
     res[0] = s->tau;
     if (s->law == MG_CTL_CT) { /* u = qdd_d + Kd ed + Kp e, then tau = id(q, qd, u) */
         for (i = 0; i < n; ++i)
@@ -136,25 +136,25 @@ static int law(mg_ctl *s, const double *q, const double *qd, const double *q_d,
     return mg_all_finite(s->tau, n) ? MG_OK : MG_E_DIVERGED;
 }
 
-int mg_ctl_torque(mg_ctl *s, const double *q, const double *qd, const double *q_d,
-                  const double *qd_d, const double *qdd_d, double *tau) {
+int mg_ctl_torque(mg_ctl *s, const mg_real *q, const mg_real *qd, const mg_real *q_d,
+                  const mg_real *qd_d, const mg_real *qdd_d, mg_real *tau) {
     int st;
     if (!s || !s->m || !q || !qd || !q_d || !qd_d || !qdd_d || !tau) return MG_E_ARG;
     if (!mg_all_finite(q, s->n) || !mg_all_finite(qd, s->n) || !mg_all_finite(q_d, s->n) ||
         !mg_all_finite(qd_d, s->n) || !mg_all_finite(qdd_d, s->n))
         return MG_E_NONFINITE;
     if ((st = law(s, q, qd, q_d, qd_d, qdd_d))) return st;
-    memcpy(tau, s->tau, sizeof(double) * (size_t)s->n);
+    memcpy(tau, s->tau, sizeof(mg_real) * (size_t)s->n);
     return MG_OK;
 }
 
 /* dz/dt of the plant under the torque s->tau: f = (qd, M_s(q)^-1 (tau - nle_s(q, qd)));
    z = (q, qd), so z itself is the q argument and z + n the qd one */
-static int plant_rhs(mg_ctl *s, const double *z, double *f) {
+static int plant_rhs(mg_ctl *s, const mg_real *z, mg_real *f) {
     const mg_rigid_model *m = s->m;
     int n = s->n, i, st;
-    const double *arg[3];
-    double *res[1];
+    const mg_real *arg[3];
+    mg_real *res[1];
     if (!mg_all_finite(z, 2 * n)) return MG_E_DIVERGED;
     arg[0] = z; arg[1] = s->scale; res[0] = s->M;
     if ((st = mg_call(&m->mass_s, arg, res, s->miw, s->mw))) return st;
@@ -167,10 +167,10 @@ static int plant_rhs(mg_ctl *s, const double *z, double *f) {
     return MG_OK;
 }
 
-int mg_ctl_step(mg_ctl *s, const double *q_d, const double *qd_d, const double *qdd_d,
-                double *tau, double *q, double *qd) {
+int mg_ctl_step(mg_ctl *s, const mg_real *q_d, const mg_real *qd_d, const mg_real *qdd_d,
+                mg_real *tau, mg_real *q, mg_real *qd) {
     int n, i, j, st;
-    double h;
+    mg_real h;
     if (!s || !s->m || !q_d || !qd_d || !qdd_d || !tau) return MG_E_ARG;
     n = s->n;
     if (!mg_all_finite(q_d, n) || !mg_all_finite(qd_d, n) || !mg_all_finite(qdd_d, n))
@@ -179,32 +179,32 @@ int mg_ctl_step(mg_ctl *s, const double *q_d, const double *qd_d, const double *
     if ((st = law(s, s->z, s->z + n, q_d, qd_d, qdd_d))) return st;
     /* RK4 sub-steps into zs; committed only if every stage succeeded */
     h = s->Ts / s->nsub;
-    memcpy(s->zs, s->z, sizeof(double) * 2 * (size_t)n);
+    memcpy(s->zs, s->z, sizeof(mg_real) * 2 * (size_t)n);
     for (j = 0; j < s->nsub; ++j) {
         if ((st = plant_rhs(s, s->zs, s->k1))) return st;
-        for (i = 0; i < 2 * n; ++i) s->zt[i] = s->zs[i] + 0.5 * h * s->k1[i];
+        for (i = 0; i < 2 * n; ++i) s->zt[i] = s->zs[i] + MG_R(0.5) * h * s->k1[i];
         if ((st = plant_rhs(s, s->zt, s->k2))) return st;
-        for (i = 0; i < 2 * n; ++i) s->zt[i] = s->zs[i] + 0.5 * h * s->k2[i];
+        for (i = 0; i < 2 * n; ++i) s->zt[i] = s->zs[i] + MG_R(0.5) * h * s->k2[i];
         if ((st = plant_rhs(s, s->zt, s->k3))) return st;
         for (i = 0; i < 2 * n; ++i) s->zt[i] = s->zs[i] + h * s->k3[i];
         if ((st = plant_rhs(s, s->zt, s->k4))) return st;
         for (i = 0; i < 2 * n; ++i)
-            s->zs[i] += h / 6.0 * (s->k1[i] + 2.0 * s->k2[i] + 2.0 * s->k3[i] + s->k4[i]);
+            s->zs[i] += h / MG_R(6.0) * (s->k1[i] + MG_R(2.0) * s->k2[i] + MG_R(2.0) * s->k3[i] + s->k4[i]);
         if (!mg_all_finite(s->zs, 2 * n)) return MG_E_DIVERGED;
     }
     /* outputs first (tau and the state at t_k), then the commit to t_k+1 */
-    memcpy(tau, s->tau, sizeof(double) * (size_t)n);
-    if (q) memcpy(q, s->z, sizeof(double) * (size_t)n);
-    if (qd) memcpy(qd, s->z + n, sizeof(double) * (size_t)n);
-    memcpy(s->z, s->zs, sizeof(double) * 2 * (size_t)n);
+    memcpy(tau, s->tau, sizeof(mg_real) * (size_t)n);
+    if (q) memcpy(q, s->z, sizeof(mg_real) * (size_t)n);
+    if (qd) memcpy(qd, s->z + n, sizeof(mg_real) * (size_t)n);
+    memcpy(s->z, s->zs, sizeof(mg_real) * 2 * (size_t)n);
     s->k += 1;
     return MG_OK;
 }
 
-int mg_ctl_run(const mg_rigid_model *m, const mg_ctl_params *p, const double *q0,
-               const double *qd0, long K, const double *q_d, const double *qd_d,
-               const double *qdd_d, double *tau, double *q, double *qd, long *done,
-               double *rwork, size_t n_real, mg_int *iwork, size_t n_int) {
+int mg_ctl_run(const mg_rigid_model *m, const mg_ctl_params *p, const mg_real *q0,
+               const mg_real *qd0, long K, const mg_real *q_d, const mg_real *qd_d,
+               const mg_real *qdd_d, mg_real *tau, mg_real *q, mg_real *qd, long *done,
+               mg_real *rwork, size_t n_real, mg_int *iwork, size_t n_int) {
     mg_ctl s; /* the struct on the stack, its arrays in the caller's workspace */
     long k;
     int st;

@@ -38,25 +38,25 @@ extern "C" {
 
 enum { MG_CTL_CT = 0, MG_CTL_FED = 1, MG_CTL_RFED = 2 };
 
-#define MG_CTL_TS_DEFAULT 2e-3  /* 500 Hz, the paper's sampling period */
+#define MG_CTL_TS_DEFAULT MG_R(2e-3)  /* 500 Hz, the paper's sampling period */
 #define MG_CTL_NSUB_DEFAULT 4
 
 typedef struct {
     int law;                   /* MG_CTL_CT, MG_CTL_FED or MG_CTL_RFED */
-    const double *Kp, *Kd;     /* n gains each (>= 0) */
-    const double *J;           /* n: constant diagonal inertia (FED, RFED; may be NULL for CT) */
-    double Ts;                 /* controller period [s]; 0: MG_CTL_TS_DEFAULT */
+    const mg_real *Kp, *Kd;     /* n gains each (>= 0) */
+    const mg_real *J;           /* n: constant diagonal inertia (FED, RFED; may be NULL for CT) */
+    mg_real Ts;                 /* controller period [s]; 0: MG_CTL_TS_DEFAULT */
     int nsub;                  /* RK4 sub-steps per period; 0: MG_CTL_NSUB_DEFAULT */
-    const double *plant_scale; /* n body inertia factors (> 0) of the plant; NULL: exact */
-    double tau_max;            /* |tau_i| <= tau_max; 0: no saturation */
+    const mg_real *plant_scale; /* n body inertia factors (> 0) of the plant; NULL: exact */
+    mg_real tau_max;            /* |tau_i| <= tau_max; 0: no saturation */
 } mg_ctl_params;
 
 typedef struct {
     const mg_rigid_model *m;
     int n, law, nsub;
-    double Ts, tau_max;
+    mg_real Ts, tau_max;
     long k;
-    double *Kp, *Kd, *J, *scale, *z, *zs, *zt, *k1, *k2, *k3, *k4, *M, *b, *tau, *u, *mw;
+    mg_real *Kp, *Kd, *J, *scale, *z, *zs, *zt, *k1, *k2, *k3, *k4, *M, *b, *tau, *u, *mw;
     mg_int *miw;
 } mg_ctl;
 
@@ -70,24 +70,24 @@ mg_worksize mg_ctl_work_size(const mg_rigid_model *m);
  * J, Ts < 0, tau_max < 0, nsub outside 0..1000000, plant_scale entry not > 0),
  * MG_E_NONFINITE (a non-finite parameter, q0 or qd0), MG_E_WORKSPACE, or MG_OK.
  * On error *s and the workspace are untouched. */
-int mg_ctl_init(mg_ctl *s, const mg_rigid_model *m, const mg_ctl_params *p, const double *q0,
-                const double *qd0, double *rwork, size_t n_real, mg_int *iwork, size_t n_int);
+int mg_ctl_init(mg_ctl *s, const mg_rigid_model *m, const mg_ctl_params *p, const mg_real *q0,
+                const mg_real *qd0, mg_real *rwork, size_t n_real, mg_int *iwork, size_t n_int);
 
 /* The control law alone (what a real controller calls each tick): tau (n) from the
  * measured q, qd and the reference q_d, qd_d, qdd_d (n each). Does not touch the plant
  * state or the tick count. Returns MG_E_ARG (NULL), MG_E_NONFINITE (an input not
  * finite), MG_E_MODEL (the generated call failed), MG_E_DIVERGED (tau not finite), or
  * MG_OK; tau is written only on MG_OK. */
-int mg_ctl_torque(mg_ctl *s, const double *q, const double *qd, const double *q_d,
-                  const double *qd_d, const double *qdd_d, double *tau);
+int mg_ctl_torque(mg_ctl *s, const mg_real *q, const mg_real *qd, const mg_real *q_d,
+                  const mg_real *qd_d, const mg_real *qdd_d, mg_real *tau);
 
 /* One controller tick around the plant: outputs the torque applied over [t_k, t_k+1) and
  * the plant state at t_k (before the step), then advances the plant to t_k+1. q and qd
  * may be NULL. Returns mg_ctl_torque's codes, MG_E_SINGULAR (the plant's M_s not positive
  * definite) or MG_E_DIVERGED (a plant state not finite) from the sub-steps, or MG_OK.
  * On error the plant state, the tick count and tau, q, qd are all unchanged. */
-int mg_ctl_step(mg_ctl *s, const double *q_d, const double *qd_d, const double *qdd_d,
-                double *tau, double *q, double *qd);
+int mg_ctl_step(mg_ctl *s, const mg_real *q_d, const mg_real *qd_d, const mg_real *qdd_d,
+                mg_real *tau, mg_real *q, mg_real *qd);
 
 /* A whole run of K ticks; arrays row-major by sample (sample k of an n-vector at [k n]).
  * Inputs q_d, qd_d, qdd_d; outputs tau, q, qd (plant at t_k; none may be NULL here),
@@ -95,10 +95,10 @@ int mg_ctl_step(mg_ctl *s, const double *q_d, const double *qd_d, const double *
  * first non-zero step status, with the samples completed in *done (*done is set to 0
  * first; outputs are filled for samples 0 .. *done - 1, later ones untouched), or
  * MG_E_ARG for K < 0 or a NULL pointer. The workspace is mg_ctl_work_size's. */
-int mg_ctl_run(const mg_rigid_model *m, const mg_ctl_params *p, const double *q0,
-               const double *qd0, long K, const double *q_d, const double *qd_d,
-               const double *qdd_d, double *tau, double *q, double *qd, long *done,
-               double *rwork, size_t n_real, mg_int *iwork, size_t n_int);
+int mg_ctl_run(const mg_rigid_model *m, const mg_ctl_params *p, const mg_real *q0,
+               const mg_real *qd0, long K, const mg_real *q_d, const mg_real *qd_d,
+               const mg_real *qdd_d, mg_real *tau, mg_real *q, mg_real *qd, long *done,
+               mg_real *rwork, size_t n_real, mg_int *iwork, size_t n_int);
 
 #ifdef __cplusplus
 }

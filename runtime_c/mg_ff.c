@@ -21,8 +21,8 @@ static mg_worksize ws_mtip(const mg_model *m) {
 static mg_worksize ws_rigid(const mg_model *m) { return mg_rigid_work_size(m); }
 
 /* D from the arguments in the workspace tail; the method's own part stays in front */
-static int ff_damping(const mg_model *m, const mg_ff_args *a, double *rwork, size_t n_real,
-                      double **D, size_t *n_own) {
+static int ff_damping(const mg_model *m, const mg_ff_args *a, mg_real *rwork, size_t n_real,
+                      mg_real **D, size_t *n_own) {
     size_t n = (size_t)m->n_q, extra = damping_extra(m);
     mg_worksize own = mg_mtip_work_size(m);
     if (own.n_real + extra > n_real) return MG_E_WORKSPACE;
@@ -32,10 +32,10 @@ static int ff_damping(const mg_model *m, const mg_ff_args *a, double *rwork, siz
 }
 
 static int init_mtip(mg_ff_state *s, const mg_model *m, const mg_ff_args *a,
-                     const double *theta0, double *rw, size_t n_real, mg_int *iw,
+                     const mg_real *theta0, mg_real *rw, size_t n_real, mg_int *iw,
                      size_t n_int) {
     mg_mtip_params p;
-    double *D;
+    mg_real *D;
     size_t own;
     int st;
     if (!s || !m || !a || !rw) return MG_E_ARG;
@@ -45,10 +45,10 @@ static int init_mtip(mg_ff_state *s, const mg_model *m, const mg_ff_args *a,
 }
 
 static int init_io(mg_ff_state *s, const mg_model *m, const mg_ff_args *a,
-                   const double *theta0, double *rw, size_t n_real, mg_int *iw,
+                   const mg_real *theta0, mg_real *rw, size_t n_real, mg_int *iw,
                    size_t n_int) {
     mg_io_params p;
-    double *D;
+    mg_real *D;
     size_t own;
     int st;
     if (!s || !m || !a || !rw) return MG_E_ARG;
@@ -58,7 +58,7 @@ static int init_io(mg_ff_state *s, const mg_model *m, const mg_ff_args *a,
     return mg_io_init(&s->mtip, m, &p, theta0, rw, own, iw, n_int);
 }
 
-static mg_mtip_modal_params modal_params(const mg_ff_args *a, const double *theta0) {
+static mg_mtip_modal_params modal_params(const mg_ff_args *a, const mg_real *theta0) {
     mg_mtip_modal_params p;
     p.mu = a->mu; p.lambda = a->lambda; p.Ts = a->Ts; p.d = a->d; p.zeta = a->zeta;
     p.joint_damping = a->joint_damping;
@@ -67,7 +67,7 @@ static mg_mtip_modal_params modal_params(const mg_ff_args *a, const double *thet
 }
 
 static int init_mtip_modal(mg_ff_state *s, const mg_model *m, const mg_ff_args *a,
-                           const double *theta0, double *rw, size_t n_real, mg_int *iw,
+                           const mg_real *theta0, mg_real *rw, size_t n_real, mg_int *iw,
                            size_t n_int) {
     mg_mtip_modal_params p;
     if (!s || !a) return MG_E_ARG;
@@ -76,36 +76,36 @@ static int init_mtip_modal(mg_ff_state *s, const mg_model *m, const mg_ff_args *
 }
 
 static int init_io_modal(mg_ff_state *s, const mg_model *m, const mg_ff_args *a,
-                         const double *theta0, double *rw, size_t n_real, mg_int *iw,
+                         const mg_real *theta0, mg_real *rw, size_t n_real, mg_int *iw,
                          size_t n_int) {
     mg_io_params p;
     mg_mtip_modal_params mp;
     if (!s || !a) return MG_E_ARG;
     mp = modal_params(a, theta0);
-    mp.mu = 1.0; /* the inner-outer inverse tracks the true tip */
+    mp.mu = MG_R(1.0); /* the inner-outer inverse tracks the true tip */
     p.lambda = a->lambda; p.Ts = a->Ts; p.D = NULL; p.sigma_min = a->sigma_min;
     p.delta = a->delta;
     return mg_io_init_modal(&s->mtip, m, &p, &mp, theta0, rw, n_real, iw, n_int);
 }
 
 static int init_rigid(mg_ff_state *s, const mg_model *m, const mg_ff_args *a,
-                      const double *theta0, double *rw, size_t n_real, mg_int *iw,
+                      const mg_real *theta0, mg_real *rw, size_t n_real, mg_int *iw,
                       size_t n_int) {
     (void)a;
     if (!s) return MG_E_ARG;
     return mg_rigid_init(&s->rigid, m, theta0, rw, n_real, iw, n_int);
 }
 
-static int step_mtip(mg_ff_state *s, const double *p_d, const double *pd_d,
-                     const double *pdd_d, double *tau, double *theta_d, double *thetad_d,
-                     double *p_ff) {
+static int step_mtip(mg_ff_state *s, const mg_real *p_d, const mg_real *pd_d,
+                     const mg_real *pdd_d, mg_real *tau, mg_real *theta_d, mg_real *thetad_d,
+                     mg_real *p_ff) {
     if (!s) return MG_E_ARG;
     return mg_mtip_step(&s->mtip, p_d, pd_d, pdd_d, tau, theta_d, thetad_d, p_ff);
 }
 
-static int step_rigid(mg_ff_state *s, const double *p_d, const double *pd_d,
-                      const double *pdd_d, double *tau, double *theta_d, double *thetad_d,
-                      double *p_ff) {
+static int step_rigid(mg_ff_state *s, const mg_real *p_d, const mg_real *pd_d,
+                      const mg_real *pdd_d, mg_real *tau, mg_real *theta_d, mg_real *thetad_d,
+                      mg_real *p_ff) {
     if (!s) return MG_E_ARG;
     return mg_rigid_step(&s->rigid, p_d, pd_d, pdd_d, tau, theta_d, thetad_d, p_ff);
 }
@@ -121,8 +121,8 @@ static const mg_ff_method METHODS[] = {
 
 mg_ff_args mg_ff_defaults(void) {
     mg_ff_args a;
-    a.mu = 0.75; a.lambda = 30.0; a.Ts = 1e-3; a.d = 0.03; a.zeta = 0.0;
-    a.joint_damping = 0.01; a.sigma_min = 0.05; a.delta = 1e-6; a.theta_star = NULL;
+    a.mu = MG_R(0.75); a.lambda = MG_R(30.0); a.Ts = MG_R(1e-3); a.d = MG_R(0.03); a.zeta = MG_R(0.0);
+    a.joint_damping = MG_R(0.01); a.sigma_min = MG_R(0.05); a.delta = MG_R(1e-6); a.theta_star = NULL;
     return a;
 }
 

@@ -35,15 +35,15 @@ extern "C" {
 /* The parameters of every method; each method reads the ones it needs (the Python
  * registry, modelgen/native/feedforward.py, says which) and ignores the rest. */
 typedef struct {
-    double mu;            /* modified tip: fraction of the elastic tip motion kept, (0, 1] */
-    double lambda;        /* output filter y = pdd + lambda pd [1/s], > 0 */
-    double Ts;            /* sample period [s], > 0 */
-    double d;             /* feedforward damping D_ee = d K_ee [s] ... */
-    double zeta;          /* ... or, when > 0, the modal D_ee = 2 zeta sqrt(K_ee) */
-    double joint_damping; /* D_rr = joint_damping I [N m s/rad] */
-    double sigma_min;     /* inner-outer: d's singular values are raised to this */
-    double delta;         /* inner-outer: Re(eig A~) <= delta counts as stable [1/s] */
-    const double *theta_star; /* modal methods: the N joint angles the modes are frozen at */
+    mg_real mu;            /* modified tip: fraction of the elastic tip motion kept, (0, 1] */
+    mg_real lambda;        /* output filter y = pdd + lambda pd [1/s], > 0 */
+    mg_real Ts;            /* sample period [s], > 0 */
+    mg_real d;             /* feedforward damping D_ee = d K_ee [s] ... */
+    mg_real zeta;          /* ... or, when > 0, the modal D_ee = 2 zeta sqrt(K_ee) */
+    mg_real joint_damping; /* D_rr = joint_damping I [N m s/rad] */
+    mg_real sigma_min;     /* inner-outer: d's singular values are raised to this */
+    mg_real delta;         /* inner-outer: Re(eig A~) <= delta counts as stable [1/s] */
+    const mg_real *theta_star; /* modal methods: the N joint angles the modes are frozen at */
 } mg_ff_args;
 
 /* The state of any method (the caller owns it; no method keeps hidden state). */
@@ -56,11 +56,11 @@ typedef struct {
     const char *name;     /* as on the command line: "modified-tip", "inner-outer-modal" */
     mg_worksize (*work_size)(const mg_model *m);
     int (*init)(mg_ff_state *s, const mg_model *m, const mg_ff_args *a,
-                const double *theta0, double *rwork, size_t n_real, mg_int *iwork,
+                const mg_real *theta0, mg_real *rwork, size_t n_real, mg_int *iwork,
                 size_t n_int);
     /* p_d, pd_d, pdd_d: n_out each; tau, theta_d, thetad_d: N each; p_ff: n_out */
-    int (*step)(mg_ff_state *s, const double *p_d, const double *pd_d, const double *pdd_d,
-                double *tau, double *theta_d, double *thetad_d, double *p_ff);
+    int (*step)(mg_ff_state *s, const mg_real *p_d, const mg_real *pd_d, const mg_real *pdd_d,
+                mg_real *tau, mg_real *theta_d, mg_real *thetad_d, mg_real *p_ff);
 } mg_ff_method;
 
 /* The thesis' values: mu 0.75, lambda 30, Ts 1e-3, d 0.03, zeta 0, joint_damping 0.01,

@@ -41,36 +41,36 @@ const char *mg_status_str(int status) {
     }
 }
 
-int mg_all_finite(const double *x, int n) {
+int mg_all_finite(const mg_real *x, int n) {
     int i;
     for (i = 0; i < n; ++i)
-        if (!(x[i] - x[i] == 0.0)) return 0; /* false for NaN and +-inf */
+        if (!(x[i] - x[i] == MG_R(0.0))) return 0; /* false for NaN and +-inf */
     return 1;
 }
 
-int mg_lu(int n, double *A, mg_int *piv) {
+int mg_lu(int n, mg_real *A, mg_int *piv) {
     int i, j, k;
-    double amax = 0.0;
+    mg_real amax = MG_R(0.0);
     for (i = 0; i < n * n; ++i) { /* read-only pass: A untouched when it fails */
-        double a = fabs(A[i]);
-        if (!(a <= 1e300)) return MG_E_SINGULAR; /* NaN compares false, inf > 1e300 */
+        mg_real a = mg_fabs(A[i]);
+        if (!(a <= MG_RDF(1e300, 1e30))) return MG_E_SINGULAR; /* NaN compares false, inf > 1e300 */
         if (a > amax) amax = a;
     }
-    if (amax == 0.0) return MG_E_SINGULAR;
+    if (amax == MG_R(0.0)) return MG_E_SINGULAR;
     for (k = 0; k < n; ++k) {
         int p = k;
-        double best = fabs(A[k + n * k]);
+        mg_real best = mg_fabs(A[k + n * k]);
         for (i = k + 1; i < n; ++i)
-            if (fabs(A[i + n * k]) > best) { best = fabs(A[i + n * k]); p = i; }
+            if (mg_fabs(A[i + n * k]) > best) { best = mg_fabs(A[i + n * k]); p = i; }
         /* relative to the original max |A|, so the test does not depend on units */
-        if (!(best > 1e-14 * amax)) return MG_E_SINGULAR;
+        if (!(best > MG_RDF(1e-14, 1e-6) * amax)) return MG_E_SINGULAR;
         piv[k] = p;
         if (p != k)
             for (j = 0; j < n; ++j) {
-                double t = A[k + n * j]; A[k + n * j] = A[p + n * j]; A[p + n * j] = t;
+                mg_real t = A[k + n * j]; A[k + n * j] = A[p + n * j]; A[p + n * j] = t;
             }
         for (i = k + 1; i < n; ++i) { /* multiplier stored where the zero would go */
-            double l = A[i + n * k] / A[k + n * k];
+            mg_real l = A[i + n * k] / A[k + n * k];
             A[i + n * k] = l;
             for (j = k + 1; j < n; ++j) A[i + n * j] -= l * A[k + n * j];
         }
@@ -78,11 +78,11 @@ int mg_lu(int n, double *A, mg_int *piv) {
     return MG_OK;
 }
 
-void mg_lu_solve(int n, const double *LU, const mg_int *piv, double *b) {
+void mg_lu_solve(int n, const mg_real *LU, const mg_int *piv, mg_real *b) {
     int i, j;
     for (i = 0; i < n; ++i) { /* b <- P b: the swaps in the order mg_lu made them */
         int p = (int)piv[i];
-        if (p != i) { double t = b[i]; b[i] = b[p]; b[p] = t; }
+        if (p != i) { mg_real t = b[i]; b[i] = b[p]; b[p] = t; }
     }
     for (i = 0; i < n; ++i) /* L y = P b, unit diagonal */
         for (j = 0; j < i; ++j) b[i] -= LU[i + n * j] * b[j];
@@ -92,16 +92,16 @@ void mg_lu_solve(int n, const double *LU, const mg_int *piv, double *b) {
     }
 }
 
-int mg_chol(int n, double *A) {
+int mg_chol(int n, mg_real *A) {
     int i, j, k;
     for (j = 0; j < n; ++j) {
-        double d = A[j + n * j];
+        mg_real d = A[j + n * j];
         for (k = 0; k < j; ++k) d -= A[j + n * k] * A[j + n * k]; /* row j of L so far */
-        if (!(d > 0.0) || !(d < 1e300)) return MG_E_SINGULAR; /* also catches NaN, inf */
-        d = sqrt(d);
+        if (!(d > MG_R(0.0)) || !(d < MG_RDF(1e300, 1e30))) return MG_E_SINGULAR; /* also catches NaN, inf */
+        d = mg_sqrt(d);
         A[j + n * j] = d;
         for (i = j + 1; i < n; ++i) {
-            double v = A[i + n * j];
+            mg_real v = A[i + n * j];
             for (k = 0; k < j; ++k) v -= A[i + n * k] * A[j + n * k];
             A[i + n * j] = v / d;
         }
@@ -109,7 +109,7 @@ int mg_chol(int n, double *A) {
     return MG_OK;
 }
 
-void mg_chol_solve(int n, const double *L, double *b) {
+void mg_chol_solve(int n, const mg_real *L, mg_real *b) {
     int i, j;
     for (i = 0; i < n; ++i) { /* L y = b */
         for (j = 0; j < i; ++j) b[i] -= L[i + n * j] * b[j];
@@ -127,52 +127,52 @@ void mg_chol_solve(int n, const double *L, double *b) {
 #define MG_SYM_EIG_SWEEPS 100
 #endif
 
-int mg_sym_eig(int n, double *A, double *w, double *V) {
+int mg_sym_eig(int n, mg_real *A, mg_real *w, mg_real *V) {
     int i, j, k, sweep, e = 0;
-    double amax = 0.0, tol;
+    mg_real amax = MG_R(0.0), tol;
     if (!mg_all_finite(A, n * n)) return MG_E_NONFINITE;
     /* symmetrise (halves first: no overflow) and find max |A| */
     for (j = 0; j < n; ++j)
         for (i = j; i < n; ++i) {
-            double a = 0.5 * A[i + n * j] + 0.5 * A[j + n * i];
+            mg_real a = MG_R(0.5) * A[i + n * j] + MG_R(0.5) * A[j + n * i];
             A[i + n * j] = A[j + n * i] = a;
-            if (fabs(a) > amax) amax = fabs(a);
+            if (mg_fabs(a) > amax) amax = mg_fabs(a);
         }
     /* scale by 2^-e so that max |A| is in [0.5, 1): exact (only entries below 2^-1022
        relative, far under the tolerance, lose bits), and no rotation can overflow or
        underflow whatever the units; the eigenvalues are scaled back at the end */
-    if (amax > 0.0) {
-        (void)frexp(amax, &e);
-        for (i = 0; i < n * n; ++i) A[i] = ldexp(A[i], -e);
+    if (amax > MG_R(0.0)) {
+        (void)mg_frexp(amax, &e);
+        for (i = 0; i < n * n; ++i) A[i] = mg_ldexp(A[i], -e);
     }
     /* an off-diagonal entry at or below eps max|A| is treated as zero: leaving all of them
        changes each eigenvalue by at most n eps max|A| <= n eps |A|_2 (Weyl), the
        backward error of the rotations themselves. Rounding in a rotation is relative to
        the off-diagonal entries it combines (the target entry is set to zero exactly,
        the diagonal updated by formula), so the tolerance is reachable on any input */
-    tol = 2.220446049250313e-16 * ldexp(amax, -e);
-    for (i = 0; i < n * n; ++i) V[i] = 0.0;
-    for (i = 0; i < n; ++i) V[i + n * i] = 1.0;
+    tol = MG_EPS * mg_ldexp(amax, -e);
+    for (i = 0; i < n * n; ++i) V[i] = MG_R(0.0);
+    for (i = 0; i < n; ++i) V[i + n * i] = MG_R(1.0);
     for (sweep = 0;; ++sweep) {
         int rotate = 0;
         for (k = 0; k < n - 1 && !rotate; ++k)
             for (j = k + 1; j < n; ++j)
-                if (fabs(A[k + n * j]) > tol) { rotate = 1; break; }
+                if (mg_fabs(A[k + n * j]) > tol) { rotate = 1; break; }
         if (!rotate) break; /* converged */
         if (sweep == MG_SYM_EIG_SWEEPS) return MG_E_ITERATION; /* w untouched */
         for (k = 0; k < n - 1; ++k)
             for (j = k + 1; j < n; ++j) {
-                double apq = A[k + n * j], app, aqq, theta, t, c, s;
-                if (!(fabs(apq) > tol)) continue;
+                mg_real apq = A[k + n * j], app, aqq, theta, t, c, s;
+                if (!(mg_fabs(apq) > tol)) continue;
                 app = A[k + n * k]; aqq = A[j + n * j];
                 /* t = tan of the rotation angle, the root of t^2 + 2 theta t - 1 = 0 of
                    smaller magnitude (|angle| <= pi/4), written without cancellation;
                    |theta| <= 1 / tol ~ 1e16 after the scaling: theta^2 cannot overflow */
-                theta = (aqq - app) / (2.0 * apq);
-                t = (theta >= 0 ? 1.0 : -1.0) / (fabs(theta) + sqrt(theta * theta + 1.0));
-                c = 1.0 / sqrt(t * t + 1.0); s = t * c;
+                theta = (aqq - app) / (MG_R(2.0) * apq);
+                t = (theta >= 0 ? MG_R(1.0) : -MG_R(1.0)) / (mg_fabs(theta) + mg_sqrt(theta * theta + MG_R(1.0)));
+                c = MG_R(1.0) / mg_sqrt(t * t + MG_R(1.0)); s = t * c;
                 for (i = 0; i < n; ++i) { /* A <- G^T A G outside the 2 x 2 block, mirrored */
-                    double aik, aij;
+                    mg_real aik, aij;
                     if (i == k || i == j) continue;
                     aik = A[i + n * k]; aij = A[i + n * j];
                     A[i + n * k] = A[k + n * i] = c * aik - s * aij;
@@ -181,9 +181,9 @@ int mg_sym_eig(int n, double *A, double *w, double *V) {
                 /* the block: diagonal by the exact-arithmetic formulas, target zeroed */
                 A[k + n * k] = app - t * apq;
                 A[j + n * j] = aqq + t * apq;
-                A[k + n * j] = A[j + n * k] = 0.0;
+                A[k + n * j] = A[j + n * k] = MG_R(0.0);
                 for (i = 0; i < n; ++i) { /* V <- V G: columns of V stay the eigenvectors */
-                    double vik = V[i + n * k], vij = V[i + n * j];
+                    mg_real vik = V[i + n * k], vij = V[i + n * j];
                     V[i + n * k] = c * vik - s * vij;
                     V[i + n * j] = s * vik + c * vij;
                 }
@@ -192,13 +192,13 @@ int mg_sym_eig(int n, double *A, double *w, double *V) {
     /* |eigenvalue| <= n max|A| (scaled: <= n), so scaling back overflows only for
        entries near DBL_MAX / n: reported before w is touched */
     for (i = 0; i < n; ++i) {
-        double d = ldexp(A[i + n * i], e);
+        mg_real d = mg_ldexp(A[i + n * i], e);
         if (!mg_all_finite(&d, 1)) return MG_E_DIVERGED;
     }
-    for (i = 0; i < n; ++i) w[i] = ldexp(A[i + n * i], e);
+    for (i = 0; i < n; ++i) w[i] = mg_ldexp(A[i + n * i], e);
     for (i = 1; i < n; ++i) { /* insertion sort, eigenvectors along */
         for (j = i; j > 0 && w[j - 1] > w[j]; --j) {
-            double t = w[j]; w[j] = w[j - 1]; w[j - 1] = t;
+            mg_real t = w[j]; w[j] = w[j - 1]; w[j - 1] = t;
             for (k = 0; k < n; ++k) {
                 t = V[k + n * j]; V[k + n * j] = V[k + n * (j - 1)]; V[k + n * (j - 1)] = t;
             }
@@ -207,27 +207,27 @@ int mg_sym_eig(int n, double *A, double *w, double *V) {
     return MG_OK;
 }
 
-void mg_gemm(int m, int n, int k, double alpha, const double *A, const double *B,
-             double beta, double *C) {
+void mg_gemm(int m, int n, int k, mg_real alpha, const mg_real *A, const mg_real *B,
+             mg_real beta, mg_real *C) {
     int i, j, l;
     for (j = 0; j < n; ++j) {
         /* beta == 0 must not read C (BLAS convention: garbage or NaN there is dropped) */
-        for (i = 0; i < m; ++i) C[i + m * j] = beta == 0.0 ? 0.0 : beta * C[i + m * j];
+        for (i = 0; i < m; ++i) C[i + m * j] = beta == MG_R(0.0) ? MG_R(0.0) : beta * C[i + m * j];
         for (l = 0; l < k; ++l) {
-            double b = alpha * B[l + k * j];
-            if (b == 0.0) continue; /* skip exact zeros (speed; see mg_linalg.h on NaN) */
+            mg_real b = alpha * B[l + k * j];
+            if (b == MG_R(0.0)) continue; /* skip exact zeros (speed; see mg_linalg.h on NaN) */
             for (i = 0; i < m; ++i) C[i + m * j] += A[i + m * l] * b; /* C_j += A_l b */
         }
     }
 }
 
-void mg_gemv(int m, int n, double alpha, const double *A, const double *x, double beta,
-             double *y) {
+void mg_gemv(int m, int n, mg_real alpha, const mg_real *A, const mg_real *x, mg_real beta,
+             mg_real *y) {
     int i, j;
-    for (i = 0; i < m; ++i) y[i] = beta == 0.0 ? 0.0 : beta * y[i];
+    for (i = 0; i < m; ++i) y[i] = beta == MG_R(0.0) ? MG_R(0.0) : beta * y[i];
     for (j = 0; j < n; ++j) {
-        double b = alpha * x[j];
-        if (b == 0.0) continue;
+        mg_real b = alpha * x[j];
+        if (b == MG_R(0.0)) continue;
         for (i = 0; i < m; ++i) y[i] += A[i + m * j] * b;
     }
 }

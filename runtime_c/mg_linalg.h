@@ -21,17 +21,17 @@ extern "C" {
  * not finite or above 1e300 in magnitude, when A = 0 (A and piv untouched in those cases),
  * or when a pivot is <= 1e-14 max |A| (badly conditioned; A and piv are then partly
  * overwritten: callers factor a copy). */
-int mg_lu(int n, double *A, mg_int *piv);
+int mg_lu(int n, mg_real *A, mg_int *piv);
 /* b (n) <- A^-1 b from mg_lu's LU and piv (after a successful mg_lu; cannot fail). */
-void mg_lu_solve(int n, const double *LU, const mg_int *piv, double *b);
+void mg_lu_solve(int n, const mg_real *LU, const mg_int *piv, mg_real *b);
 
 /* Cholesky A = L L^T in place: reads the diagonal and lower triangle only, writes L there,
  * leaves the strict upper triangle untouched. Returns MG_OK, or MG_E_SINGULAR when a pivot
  * is not positive, is 1e300 or more, or is NaN (A not positive definite or not finite);
  * the columns before the failing one are then already overwritten. */
-int mg_chol(int n, double *A);
+int mg_chol(int n, mg_real *A);
 /* b (n) <- (L L^T)^-1 b, reading the lower triangle of L only (after a successful mg_chol). */
-void mg_chol_solve(int n, const double *L, double *b);
+void mg_chol_solve(int n, const mg_real *L, mg_real *b);
 
 /* Eigen-decomposition of a symmetric n x n matrix by cyclic Jacobi rotations:
  * A (both triangles read and symmetrised, (A + A^T) / 2) is destroyed, w (n) receives
@@ -41,19 +41,19 @@ void mg_chol_solve(int n, const double *L, double *b);
  * still above eps max|A| after MG_SYM_EIG_SWEEPS = 100 sweeps (a compile-time macro, for
  * tests), or MG_E_DIVERGED when an eigenvalue exceeds DBL_MAX (entries near DBL_MAX / n);
  * on these two w is untouched, A and V hold intermediate values. */
-int mg_sym_eig(int n, double *A, double *w, double *V);
+int mg_sym_eig(int n, mg_real *A, mg_real *w, mg_real *V);
 
 /* C = alpha A B + beta C with A m x k, B k x n (all column-major, tight). With beta == 0
  * C is not read (it may hold garbage). An entry alpha B[l, j] == 0 skips column l of A, so
  * a non-finite A entry facing an exact zero does not reach C (unlike reference BLAS). */
-void mg_gemm(int m, int n, int k, double alpha, const double *A, const double *B,
-             double beta, double *C);
+void mg_gemm(int m, int n, int k, mg_real alpha, const mg_real *A, const mg_real *B,
+             mg_real beta, mg_real *C);
 /* y = alpha A x + beta y, A m x n; beta == 0 and zero x entries as in mg_gemm. */
-void mg_gemv(int m, int n, double alpha, const double *A, const double *x, double beta,
-             double *y);
+void mg_gemv(int m, int n, mg_real alpha, const mg_real *A, const mg_real *x, mg_real beta,
+             mg_real *y);
 
 /* 1 when all n entries of x are finite (n <= 0: 1), 0 when one is NaN or infinite. */
-int mg_all_finite(const double *x, int n);
+int mg_all_finite(const mg_real *x, int n);
 
 #ifdef __cplusplus
 }

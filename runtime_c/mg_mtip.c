@@ -6,10 +6,10 @@
 #include "mg_sdre.h"
 #include "mg_svd.h"
 
-#define GAMMA 1.7071067811865475 /* 1 + 1/sqrt(2) */
+#define GAMMA MG_R(1.7071067811865475) /* 1 + 1/sqrt(2) */
 /* redundant robots: the null-space term is critically damped at omega_n = this * lambda
    (docs/runtime.md; modelgen.planar.kinematics.null_space_gains says the same) */
-#define NULL_SPACE_RATIO 0.1
+#define NULL_SPACE_RATIO MG_R(0.1)
 
 static void layout(mg_mtip *s, const mg_model *m, mg_arena *a) {
     size_t n = (size_t)m->n_q, N = (size_t)m->n_joints, no = (size_t)m->n_out;
@@ -61,11 +61,11 @@ mg_worksize mg_mtip_work_size(const mg_model *m) {
 }
 
 /* P X = X - G d^-1 (J_mu X) in place, X n x n (d already LU-factored in s->dm) */
-static void project(mg_mtip *s, double *X) {
+static void project(mg_mtip *s, mg_real *X) {
     int n = s->n, N = s->N, no = s->no, j;
-    mg_gemm(no, n, n, 1.0, s->J, X, 0.0, s->T);
+    mg_gemm(no, n, n, MG_R(1.0), s->J, X, MG_R(0.0), s->T);
     for (j = 0; j < n; ++j) mg_lu_solve(N, s->dm, s->piv_d, s->T + no * j);
-    mg_gemm(n, n, N, -1.0, s->G, s->T, 1.0, X);
+    mg_gemm(n, n, N, -MG_R(1.0), s->G, s->T, MG_R(1.0), X);
 }
 
 /* The model terms at z, in the coordinates of the inverse: M, h = C v (without damping),
@@ -73,12 +73,12 @@ static void project(mg_mtip *s, double *X) {
  * stiffness (model K or s->Km) and the input matrix s->B are constant.
  * Full model: q itself, J_mu = J S_mu. Modal model (docs/theory.md section 3.5): q = eta = (eta_r, eta_e),
  * M = diag(M_rr(eta_r), I), C = diag(C_rr, 0), J_mu = [J_r, J_r Phi + mu J_e Q_e]. */
-static int terms(mg_mtip *s, const double *z, double *p, int want_C) {
+static int terms(mg_mtip *s, const mg_real *z, mg_real *p, int want_C) {
     const mg_model *m = s->m;
     int n = s->n, N = s->N, no = s->no, ne = s->ne, i, j, st;
-    const double *q = z, *v = z + n;
-    const double *arg[2];
-    double *res[5];
+    const mg_real *q = z, *v = z + n;
+    const mg_real *arg[2];
+    mg_real *res[5];
     if (!s->modal) {
         arg[0] = q; arg[1] = v;
         res[0] = s->M; res[1] = s->h; res[2] = p; res[3] = s->J; res[4] = s->jdq;
@@ -94,7 +94,7 @@ static int terms(mg_mtip *s, const double *z, double *p, int want_C) {
         return mg_all_finite(p, no) ? MG_OK : MG_E_DIVERGED; /* p_ff is an output too */
     }
     /* modal: rigid terms at eta_r, J and Jdot of the full model at (eta_r, 0) */
-    for (i = 0; i < n; ++i) { s->qf[i] = i < N ? q[i] : 0.0; s->vf[i] = i < N ? v[i] : 0.0; }
+    for (i = 0; i < n; ++i) { s->qf[i] = i < N ? q[i] : MG_R(0.0); s->vf[i] = i < N ? v[i] : MG_R(0.0); }
     arg[0] = q; arg[1] = v;
     res[0] = s->Mr;
     if ((st = mg_call(&m->rigid_mass, arg, res, s->miw, s->mw))) return st;
@@ -105,25 +105,25 @@ static int terms(mg_mtip *s, const double *z, double *p, int want_C) {
     if ((st = mg_call(&m->jac, arg, res, s->miw, s->mw))) return st;
     res[0] = s->X2;  /* full Jdot there, no x n */
     if ((st = mg_call(&m->jdot, arg, res, s->miw, s->mw))) return st;
-    for (i = 0; i < n * n; ++i) { s->M[i] = 0.0; s->C[i] = 0.0; }
+    for (i = 0; i < n * n; ++i) { s->M[i] = MG_R(0.0); s->C[i] = MG_R(0.0); }
     for (j = 0; j < N; ++j)
         for (i = 0; i < N; ++i) { s->M[i + n * j] = s->Mr[i + N * j]; s->C[i + n * j] = s->Cr[i + N * j]; }
-    for (i = N; i < n; ++i) s->M[i + n * i] = 1.0;
-    mg_gemv(N, N, 1.0, s->Cr, v, 0.0, s->h);
-    for (i = N; i < n; ++i) s->h[i] = 0.0;
+    for (i = N; i < n; ++i) s->M[i + n * i] = MG_R(1.0);
+    mg_gemv(N, N, MG_R(1.0), s->Cr, v, MG_R(0.0), s->h);
+    for (i = N; i < n; ++i) s->h[i] = MG_R(0.0);
     /* J_mu = [J_r, J_r Phi + mu J_e Qe], Jdot_mu likewise */
-    memcpy(s->J, s->T, sizeof(double) * no * N);
-    memcpy(s->Jd, s->X2, sizeof(double) * no * N);
+    memcpy(s->J, s->T, sizeof(mg_real) * no * N);
+    memcpy(s->Jd, s->X2, sizeof(mg_real) * no * N);
     if (ne) {
-        mg_gemm(no, ne, N, 1.0, s->T, s->Phi, 0.0, s->J + no * N);
-        mg_gemm(no, ne, ne, s->mu, s->T + no * N, s->Qe, 1.0, s->J + no * N);
-        mg_gemm(no, ne, N, 1.0, s->X2, s->Phi, 0.0, s->Jd + no * N);
-        mg_gemm(no, ne, ne, s->mu, s->X2 + no * N, s->Qe, 1.0, s->Jd + no * N);
+        mg_gemm(no, ne, N, MG_R(1.0), s->T, s->Phi, MG_R(0.0), s->J + no * N);
+        mg_gemm(no, ne, ne, s->mu, s->T + no * N, s->Qe, MG_R(1.0), s->J + no * N);
+        mg_gemm(no, ne, N, MG_R(1.0), s->X2, s->Phi, MG_R(0.0), s->Jd + no * N);
+        mg_gemm(no, ne, ne, s->mu, s->X2 + no * N, s->Qe, MG_R(1.0), s->Jd + no * N);
     }
     /* the tip of the full model at q = E eta = (eta_r + Phi eta_e, Qe eta_e) */
     for (i = 0; i < N; ++i) s->qf[i] = q[i];
-    mg_gemv(N, ne, 1.0, s->Phi, q + N, 1.0, s->qf);
-    mg_gemv(ne, ne, 1.0, s->Qe, q + N, 0.0, s->qf + N);
+    mg_gemv(N, ne, MG_R(1.0), s->Phi, q + N, MG_R(1.0), s->qf);
+    mg_gemv(ne, ne, MG_R(1.0), s->Qe, q + N, MG_R(0.0), s->qf + N);
     arg[0] = s->qf; res[0] = p;
     if ((st = mg_call(&m->fk, arg, res, s->miw, s->mw))) return st;
     return mg_all_finite(p, no) ? MG_OK : MG_E_DIVERGED;
@@ -133,14 +133,14 @@ static int terms(mg_mtip *s, const double *z, double *p, int want_C) {
  * G = M^-1 B, from s->M as left by terms() */
 static int invert_mass(mg_mtip *s) {
     int n = s->n, i, j, st;
-    memcpy(s->L, s->M, sizeof(double) * n * n);
+    memcpy(s->L, s->M, sizeof(mg_real) * n * n);
     if ((st = mg_chol(n, s->L))) return st;
     for (j = 0; j < n; ++j) {
-        double *c = s->Minv + n * j;
+        mg_real *c = s->Minv + n * j;
         for (i = 0; i < n; ++i) c[i] = i == j;
         mg_chol_solve(n, s->L, c);
     }
-    mg_gemm(n, s->N, n, 1.0, s->Minv, s->B, 0.0, s->G);
+    mg_gemm(n, s->N, n, MG_R(1.0), s->Minv, s->B, MG_R(0.0), s->G);
     return MG_OK;
 }
 
@@ -154,38 +154,38 @@ static int invert_mass(mg_mtip *s) {
  * condition number of J^ above about 1e7. */
 static int resolve(mg_mtip *s) {
     int n = s->n, N = s->N, no = s->no, i, j, k, st;
-    double dmax = 0;
-    mg_gemm(no, N, n, 1.0, s->J, s->G, 0.0, s->dm);
-    mg_gemm(N, N, n, 1.0, s->Tm, s->G, 0.0, s->Gt);
+    mg_real dmax = 0;
+    mg_gemm(no, N, n, MG_R(1.0), s->J, s->G, MG_R(0.0), s->dm);
+    mg_gemm(N, N, n, MG_R(1.0), s->Tm, s->G, MG_R(0.0), s->Gt);
     if ((st = mg_chol(N, s->Gt))) return st;
     for (j = 0; j < N; ++j) {
-        double *c = s->Gi + N * j;
+        mg_real *c = s->Gi + N * j;
         for (i = 0; i < N; ++i) c[i] = i == j;
         mg_chol_solve(N, s->Gt, c);
     }
-    mg_gemm(no, N, N, 1.0, s->dm, s->Gi, 0.0, s->Jh);
+    mg_gemm(no, N, N, MG_R(1.0), s->dm, s->Gi, MG_R(0.0), s->Jh);
     for (j = 0; j < no; ++j)
         for (i = 0; i < no; ++i) {
-            double acc = 0;
+            mg_real acc = 0;
             for (k = 0; k < N; ++k) acc += s->Jh[i + no * k] * s->Jh[j + no * k];
             s->Aa[i + no * j] = acc;
         }
     for (i = 0; i < no; ++i) if (s->Aa[i * (no + 1)] > dmax) dmax = s->Aa[i * (no + 1)];
     if ((st = mg_chol(no, s->Aa))) return st;
     for (i = 0; i < no; ++i) {
-        double l = s->Aa[i * (no + 1)];
-        if (!(l * l >= 1e-14 * dmax)) return MG_E_SINGULAR;
+        mg_real l = s->Aa[i * (no + 1)];
+        if (!(l * l >= MG_RDF(1e-14, 1e-6) * dmax)) return MG_E_SINGULAR;
     }
-    memcpy(s->Y, s->Jh, sizeof(double) * no * N);        /* Y = (J^ J^T)^-1 J^ */
+    memcpy(s->Y, s->Jh, sizeof(mg_real) * no * N);        /* Y = (J^ J^T)^-1 J^ */
     for (j = 0; j < N; ++j) mg_chol_solve(no, s->Aa, s->Y + no * j);
     for (k = 0; k < no; ++k)                             /* R = G_theta^-1 Y^T */
         for (i = 0; i < N; ++i) {
-            double acc = 0;
+            mg_real acc = 0;
             for (j = 0; j < N; ++j) acc += s->Gi[i + N * j] * s->Y[k + no * j];
             s->R[i + N * k] = acc;
         }
-    memcpy(s->Np, s->Gi, sizeof(double) * N * N);        /* Np = G_theta^-1 - R J^ */
-    mg_gemm(N, N, no, -1.0, s->R, s->Jh, 1.0, s->Np);
+    memcpy(s->Np, s->Gi, sizeof(mg_real) * N * N);        /* Np = G_theta^-1 - R J^ */
+    mg_gemm(N, N, no, -MG_R(1.0), s->R, s->Jh, MG_R(1.0), s->Np);
     return MG_OK;
 }
 
@@ -195,45 +195,45 @@ static int resolve(mg_mtip *s) {
  *   Wq = -P M^-1 K - kp G Np T,
  *   Wv = -P M^-1 (C + D) - G R (Jdot_mu + lambda J_mu) - kd G Np T,
  * with P X = X - G U X, U = R J_mu + Np T (P = I - G d^-1 J_mu of the square case). */
-static int rhs_red(mg_mtip *s, const double *z, const double *y, double *F, double *u,
-                   double *Wq, double *Wv) {
+static int rhs_red(mg_mtip *s, const mg_real *z, const mg_real *y, mg_real *F, mg_real *u,
+                   mg_real *Wq, mg_real *Wv) {
     int n = s->n, N = s->N, no = s->no, i, st;
-    const double *q = z, *v = z + n;
-    const double *K = s->modal ? s->Km : s->m->K;
-    double *r = s->jdq;  /* no entries, free after terms() */
+    const mg_real *q = z, *v = z + n;
+    const mg_real *K = s->modal ? s->Km : s->m->K;
+    mg_real *r = s->jdq;  /* no entries, free after terms() */
     if ((st = resolve(s))) return st;
     for (i = 0; i < no; ++i) r[i] = y[i];
-    mg_gemv(no, n, -1.0, s->Jd, v, 1.0, r);
-    mg_gemv(no, n, -s->lambda, s->J, v, 1.0, r);
-    mg_gemv(no, n, -1.0, s->J, s->a0, 1.0, r);
+    mg_gemv(no, n, -MG_R(1.0), s->Jd, v, MG_R(1.0), r);
+    mg_gemv(no, n, -s->lambda, s->J, v, MG_R(1.0), r);
+    mg_gemv(no, n, -MG_R(1.0), s->J, s->a0, MG_R(1.0), r);
     for (i = 0; i < N; ++i) s->ss[i] = s->kp_ns * s->th_ref[i];
-    mg_gemv(N, n, -s->kd_ns, s->Tm, v, 1.0, s->ss);
-    mg_gemv(N, n, -s->kp_ns, s->Tm, q, 1.0, s->ss);
-    mg_gemv(N, n, -1.0, s->Tm, s->a0, 1.0, s->ss);
-    mg_gemv(N, no, 1.0, s->R, r, 0.0, u);
-    mg_gemv(N, N, 1.0, s->Np, s->ss, 1.0, u);
+    mg_gemv(N, n, -s->kd_ns, s->Tm, v, MG_R(1.0), s->ss);
+    mg_gemv(N, n, -s->kp_ns, s->Tm, q, MG_R(1.0), s->ss);
+    mg_gemv(N, n, -MG_R(1.0), s->Tm, s->a0, MG_R(1.0), s->ss);
+    mg_gemv(N, no, MG_R(1.0), s->R, r, MG_R(0.0), u);
+    mg_gemv(N, N, MG_R(1.0), s->Np, s->ss, MG_R(1.0), u);
     for (i = 0; i < n; ++i) F[i] = v[i];
     for (i = 0; i < n; ++i) F[n + i] = s->a0[i];
-    mg_gemv(n, N, 1.0, s->G, u, 1.0, F + n);
+    mg_gemv(n, N, MG_R(1.0), s->G, u, MG_R(1.0), F + n);
     if (Wq) {
-        mg_gemm(n, n, n, 1.0, s->Minv, K, 0.0, s->X1);
+        mg_gemm(n, n, n, MG_R(1.0), s->Minv, K, MG_R(0.0), s->X1);
         for (i = 0; i < n * n; ++i) s->X2[i] = s->C[i] + s->D[i];
-        mg_gemm(n, n, n, 1.0, s->Minv, s->X2, 0.0, s->X3);
-        mg_gemm(N, n, no, 1.0, s->R, s->J, 0.0, s->U);
-        mg_gemm(N, n, N, 1.0, s->Np, s->Tm, 1.0, s->U);
-        mg_gemm(N, n, n, 1.0, s->U, s->X1, 0.0, s->V1);
-        mg_gemm(n, n, N, -1.0, s->G, s->V1, 1.0, s->X1);     /* P M^-1 K */
-        mg_gemm(N, n, n, 1.0, s->U, s->X3, 0.0, s->V1);
-        mg_gemm(n, n, N, -1.0, s->G, s->V1, 1.0, s->X3);     /* P M^-1 (C + D) */
-        mg_gemm(N, n, N, 1.0, s->Np, s->Tm, 0.0, s->V1);
-        mg_gemm(n, n, N, 1.0, s->G, s->V1, 0.0, s->X2);      /* G Np T */
+        mg_gemm(n, n, n, MG_R(1.0), s->Minv, s->X2, MG_R(0.0), s->X3);
+        mg_gemm(N, n, no, MG_R(1.0), s->R, s->J, MG_R(0.0), s->U);
+        mg_gemm(N, n, N, MG_R(1.0), s->Np, s->Tm, MG_R(1.0), s->U);
+        mg_gemm(N, n, n, MG_R(1.0), s->U, s->X1, MG_R(0.0), s->V1);
+        mg_gemm(n, n, N, -MG_R(1.0), s->G, s->V1, MG_R(1.0), s->X1);     /* P M^-1 K */
+        mg_gemm(N, n, n, MG_R(1.0), s->U, s->X3, MG_R(0.0), s->V1);
+        mg_gemm(n, n, N, -MG_R(1.0), s->G, s->V1, MG_R(1.0), s->X3);     /* P M^-1 (C + D) */
+        mg_gemm(N, n, N, MG_R(1.0), s->Np, s->Tm, MG_R(0.0), s->V1);
+        mg_gemm(n, n, N, MG_R(1.0), s->G, s->V1, MG_R(0.0), s->X2);      /* G Np T */
         for (i = 0; i < n * n; ++i) {
             Wq[i] = -s->X1[i] - s->kp_ns * s->X2[i];
             Wv[i] = -s->X3[i] - s->kd_ns * s->X2[i];
         }
         for (i = 0; i < no * n; ++i) s->T[i] = s->Jd[i] + s->lambda * s->J[i];
-        mg_gemm(N, n, no, 1.0, s->R, s->T, 0.0, s->V1);
-        mg_gemm(n, n, N, -1.0, s->G, s->V1, 1.0, Wv);
+        mg_gemm(N, n, no, MG_R(1.0), s->R, s->T, MG_R(0.0), s->V1);
+        mg_gemm(n, n, N, -MG_R(1.0), s->G, s->V1, MG_R(1.0), Wv);
         if (!mg_all_finite(Wq, n * n) || !mg_all_finite(Wv, n * n)) return MG_E_DIVERGED;
     }
     if (!mg_all_finite(F, 2 * n) || !mg_all_finite(u, N)) return MG_E_DIVERGED;
@@ -241,41 +241,41 @@ static int rhs_red(mg_mtip *s, const double *z, const double *y, double *F, doub
 }
 
 /* F(z, y), the output u and tip p; W (Wq, Wv) too when Wq != NULL. */
-static int rhs_mtip(mg_mtip *s, const double *z, const double *y, double *F, double *u,
-               double *p, double *Wq, double *Wv) {
+static int rhs_mtip(mg_mtip *s, const mg_real *z, const mg_real *y, mg_real *F, mg_real *u,
+               mg_real *p, mg_real *Wq, mg_real *Wv) {
     int n = s->n, N = s->N, no = s->no, i, j, st;
-    const double *q = z, *v = z + n;
-    const double *K = s->modal ? s->Km : s->m->K;
+    const mg_real *q = z, *v = z + n;
+    const mg_real *K = s->modal ? s->Km : s->m->K;
     if ((st = terms(s, z, p, Wq != NULL))) return st;
     if ((st = invert_mass(s))) return st;
     /* a0 = -M^-1 (h + D v + K q) */
     for (i = 0; i < n; ++i) s->t1[i] = s->h[i];
-    mg_gemv(n, n, 1.0, s->D, v, 1.0, s->t1);
-    mg_gemv(n, n, 1.0, K, q, 1.0, s->t1);
-    mg_gemv(n, n, -1.0, s->Minv, s->t1, 0.0, s->a0);
+    mg_gemv(n, n, MG_R(1.0), s->D, v, MG_R(1.0), s->t1);
+    mg_gemv(n, n, MG_R(1.0), K, q, MG_R(1.0), s->t1);
+    mg_gemv(n, n, -MG_R(1.0), s->Minv, s->t1, MG_R(0.0), s->a0);
     if (s->red) return rhs_red(s, z, y, F, u, Wq, Wv);
-    mg_gemm(no, N, n, 1.0, s->J, s->G, 0.0, s->dm);
+    mg_gemm(no, N, n, MG_R(1.0), s->J, s->G, MG_R(0.0), s->dm);
     if ((st = mg_lu(N, s->dm, s->piv_d))) return st;
     /* u = d^-1 (y - Jd S v - lambda J_mu v - J_mu a0) */
     for (i = 0; i < no; ++i) u[i] = y[i];
-    mg_gemv(no, n, -1.0, s->Jd, v, 1.0, u);
-    mg_gemv(no, n, -s->lambda, s->J, v, 1.0, u);
-    mg_gemv(no, n, -1.0, s->J, s->a0, 1.0, u);
+    mg_gemv(no, n, -MG_R(1.0), s->Jd, v, MG_R(1.0), u);
+    mg_gemv(no, n, -s->lambda, s->J, v, MG_R(1.0), u);
+    mg_gemv(no, n, -MG_R(1.0), s->J, s->a0, MG_R(1.0), u);
     mg_lu_solve(N, s->dm, s->piv_d, u);
     for (i = 0; i < n; ++i) F[i] = v[i];
     for (i = 0; i < n; ++i) F[n + i] = s->a0[i];
-    mg_gemv(n, N, 1.0, s->G, u, 1.0, F + n);
+    mg_gemv(n, N, MG_R(1.0), s->G, u, MG_R(1.0), F + n);
     if (Wq) {
         /* Wq = -P M^-1 K, Wv = -P M^-1 (C + D) - G d^-1 (Jd S + lambda J_mu) */
-        mg_gemm(n, n, n, 1.0, s->Minv, K, 0.0, s->X1);
+        mg_gemm(n, n, n, MG_R(1.0), s->Minv, K, MG_R(0.0), s->X1);
         for (i = 0; i < n * n; ++i) s->X2[i] = s->C[i] + s->D[i];
-        mg_gemm(n, n, n, 1.0, s->Minv, s->X2, 0.0, s->X3);
+        mg_gemm(n, n, n, MG_R(1.0), s->Minv, s->X2, MG_R(0.0), s->X3);
         project(s, s->X1);
         project(s, s->X3);
         for (i = 0; i < n * n; ++i) { Wq[i] = -s->X1[i]; Wv[i] = -s->X3[i]; }
         for (i = 0; i < no * n; ++i) s->T[i] = s->Jd[i] + s->lambda * s->J[i];
         for (j = 0; j < n; ++j) mg_lu_solve(N, s->dm, s->piv_d, s->T + no * j);
-        mg_gemm(n, n, N, -1.0, s->G, s->T, 1.0, Wv);
+        mg_gemm(n, n, N, -MG_R(1.0), s->G, s->T, MG_R(1.0), Wv);
         if (!mg_all_finite(Wq, n * n) || !mg_all_finite(Wv, n * n)) return MG_E_DIVERGED;
     }
     if (!mg_all_finite(F, 2 * n) || !mg_all_finite(u, N)) return MG_E_DIVERGED;
@@ -285,50 +285,50 @@ static int rhs_mtip(mg_mtip *s, const double *z, const double *y, double *F, dou
 /* The inner-outer right-hand side. With Wq != NULL (the output evaluation at a new
  * state) the SDRE is solved there into s->Pn (the previous P kept if the solve fails);
  * otherwise (stage 2 of the step) the step's P, s->P, is used. */
-static int rhs_io(mg_mtip *s, const double *z, const double *y, double *F, double *u,
-                  double *p, double *Wq, double *Wv) {
+static int rhs_io(mg_mtip *s, const mg_real *z, const mg_real *y, mg_real *F, mg_real *u,
+                  mg_real *p, mg_real *Wq, mg_real *Wv) {
     int n = s->n, N = s->N, no = s->no, ne = s->ne, nx = s->nx, i, j, st, rank = 0;
-    const double *q = z, *v = z + n;
-    const double *K = s->modal ? s->Km : s->m->K;
-    double *Pu;
+    const mg_real *q = z, *v = z + n;
+    const mg_real *K = s->modal ? s->Km : s->m->K;
+    mg_real *Pu;
     if ((st = terms(s, z, p, 1))) return st;
     if ((st = invert_mass(s))) return st;
     for (i = 0; i < n * n; ++i) s->X2[i] = s->C[i] + s->D[i];
-    mg_gemm(n, n, n, 1.0, s->Minv, s->X2, 0.0, s->X3);   /* M^-1 (C + D) */
-    mg_gemm(n, n, n, 1.0, s->Minv, K, 0.0, s->X1);       /* M^-1 K */
+    mg_gemm(n, n, n, MG_R(1.0), s->Minv, s->X2, MG_R(0.0), s->X3);   /* M^-1 (C + D) */
+    mg_gemm(n, n, n, MG_R(1.0), s->Minv, K, MG_R(0.0), s->X1);       /* M^-1 K */
     /* A, b, C(x) on x = (v, q_e) (docs/theory.md section 3.3) */
-    for (i = 0; i < nx * nx; ++i) s->Ax[i] = 0.0;
-    for (i = 0; i < nx * N; ++i) s->bx[i] = 0.0;
+    for (i = 0; i < nx * nx; ++i) s->Ax[i] = MG_R(0.0);
+    for (i = 0; i < nx * N; ++i) s->bx[i] = MG_R(0.0);
     for (j = 0; j < n; ++j)
         for (i = 0; i < n; ++i) s->Ax[i + nx * j] = -s->X3[i + n * j];
     for (j = 0; j < ne; ++j) {
         for (i = 0; i < n; ++i) s->Ax[i + nx * (n + j)] = -s->X1[i + n * (N + j)];
-        s->Ax[(n + j) + nx * (N + j)] = 1.0;
+        s->Ax[(n + j) + nx * (N + j)] = MG_R(1.0);
     }
     for (j = 0; j < N; ++j)
         for (i = 0; i < n; ++i) s->bx[i + nx * j] = s->G[i + n * j];
-    mg_gemm(no, n, n, -1.0, s->J, s->X3, 0.0, s->T);     /* -J M^-1 (C + D) */
+    mg_gemm(no, n, n, -MG_R(1.0), s->J, s->X3, MG_R(0.0), s->T);     /* -J M^-1 (C + D) */
     for (i = 0; i < no * n; ++i) s->T[i] += s->Jd[i] + s->lambda * s->J[i];
     for (j = 0; j < n; ++j)
         for (i = 0; i < no; ++i) s->Cx[i + no * j] = s->T[i + no * j];
-    mg_gemm(no, n, n, -1.0, s->J, s->X1, 0.0, s->T);     /* -J M^-1 K */
+    mg_gemm(no, n, n, -MG_R(1.0), s->J, s->X1, MG_R(0.0), s->T);     /* -J M^-1 K */
     for (j = 0; j < ne; ++j)
         for (i = 0; i < no; ++i) s->Cx[i + no * (n + j)] = s->T[i + no * (N + j)];
     /* d = J M^-1 B with singular values clamped; Bt = b d^-1; A~ = A - Bt C */
-    mg_gemm(no, N, n, 1.0, s->J, s->G, 0.0, s->dm);
+    mg_gemm(no, N, n, MG_R(1.0), s->J, s->G, MG_R(0.0), s->dm);
     {
         int c = 0;
         if ((st = mg_clamped_inverse(N, s->dm, s->sigma_min, s->dinv, &c, s->sw)))
             return st == MG_E_NONFINITE ? MG_E_DIVERGED : st; /* d of a blown-up state */
         if (Wq && c) s->clamped_samples++;
     }
-    mg_gemm(nx, N, N, 1.0, s->bx, s->dinv, 0.0, s->Bt);
-    memcpy(s->Atl, s->Ax, sizeof(double) * nx * nx);
-    mg_gemm(nx, nx, N, -1.0, s->Bt, s->Cx, 1.0, s->Atl);
+    mg_gemm(nx, N, N, MG_R(1.0), s->bx, s->dinv, MG_R(0.0), s->Bt);
+    memcpy(s->Atl, s->Ax, sizeof(mg_real) * nx * nx);
+    mg_gemm(nx, nx, N, -MG_R(1.0), s->Bt, s->Cx, MG_R(1.0), s->Atl);
     if (Wq) {
         st = mg_care0(nx, N, s->Atl, s->Bt, s->delta, s->Pn, &rank,
                       s->cw, mg_care0_work_size(nx, N));
-        if (st) { memcpy(s->Pn, s->P, sizeof(double) * nx * nx); s->sdre_failures++; }
+        if (st) { memcpy(s->Pn, s->P, sizeof(mg_real) * nx * nx); s->sdre_failures++; }
         else s->sdre_rank = rank;
         Pu = s->Pn;
     } else {
@@ -337,44 +337,44 @@ static int rhs_io(mg_mtip *s, const double *z, const double *y, double *F, doubl
     /* c^ = C x + Bt^T P x;  static inner inverse A~ xb = -Bt y, y^ = Bt^T P xb + y */
     for (i = 0; i < n; ++i) s->xv[i] = v[i];
     for (i = 0; i < ne; ++i) s->xv[n + i] = q[N + i];
-    memcpy(s->Alu, s->Atl, sizeof(double) * nx * nx);
+    memcpy(s->Alu, s->Atl, sizeof(mg_real) * nx * nx);
     if ((st = mg_lu(nx, s->Alu, s->piv_x))) return st;
-    mg_gemv(nx, N, -1.0, s->Bt, y, 0.0, s->xb);
+    mg_gemv(nx, N, -MG_R(1.0), s->Bt, y, MG_R(0.0), s->xb);
     mg_lu_solve(nx, s->Alu, s->piv_x, s->xb);
     /* c^ = C x + Bt^T P x  (in jdq, free after terms) */
-    mg_gemv(nx, nx, 1.0, Pu, s->xv, 0.0, s->px);
-    mg_gemv(no, nx, 1.0, s->Cx, s->xv, 0.0, s->jdq);
+    mg_gemv(nx, nx, MG_R(1.0), Pu, s->xv, MG_R(0.0), s->px);
+    mg_gemv(no, nx, MG_R(1.0), s->Cx, s->xv, MG_R(0.0), s->jdq);
     for (i = 0; i < no; ++i)
         for (j = 0; j < nx; ++j) s->jdq[i] += s->Bt[j + nx * i] * s->px[j];
     /* y^ - c^ = y + Bt^T P xb - c^  (in a0), u = d^-1 (y^ - c^) */
-    mg_gemv(nx, nx, 1.0, Pu, s->xb, 0.0, s->px);
+    mg_gemv(nx, nx, MG_R(1.0), Pu, s->xb, MG_R(0.0), s->px);
     for (i = 0; i < no; ++i) {
-        double acc = y[i] - s->jdq[i];
+        mg_real acc = y[i] - s->jdq[i];
         for (j = 0; j < nx; ++j) acc += s->Bt[j + nx * i] * s->px[j];
         s->a0[i] = acc;
     }
-    mg_gemv(N, N, 1.0, s->dinv, s->a0, 0.0, u);
+    mg_gemv(N, N, MG_R(1.0), s->dinv, s->a0, MG_R(0.0), u);
     /* vdot = -M^-1 (h + D v + K q) + M^-1 B u */
     for (i = 0; i < n; ++i) s->t1[i] = s->h[i];
-    mg_gemv(n, n, 1.0, s->D, v, 1.0, s->t1);
-    mg_gemv(n, n, 1.0, K, q, 1.0, s->t1);
+    mg_gemv(n, n, MG_R(1.0), s->D, v, MG_R(1.0), s->t1);
+    mg_gemv(n, n, MG_R(1.0), K, q, MG_R(1.0), s->t1);
     for (i = 0; i < n; ++i) F[i] = v[i];
-    mg_gemv(n, n, -1.0, s->Minv, s->t1, 0.0, F + n);
-    mg_gemv(n, N, 1.0, s->G, u, 1.0, F + n);
+    mg_gemv(n, n, -MG_R(1.0), s->Minv, s->t1, MG_R(0.0), F + n);
+    mg_gemv(n, N, MG_R(1.0), s->G, u, MG_R(1.0), F + n);
     if (Wq) { /* W from the closed loop A~ - Bt Bt^T P, in z = (q, v) coordinates */
         for (j = 0; j < nx; ++j)
             for (i = 0; i < N; ++i) {
-                double acc = 0;
+                mg_real acc = 0;
                 int k;
                 for (k = 0; k < nx; ++k) acc += s->Bt[k + nx * i] * Pu[k + nx * j];
                 s->Cx[i + N * j] = acc;
             }
-        memcpy(s->Alu, s->Atl, sizeof(double) * nx * nx);
-        mg_gemm(nx, nx, N, -1.0, s->Bt, s->Cx, 1.0, s->Alu);
+        memcpy(s->Alu, s->Atl, sizeof(mg_real) * nx * nx);
+        mg_gemm(nx, nx, N, -MG_R(1.0), s->Bt, s->Cx, MG_R(1.0), s->Alu);
         for (j = 0; j < n; ++j)
             for (i = 0; i < n; ++i) {
                 Wv[i + n * j] = s->Alu[i + nx * j];
-                Wq[i + n * j] = j < N ? 0.0 : s->Alu[i + nx * (n + j - N)];
+                Wq[i + n * j] = j < N ? MG_R(0.0) : s->Alu[i + nx * (n + j - N)];
             }
         if (!mg_all_finite(Wq, n * n) || !mg_all_finite(Wv, n * n)) return MG_E_DIVERGED;
     }
@@ -382,15 +382,15 @@ static int rhs_io(mg_mtip *s, const double *z, const double *y, double *F, doubl
     return MG_OK;
 }
 
-static int rhs(mg_mtip *s, const double *z, const double *y, double *F, double *u,
-               double *p, double *Wq, double *Wv) {
+static int rhs(mg_mtip *s, const mg_real *z, const mg_real *y, mg_real *F, mg_real *u,
+               mg_real *p, mg_real *Wq, mg_real *Wv) {
     return s->io ? rhs_io(s, z, y, F, u, p, Wq, Wv) : rhs_mtip(s, z, y, F, u, p, Wq, Wv);
 }
 
-int mg_damping(const mg_model *m, double d, double zeta, double joint_damping, double *D,
-               double *work, size_t n_work) {
+int mg_damping(const mg_model *m, mg_real d, mg_real zeta, mg_real joint_damping, mg_real *D,
+               mg_real *work, size_t n_work) {
     int n, N, i, j, b, off;
-    double kmax = 0, big;
+    mg_real kmax = 0, big;
     if (!m || !D || !work) return MG_E_ARG;
     n = m->n_q; N = m->n_joints;
     if (n_work < (size_t)(2 * n * n + n)) return MG_E_WORKSPACE;
@@ -401,18 +401,18 @@ int mg_damping(const mg_model *m, double d, double zeta, double joint_damping, d
        most d max|K_ee|, of 2 zeta sqrt(K_ee) at most 2 zeta n sqrt(n max|K_ee|) */
     for (j = N; j < n; ++j)
         for (i = N; i < n; ++i) {
-            double a = fabs(m->K[i + n * j]);
-            if (!(a <= 1e300)) return MG_E_ARG;
+            mg_real a = mg_fabs(m->K[i + n * j]);
+            if (!(a <= MG_RDF(1e300, 1e30))) return MG_E_ARG;
             if (a > kmax) kmax = a;
         }
-    big = zeta > 0 ? 2 * zeta * n * sqrt(n * kmax) : d * kmax;
+    big = zeta > 0 ? 2 * zeta * n * mg_sqrt(n * kmax) : d * kmax;
     if (!mg_all_finite(&big, 1)) return MG_E_ARG;
-    for (i = 0; i < n * n; ++i) D[i] = 0.0;
+    for (i = 0; i < n * n; ++i) D[i] = MG_R(0.0);
     for (i = 0; i < N; ++i) D[i + n * i] = joint_damping;
     off = N;
     for (b = 0; b < N; ++b) {
         int k = m->arm_modes[b];
-        double *A = work, *V = work + k * k, *w = work + 2 * k * k;
+        mg_real *A = work, *V = work + k * k, *w = work + 2 * k * k;
         if (k == 0) continue;
         for (j = 0; j < k; ++j)
             for (i = 0; i < k; ++i) A[i + k * j] = m->K[(off + i) + n * (off + j)];
@@ -421,9 +421,9 @@ int mg_damping(const mg_model *m, double d, double zeta, double joint_damping, d
             if (st) return st;
             for (j = 0; j < k; ++j)
                 for (i = 0; i < k; ++i) {
-                    double acc = 0;
+                    mg_real acc = 0;
                     for (r = 0; r < k; ++r)
-                        acc += V[i + k * r] * sqrt(w[r] > 0 ? w[r] : 0) * V[j + k * r];
+                        acc += V[i + k * r] * mg_sqrt(w[r] > 0 ? w[r] : 0) * V[j + k * r];
                     D[(off + i) + n * (off + j)] = 2 * zeta * acc;
                 }
         } else {
@@ -445,8 +445,8 @@ static int check_model(const mg_model *m) {
 }
 
 /* everything but the model coordinates: parameters, workspace, initial state */
-static int init_common(mg_mtip *t, const mg_model *m, double mu, double lambda, double Ts,
-                       const double *theta0, double *rwork, size_t n_real, mg_int *iwork,
+static int init_common(mg_mtip *t, const mg_model *m, mg_real mu, mg_real lambda, mg_real Ts,
+                       const mg_real *theta0, mg_real *rwork, size_t n_real, mg_int *iwork,
                        size_t n_int) {
     mg_arena a;
     int i, st;
@@ -456,7 +456,7 @@ static int init_common(mg_mtip *t, const mg_model *m, double mu, double lambda, 
         return MG_E_NONFINITE;
     if (!(mu > 0 && mu <= 1) || !(lambda > 0) || !(Ts > 0)) return MG_E_ARG;
     if (m->n_out < m->n_joints) { /* the null-space gain (lambda/10)^2 must not overflow */
-        double w = NULL_SPACE_RATIO * lambda;
+        mg_real w = NULL_SPACE_RATIO * lambda;
         w *= w;
         if (!mg_all_finite(&w, 1)) return MG_E_ARG;
     }
@@ -466,23 +466,23 @@ static int init_common(mg_mtip *t, const mg_model *m, double mu, double lambda, 
     if (!mg_arena_ok(&a)) return MG_E_WORKSPACE;
     t->m = m; t->n = m->n_q; t->N = m->n_joints; t->no = m->n_out; t->ne = m->n_elastic;
     t->mu = mu; t->lambda = lambda; t->Ts = Ts; t->k = 0;
-    for (i = 0; i < 2 * t->n; ++i) t->z[i] = 0.0;
-    memcpy(t->z, theta0, sizeof(double) * t->N);
-    for (i = 0; i < t->n * t->N; ++i) t->B[i] = 0.0;
-    for (i = 0; i < t->N; ++i) t->B[i + t->n * i] = 1.0;
+    for (i = 0; i < 2 * t->n; ++i) t->z[i] = MG_R(0.0);
+    memcpy(t->z, theta0, sizeof(mg_real) * t->N);
+    for (i = 0; i < t->n * t->N; ++i) t->B[i] = MG_R(0.0);
+    for (i = 0; i < t->N; ++i) t->B[i + t->n * i] = MG_R(1.0);
     t->red = t->no < t->N;
     if (t->red) { /* T = [I 0] (the modal init adds Phi), posture theta0, default gains */
-        double w = NULL_SPACE_RATIO * lambda;
-        t->kp_ns = w * w; t->kd_ns = 2.0 * w;   /* finite: checked above */
-        memcpy(t->th_ref, theta0, sizeof(double) * t->N);
-        for (i = 0; i < t->N * t->n; ++i) t->Tm[i] = 0.0;
-        for (i = 0; i < t->N; ++i) t->Tm[i + t->N * i] = 1.0;
+        mg_real w = NULL_SPACE_RATIO * lambda;
+        t->kp_ns = w * w; t->kd_ns = MG_R(2.0) * w;   /* finite: checked above */
+        memcpy(t->th_ref, theta0, sizeof(mg_real) * t->N);
+        for (i = 0; i < t->N * t->n; ++i) t->Tm[i] = MG_R(0.0);
+        for (i = 0; i < t->N; ++i) t->Tm[i + t->N * i] = MG_R(1.0);
     }
     return MG_OK;
 }
 
 int mg_mtip_init(mg_mtip *s, const mg_model *m, const mg_mtip_params *p,
-                 const double *theta0, double *rwork, size_t n_real, mg_int *iwork,
+                 const mg_real *theta0, mg_real *rwork, size_t n_real, mg_int *iwork,
                  size_t n_int) {
     mg_mtip t;
     int st;
@@ -491,25 +491,25 @@ int mg_mtip_init(mg_mtip *s, const mg_model *m, const mg_mtip_params *p,
     if ((st = init_common(&t, m, p->mu, p->lambda, p->Ts, theta0, rwork, n_real, iwork,
                           n_int)))
         return st;
-    memcpy(t.D, p->D, sizeof(double) * t.n * t.n);
+    memcpy(t.D, p->D, sizeof(mg_real) * t.n * t.n);
     *s = t;
     return MG_OK;
 }
 
 /* Joints-free modes of M(q*) at q* = (theta_star, 0): K v = w^2 M v via L^-1 K L^-T. The
  * n_e largest are the elastic modes [Phi; Qe], M-orthonormal. */
-static int modes(mg_mtip *t, const double *theta_star) {
+static int modes(mg_mtip *t, const mg_real *theta_star) {
     const mg_model *m = t->m;
     int n = t->n, N = t->N, ne = t->ne, i, j, r, st;
-    double *L = t->ev, *A = t->ev + n * n, *V = t->ev + 2 * n * n, *w = t->ev + 3 * n * n;
-    const double *arg[1];
-    double *res[1];
-    for (i = 0; i < n; ++i) t->qf[i] = i < N ? theta_star[i] : 0.0;
+    mg_real *L = t->ev, *A = t->ev + n * n, *V = t->ev + 2 * n * n, *w = t->ev + 3 * n * n;
+    const mg_real *arg[1];
+    mg_real *res[1];
+    for (i = 0; i < n; ++i) t->qf[i] = i < N ? theta_star[i] : MG_R(0.0);
     arg[0] = t->qf; res[0] = L;
     if ((st = mg_call(&m->mass, arg, res, t->miw, t->mw))) return st;
     if ((st = mg_chol(n, L))) return st;
     for (j = 0; j < n; ++j) { /* A = L^-1 K */
-        double *c = A + n * j;
+        mg_real *c = A + n * j;
         for (i = 0; i < n; ++i) c[i] = m->K[i + n * j];
         for (i = 0; i < n; ++i) {
             for (r = 0; r < i; ++r) c[i] -= L[i + n * r] * c[r];
@@ -525,11 +525,11 @@ static int modes(mg_mtip *t, const double *theta_star) {
         for (j = 0; j < n; ++j) A[i + n * j] = t->t1[j];
     }
     for (j = 0; j < n; ++j)
-        for (i = j + 1; i < n; ++i) A[i + n * j] = A[j + n * i] = 0.5 * (A[i + n * j] + A[j + n * i]);
+        for (i = j + 1; i < n; ++i) A[i + n * j] = A[j + n * i] = MG_R(0.5) * (A[i + n * j] + A[j + n * i]);
     if ((st = mg_sym_eig(n, A, w, V))) return st;
     if (ne && !(w[N] > 0)) return MG_E_SINGULAR;
     for (j = 0; j < ne; ++j) { /* v = L^-T V[:, N + j] */
-        double *c = V + n * (N + j);
+        mg_real *c = V + n * (N + j);
         for (i = n - 1; i >= 0; --i) {
             for (r = i + 1; r < n; ++r) c[i] -= L[r + n * i] * c[r];
             c[i] /= L[i + n * i];
@@ -542,7 +542,7 @@ static int modes(mg_mtip *t, const double *theta_star) {
 }
 
 int mg_mtip_init_modal(mg_mtip *s, const mg_model *m, const mg_mtip_modal_params *p,
-                       const double *theta0, double *rwork, size_t n_real, mg_int *iwork,
+                       const mg_real *theta0, mg_real *rwork, size_t n_real, mg_int *iwork,
                        size_t n_int) {
     mg_mtip t;
     int st, i, j, n, N;
@@ -557,12 +557,12 @@ int mg_mtip_init_modal(mg_mtip *s, const mg_model *m, const mg_mtip_modal_params
     if ((st = modes(&t, p->theta_star))) return st;
     n = t.n; N = t.N;
     t.modal = 1;
-    for (i = 0; i < n * n; ++i) { t.D[i] = 0.0; t.Km[i] = 0.0; }
+    for (i = 0; i < n * n; ++i) { t.D[i] = MG_R(0.0); t.Km[i] = MG_R(0.0); }
     for (i = 0; i < N; ++i) t.D[i + n * i] = p->joint_damping;
     for (j = 0; j < t.ne; ++j) {
-        double om2 = t.Om2[j];
+        mg_real om2 = t.Om2[j];
         t.Km[(N + j) * (n + 1)] = om2;
-        t.D[(N + j) * (n + 1)] = p->zeta > 0 ? 2 * p->zeta * sqrt(om2) : p->d * om2;
+        t.D[(N + j) * (n + 1)] = p->zeta > 0 ? 2 * p->zeta * mg_sqrt(om2) : p->d * om2;
         for (i = 0; i < N; ++i) t.B[(N + j) + n * i] = t.Phi[i + N * j]; /* B = [I; Phi^T] */
         if (t.red)                                   /* theta = eta_r + Phi eta_e */
             for (i = 0; i < N; ++i) t.Tm[i + N * (N + j)] = t.Phi[i + N * j];
@@ -587,27 +587,27 @@ static int io_check(const mg_io_params *p) {
 static int io_setup(mg_mtip *t, const mg_io_params *p) {
     int i, st = io_check(p);
     if (st) return st;
-    t->io = 1; t->mu = 1.0; t->nx = t->n + t->ne;
+    t->io = 1; t->mu = MG_R(1.0); t->nx = t->n + t->ne;
     t->sigma_min = p->sigma_min; t->delta = p->delta;
-    for (i = 0; i < t->nx * t->nx; ++i) { t->P[i] = 0.0; t->Pn[i] = 0.0; }
+    for (i = 0; i < t->nx * t->nx; ++i) { t->P[i] = MG_R(0.0); t->Pn[i] = MG_R(0.0); }
     return MG_OK;
 }
 
-int mg_io_init(mg_mtip *s, const mg_model *m, const mg_io_params *p, const double *theta0,
-               double *rwork, size_t n_real, mg_int *iwork, size_t n_int) {
+int mg_io_init(mg_mtip *s, const mg_model *m, const mg_io_params *p, const mg_real *theta0,
+               mg_real *rwork, size_t n_real, mg_int *iwork, size_t n_int) {
     mg_mtip_params mp;
     int st;
     if (!p || !m) return MG_E_ARG;
     if (m->n_out != m->n_joints) return MG_E_ARG; /* see io_square */
     if ((st = io_check(p))) return st;
-    mp.mu = 1.0; mp.lambda = p->lambda; mp.D = p->D; mp.Ts = p->Ts;
+    mp.mu = MG_R(1.0); mp.lambda = p->lambda; mp.D = p->D; mp.Ts = p->Ts;
     if ((st = mg_mtip_init(s, m, &mp, theta0, rwork, n_real, iwork, n_int))) return st;
     if ((st = io_setup(s, p))) { s->m = 0; return st; }
     return MG_OK;
 }
 
 int mg_io_init_modal(mg_mtip *s, const mg_model *m, const mg_io_params *p,
-                     const mg_mtip_modal_params *mp, const double *theta0, double *rwork,
+                     const mg_mtip_modal_params *mp, const mg_real *theta0, mg_real *rwork,
                      size_t n_real, mg_int *iwork, size_t n_int) {
     mg_mtip_modal_params q;
     int st;
@@ -615,33 +615,33 @@ int mg_io_init_modal(mg_mtip *s, const mg_model *m, const mg_io_params *p,
     if (m->n_out != m->n_joints) return MG_E_ARG; /* see io_square */
     if ((st = io_check(p))) return st;
     q = *mp;
-    q.mu = 1.0; q.lambda = p->lambda; q.Ts = p->Ts;
+    q.mu = MG_R(1.0); q.lambda = p->lambda; q.Ts = p->Ts;
     if ((st = mg_mtip_init_modal(s, m, &q, theta0, rwork, n_real, iwork, n_int))) return st;
     if ((st = io_setup(s, p))) { s->m = 0; return st; }
     return MG_OK;
 }
 
-void mg_mtip_modal_frequencies(const mg_mtip *s, double *omega) {
+void mg_mtip_modal_frequencies(const mg_mtip *s, mg_real *omega) {
     int j;
     if (!s || !omega || !s->modal) return;
-    for (j = 0; j < s->ne; ++j) omega[j] = sqrt(s->Om2[j]);
+    for (j = 0; j < s->ne; ++j) omega[j] = mg_sqrt(s->Om2[j]);
 }
 
 /* (I - g W) (a, b) = (r1, r2) with W = [[0 I],[Wq Wv]]: reduced to the n x n matrix S */
-static void wsolve(mg_mtip *s, double g, const double *r, double *out) {
+static void wsolve(mg_mtip *s, mg_real g, const mg_real *r, mg_real *out) {
     int n = s->n, i;
-    double *b = out + n;
+    mg_real *b = out + n;
     for (i = 0; i < n; ++i) b[i] = r[n + i];
-    mg_gemv(n, n, g, s->Wq, r, 1.0, b);
+    mg_gemv(n, n, g, s->Wq, r, MG_R(1.0), b);
     mg_lu_solve(n, s->S, s->piv_S, b);
     for (i = 0; i < n; ++i) out[i] = r[i] + g * b[i];
 }
 
-static int step(mg_mtip *s, const double *p_d, const double *pd_d, const double *pdd_d,
-                double *tau, double *theta_d, double *thetad_d, double *p_ff) {
+static int step(mg_mtip *s, const mg_real *p_d, const mg_real *pd_d, const mg_real *pdd_d,
+                mg_real *tau, mg_real *theta_d, mg_real *thetad_d, mg_real *p_ff) {
     int n, N, no, i, st;
-    double *y, h, g;
-    double *sw;
+    mg_real *y, h, g;
+    mg_real *sw;
     if (!s || !s->m || !pd_d || !pdd_d || !tau || !theta_d || !thetad_d || !p_ff)
         return MG_E_ARG;
     n = s->n; N = s->N; no = s->no;
@@ -652,18 +652,18 @@ static int step(mg_mtip *s, const double *p_d, const double *pd_d, const double 
     for (i = 0; i < no; ++i) y[i] = pdd_d[i] + s->lambda * pd_d[i];
     if (s->k == 0) {
         if ((st = rhs(s, s->z, y, s->Fn, s->un, s->pn, s->Wqn, s->Wvn))) return st;
-        memcpy(s->zn, s->z, sizeof(double) * 2 * n);
+        memcpy(s->zn, s->z, sizeof(mg_real) * 2 * n);
     } else {
         h = s->Ts; g = GAMMA * h;
         for (i = 0; i < n * n; ++i) s->S[i] = -g * s->Wv[i] - g * g * s->Wq[i];
-        for (i = 0; i < n; ++i) s->S[i + n * i] += 1.0;
+        for (i = 0; i < n; ++i) s->S[i + n * i] += MG_R(1.0);
         if ((st = mg_lu(n, s->S, s->piv_S))) return st;
         wsolve(s, g, s->F, s->k1);
         for (i = 0; i < 2 * n; ++i) s->z2[i] = s->z[i] + h * s->k1[i];
         if ((st = rhs(s, s->z2, y, s->F2, s->un, s->pn, NULL, NULL))) return st;
-        for (i = 0; i < 2 * n; ++i) s->F2[i] -= 2.0 * s->k1[i];
+        for (i = 0; i < 2 * n; ++i) s->F2[i] -= MG_R(2.0) * s->k1[i];
         wsolve(s, g, s->F2, s->k2);
-        for (i = 0; i < 2 * n; ++i) s->zn[i] = s->z[i] + 1.5 * h * s->k1[i] + 0.5 * h * s->k2[i];
+        for (i = 0; i < 2 * n; ++i) s->zn[i] = s->z[i] + MG_R(1.5) * h * s->k1[i] + MG_R(0.5) * h * s->k2[i];
         if (!mg_all_finite(s->zn, 2 * n)) return MG_E_DIVERGED;
         if ((st = rhs(s, s->zn, y, s->Fn, s->un, s->pn, s->Wqn, s->Wvn))) return st;
     }
@@ -675,21 +675,21 @@ static int step(mg_mtip *s, const double *p_d, const double *pd_d, const double 
     sw = s->u; s->u = s->un; s->un = sw;
     sw = s->p; s->p = s->pn; s->pn = sw;
     if (s->io) { sw = s->P; s->P = s->Pn; s->Pn = sw; }
-    memcpy(s->y_prev, y, sizeof(double) * no);
+    memcpy(s->y_prev, y, sizeof(mg_real) * no);
     s->k += 1;
-    memcpy(tau, s->u, sizeof(double) * N);
-    memcpy(theta_d, s->z, sizeof(double) * N);
-    memcpy(thetad_d, s->z + n, sizeof(double) * N);
+    memcpy(tau, s->u, sizeof(mg_real) * N);
+    memcpy(theta_d, s->z, sizeof(mg_real) * N);
+    memcpy(thetad_d, s->z + n, sizeof(mg_real) * N);
     if (s->modal) { /* theta = eta_r + Phi eta_e */
-        mg_gemv(N, s->ne, 1.0, s->Phi, s->z + N, 1.0, theta_d);
-        mg_gemv(N, s->ne, 1.0, s->Phi, s->z + n + N, 1.0, thetad_d);
+        mg_gemv(N, s->ne, MG_R(1.0), s->Phi, s->z + N, MG_R(1.0), theta_d);
+        mg_gemv(N, s->ne, MG_R(1.0), s->Phi, s->z + n + N, MG_R(1.0), thetad_d);
     }
-    memcpy(p_ff, s->p, sizeof(double) * no);
+    memcpy(p_ff, s->p, sizeof(mg_real) * no);
     return MG_OK;
 }
 
-int mg_mtip_step(mg_mtip *s, const double *p_d, const double *pd_d, const double *pdd_d,
-                 double *tau, double *theta_d, double *thetad_d, double *p_ff) {
+int mg_mtip_step(mg_mtip *s, const mg_real *p_d, const mg_real *pd_d, const mg_real *pdd_d,
+                 mg_real *tau, mg_real *theta_d, mg_real *thetad_d, mg_real *p_ff) {
     /* the inner-outer counters are state too: a failed sample leaves them as they were */
     long fails = s ? s->sdre_failures : 0, clamped = s ? s->clamped_samples : 0;
     int rank = s ? s->sdre_rank : 0;
@@ -698,7 +698,7 @@ int mg_mtip_step(mg_mtip *s, const double *p_d, const double *pd_d, const double
     return st;
 }
 
-int mg_mtip_set_null_space(mg_mtip *s, double kp, double kd, const double *theta_ref) {
+int mg_mtip_set_null_space(mg_mtip *s, mg_real kp, mg_real kd, const mg_real *theta_ref) {
     if (!s || !s->m) return MG_E_ARG;
     if (!mg_all_finite(&kp, 1) || !mg_all_finite(&kd, 1) ||
         (theta_ref && !mg_all_finite(theta_ref, s->N)))
@@ -706,12 +706,12 @@ int mg_mtip_set_null_space(mg_mtip *s, double kp, double kd, const double *theta
     if (kp < 0 || kd < 0) return MG_E_ARG;
     if (!s->red) return MG_OK;
     s->kp_ns = kp; s->kd_ns = kd;
-    if (theta_ref) memcpy(s->th_ref, theta_ref, sizeof(double) * s->N);
+    if (theta_ref) memcpy(s->th_ref, theta_ref, sizeof(mg_real) * s->N);
     return MG_OK;
 }
 
-void mg_mtip_state(const mg_mtip *s, double *q, double *v) {
+void mg_mtip_state(const mg_mtip *s, mg_real *q, mg_real *v) {
     if (!s || !s->z) return;
-    if (q) memcpy(q, s->z, sizeof(double) * s->n);
-    if (v) memcpy(v, s->z + s->n, sizeof(double) * s->n);
+    if (q) memcpy(q, s->z, sizeof(mg_real) * s->n);
+    if (v) memcpy(v, s->z + s->n, sizeof(mg_real) * s->n);
 }

@@ -20,21 +20,21 @@ extern "C" {
 typedef struct {
     const mg_model *m;
     int N;
-    double branch;
+    mg_real branch;
     long k;
-    double *th, *thd, *Jr, *LU, *Mr, *Cr, *jd, *pr, *e, *th_new, *thd_new, *thdd, *mw;
+    mg_real *th, *thd, *Jr, *LU, *Mr, *Cr, *jd, *pr, *e, *th_new, *thd_new, *thdd, *mw;
     mg_int *piv, *miw;
     /* redundant (n_out < N) only: J J^T and its Cholesky factor, the full model's
        dJ/dt at (theta, 0), its arguments, scratch */
     int no, red;
-    double *A, *L, *Jdf, *qf, *vf, *w, *g, *c;
+    mg_real *A, *L, *Jdf, *qf, *vf, *w, *g, *c;
 } mg_rigid;
 
 mg_worksize mg_rigid_work_size(const mg_model *m);
-int mg_rigid_init(mg_rigid *s, const mg_model *m, const double *theta0, double *rwork,
+int mg_rigid_init(mg_rigid *s, const mg_model *m, const mg_real *theta0, mg_real *rwork,
                   size_t n_real, mg_int *iwork, size_t n_int);
-int mg_rigid_step(mg_rigid *s, const double *p_d, const double *pd_d, const double *pdd_d,
-                  double *tau, double *theta_d, double *thetad_d, double *p_ff);
+int mg_rigid_step(mg_rigid *s, const mg_real *p_d, const mg_real *pd_d, const mg_real *pdd_d,
+                  mg_real *tau, mg_real *theta_d, mg_real *thetad_d, mg_real *p_ff);
 
 #ifdef __cplusplus
 }

@@ -31,6 +31,7 @@
 #define MG_SDRE_H
 
 #include <stddef.h>
+#include "mg_model.h"
 #include "mg_status.h"
 
 #ifdef __cplusplus
@@ -54,8 +55,8 @@ size_t mg_care0_work_size(int n, int m);
  *                   Cholesky pivot of Y below 1e-13 max(max Y_ii, max|B|^2 / max|A|));
  *   MG_E_DIVERGED   the computed P is not finite.
  * On every error P and *rank are left unchanged. */
-int mg_care0(int n, int m, const double *A, const double *B, double delta, double *P,
-             int *rank, double *work, size_t n_work);
+int mg_care0(int n, int m, const mg_real *A, const mg_real *B, mg_real delta, mg_real *P,
+             int *rank, mg_real *work, size_t n_work);
 
 /* Eigenvalues of A (n x n, not modified; real and imaginary parts in wr, wi, n each) by
  * the main path's first pass, Hessenberg reduction + Francis double-shift QR; for
@@ -64,7 +65,7 @@ int mg_care0(int n, int m, const double *A, const double *B, double delta, doubl
  * n^2 + n doubles. Returns MG_OK, MG_E_ARG (n <= 0 or a NULL pointer), MG_E_WORKSPACE,
  * MG_E_NONFINITE (A not finite) or MG_E_ITERATION (an eigenvalue needed more than 60
  * double-shift sweeps); wr and wi are written only on MG_OK. */
-int mg_eigenvalues(int n, const double *A, double *wr, double *wi, double *work,
+int mg_eigenvalues(int n, const mg_real *A, mg_real *wr, mg_real *wi, mg_real *work,
                    size_t n_work);
 
 #ifdef __cplusplus

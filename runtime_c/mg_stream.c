@@ -21,11 +21,11 @@
 #define IW 2048
 
 /* "a,b,c" -> exactly n doubles; 0 on success */
-static int parse_list(const char *s, double *x, int n) {
+static int parse_list(const char *s, mg_real *x, int n) {
     int i;
     char *end;
     for (i = 0; i < n; ++i) {
-        x[i] = strtod(s, &end);
+        x[i] = mg_strtor(s, &end);
         if (end == s) return -1;
         s = end;
         if (i + 1 < n) {
@@ -37,11 +37,11 @@ static int parse_list(const char *s, double *x, int n) {
 }
 
 /* key=value into the argument struct; 0 on success */
-static int parse_arg(const char *kv, mg_ff_args *a, double *th0, int *have_th0, double *ths,
+static int parse_arg(const char *kv, mg_ff_args *a, mg_real *th0, int *have_th0, mg_real *ths,
                      int *have_ths, int N) {
     static const char *const keys[] = {"mu", "lambda", "Ts", "d", "zeta", "joint_damping",
                                        "sigma_min", "delta"};
-    double *const vals[] = {&a->mu, &a->lambda, &a->Ts, &a->d, &a->zeta, &a->joint_damping,
+    mg_real *const vals[] = {&a->mu, &a->lambda, &a->Ts, &a->d, &a->zeta, &a->joint_damping,
                             &a->sigma_min, &a->delta};
     const char *eq = strchr(kv, '=');
     size_t k, len;
@@ -58,7 +58,7 @@ static int parse_arg(const char *kv, mg_ff_args *a, double *th0, int *have_th0, 
     }
     for (k = 0; k < sizeof keys / sizeof keys[0]; ++k)
         if (strlen(keys[k]) == len && strncmp(kv, keys[k], len) == 0) {
-            *vals[k] = strtod(eq + 1, &end);
+            *vals[k] = mg_strtor(eq + 1, &end);
             return (end == eq + 1 || *end) ? -1 : 0;
         }
     return -1;
@@ -66,14 +66,14 @@ static int parse_arg(const char *kv, mg_ff_args *a, double *th0, int *have_th0, 
 
 /* The numbers of one input line into x (at most want of them are stored); returns how
  * many the line holds, or -1 if something that is not a number comes before a comment. */
-static int parse_line(char *s, double *x, int want) {
+static int parse_line(char *s, mg_real *x, int want) {
     int got = 0;
     char *end;
     while (*s) {
-        double v;
+        mg_real v;
         while (*s && (isspace((unsigned char)*s) || *s == ',')) ++s;
         if (!*s || *s == '#') break;
-        v = strtod(s, &end);
+        v = mg_strtor(s, &end);
         if (end == s) return -1;
         if (got < want) x[got] = v;
         s = end;
@@ -83,7 +83,7 @@ static int parse_line(char *s, double *x, int want) {
 }
 
 int main(int argc, char **argv) {
-    static double rw[RW];
+    static mg_real rw[RW];
     static mg_int iw[IW];
     const mg_model *m = &MODEL;
     const mg_ff_method *ff;
@@ -91,7 +91,7 @@ int main(int argc, char **argv) {
     mg_ff_state state;
     mg_worksize ws;
     int N = m->n_joints, no = m->n_out, n = m->n_q, i, st, bad = 0, have_th0 = 0, have_ths = 0;
-    double x[3 * MAXN], th0[MAXN], ths[MAXN], tau[MAXN], th[MAXN], thd[MAXN], pff[MAXN];
+    mg_real x[3 * MAXN], th0[MAXN], ths[MAXN], tau[MAXN], th[MAXN], thd[MAXN], pff[MAXN];
     char line[4096];
     long ln = 0;
     if (argc < 3 || n > MAXN) {
@@ -144,10 +144,10 @@ int main(int argc, char **argv) {
             bad = 1;
             continue;
         }
-        for (i = 0; i < N; ++i) printf("%.17g ", tau[i]);
-        for (i = 0; i < N; ++i) printf("%.17g ", th[i]);
-        for (i = 0; i < N; ++i) printf("%.17g ", thd[i]);
-        for (i = 0; i < no; ++i) printf(i + 1 < no ? "%.17g " : "%.17g\n", pff[i]);
+        for (i = 0; i < N; ++i) printf("%.17g ", (double)tau[i]);
+        for (i = 0; i < N; ++i) printf("%.17g ", (double)th[i]);
+        for (i = 0; i < N; ++i) printf("%.17g ", (double)thd[i]);
+        for (i = 0; i < no; ++i) printf(i + 1 < no ? "%.17g " : "%.17g\n", (double)pff[i]);
         fflush(stdout);
     }
     return bad;

@@ -7,6 +7,7 @@
 #ifndef MG_SVD_H
 #define MG_SVD_H
 
+#include "mg_model.h"
 #include "mg_status.h"
 
 #ifdef __cplusplus
@@ -21,15 +22,15 @@ extern "C" {
  * still not orthogonal after the sweep bound, MG_SVD_SWEEPS = 60 unless defined at
  * compile time) or MG_E_DIVERGED (a singular value above DBL_MAX: entries near DBL_MAX);
  * on these two U and s are untouched but V, the rotations' accumulator, is overwritten. */
-int mg_svd(int n, const double *A, double *U, double *s, double *V, double *work);
+int mg_svd(int n, const mg_real *A, mg_real *U, mg_real *s, mg_real *V, mg_real *work);
 
 /* Ainv = V diag(1 / max(s, s_min)) U^T, the inverse of A with its singular values
  * clamped from below; *clamped (may be NULL) counts the raised ones. work: 3 n^2 + n
  * doubles, scratch. Returns MG_E_ARG (n <= 0, A, Ainv or work NULL, s_min <= 0),
  * MG_E_NONFINITE (s_min NaN or infinite), otherwise mg_svd's status; Ainv (n x n) and
  * *clamped are written only on MG_OK. */
-int mg_clamped_inverse(int n, const double *A, double s_min, double *Ainv, int *clamped,
-                       double *work);
+int mg_clamped_inverse(int n, const mg_real *A, mg_real s_min, mg_real *Ainv, int *clamped,
+                       mg_real *work);
 
 #ifdef __cplusplus
 }

@@ -21,15 +21,15 @@ typedef struct {
 } mg_worksize;
 
 typedef struct {
-    double *r; mg_int *i;
+    mg_real *r; mg_int *i;
     size_t cap_r, cap_i, used_r, used_i;
 } mg_arena;
 
 /* n doubles from the arena; NULL while counting or when the workspace is exhausted. The
  * request is counted in used_r either way, so after the whole layout mg_arena_ok says
  * whether everything fitted and used_r, used_i are the sizes needed. */
-static inline double *mg_take(mg_arena *a, size_t n) {
-    double *p = (a->r && a->used_r + n <= a->cap_r) ? a->r + a->used_r : NULL;
+static inline mg_real *mg_take(mg_arena *a, size_t n) {
+    mg_real *p = (a->r && a->used_r + n <= a->cap_r) ? a->r + a->used_r : NULL;
     a->used_r += n;
     return p;
 }
@@ -47,8 +47,8 @@ static inline int mg_arena_ok(const mg_arena *a) {
 
 /* Calls a generated function (mem 0); MG_OK, or MG_E_MODEL if it is missing (eval NULL)
  * or returns non-zero. arg, res, iw, w must be as large as f's sz_* say. */
-static inline int mg_call(const mg_function *f, const double **arg, double **res, mg_int *iw,
-                   double *w) {
+static inline int mg_call(const mg_function *f, const mg_real **arg, mg_real **res, mg_int *iw,
+                   mg_real *w) {
     if (!f->eval) return MG_E_MODEL;
     return f->eval(arg, res, iw, w, 0) ? MG_E_MODEL : MG_OK;
 }

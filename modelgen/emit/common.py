@@ -11,6 +11,7 @@ import casadi as ca
 import jinja2
 import numpy as np
 
+from modelgen.emit.precision import casadi_float, guard
 from modelgen.resources import TEMPLATES
 
 
@@ -30,8 +31,9 @@ def _silence_unused(src: bytes) -> bytes:
     return _RELEASE_OPEN.sub(rb"\1\n  (void)mem;", src)
 
 
-def _carray(a) -> str:
-    """Column-major C initialiser with round-trip precision (repr of a double)."""
+def _carray(a, suffix: str = "") -> str:
+    """Column-major C initialiser with round-trip precision (repr of a double); suffix
+    "f" makes float literals (the nearest float, as the compiler rounds it)."""
     a = np.asarray(a, dtype=float)
     flat = a.flatten(order="F") if a.ndim == 2 else a.ravel()
     bad = np.flatnonzero(~np.isfinite(flat))
@@ -39,7 +41,13 @@ def _carray(a) -> str:
         raise ValueError(f"refusing to write a non-finite constant into C: entry "
                          f"{int(bad[0])} (column-major) of a {a.shape} array is "
                          f"{float(flat[bad[0]])!r} ({bad.size} non-finite entries)")
-    return ", ".join(repr(float(v)) for v in flat)
+    return ", ".join(_lit(repr(float(v)), suffix) for v in flat)
+
+
+def _lit(r: str, suffix: str) -> str:
+    if not suffix:
+        return r
+    return (r if ("." in r or "e" in r) else r + ".") + suffix
 
 
 def cstring(s: str) -> str:
@@ -67,27 +75,32 @@ def ctext(s) -> str:
     return s.replace("*/", "* /").replace("/*", "/ *")
 
 
-def environment() -> jinja2.Environment:
+def environment(real: str = "double") -> jinja2.Environment:
+    """The templates; real "float" writes float literals (carray) for mg_real arrays."""
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(TEMPLATES)),
                              undefined=jinja2.StrictUndefined, keep_trailing_newline=True,
                              trim_blocks=True, lstrip_blocks=True)
-    env.filters["carray"] = _carray
+    env.filters["carray"] = (lambda a: _carray(a, "f")) if real == "float" else _carray
     env.filters["cstring"] = cstring
     env.filters["ctext"] = ctext
     return env
 
 
-def casadi_sources(m: str, fns) -> dict[str, bytes]:
+def casadi_sources(m: str, fns, real: str = "double") -> dict[str, bytes]:
     """<m>_casadi.c and .h from CasADi's code generator, internal symbols prefixed <m>_,
-    unused parameters marked used (warning-free under -Wextra)."""
+    unused parameters marked used (warning-free under -Wextra). real "float": casadi_real
+    float, float literals and libm calls, and a guard requiring -DMG_REAL_FLOAT."""
     files: dict[str, bytes] = {}
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator(f"{m}_casadi", {"with_header": True, "prefix": f"{m}_",
-                                              "casadi_real": "double"})
+                                              "casadi_real": real})
         for g in fns:
             cg.add(g.fn)
         cg.generate(tmp + os.sep)
         for name in (f"{m}_casadi.c", f"{m}_casadi.h"):
             files[name] = Path(tmp, name).read_bytes()
     files[f"{m}_casadi.c"] = _silence_unused(files[f"{m}_casadi.c"])
+    if real == "float":
+        for name in (f"{m}_casadi.c", f"{m}_casadi.h"):
+            files[name] = casadi_float(files[name], guard(m))
     return files

@@ -1,0 +1,111 @@
+"""--real float: the generated C is single precision throughout (float literals and libm
+calls, no promotion to double: -Wdouble-promotion -Wfloat-conversion clean with every
+runtime), refuses to build as double, and agrees with CasADi's double evaluation and with
+the x86-64 double runs within tolerances derived from float's unit round-off."""
+import re
+import subprocess
+
+import numpy as np
+import pytest
+
+from modelgen.checks import precision
+from modelgen.description.spec import load
+from modelgen.emit import planar
+from modelgen.emit.precision import _FLOAT_LIT, _split
+from modelgen.native.build import STRICT, compiler
+from modelgen.native.runtime import SOURCES
+from modelgen.resources import RUNTIME
+
+ROBOT = load("thesis-3dof")
+U = 2.0 ** -24
+
+
+@pytest.fixture(scope="module")
+def float_files():
+    return planar.render(ROBOT, real="float")
+
+
+def _code(text):
+    return "".join(t for code, t in _split(text) if code)
+
+
+def test_float_casadi_has_no_double_literal_or_call(float_files):
+    m = ROBOT.cname
+    src = float_files[f"{m}_casadi.c"].decode()
+    assert "#define casadi_real float" in src and "#error" in src
+    code = _code(src)
+    # _FLOAT_LIT matches unsuffixed floating literals only: none left, in the CasADi code
+    # and in the descriptor's constants (K, D, armature)
+    assert not _FLOAT_LIT.findall(code), _FLOAT_LIT.findall(code)[:5]
+    assert re.search(r"\d\.\d*(e[+-]?\d+)?f", code)
+    assert not re.search(r"(?<![\w.])(sin|cos|sqrt|fabs|exp|pow|tan|atan2|fmax|fmin)\(", code)
+    model_c = _code(float_files[f"{m}_model.c"].decode())
+    assert "_K[" in model_c and not _FLOAT_LIT.findall(model_c), _FLOAT_LIT.findall(model_c)[:5]
+    dbl = planar.render(ROBOT)[f"{m}_casadi.c"].decode()
+    assert "#define casadi_real double" in dbl and "MG_REAL_FLOAT" not in dbl
+
+
+def test_float_build_warning_free_and_guarded(tmp_path, float_files):
+    d = tmp_path / "gen"
+    d.mkdir()
+    for k, v in float_files.items():
+        (d / k).write_bytes(v)
+    m = ROBOT.cname
+    srcs = [str(RUNTIME / s) for s in SOURCES] + [str(d / f"{m}_casadi.c"), str(d / f"{m}_model.c")]
+    flags = [*STRICT, "-O2", "-DMG_REAL_FLOAT", "-Wdouble-promotion", "-Wfloat-conversion"]
+    for s in srcs:
+        r = subprocess.run([compiler(), *flags, "-I", str(d), "-I", str(RUNTIME), "-c", s, "-o",
+                            str(tmp_path / "x.o")], capture_output=True, text=True)
+        assert r.returncode == 0 and not r.stderr, (s, r.stderr)
+    # without -DMG_REAL_FLOAT the float model refuses to compile (no silent ABI mismatch)
+    r = subprocess.run([compiler(), *STRICT, "-I", str(d), "-c", str(d / f"{m}_model.c"), "-o",
+                        str(tmp_path / "y.o")], capture_output=True, text=True)
+    assert r.returncode != 0 and "compile with -DMG_REAL_FLOAT" in r.stderr
+
+
+def test_float_check_passes_and_detects_errors(tmp_path):
+    res = precision.run_float(ROBOT, n_samples=4)
+    assert all(r.ok for r in res), [(r.name, r.worst, r.tol, r.detail) for r in res]
+    assert res[0].worst > 0            # float really differs from double
+    # the comparison fails for an error of 1e-3 relative (far above 16 n_q u (1 + kappa)
+    # at these samples): the check can fail
+    from modelgen.emit import folder
+    from modelgen.native.build import build_shared
+    from modelgen.native.cabi import CModel
+    from modelgen.checks.harness import samples
+    gen = tmp_path / "f"
+    folder.write(planar.render(ROBOT, real="float"), gen)
+    cm = CModel(build_shared(gen, ROBOT, tmp_path / "l.so", extra=precision.FLOAT_FLAGS),
+                ROBOT, real="float")
+    pts = list(samples(ROBOT, 2, 1))
+    q = pts[0][0]
+    assert cm.call("mass", q).dtype == np.float32
+    Q = np.array([p[0] for p in pts])
+    np.testing.assert_array_equal(cm.batch("fk", Q)[1], cm.call("fk", Q[1]))
+    good = precision.check_float_vs_double(cm, ROBOT, pts)
+    assert good.ok
+    call = cm.call
+    cm.call = lambda slot, *a: (lambda o: tuple(x * (1 + 1e-3) for x in o) if isinstance(o, tuple)
+                                else o * (1 + 1e-3))(call(slot, *a))
+    bad = precision.check_float_vs_double(cm, ROBOT, pts)
+    assert not bad.ok and bad.n_failed > 0
+
+
+def test_float_line_manoeuvre_matches_double():
+    """The float build (x86-64, native) along the first 0.1 s of the line manoeuvre, in the
+    closed loop, against the double runtime. tau_ff = M(q) qdd + ... from linear solves
+    with the mass matrix: its error is bounded by 16 n_q u cond(M) max|tau_ff| (cond of M
+    at the start, the worst along this short segment within a factor 2 - checked)."""
+    pytest.importorskip("casadi")
+    from modelgen.embedded import harness as H
+    from modelgen.planar.functions import functions
+    case = H.line_case(ROBOT, "modified-tip", n=100)
+    mass = next(g.fn for g in functions(ROBOT) if g.slot == "mass")
+    cond = max(np.linalg.cond(np.array(mass(np.concatenate([th, np.zeros(ROBOT.n_elastic)]))))
+               for th in [case.theta0])
+    ref = H.reference(case)
+    run = H.run(case, H.TARGETS["x86-64-float"], H.workdir("test-precision-x86"))
+    c = H.compare(case, ref, run)
+    assert 0 < c["tau_ff_max_rel"] <= 2 * 16 * ROBOT.n_q * U * cond, (c, cond)
+    # the tip errors of the loop: float within 1 % of double (the issue's target)
+    assert max(c["L2_rel_diff"]) <= 0.01, c
