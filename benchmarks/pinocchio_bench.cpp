@@ -24,6 +24,8 @@
 #include <pinocchio/multibody.hpp>
 #include <pinocchio/algorithm/crba.hpp>
 #include <pinocchio/algorithm/rnea.hpp>
+#include <pinocchio/algorithm/aba.hpp>
+#include <pinocchio/algorithm/aba-derivatives.hpp>
 
 extern "C" {
 #include "mg_rigid_model.h"
@@ -171,6 +173,78 @@ int main(int argc, char **argv) {
         std::printf("], \"pinocchio_all\": [");
         for (int r = 0; r < reps; ++r) std::printf("%s%.2f", r ? ", " : "", tp_id[r]);
         std::printf("]}\n");
+        // forward dynamics: fd vs aba, fd_derivs vs computeABADerivatives (taus from rnea)
+        std::vector<Eigen::VectorXd> ts(NS, Eigen::VectorXd(n));
+        for (int s = 0; s < NS; ++s) ts[s] = pin::rnea(model, data, qs[s], vs[s], as[s]);
+        std::vector<double> qdd(n), dq(n * n), dv(n * n), dt(n * n);
+        double *res4[4] = {qdd.data(), dq.data(), dv.data(), dt.data()};
+        double eA = 0, eD = 0;
+        for (int s = 0; s < NS; ++s) {
+            arg[0] = qs[s].data(); arg[1] = vs[s].data(); arg[2] = ts[s].data();
+            g->fd_derivs.eval(arg, res4, iw.data(), w.data(), 0);
+            pin::computeABADerivatives(model, data, qs[s], vs[s], ts[s]);
+            data.Minv.triangularView<Eigen::StrictlyLower>() =
+                data.Minv.transpose().triangularView<Eigen::StrictlyLower>();
+            double sa = data.ddq.cwiseAbs().maxCoeff();
+            for (int i = 0; i < n; ++i) eA = std::max(eA, std::fabs(qdd[i] - data.ddq[i]) / sa);
+            const Eigen::MatrixXd R[3] = {data.ddq_dq, data.ddq_dv, data.Minv};
+            const double *G[3] = {dq.data(), dv.data(), dt.data()};
+            for (int k = 0; k < 3; ++k) {
+                double sk = R[k].cwiseAbs().maxCoeff();
+                for (int i = 0; i < n; ++i)
+                    for (int j = 0; j < n; ++j)
+                        eD = std::max(eD, std::fabs(G[k][i + n * j] - R[k](i, j)) / sk);
+            }
+        }
+        std::vector<double> tg_f, tp_f, tg_d, tp_d;
+        for (int r = 0; r < reps; ++r) {
+            auto t0 = Clock::now();
+            for (long it = 0; it < iters; ++it) {
+                const long s = it & (NS - 1);
+                arg[0] = qs[s].data(); arg[1] = vs[s].data(); arg[2] = ts[s].data();
+                res[0] = qdd.data();
+                g->fd.eval(arg, res, iw.data(), w.data(), 0);
+                sink = sink + qdd[0];
+            }
+            auto t1 = Clock::now();
+            for (long it = 0; it < iters; ++it) {
+                const long s = it & (NS - 1);
+                pin::aba(model, data, qs[s], vs[s], ts[s]);
+                sink = sink + data.ddq[0];
+            }
+            auto t2 = Clock::now();
+            for (long it = 0; it < iters; ++it) {
+                const long s = it & (NS - 1);
+                arg[0] = qs[s].data(); arg[1] = vs[s].data(); arg[2] = ts[s].data();
+                g->fd_derivs.eval(arg, res4, iw.data(), w.data(), 0);
+                sink = sink + dq[1];
+            }
+            auto t3 = Clock::now();
+            for (long it = 0; it < iters; ++it) {
+                const long s = it & (NS - 1);
+                pin::computeABADerivatives(model, data, qs[s], vs[s], ts[s]);
+                sink = sink + data.ddq_dq(1, 0);
+            }
+            auto t4 = Clock::now();
+            auto ns = [&](Clock::time_point a, Clock::time_point b) {
+                return std::chrono::duration<double, std::nano>(b - a).count() / iters;
+            };
+            tg_f.push_back(ns(t0, t1)); tp_f.push_back(ns(t1, t2));
+            tg_d.push_back(ns(t2, t3)); tp_d.push_back(ns(t3, t4));
+        }
+        const char *whats[2] = {"fd", "fd_derivs"};
+        std::vector<double> *tgs[2] = {&tg_f, &tg_d}, *tps[2] = {&tp_f, &tp_d};
+        double errs[2] = {eA, eD};
+        for (int k = 0; k < 2; ++k) {
+            std::printf("{\"model\": \"%s\", \"robot\": \"%s\", \"n\": %d, \"what\": \"%s\", "
+                        "\"generated_ns\": %.2f, \"pinocchio_ns\": %.2f, \"max_rel_diff\": %.3g, "
+                        "\"generated_all\": [", g->name, rname.c_str(), n, whats[k], median(*tgs[k]),
+                        median(*tps[k]), errs[k]);
+            for (int r = 0; r < reps; ++r) std::printf("%s%.2f", r ? ", " : "", (*tgs[k])[r]);
+            std::printf("], \"pinocchio_all\": [");
+            for (int r = 0; r < reps; ++r) std::printf("%s%.2f", r ? ", " : "", (*tps[k])[r]);
+            std::printf("]}\n");
+        }
         std::fflush(stdout);
     }
     return sink == 12345.678 ? 3 : 0;

@@ -3,7 +3,9 @@
     python3 benchmarks/pinocchio_bench.py [ROBOT ...] [--variants] [--iters N] [--repeats R]
 
 For each rigid arm (default: ur5 panda) the generated M(q) is timed against
-pinocchio::crba and the generated inverse dynamics against pinocchio::rnea, on the same
+pinocchio::crba, the generated inverse dynamics against pinocchio::rnea, the generated
+forward dynamics `fd` against pinocchio::aba and `fd_derivs` (qdd and its Jacobians
+d/dq, d/dqd, d/dtau) against pinocchio::computeABADerivatives, on the same
 1024 random states cycled, interleaved within each repeat; the table gives medians over
 the repeats and the ratio generated / Pinocchio (target <= 1.0).
 
@@ -168,7 +170,8 @@ def main(argv=None):
     print(f"{'model':<22}{'n':>3}  {'function':<26}{'generated':>11}{'Pinocchio':>11}"
           f"{'ratio':>8}{'max rel diff':>14}")
     for r in rows:
-        fn = "M(q) vs crba" if r["what"] == "M" else "M qdd + h + g vs rnea"
+        fn = {"M": "M(q) vs crba", "id": "M qdd + h + g vs rnea", "fd": "fd vs aba",
+              "fd_derivs": "fd_derivs vs ABA derivs"}[r["what"]]
         print(f"{r['model']:<22}{r['n']:>3}  {fn:<26}{r['generated_ns'] / 1000:>9.3f}us"
               f"{r['pinocchio_ns'] / 1000:>9.3f}us{r['generated_ns'] / r['pinocchio_ns']:>8.2f}"
               f"{r['max_rel_diff']:>14.2e}")

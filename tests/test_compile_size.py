@@ -212,7 +212,9 @@ def test_wrappers_keep_casadis_interface(built):
 
 
 def test_small_models_stay_in_one_piece():
-    """thesis-3dof is far below SPLIT: one C function per slot, as before."""
-    fns = functions(spec.load("thesis-3dof"))
+    """thesis-3dof's kinematic and mass-matrix slots are far below SPLIT: one C function
+    each, as before. Its fd_derivs (about 6300 instructions) is the one slot above SPLIT,
+    and is split like any large slot."""
+    fns = [g for g in functions(spec.load("thesis-3dof")) if g.slot != "fd_derivs"]
     assert not any(isinstance(g, SplitFunction) for g in fns)
     assert max(g.fn.n_instructions() for g in fns) < PART

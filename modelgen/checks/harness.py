@@ -177,6 +177,15 @@ def samples(robot: Robot, count: int, seed: int = 0):
         yield np.concatenate([th, qa * ue]), np.concatenate([thd, qda * ude])
 
 
+def sample_torque(robot: Robot, q) -> np.ndarray:
+    """A joint torque for the forward-dynamics checks at q, deterministic in q: M_ii(q)
+    times an acceleration of at most 5 rad/s^2 (sign and size vary with q)."""
+    N = robot.n_joints
+    mass = next(g.fn for g in functions(robot) if g.slot == "mass")
+    Mq = np.diag(np.array(mass(q)))[:N]
+    return Mq * 5.0 * np.sin(7.0 * np.asarray(q[:N], float) + np.arange(1, N + 1))
+
+
 def check_casadi(cm: CModel, robot: Robot, pts, tol=1e-12) -> CheckResult:
     col = _Collector("C vs CasADi evaluation", tol)
     fns = functions(robot)
@@ -200,6 +209,8 @@ def check_casadi(cm: CModel, robot: Robot, pts, tol=1e-12) -> CheckResult:
 
 def _inputs(slot, robot, q, qd, rigid_fk):
     N = robot.n_joints
+    if slot in ("fd", "fd_derivs"):
+        return [q, qd, sample_torque(robot, q)]
     if slot == "rigid_ik":  # a reachable target: the rigid pose of q's joint angles
         return [np.array(rigid_fk(q[:N])).ravel(), np.array([1.0])]
     if slot.startswith("rigid_"):
@@ -476,6 +487,11 @@ def check_clamped_frequencies(cm: CModel, robot: Robot) -> CheckResult:
     return res
 
 
+def _forward_checks(cm: CModel, robot: Robot, pts) -> list[CheckResult]:
+    from modelgen.checks.forward import checks   # fd and fd_derivs (checks/forward.py)
+    return checks(cm, robot, pts)
+
+
 def run_checks(cm: CModel, robot: Robot, n_samples: int = 20, seed: int = 0,
                energy_seconds: float = 3.0, energy_steps: int = 40000,
                on_result=None) -> list[CheckResult]:
@@ -485,7 +501,8 @@ def run_checks(cm: CModel, robot: Robot, n_samples: int = 20, seed: int = 0,
     steps = [lambda: [check_casadi(cm, robot, pts)], lambda: [check_numref(cm, robot, pts)],
              lambda: [check_finite_differences(cm, robot, pts)],
              lambda: list(check_skew(cm, robot, pts)),
-             lambda: [check_energy(cm, robot, energy_seconds, max_steps=energy_steps)]]
+             lambda: [check_energy(cm, robot, energy_seconds, max_steps=energy_steps)],
+             lambda: _forward_checks(cm, robot, pts)]
     if is_clamped_mass_beam(robot):
         steps.append(lambda: [check_clamped_frequencies(cm, robot)])
     results = []

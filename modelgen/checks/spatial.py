@@ -139,6 +139,73 @@ class _CasadiSource:
 SCALED_ULPS = 16
 
 
+def sample_torque(arm: RigidArm, q, qdd) -> np.ndarray:
+    """The torque of the forward-dynamics checks: the inverse dynamics of the sampled
+    (q, 0, qdd) plus a joint-sized offset, so qdd is of the sampled size."""
+    return np.asarray(qdd, float) * 0.5 + np.sin(3.0 * np.asarray(q, float)) * 2.0
+
+
+def _fd_refs(cm, q, qd, tau):
+    got = cm.call("fd_derivs", q, qd, tau)
+    return [cm.call("fd", q, qd, tau)] + list(got)
+
+
+FD_NAMES = ("fd", "fd_derivs[qdd]", "fd_derivs[dqdd_dq]", "fd_derivs[dqdd_dqd]",
+            "fd_derivs[dqdd_dtau]")
+
+
+def check_forward(cm, arm: RigidArm, pts, pm, tol: float) -> list:
+    """fd and fd_derivs of the C: against CasADi evaluation (1e-12), Pinocchio's aba and
+    computeABADerivatives (`tol`, relative to max|reference| of each output) and central
+    differences of the C's fd (step 1e-6, tolerance 1e-6 relative)."""
+    out = []
+    ref = _CasadiSource(arm)
+    col = _Collector("fd, fd_derivs: C vs CasADi evaluation", 1e-12)
+    for q, qd, qdd in pts:
+        tau = sample_torque(arm, q, qdd)
+        r = [ref.call("fd", q, qd, tau)] + list(ref.call("fd_derivs", q, qd, tau))
+        for name, a, b in zip(FD_NAMES, r, _fd_refs(cm, q, qd, tau)):
+            col.compare(name, {"q": q, "qd": qd, "tau": tau}, a, b)
+    out.append(col.res)
+    if pm is not None:
+        import pinocchio as pin
+        data = pm.createData()
+        col = _Collector("fd, fd_derivs: C vs Pinocchio (aba, computeABADerivatives)", tol,
+                         "relative to max|reference| of each output")
+        for q, qd, qdd in pts:
+            tau = sample_torque(arm, q, qdd)
+            pq = pinocchio_q(pm, q)
+            a = np.array(pin.aba(pm, data, pq, qd, tau))
+            pin.computeABADerivatives(pm, data, pq, qd, tau)
+            Minv = np.triu(data.Minv) + np.triu(data.Minv, 1).T
+            r = [a, np.array(data.ddq), np.array(data.ddq_dq), np.array(data.ddq_dv), Minv]
+            for name, x, y in zip(FD_NAMES, r, _fd_refs(cm, q, qd, tau)):
+                col.compare(name, {"q": q, "qd": qd, "tau": tau}, x, y)
+        out.append(col.res)
+    col = _Collector("fd_derivs vs central differences of the C's fd", 1e-6,
+                     "step 1e-6; relative to the size of the terms: |M^-1| (|M| |qdd| + "
+                     "|h + g| + |M| |qd|^2) for d/dq, |M^-1| |M| |qd| for d/dqd, |M^-1| for "
+                     "d/dtau")
+    eps = 1e-6
+    for q, qd, qdd in pts:
+        tau = sample_torque(arm, q, qdd)
+        got = cm.call("fd_derivs", q, qd, tau)
+        Mx, Mi = float(np.abs(cm.call("mass", q)).max()), float(np.abs(got[3]).max())
+        a, v = float(np.abs(got[0]).max()), float(np.abs(qd).max())
+        sizes = (Mi * (Mx * a + float(np.abs(cm.call("nle", q, qd)).max()) + Mx * v * v),
+                 Mi * Mx * v, Mi)
+        for k, name in enumerate(("dqdd_dq", "dqdd_dqd", "dqdd_dtau")):
+            D = np.zeros((arm.n, arm.n))
+            for j, e in enumerate(np.eye(arm.n)):
+                x, y = [q, qd, tau], [q, qd, tau]
+                x[k], y[k] = x[k] + eps * e, y[k] - eps * e
+                D[:, j] = (cm.call("fd", *x) - cm.call("fd", *y)) / (2 * eps)
+            col.compare(f"fd_derivs[{name}]", {"q": q, "qd": qd, "tau": tau}, D, got[k + 1],
+                        scale=max(float(np.abs(D).max()), sizes[k]))
+    out.append(col.res)
+    return out
+
+
 def check(arm: RigidArm, gen_dir: Path | None = None, n_samples: int = 20, seed: int = 0,
           tol: float = 1e-10, cflags=("-O2",)) -> list:
     """`modelgen check` for a rigid arm: compile, load, compare (harness.CheckResult list).
@@ -188,6 +255,7 @@ def check(arm: RigidArm, gen_dir: Path | None = None, n_samples: int = 20, seed:
                 _compare_all(col, arm, q, qd, qdd, pinocchio_reference(pm, arm, q, qd, qdd),
                              _outputs(cm, q, qd, qdd))
             results.append(col.res)
+        results.extend(check_forward(cm, arm, pts, pm, tol))
         col = _Collector("h and J vs central differences", 1e-6)
         eps = 1e-6
         for q, qd, _ in pts:

@@ -11,12 +11,19 @@ from functools import lru_cache
 import casadi as ca
 
 from modelgen.description.spec import Robot
+from modelgen.dynamics import derivatives, forward_dynamics
 from modelgen.symbolic import GenFunction
 
 # (descriptor slot, inputs, outputs) in the order of mg_model
 FUNCTIONS = ("fk", "jac", "jdot", "jdot_qd", "mass", "coriolis", "bias", "bundle",
              "rigid_fk", "rigid_jac", "rigid_jdot_qd", "rigid_mass", "rigid_coriolis",
-             "rigid_ik")
+             "rigid_ik", "fd", "fd_derivs")
+
+# fd_derivs costs about 10 n_q^3 instructions after CSE (the n_q x n_q derivatives of
+# the inverse dynamics, then 2 n_q + N solves with the factor of M): 6k at n_q = 7,
+# ~0.8M at n_q = 44. Above this many coordinates it is not generated (eval NULL; the
+# descriptor says so) so that generation and compile time stay bounded; fd always is.
+FD_DERIVS_MAX_NQ = 24
 
 
 # GCC's -O2 time per instruction grows with the size of one C function (tree PRE and
@@ -79,6 +86,107 @@ class SplitFunction(GenFunction):
                                             for k in d.needs}))
 
 
+@dataclass
+class ChunkedFunction(SplitFunction):
+    """A slot whose one-piece function is cut along its instruction sequence (`chunked`):
+    every call may feed every later one, so each runs when any result is wanted."""
+
+    def guard(self, c: Call) -> tuple:
+        return tuple(range(self.fn.n_out()))
+
+
+def chunked(g: GenFunction, part: int = PART) -> GenFunction:
+    """`g` as consecutive C functions of about `part` instructions each, its own CasADi
+    instruction sequence cut into pieces. A value computed in one piece and used in a
+    later one is exported to w (each piece appends its exports after the previous
+    pieces'); piece k reads the slot's inputs and w[0:nz_k]; the last piece writes every
+    output. Same operations in the same order as the one-piece function."""
+    f = g.fn
+    ni = f.n_instructions()
+    if ni <= SPLIT:
+        return g
+    ops = [(f.instruction_id(k), f.instruction_input(k), f.instruction_output(k))
+           for k in range(ni)]
+    # value ids: per instruction that writes a register, the value it creates
+    reg, prod, uses, outs = {}, [], {}, []
+    work = [k for k, (op, _, _) in enumerate(ops) if op not in (ca.OP_INPUT, ca.OP_OUTPUT,
+                                                                 ca.OP_CONST)]
+    cut = {w: i // part for i, w in enumerate(work)}
+    n_chunks = max(cut.values()) + 1
+    chunk_of = []
+    cur = 0
+    for k, (op, i, o) in enumerate(ops):
+        if k in cut:
+            cur = cut[k]
+        if op == ca.OP_OUTPUT:
+            outs.append((o[0], o[1], reg[i[0]]))
+            continue
+        src = [] if op in (ca.OP_INPUT, ca.OP_CONST) else [reg[r] for r in i]
+        vid = len(prod)
+        prod.append((k, op, src))
+        chunk_of.append(cur)
+        for s in src:
+            uses.setdefault(s, set()).add(cur)
+        reg[o[0]] = vid
+    last = n_chunks - 1
+    for _, _, vid in outs:
+        uses.setdefault(vid, set()).add(last)
+    # exported: used in a later chunk than the one computing it (inputs and constants
+    # are recomputed where used: they cost no work)
+    exports = [[] for _ in range(n_chunks)]
+    for vid, (k, op, _) in enumerate(prod):
+        if op in (ca.OP_INPUT, ca.OP_CONST):
+            continue
+        if any(u > chunk_of[vid] for u in uses.get(vid, ())):
+            exports[chunk_of[vid]].append(vid)
+    slot, off = {}, [0]
+    for c in range(n_chunks):
+        for j, vid in enumerate(exports[c]):
+            slot[vid] = off[-1] + j
+        off.append(off[-1] + len(exports[c]))
+    ins = [ca.SX.sym(f.name_in(j), f.sparsity_in(j)) for j in range(f.n_in())]
+    calls = []
+    for c in range(n_chunks):
+        wz = ca.SX.sym("wz", off[c])
+        val = {}
+
+        def get(vid):
+            if vid in val:
+                return val[vid]
+            k, op, src = prod[vid]
+            if op == ca.OP_INPUT:
+                x = ins[ops[k][1][0]].nz[ops[k][1][1]]
+            elif op == ca.OP_CONST:
+                x = ca.SX(f.instruction_constant(k))
+            elif chunk_of[vid] < c:
+                x = wz[slot[vid]]
+            else:
+                raise AssertionError("value used before it is computed")
+            val[vid] = x
+            return x
+
+        for vid in range(len(prod)):
+            k, op, src = prod[vid]
+            if chunk_of[vid] != c or op in (ca.OP_INPUT, ca.OP_CONST):
+                continue
+            a = [get(s) for s in src]
+            val[vid] = ca.SX.unary(op, a[0]) if len(a) == 1 else ca.SX.binary(op, a[0], a[1])
+        fins = ins + ([wz] if off[c] else [])
+        cins = tuple(("arg", j) for j in range(f.n_in())) + ((("w", 0),) if off[c] else ())
+        fouts = [ca.vertcat(*[val[v] for v in exports[c]])] if exports[c] else []
+        couts = ((("w", off[c]),) if exports[c] else ())
+        if c == last:
+            res = [[ca.SX(0)] * f.nnz_out(j) for j in range(f.n_out())]
+            for j, nz, vid in outs:
+                res[j][nz] = get(vid)
+            fouts += [ca.SX(f.sparsity_out(j), ca.vertcat(*res[j])) if res[j] else
+                      ca.SX(f.sparsity_out(j)) for j in range(f.n_out())]
+            couts += tuple(("res", j, 0) for j in range(f.n_out()))
+        fn = ca.Function(f"{f.name()}_part{c}", fins, fouts, {"cse": True})
+        calls.append(Call(fn, cins, couts))
+    return ChunkedFunction(g.slot, f, g.doc, tuple(calls), off[-1])
+
+
 def _stages(name: str, cut, ins, n: int) -> tuple[list, int]:
     """The calls computing matrix X of `cut` (chain._Cut) into result 0: the stage
     values z from `ins` into w[0:nz], then X in column blocks of whole groups of at most
@@ -129,6 +237,8 @@ def functions(robot: Robot, cse: bool = True) -> tuple[GenFunction, ...]:
 
     def split(g: GenFunction) -> GenFunction:
         """The slot in bounded pieces when it is large (see SPLIT)."""
+        if cse and g.slot in ("fd", "fd_derivs"):
+            return chunked(g)
         if not cse or g.fn.n_instructions() <= SPLIT or g.slot not in (
                 "mass", "coriolis", "bundle"):
             return g
@@ -169,8 +279,25 @@ def functions(robot: Robot, cse: bool = True) -> tuple[GenFunction, ...]:
         F("rigid_coriolis", [th, thd], [Crr], ["theta", "thetad"], ["C_rr"],
           "rigid equivalent C_rr(theta, thetad)"),
     ]
+    # forward dynamics of the plant mg_loop.c simulates: M qdd = B tau - h - K q - D qd,
+    # B = [I_N; 0] (the torques act on the joint rows), K and D the descriptor's
+    N, n = robot.n_joints, dv.n
+    tau = ca.SX.sym("tau", N)
+    K, D = ca.DM(dv.K), ca.DM(dv.D)
+    B = ca.vertcat(ca.SX.eye(N), ca.SX(n - N, N))
+    qdd, factor = forward_dynamics(M, h + K @ q + D @ qd, B, tau)
+    fd_doc = "qdd = M^-1 (B tau - h - K q - D qd), B = [I_N; 0], by M = L diag(d) L^T"
+    fd = [F("fd", [q, qd, tau], [qdd], ["q", "qd", "tau"], ["qdd"], fd_doc)]
+    if n <= FD_DERIVS_MAX_NQ:
+        a = ca.SX.sym("a", n)
+        inverse = ca.Function("inverse_dynamics", [q, qd, a], [M @ a + h + K @ q + D @ qd])
+        dq, dqd, dtau = derivatives(inverse, q, qd, qdd, factor, B)
+        fd.append(F("fd_derivs", [q, qd, tau], [qdd, dq, dqd, dtau], ["q", "qd", "tau"],
+                    ["qdd", "dqdd_dq", "dqdd_dqd", "dqdd_dtau"],
+                    "qdd and its Jacobians d/dq, d/dqd, d/dtau (-M^-1 dID/dx at fixed qdd)"))
     if has_closed_form(robot):
         p, br, thik, ok = closed_form_ik(robot)
         out.append(F("rigid_ik", [p, br], [thik, ok], ["p", "branch"], ["theta", "ok"],
                      "closed-form inverse kinematics of the rigid equivalent"))
+    out += fd
     return tuple(split(g) for g in out)

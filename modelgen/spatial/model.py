@@ -36,11 +36,13 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from modelgen.dynamics import derivatives, forward_dynamics
 from modelgen.symbolic import GenFunction
 from modelgen.description.urdf import RigidArm
 
 # descriptor slots, in the order of mg_rigid_model (runtime_c/mg_rigid_model.h)
-SLOTS = ("mass", "bias", "gravity_torque", "nle", "id", "fk", "jac", "mass_s", "nle_s")
+SLOTS = ("mass", "bias", "gravity_torque", "nle", "id", "fk", "jac", "mass_s", "nle_s",
+         "fd", "fd_derivs")
 DOCS = {
     "mass": "q -> M[n x n] joint-space inertia",
     "bias": "q, qd -> h[n] Coriolis and centrifugal torques",
@@ -51,6 +53,9 @@ DOCS = {
     "jac": "q -> J[6 x n] end frame Jacobian, rows [linear; angular], world axes",
     "mass_s": "q, s -> M with body i's spatial inertia scaled by s[i]",
     "nle_s": "q, qd, s -> h + g with body i's spatial inertia scaled by s[i]",
+    "fd": "q, qd, tau -> qdd = M^-1 (tau - h - g) (forward dynamics, M = L diag(d) L^T)",
+    "fd_derivs": "q, qd, tau -> qdd, dqdd/dq, dqdd/dqd, dqdd/dtau = M^-1 "
+                 "(-M^-1 dID/dx at fixed qdd, ID by RNEA)",
 }
 
 
@@ -386,6 +391,13 @@ def functions(arm: RigidArm, mass: str = "crba", inverse: str = "rnea") -> tuple
         return GenFunction(slot, ca.Function(f"{m}_{slot}", ins, [ca.densify(o) for o in outs],
                                              ni, no, opts), DOCS[slot])
 
+    # forward dynamics: the factor of the CRBA M, the RNEA's h + g; its derivatives from
+    # the RNEA differentiated with qdd held fixed (dynamics.derivatives)
+    tau = ca.SX.sym("tau", d.q.numel())
+    B = ca.SX.eye(d.q.numel())
+    acc, factor = forward_dynamics(d.M, d.nle, B, tau)
+    inverse = ca.Function("inverse_dynamics", [q, qd, d.qdd], [d.tau])
+    dq, dqd, dtau = derivatives(inverse, q, qd, acc, factor, B)
     return (
         F("mass", [q], [d.M], ["q"], ["M"]),
         F("bias", [q, qd], [d.h], ["q", "qd"], ["h"]),
@@ -396,6 +408,9 @@ def functions(arm: RigidArm, mass: str = "crba", inverse: str = "rnea") -> tuple
         F("jac", [q], [d.J], ["q"], ["J"]),
         F("mass_s", [q, s], [d.M_s], ["q", "s"], ["M"]),
         F("nle_s", [q, qd, s], [d.nle_s], ["q", "qd", "s"], ["nle"]),
+        F("fd", [q, qd, tau], [acc], ["q", "qd", "tau"], ["qdd"]),
+        F("fd_derivs", [q, qd, tau], [acc, dq, dqd, dtau], ["q", "qd", "tau"],
+          ["qdd", "dqdd_dq", "dqdd_dqd", "dqdd_dtau"]),
     )
 
 
