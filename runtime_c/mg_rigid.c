@@ -4,9 +4,18 @@
 #include "mg_linalg.h"
 #include "mg_rigid.h"
 
-#define TWO_PI 6.283185307179586
+#define TWO_PI MG_R(6.283185307179586)
 
-#define RED_ITER 30     /* Newton iterations per sample, redundant robots */
+/* Iteration bounds (docs/runtime.md, "Worst-case bounds"), overridable at compile time so
+   that tests can reach them: Newton iterations per sample of the numerical IK (square
+   robots without a closed-form IK) and of the nearest-solution IK (redundant robots). */
+#ifndef MG_RIGID_IK_ITER
+#define MG_RIGID_IK_ITER 30
+#endif
+#ifndef MG_RIGID_RED_ITER
+#define MG_RIGID_RED_ITER 30
+#endif
+#define RED_ITER MG_RIGID_RED_ITER
 
 static void layout(mg_rigid *s, const mg_model *m, mg_arena *a) {
     size_t N = (size_t)m->n_joints, no = (size_t)m->n_out, n = (size_t)m->n_q;
@@ -33,7 +42,7 @@ mg_worksize mg_rigid_work_size(const mg_model *m) {
     return ws;
 }
 
-int mg_rigid_init(mg_rigid *s, const mg_model *m, const double *theta0, double *rwork,
+int mg_rigid_init(mg_rigid *s, const mg_model *m, const mg_real *theta0, mg_real *rwork,
                   size_t n_real, mg_int *iwork, size_t n_int) {
     mg_rigid t;
     mg_arena a;
@@ -49,33 +58,33 @@ int mg_rigid_init(mg_rigid *s, const mg_model *m, const double *theta0, double *
     layout(&t, m, &a);
     if (!mg_arena_ok(&a)) return MG_E_WORKSPACE;
     t.m = m; t.N = m->n_joints; t.k = 0; t.no = m->n_out; t.red = t.no < t.N;
-    t.branch = (t.N >= 2 && sin(theta0[1]) < 0) ? -1.0 : 1.0;
-    memcpy(t.th, theta0, sizeof(double) * t.N);
-    memset(t.thd, 0, sizeof(double) * t.N);
+    t.branch = (t.N >= 2 && mg_sin(theta0[1]) < 0) ? -MG_R(1.0) : MG_R(1.0);
+    memcpy(t.th, theta0, sizeof(mg_real) * t.N);
+    memset(t.thd, 0, sizeof(mg_real) * t.N);
     *s = t;
     return MG_OK;
 }
 
 /* theta with p_r(theta) = p, continuous with s->th (2 pi unwrapping) */
-static int ik(mg_rigid *s, const double *p, double *th) {
+static int ik(mg_rigid *s, const mg_real *p, mg_real *th) {
     const mg_model *m = s->m;
     int N = s->N, i, it, st;
-    const double *arg[2];
-    double *res[2], ok = 0;
+    const mg_real *arg[2];
+    mg_real *res[2], ok = 0;
     if (m->rigid_ik.eval) {
         arg[0] = p; arg[1] = &s->branch; res[0] = th; res[1] = &ok;
         if ((st = mg_call(&m->rigid_ik, arg, res, s->miw, s->mw))) return st;
-        if (ok != 1.0) return MG_E_UNREACHABLE;
-        for (i = 0; i < N; ++i) th[i] += TWO_PI * floor((s->th[i] - th[i]) / TWO_PI + 0.5);
+        if (ok != MG_R(1.0)) return MG_E_UNREACHABLE;
+        for (i = 0; i < N; ++i) th[i] += TWO_PI * mg_floor((s->th[i] - th[i]) / TWO_PI + MG_R(0.5));
         return mg_all_finite(th, N) ? MG_OK : MG_E_UNREACHABLE;
     }
-    memcpy(th, s->th, sizeof(double) * N);
-    for (it = 0; it < 30; ++it) {
-        double err = 0;
+    memcpy(th, s->th, sizeof(mg_real) * N);
+    for (it = 0; it < MG_RIGID_IK_ITER; ++it) { /* then MG_E_UNREACHABLE below */
+        mg_real err = 0;
         arg[0] = th; res[0] = s->pr;
         if ((st = mg_call(&m->rigid_fk, arg, res, s->miw, s->mw))) return st;
         for (i = 0; i < N; ++i) { s->e[i] = p[i] - s->pr[i]; err += s->e[i] * s->e[i]; }
-        if (err < 1e-26) return MG_OK;
+        if (err < MG_RDF(1e-26, 1e-12)) return MG_OK;
         res[0] = s->LU;
         if ((st = mg_call(&m->rigid_jac, arg, res, s->miw, s->mw))) return st;
         if (mg_lu(N, s->LU, s->piv)) return MG_E_UNREACHABLE;
@@ -91,16 +100,16 @@ static int ik(mg_rigid *s, const double *p, double *th) {
  * (theta_2 ~ sqrt(eps) instead of 0) and J_r^-1 turns it into torques of 1e20 N m. */
 static int ill_conditioned(mg_rigid *s) {
     int N = s->N, i, j;
-    double an = 0, in = 0;
+    mg_real an = 0, in = 0;
     for (j = 0; j < N; ++j) {
-        double c = 0;
-        for (i = 0; i < N; ++i) { c += fabs(s->Jr[i + N * j]); s->e[i] = i == j; }
+        mg_real c = 0;
+        for (i = 0; i < N; ++i) { c += mg_fabs(s->Jr[i + N * j]); s->e[i] = i == j; }
         if (c > an) an = c;
         mg_lu_solve(N, s->LU, s->piv, s->e);
-        for (c = 0, i = 0; i < N; ++i) c += fabs(s->e[i]);
+        for (c = 0, i = 0; i < N; ++i) c += mg_fabs(s->e[i]);
         if (c > in) in = c;
     }
-    return !(an * in * 1.4901161193847656e-08 < 1.0);
+    return !(an * in * MG_RDF(1.4901161193847656e-08, 3.4526698e-04) < MG_R(1.0));
 }
 
 /* ---------------------------------------------------------------- redundant robots */
@@ -110,26 +119,26 @@ static int gram(mg_rigid *s) {
     int N = s->N, no = s->no, i, j, k;
     for (j = 0; j < no; ++j)
         for (i = 0; i < no; ++i) {
-            double acc = 0;
+            mg_real acc = 0;
             for (k = 0; k < N; ++k) acc += s->Jr[i + no * k] * s->Jr[j + no * k];
             s->A[i + no * j] = acc;
         }
-    memcpy(s->L, s->A, sizeof(double) * no * no);
+    memcpy(s->L, s->A, sizeof(mg_real) * no * no);
     return mg_chol(no, s->L);
 }
 
 /* The residual e = p - p_r(th) (no entries, in s->e) with the angle row wrapped to
  * [-pi, pi): the last of a pose (n_out 3), the angle output (n_out 1). */
-static int residual(mg_rigid *s, const double *p, const double *th) {
-    const double *arg[2];
-    double *res[2];
+static int residual(mg_rigid *s, const mg_real *p, const mg_real *th) {
+    const mg_real *arg[2];
+    mg_real *res[2];
     int no = s->no, i, st;
     arg[0] = th; res[0] = s->pr;
     if ((st = mg_call(&s->m->rigid_fk, arg, res, s->miw, s->mw))) return st;
     for (i = 0; i < no; ++i) s->e[i] = p[i] - s->pr[i];
     if (no != 2) {
-        double *a = s->e + no - 1;
-        *a -= TWO_PI * floor(*a / TWO_PI + 0.5);
+        mg_real *a = s->e + no - 1;
+        *a -= TWO_PI * mg_floor(*a / TWO_PI + MG_R(0.5));
     }
     return mg_all_finite(s->e, no) ? MG_OK : MG_E_UNREACHABLE;
 }
@@ -142,34 +151,34 @@ static int residual(mg_rigid *s, const double *p, const double *th) {
  * of order |th - s->th| (~1e-3 per 1 ms sample, converged in 4-5 iterations). At most
  * RED_ITER iterations: converged when the step is below 1e-13 max(1, |th|); otherwise
  * the last iterate is kept if it solves the task (|e| <= 1e-10), else MG_E_UNREACHABLE. */
-static int ik_nearest(mg_rigid *s, const double *p, double *th) {
-    const double *arg[2];
-    double *res[2];
+static int ik_nearest(mg_rigid *s, const mg_real *p, mg_real *th) {
+    const mg_real *arg[2];
+    mg_real *res[2];
     int N = s->N, no = s->no, i, it, st;
-    memcpy(th, s->th, sizeof(double) * N);
+    memcpy(th, s->th, sizeof(mg_real) * N);
     for (it = 0; it < RED_ITER; ++it) {
-        double big = 1.0, step = 0.0;
+        mg_real big = MG_R(1.0), step = MG_R(0.0);
         if ((st = residual(s, p, th))) return st;
         arg[0] = th; res[0] = s->Jr;
         if ((st = mg_call(&s->m->rigid_jac, arg, res, s->miw, s->mw))) return st;
         if (gram(s)) return MG_E_SINGULAR;
         for (i = 0; i < N; ++i) s->g[i] = s->th[i] - th[i];
-        memcpy(s->c, s->e, sizeof(double) * no);
-        mg_gemv(no, N, -1.0, s->Jr, s->g, 1.0, s->c);
+        memcpy(s->c, s->e, sizeof(mg_real) * no);
+        mg_gemv(no, N, -MG_R(1.0), s->Jr, s->g, MG_R(1.0), s->c);
         mg_chol_solve(no, s->L, s->c);
         for (i = 0; i < N; ++i) {
-            double d = s->g[i];
+            mg_real d = s->g[i];
             int k;
             for (k = 0; k < no; ++k) d += s->Jr[k + no * i] * s->c[k];
             th[i] += d;
-            if (fabs(d) > step) step = fabs(d);
-            if (fabs(th[i]) > big) big = fabs(th[i]);
+            if (mg_fabs(d) > step) step = mg_fabs(d);
+            if (mg_fabs(th[i]) > big) big = mg_fabs(th[i]);
         }
         if (!mg_all_finite(th, N)) return MG_E_UNREACHABLE;
-        if (step <= 1e-13 * big) return MG_OK;
+        if (step <= MG_RDF(1e-13, 1e-5) * big) return MG_OK;
     }
     if ((st = residual(s, p, th))) return st;
-    for (i = 0, it = 0; i < no; ++i) if (!(fabs(s->e[i]) <= 1e-10)) it = 1;
+    for (i = 0, it = 0; i < no; ++i) if (!(mg_fabs(s->e[i]) <= MG_RDF(1e-10, 1e-5))) it = 1;
     return it ? MG_E_UNREACHABLE : MG_OK;
 }
 
@@ -177,16 +186,16 @@ static int ik_nearest(mg_rigid *s, const double *p, double *th) {
  * half the digits (cond(J) above ~ 8e3) and J^+ blows roundoff up into the torques. */
 static int gram_ill_conditioned(mg_rigid *s) {
     int no = s->no, i, j;
-    double an = 0, in = 0;
+    mg_real an = 0, in = 0;
     for (j = 0; j < no; ++j) {
-        double c = 0;
-        for (i = 0; i < no; ++i) { c += fabs(s->A[i + no * j]); s->c[i] = i == j; }
+        mg_real c = 0;
+        for (i = 0; i < no; ++i) { c += mg_fabs(s->A[i + no * j]); s->c[i] = i == j; }
         if (c > an) an = c;
         mg_chol_solve(no, s->L, s->c);
-        for (c = 0, i = 0; i < no; ++i) c += fabs(s->c[i]);
+        for (c = 0, i = 0; i < no; ++i) c += mg_fabs(s->c[i]);
         if (c > in) in = c;
     }
-    return !(an * in * 1.4901161193847656e-08 < 1.0);
+    return !(an * in * MG_RDF(1.4901161193847656e-08, 3.4526698e-04) < MG_R(1.0));
 }
 
 /* Both paths end here: M_rr, C_rr and p_r at (th_new, thd_new), tau = M_rr thdd + C_rr
@@ -194,8 +203,8 @@ static int gram_ill_conditioned(mg_rigid *s) {
  * (the state is not committed then). */
 static int torque(mg_rigid *s) {
     const mg_model *m = s->m;
-    const double *arg[2];
-    double *res[1];
+    const mg_real *arg[2];
+    mg_real *res[1];
     int N = s->N, st;
     arg[0] = s->th_new; arg[1] = s->thd_new;
     res[0] = s->Mr;
@@ -204,8 +213,8 @@ static int torque(mg_rigid *s) {
     if ((st = mg_call(&m->rigid_coriolis, arg, res, s->miw, s->mw))) return st;
     res[0] = s->pr;
     if ((st = mg_call(&m->rigid_fk, arg, res, s->miw, s->mw))) return st;
-    mg_gemv(N, N, 1.0, s->Mr, s->thdd, 0.0, s->e);
-    mg_gemv(N, N, 1.0, s->Cr, s->thd_new, 1.0, s->e);
+    mg_gemv(N, N, MG_R(1.0), s->Mr, s->thdd, MG_R(0.0), s->e);
+    mg_gemv(N, N, MG_R(1.0), s->Cr, s->thd_new, MG_R(1.0), s->e);
     if (!mg_all_finite(s->e, N) || !mg_all_finite(s->thd_new, N) ||
         !mg_all_finite(s->pr, s->no))
         return MG_E_DIVERGED;
@@ -213,65 +222,65 @@ static int torque(mg_rigid *s) {
 }
 
 /* The sample succeeded: the new joint state becomes the state, and the outputs. */
-static void commit(mg_rigid *s, double *tau, double *theta_d, double *thetad_d,
-                   double *p_ff) {
+static void commit(mg_rigid *s, mg_real *tau, mg_real *theta_d, mg_real *thetad_d,
+                   mg_real *p_ff) {
     size_t N = (size_t)s->N;
-    memcpy(s->th, s->th_new, sizeof(double) * N);
-    memcpy(s->thd, s->thd_new, sizeof(double) * N);
+    memcpy(s->th, s->th_new, sizeof(mg_real) * N);
+    memcpy(s->thd, s->thd_new, sizeof(mg_real) * N);
     s->k += 1;
-    memcpy(tau, s->e, sizeof(double) * N);
-    memcpy(theta_d, s->th, sizeof(double) * N);
-    memcpy(thetad_d, s->thd, sizeof(double) * N);
-    memcpy(p_ff, s->pr, sizeof(double) * (size_t)s->no);
+    memcpy(tau, s->e, sizeof(mg_real) * N);
+    memcpy(theta_d, s->th, sizeof(mg_real) * N);
+    memcpy(thetad_d, s->thd, sizeof(mg_real) * N);
+    memcpy(p_ff, s->pr, sizeof(mg_real) * (size_t)s->no);
 }
 
 /* The redundant step: theta nearest the previous, thetad = J^+ pd (J^+ = J^T (J J^T)^-1),
  * thetadd = d/dt (J^+ pd) = J^+ (pdd - Jdot thetad) + (I - J^+ J) Jdot^T w, w = (J J^T)^-1 pd
  * (Jdot = dJ_r/dt: the first N columns of the full model's dJ/dt at (theta, 0),
  * (thetad, 0)), tau = M_rr thetadd + C_rr thetad. */
-static int step_red(mg_rigid *s, const double *p_d, const double *pd_d, const double *pdd_d) {
+static int step_red(mg_rigid *s, const mg_real *p_d, const mg_real *pd_d, const mg_real *pdd_d) {
     const mg_model *m = s->m;
     int N = s->N, no = s->no, n = m->n_q, i, k, st;
-    const double *arg[2];
-    double *res[1];
+    const mg_real *arg[2];
+    mg_real *res[1];
     if ((st = ik_nearest(s, p_d, s->th_new))) return st;
     arg[0] = s->th_new; res[0] = s->Jr;
     if ((st = mg_call(&m->rigid_jac, arg, res, s->miw, s->mw))) return st;
     if (gram(s) || gram_ill_conditioned(s)) return MG_E_SINGULAR;
-    memcpy(s->w, pd_d, sizeof(double) * no);
+    memcpy(s->w, pd_d, sizeof(mg_real) * no);
     mg_chol_solve(no, s->L, s->w);
     for (i = 0; i < N; ++i) {                       /* thetad = J^T w */
-        double acc = 0;
+        mg_real acc = 0;
         for (k = 0; k < no; ++k) acc += s->Jr[k + no * i] * s->w[k];
         s->thd_new[i] = acc;
     }
     for (i = 0; i < n; ++i) {
-        s->qf[i] = i < N ? s->th_new[i] : 0.0;
-        s->vf[i] = i < N ? s->thd_new[i] : 0.0;
+        s->qf[i] = i < N ? s->th_new[i] : MG_R(0.0);
+        s->vf[i] = i < N ? s->thd_new[i] : MG_R(0.0);
     }
     arg[0] = s->qf; arg[1] = s->vf; res[0] = s->Jdf;
     if ((st = mg_call(&m->jdot, arg, res, s->miw, s->mw))) return st;
     /* b = Jdot^T w (in thdd), c = pdd - Jdot thetad - J b, thdd = b + J^T (J J^T)^-1 c */
     for (i = 0; i < N; ++i) {
-        double acc = 0;
+        mg_real acc = 0;
         for (k = 0; k < no; ++k) acc += s->Jdf[k + no * i] * s->w[k];
         s->thdd[i] = acc;
     }
-    memcpy(s->c, pdd_d, sizeof(double) * no);
-    mg_gemv(no, N, -1.0, s->Jdf, s->thd_new, 1.0, s->c);  /* first N columns = Jdot_r */
-    mg_gemv(no, N, -1.0, s->Jr, s->thdd, 1.0, s->c);
+    memcpy(s->c, pdd_d, sizeof(mg_real) * no);
+    mg_gemv(no, N, -MG_R(1.0), s->Jdf, s->thd_new, MG_R(1.0), s->c);  /* first N columns = Jdot_r */
+    mg_gemv(no, N, -MG_R(1.0), s->Jr, s->thdd, MG_R(1.0), s->c);
     mg_chol_solve(no, s->L, s->c);
     for (i = 0; i < N; ++i)
         for (k = 0; k < no; ++k) s->thdd[i] += s->Jr[k + no * i] * s->c[k];
     return torque(s);
 }
 
-int mg_rigid_step(mg_rigid *s, const double *p_d, const double *pd_d, const double *pdd_d,
-                  double *tau, double *theta_d, double *thetad_d, double *p_ff) {
+int mg_rigid_step(mg_rigid *s, const mg_real *p_d, const mg_real *pd_d, const mg_real *pdd_d,
+                  mg_real *tau, mg_real *theta_d, mg_real *thetad_d, mg_real *p_ff) {
     const mg_model *m;
     int N, i, st;
-    const double *arg[2];
-    double *res[1];
+    const mg_real *arg[2];
+    mg_real *res[1];
     if (!s || !s->m || !p_d || !pd_d || !pdd_d || !tau || !theta_d || !thetad_d || !p_ff)
         return MG_E_ARG;
     m = s->m; N = s->N;
@@ -289,10 +298,10 @@ int mg_rigid_step(mg_rigid *s, const double *p_d, const double *pd_d, const doub
     arg[0] = s->th_new;
     res[0] = s->Jr;
     if ((st = mg_call(&m->rigid_jac, arg, res, s->miw, s->mw))) return st;
-    memcpy(s->LU, s->Jr, sizeof(double) * N * N);
+    memcpy(s->LU, s->Jr, sizeof(mg_real) * N * N);
     if ((st = mg_lu(N, s->LU, s->piv))) return st;
     if (ill_conditioned(s)) return MG_E_SINGULAR;
-    memcpy(s->thd_new, pd_d, sizeof(double) * N);
+    memcpy(s->thd_new, pd_d, sizeof(mg_real) * N);
     mg_lu_solve(N, s->LU, s->piv, s->thd_new);
     arg[1] = s->thd_new;
     res[0] = s->jd;

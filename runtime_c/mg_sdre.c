@@ -42,7 +42,7 @@
 #include "mg_linalg.h"
 #include "mg_sdre.h"
 
-#define EPS 2.220446049250313e-16
+#define EPS MG_EPS
 
 /* the QR iteration bounds of the opening comment, overridable at compile time so that
    tests can reach them: hqr's sweeps per deflation, schur's iterations per deflation
@@ -53,34 +53,38 @@
 #ifndef MG_SCHUR_SWEEPS
 #define MG_SCHUR_SWEEPS 60
 #endif
+/* passes of the stable-first reordering, in units of n + 1 (r + 1 <= n + 1 suffice) */
+#ifndef MG_SCHUR_ORDER_PASSES
+#define MG_SCHUR_ORDER_PASSES 1
+#endif
 
-typedef struct { double r, i; } cx;
+typedef struct { mg_real r, i; } cx;
 
 static cx cmul(cx a, cx b) { cx z; z.r = a.r * b.r - a.i * b.i; z.i = a.r * b.i + a.i * b.r; return z; }
 static cx cconj(cx a) { a.i = -a.i; return a; }
 static cx cadd(cx a, cx b) { a.r += b.r; a.i += b.i; return a; }
 static cx csub(cx a, cx b) { a.r -= b.r; a.i -= b.i; return a; }
-static cx cscale(cx a, double s) { a.r *= s; a.i *= s; return a; }
+static cx cscale(cx a, mg_real s) { a.r *= s; a.i *= s; return a; }
 /* |a|, scaled by the larger part so that neither square can overflow (above ~1e154) or
    underflow (below ~1e-154); inputs are finite */
-static double cabs_(cx a) {
-    double m = fmax(fabs(a.r), fabs(a.i)), x, y;
+static mg_real cabs_(cx a) {
+    mg_real m = mg_fmax(mg_fabs(a.r), mg_fabs(a.i)), x, y;
     if (m == 0) return 0;
     x = a.r / m; y = a.i / m;
-    return m * sqrt(x * x + y * y);
+    return m * mg_sqrt(x * x + y * y);
 }
 /* |re| + |im| (LAPACK's CABS1): within sqrt(2) of |a|, no sqrt; for the deflation tests */
-static double cabs1(cx a) { return fabs(a.r) + fabs(a.i); }
+static mg_real cabs1(cx a) { return mg_fabs(a.r) + mg_fabs(a.i); }
 /* a / b by Smith's algorithm: scale by the larger of |b.r|, |b.i| first and never form
    |b|^2, which could overflow or underflow where the quotient does not */
 static cx cdiv(cx a, cx b) {
-    double d;
+    mg_real d;
     cx z;
-    if (fabs(b.r) >= fabs(b.i)) {
-        double t = b.i / b.r; d = b.r + b.i * t;
+    if (mg_fabs(b.r) >= mg_fabs(b.i)) {
+        mg_real t = b.i / b.r; d = b.r + b.i * t;
         z.r = (a.r + a.i * t) / d; z.i = (a.i - a.r * t) / d;
     } else {
-        double t = b.r / b.i; d = b.i + b.r * t;
+        mg_real t = b.r / b.i; d = b.i + b.r * t;
         z.r = (a.r * t + a.i) / d; z.i = (a.i * t - a.r) / d;
     }
     return z;
@@ -88,18 +92,18 @@ static cx cdiv(cx a, cx b) {
 /* principal square root (Re >= 0): the larger part from sqrt((|a| + |Re a|) / 2), the
    other as Im a / (2 larger), avoiding the cancellation of |a| - |Re a| */
 static cx csqrt_(cx a) {
-    double m = cabs_(a), re, im;
+    mg_real m = cabs_(a), re, im;
     cx z;
     if (m == 0) { z.r = z.i = 0; return z; }
-    re = sqrt(0.5 * (m + fabs(a.r)));
+    re = mg_sqrt(MG_R(0.5) * (m + mg_fabs(a.r)));
     im = a.i / (2 * re);
     if (a.r >= 0) { z.r = re; z.i = im; }
-    else { z.r = fabs(im); z.i = a.i >= 0 ? re : -re; }
+    else { z.r = mg_fabs(im); z.i = a.i >= 0 ? re : -re; }
     return z;
 }
 
 /* complex matrix in split storage */
-typedef struct { double *re, *im; int n; } cm;
+typedef struct { mg_real *re, *im; int n; } cm;
 static cx get(const cm *M, int i, int j) { cx z; z.r = M->re[i + M->n * j]; z.i = M->im[i + M->n * j]; return z; }
 static void set(cm *M, int i, int j, cx z) { M->re[i + M->n * j] = z.r; M->im[i + M->n * j] = z.i; }
 
@@ -109,8 +113,8 @@ static void set(cm *M, int i, int j, cx z) { M->re[i + M->n * j] = z.r; M->im[i 
    dlartg scales by max(|f|, |g|)), and f / |f| from f scaled by its own largest part:
    no square overflows (the plain ones do above ~1e154) or underflows (below ~1e-154),
    and subnormal f, g keep full relative accuracy in c and s */
-static void givens(cx f, cx g, double *c, cx *s) {
-    double mf = fmax(fabs(f.r), fabs(f.i)), mg = fmax(fabs(g.r), fabs(g.i)), mx, af, ag, a, nrm;
+static void givens(cx f, cx g, mg_real *c, cx *s) {
+    mg_real mf = mg_fmax(mg_fabs(f.r), mg_fabs(f.i)), mg = mg_fmax(mg_fabs(g.r), mg_fabs(g.i)), mx, af, ag, a, nrm;
     cx u, v, fs, gs;
     if (mg == 0) { *c = 1; s->r = s->i = 0; return; }
     if (mf == 0) { /* c = 0, s = conj(g) / |g| */
@@ -118,10 +122,10 @@ static void givens(cx f, cx g, double *c, cx *s) {
         *c = 0; s->r = gs.r / ag; s->i = -gs.i / ag;
         return;
     }
-    mx = fmax(mf, mg);
+    mx = mg_fmax(mf, mg);
     fs.r = f.r / mx; fs.i = f.i / mx; gs.r = g.r / mx; gs.i = g.i / mx; /* parts <= 1 */
     af = cabs_(fs); ag = cabs_(gs);
-    nrm = sqrt(af * af + ag * ag); /* in [1, 2]: the largest part is 1 */
+    nrm = mg_sqrt(af * af + ag * ag); /* in [1, 2]: the largest part is 1 */
     *c = af / nrm;
     u.r = f.r / mf; u.i = f.i / mf; a = cabs_(u); /* f / |f| from f's own scale */
     u.r /= a; u.i /= a;
@@ -130,12 +134,12 @@ static void givens(cx f, cx g, double *c, cx *s) {
 }
 
 /* rows k, k+1 of M, columns j0..j1:  [x; y] <- G [x; y] */
-static void rot_rows(cm *M, int k, int j0, int j1, double c, cx s) {
+static void rot_rows(cm *M, int k, int j0, int j1, mg_real c, cx s) {
     int j, n = M->n;
-    double *re = M->re, *im = M->im;
+    mg_real *re = M->re, *im = M->im;
     for (j = j0; j <= j1; ++j) {
-        double *xr = re + k + n * j, *xi = im + k + n * j;
-        double ar = xr[0], ai = xi[0], br = xr[1], bi = xi[1];
+        mg_real *xr = re + k + n * j, *xi = im + k + n * j;
+        mg_real ar = xr[0], ai = xi[0], br = xr[1], bi = xi[1];
         xr[0] = c * ar + (s.r * br - s.i * bi);
         xi[0] = c * ai + (s.r * bi + s.i * br);
         xr[1] = c * br - (s.r * ar + s.i * ai);   /* - conj(s) x */
@@ -144,11 +148,11 @@ static void rot_rows(cm *M, int k, int j0, int j1, double c, cx s) {
 }
 
 /* columns k, k+1 of M, rows i0..i1:  [x y] <- [x y] G^H */
-static void rot_cols(cm *M, int k, int i0, int i1, double c, cx s) {
+static void rot_cols(cm *M, int k, int i0, int i1, mg_real c, cx s) {
     int i, n = M->n;
-    double *xr = M->re + n * k, *xi = M->im + n * k, *yr = xr + n, *yi = xi + n;
+    mg_real *xr = M->re + n * k, *xi = M->im + n * k, *yr = xr + n, *yi = xi + n;
     for (i = i0; i <= i1; ++i) {
-        double ar = xr[i], ai = xi[i], br = yr[i], bi = yi[i];
+        mg_real ar = xr[i], ai = xi[i], br = yr[i], bi = yi[i];
         xr[i] = c * ar + (s.r * br + s.i * bi);   /* + conj(s) y */
         xi[i] = c * ai + (s.r * bi - s.i * br);
         yr[i] = c * br - (s.r * ar - s.i * ai);   /* - s x */
@@ -159,12 +163,12 @@ static void rot_cols(cm *M, int k, int i0, int i1, double c, cx s) {
 /* Householder reduction of the real n x n H (in place) to upper Hessenberg form; the
  * orthogonal transformation is accumulated into Z (if not NULL, initialised by the caller).
  * v: n doubles of scratch. About 4 n^3 flops (6 n^3 with Z); no iteration. */
-static void hessenberg(int n, double *H, double *Z, double *v) {
+static void hessenberg(int n, mg_real *H, mg_real *Z, mg_real *v) {
     int i, j, k;
     for (k = 0; k + 2 < n; ++k) { /* reflector k zeroes column k below row k + 1 */
-        double alpha = 0, vv, beta;
+        mg_real alpha = 0, vv, beta;
         for (i = k + 1; i < n; ++i) alpha += H[i + n * k] * H[i + n * k];
-        alpha = sqrt(alpha);
+        alpha = mg_sqrt(alpha);
         if (alpha == 0) continue; /* column already reduced */
         /* sign opposite to H[k+1, k], so v[k+1] = H[k+1, k] - alpha does not cancel */
         if (H[k + 1 + n * k] > 0) alpha = -alpha;
@@ -176,13 +180,13 @@ static void hessenberg(int n, double *H, double *Z, double *v) {
         beta = 2 / vv;
         /* H <- (I - beta v v^T) H; columns j < k have zeros in rows > k and are unchanged */
         for (j = 0; j < n; ++j) {
-            double s = 0;
+            mg_real s = 0;
             for (i = k + 1; i < n; ++i) s += v[i] * H[i + n * j];
             s *= beta;
             for (i = k + 1; i < n; ++i) H[i + n * j] -= s * v[i];
         }
         for (i = 0; i < n; ++i) { /* H <- H (I - beta v v^T), Z likewise */
-            double s = 0, t = 0;
+            mg_real s = 0, t = 0;
             for (j = k + 1; j < n; ++j) s += H[i + n * j] * v[j];
             s *= beta;
             for (j = k + 1; j < n; ++j) H[i + n * j] -= s * v[j];
@@ -208,42 +212,42 @@ static void hessenberg(int n, double *H, double *Z, double *v) {
  * dead, and the entries of it that a deflation at nn would overwrite (rows nn - 1, nn of
  * column n) have been read by then: mg_eigenvalues passes wi = that column. */
 #define AH(i, j) a[((i) - 1) + n * ((j) - 1)]
-static int hqr(int n, double *a, double *wr, double *wi) {
+static int hqr(int n, mg_real *a, mg_real *wr, mg_real *wi) {
     int nn, m, l, k, j, its, i, mmin;
-    double z = 0, y, x, w, v, u, t, s, r = 0, q = 0, p = 0, anorm = 0;
+    mg_real z = 0, y, x, w, v, u, t, s, r = 0, q = 0, p = 0, anorm = 0;
     for (i = 1; i <= n; ++i) /* sum of |entries| of the Hessenberg part: scale if s == 0 */
-        for (j = (i > 1 ? i - 1 : 1); j <= n; ++j) anorm += fabs(AH(i, j));
+        for (j = (i > 1 ? i - 1 : 1); j <= n; ++j) anorm += mg_fabs(AH(i, j));
     nn = n;
-    t = 0.0; /* sum of the exceptional shifts subtracted from the diagonal so far */
+    t = MG_R(0.0); /* sum of the exceptional shifts subtracted from the diagonal so far */
     while (nn >= 1) {
         its = 0; /* reset after each deflation: the bound is per eigenvalue (or pair) */
         do {
             /* l = start of the unreduced block ending at nn (l == 1: none split off) */
             for (l = nn; l >= 2; --l) {
-                s = fabs(AH(l - 1, l - 1)) + fabs(AH(l, l));
-                if (s == 0.0) s = anorm;
-                if (fabs(AH(l, l - 1)) <= EPS * s) { AH(l, l - 1) = 0.0; break; }
+                s = mg_fabs(AH(l - 1, l - 1)) + mg_fabs(AH(l, l));
+                if (s == MG_R(0.0)) s = anorm;
+                if (mg_fabs(AH(l, l - 1)) <= EPS * s) { AH(l, l - 1) = MG_R(0.0); break; }
             }
             x = AH(nn, nn);
             if (l == nn) { /* a 1 x 1 block deflates: one real eigenvalue */
-                wr[nn - 1] = x + t; wi[nn - 1] = 0.0; --nn;
+                wr[nn - 1] = x + t; wi[nn - 1] = MG_R(0.0); --nn;
             } else {
                 y = AH(nn - 1, nn - 1);
                 w = AH(nn, nn - 1) * AH(nn - 1, nn);
                 if (l == nn - 1) {
                     /* a 2 x 2 block deflates: its eigenvalues x + p +- sqrt(p^2 + w),
                        real when q = p^2 + w >= 0, else a conjugate pair */
-                    p = 0.5 * (y - x);
+                    p = MG_R(0.5) * (y - x);
                     q = p * p + w;
-                    z = sqrt(fabs(q));
+                    z = mg_sqrt(mg_fabs(q));
                     x += t;
-                    if (q >= 0.0) {
+                    if (q >= MG_R(0.0)) {
                         /* the root farther from x, x + p + sign(p) sqrt(q), without
                            cancellation; the other from the product of the offsets, -w */
                         z = p + (p >= 0 ? z : -z);
                         wr[nn - 2] = wr[nn - 1] = x + z;
-                        if (z != 0.0) wr[nn - 1] = x - w / z;
-                        wi[nn - 2] = wi[nn - 1] = 0.0;
+                        if (z != MG_R(0.0)) wr[nn - 1] = x - w / z;
+                        wi[nn - 2] = wi[nn - 1] = MG_R(0.0);
                     } else {
                         wr[nn - 2] = wr[nn - 1] = x + p;
                         wi[nn - 2] = -z; wi[nn - 1] = z;
@@ -256,9 +260,9 @@ static int hqr(int n, double *a, double *wr, double *wi) {
                     if (its == 10 || its == 20) {
                         t += x;
                         for (i = 1; i <= nn; ++i) AH(i, i) -= x;
-                        s = fabs(AH(nn, nn - 1)) + fabs(AH(nn - 1, nn - 2));
-                        y = x = 0.75 * s;
-                        w = -0.4375 * s * s;
+                        s = mg_fabs(AH(nn, nn - 1)) + mg_fabs(AH(nn - 1, nn - 2));
+                        y = x = MG_R(0.75) * s;
+                        w = -MG_R(0.4375) * s * s;
                     }
                     ++its;
                     /* start the bulge at the largest m >= l where the fill it would make,
@@ -271,31 +275,31 @@ static int hqr(int n, double *a, double *wr, double *wi) {
                         p = (r * s - w) / AH(m + 1, m) + AH(m, m + 1);
                         q = AH(m + 1, m + 1) - z - r - s;
                         r = AH(m + 2, m + 1);
-                        s = fabs(p) + fabs(q) + fabs(r); /* scale (p, q, r) against overflow */
+                        s = mg_fabs(p) + mg_fabs(q) + mg_fabs(r); /* scale (p, q, r) against overflow */
                         p /= s; q /= s; r /= s;
                         if (m == l) break;
-                        u = fabs(AH(m, m - 1)) * (fabs(q) + fabs(r));
-                        v = fabs(p) * (fabs(AH(m - 1, m - 1)) + fabs(z) + fabs(AH(m + 1, m + 1)));
+                        u = mg_fabs(AH(m, m - 1)) * (mg_fabs(q) + mg_fabs(r));
+                        v = mg_fabs(p) * (mg_fabs(AH(m - 1, m - 1)) + mg_fabs(z) + mg_fabs(AH(m + 1, m + 1)));
                         if (u <= EPS * v) break;
                     }
                     /* entries below the subdiagonal are never zeroed during a chase; clear
                        what the last sweep left there, as the new bulge builds on zeros */
                     for (i = m + 2; i <= nn; ++i) {
-                        AH(i, i - 2) = 0.0;
-                        if (i != m + 2) AH(i, i - 3) = 0.0;
+                        AH(i, i - 2) = MG_R(0.0);
+                        if (i != m + 2) AH(i, i - 3) = MG_R(0.0);
                     }
                     /* chase: reflector k acts on rows/columns k..k+2 (k..k+1 at the end) */
                     for (k = m; k <= nn - 1; ++k) {
                         if (k != m) { /* the bulge column left by reflector k - 1 */
                             p = AH(k, k - 1);
                             q = AH(k + 1, k - 1);
-                            r = 0.0;
+                            r = MG_R(0.0);
                             if (k != nn - 1) r = AH(k + 2, k - 1);
-                            if ((x = fabs(p) + fabs(q) + fabs(r)) != 0.0) { p /= x; q /= x; r /= x; }
+                            if ((x = mg_fabs(p) + mg_fabs(q) + mg_fabs(r)) != MG_R(0.0)) { p /= x; q /= x; r /= x; }
                         }
-                        s = sqrt(p * p + q * q + r * r);
+                        s = mg_sqrt(p * p + q * q + r * r);
                         if (p < 0) s = -s;
-                        if (s != 0.0) {
+                        if (s != MG_R(0.0)) {
                             if (k == m) {
                                 if (l != m) AH(k, k - 1) = -AH(k, k - 1);
                             } else {
@@ -339,23 +343,23 @@ static int hqr(int n, double *a, double *wr, double *wi) {
  * the window l..hi, the next ones chase the bulge at (k + 1, k - 1) to the bottom.
  * Bound: `it` counts the iterations since the last deflation at hi; more than 60 n
  * gives MG_E_ITERATION. */
-static int schur(int n, const double *A, cm *T, cm *Z, double *v) {
+static int schur(int n, const mg_real *A, cm *T, cm *Z, mg_real *v) {
     int want = Z != NULL;
     int i, j, k, hi, it = 0;
-    double anorm = 0;
+    mg_real anorm = 0;
     for (i = 0; i < n * n; ++i) { T->re[i] = A[i]; T->im[i] = 0; }
     if (want) {
         for (i = 0; i < n * n; ++i) { Z->re[i] = 0; Z->im[i] = 0; }
         for (i = 0; i < n; ++i) Z->re[i + n * i] = 1;
     }
     hessenberg(n, T->re, want ? Z->re : NULL, v); /* A is real: so are H and Q */
-    for (i = 0; i < n * n; ++i) anorm = fmax(anorm, fabs(T->re[i]));
-    if (!(anorm < 1e300)) return MG_E_NONFINITE; /* overflowed in the reduction */
+    for (i = 0; i < n * n; ++i) anorm = mg_fmax(anorm, mg_fabs(T->re[i]));
+    if (!(anorm < MG_RDF(1e300, 1e30))) return MG_E_NONFINITE; /* overflowed in the reduction */
     hi = n - 1;
     while (hi > 0) { /* T[hi+1.., hi+1..] is triangular already */
         int l;
         for (l = hi; l > 0; --l) { /* l = top of the unreduced window ending at hi */
-            double s = cabs1(get(T, l, l)) + cabs1(get(T, l - 1, l - 1));
+            mg_real s = cabs1(get(T, l, l)) + cabs1(get(T, l - 1, l - 1));
             if (s == 0) s = anorm;
             if (cabs1(get(T, l, l - 1)) <= EPS * s) { T->re[l + n * (l - 1)] = 0; T->im[l + n * (l - 1)] = 0; break; }
         }
@@ -365,16 +369,16 @@ static int schur(int n, const double *A, cm *T, cm *Z, double *v) {
             cx a = get(T, hi - 1, hi - 1), b = get(T, hi - 1, hi), c = get(T, hi, hi - 1),
                d = get(T, hi, hi), mu, x, y;
             if (it % 11 == 10) { /* exceptional shift (iterations 10, 21, ...): breaks cycles */
-                mu = d; mu.r += 0.75 * cabs_(c);
+                mu = d; mu.r += MG_R(0.75) * cabs_(c);
             } else { /* Wilkinson: eigenvalue of the trailing 2x2 closer to d */
-                cx h = cscale(csub(a, d), 0.5), disc = csqrt_(cadd(cmul(h, h), cmul(b, c)));
-                cx m = cscale(cadd(a, d), 0.5), m1 = cadd(m, disc), m2 = csub(m, disc);
+                cx h = cscale(csub(a, d), MG_R(0.5)), disc = csqrt_(cadd(cmul(h, h), cmul(b, c)));
+                cx m = cscale(cadd(a, d), MG_R(0.5)), m1 = cadd(m, disc), m2 = csub(m, disc);
                 mu = cabs_(csub(m1, d)) <= cabs_(csub(m2, d)) ? m1 : m2;
             }
             x = csub(get(T, l, l), mu); /* first column of T - mu I, window rows l, l+1 */
             y = get(T, l + 1, l);
             for (k = l; k < hi; ++k) {
-                double cs;
+                mg_real cs;
                 cx sn;
                 if (k > l) { x = get(T, k, k - 1); y = get(T, k + 1, k - 1); } /* the bulge */
                 givens(x, y, &cs, &sn);
@@ -392,7 +396,7 @@ static int schur(int n, const double *A, cm *T, cm *Z, double *v) {
     for (j = 0; j < n; ++j) /* clean the strictly lower part (rounding residue only) */
         for (i = j + 1; i < n; ++i) { T->re[i + n * j] = 0; T->im[i + n * j] = 0; }
     for (i = 0; i < n * n; ++i)
-        if (!(fabs(T->re[i]) < 1e300 && fabs(T->im[i]) < 1e300)) return MG_E_NONFINITE;
+        if (!(mg_fabs(T->re[i]) < MG_RDF(1e300, 1e30) && mg_fabs(T->im[i]) < MG_RDF(1e300, 1e30))) return MG_E_NONFINITE;
     return MG_OK;
 }
 
@@ -405,7 +409,7 @@ static int schur(int n, const double *A, cm *T, cm *Z, double *v) {
 static void swap_diag(cm *T, cm *Z, int k) {
     int n = T->n;
     cx t11 = get(T, k, k), t22 = get(T, k + 1, k + 1), sn;
-    double cs;
+    mg_real cs;
     givens(get(T, k, k + 1), csub(t22, t11), &cs, &sn);
     if (k + 2 < n) rot_rows(T, k, k + 2, n - 1, cs, sn);
     if (k > 0) rot_cols(T, k, 0, k - 1, cs, sn);
@@ -417,20 +421,20 @@ static void swap_diag(cm *T, cm *Z, int k) {
 /* complex LU with partial pivoting in split storage, pivots kept as doubles (they live in
  * the double workspace); a zero pivot (an exactly singular shifted matrix in inverse
  * iteration) is replaced by tiny. The pivot search uses |re| + |im|, as LAPACK does. */
-static void clu(int n, double *Ar, double *Ai, double *piv, double tiny) {
+static void clu(int n, mg_real *Ar, mg_real *Ai, mg_real *piv, mg_real tiny) {
     int i, j, k;
     for (k = 0; k < n; ++k) {
         int p = k;
-        double best = fabs(Ar[k + n * k]) + fabs(Ai[k + n * k]);
+        mg_real best = mg_fabs(Ar[k + n * k]) + mg_fabs(Ai[k + n * k]);
         cx d;
         for (i = k + 1; i < n; ++i) {
-            double a = fabs(Ar[i + n * k]) + fabs(Ai[i + n * k]);
+            mg_real a = mg_fabs(Ar[i + n * k]) + mg_fabs(Ai[i + n * k]);
             if (a > best) { best = a; p = i; }
         }
         piv[k] = p;
         if (p != k)
             for (j = 0; j < n; ++j) {
-                double t = Ar[k + n * j]; Ar[k + n * j] = Ar[p + n * j]; Ar[p + n * j] = t;
+                mg_real t = Ar[k + n * j]; Ar[k + n * j] = Ar[p + n * j]; Ar[p + n * j] = t;
                 t = Ai[k + n * j]; Ai[k + n * j] = Ai[p + n * j]; Ai[p + n * j] = t;
             }
         if (best == 0) { Ar[k + n * k] = tiny; Ai[k + n * k] = 0; }
@@ -451,13 +455,13 @@ static void clu(int n, double *Ar, double *Ai, double *piv, double tiny) {
 }
 
 /* b <- A^-1 b from clu's factors: row swaps, unit lower solve, upper solve */
-static void clu_solve(int n, const double *Ar, const double *Ai, const double *piv,
-                      double *br, double *bi) {
+static void clu_solve(int n, const mg_real *Ar, const mg_real *Ai, const mg_real *piv,
+                      mg_real *br, mg_real *bi) {
     int i, j;
     for (i = 0; i < n; ++i) {
         int p = (int)piv[i];
         if (p != i) {
-            double t = br[i]; br[i] = br[p]; br[p] = t;
+            mg_real t = br[i]; br[i] = br[p]; br[p] = t;
             t = bi[i]; bi[i] = bi[p]; bi[p] = t;
         }
     }
@@ -496,32 +500,32 @@ static void clu_solve(int n, const double *Ar, const double *Ai, const double *p
  * eigenvector of A^T for conj(lambda).
  * Out: Qr/Qi (n x r), Yr/Yi (r x r, leading dimension r). w: 2 n^2 + 3 n + K2 + 2 K2^2
  * (K2 = KRON_MAX^2), laid out below. A conjugate pair contributes two columns. */
-static int left_subspace(int n, int m, const double *A, const double *B, const double *lr,
-                         const double *li, int r, double *Qr, double *Qi, double *Yr,
-                         double *Yi, double *w) {
+static int left_subspace(int n, int m, const mg_real *A, const mg_real *B, const mg_real *lr,
+                         const mg_real *li, int r, mg_real *Qr, mg_real *Qi, mg_real *Yr,
+                         mg_real *Yi, mg_real *w) {
     /* w = L (2 n^2: the shifted LU, later T22) | piv (n + K2: holds the n pivots, then the
        r^2 <= K2 ones) | t (2 n: A q_j) | K (2 K2^2: the Kronecker matrix) */
-    double *Lr = w, *Li = w + n * n, *piv = w + 2 * n * n, anorm = 0;
-    double *tr = piv + n + KRON_MAX * KRON_MAX, *ti = tr + n, *Kr = ti + n;
-    double *Ki = Kr + KRON_MAX * KRON_MAX * KRON_MAX * KRON_MAX;
+    mg_real *Lr = w, *Li = w + n * n, *piv = w + 2 * n * n, anorm = 0;
+    mg_real *tr = piv + n + KRON_MAX * KRON_MAX, *ti = tr + n, *Kr = ti + n;
+    mg_real *Ki = Kr + KRON_MAX * KRON_MAX * KRON_MAX * KRON_MAX;
     int i, j, k, e, it, R = r * r;
-    for (i = 0; i < n * n; ++i) anorm = fmax(anorm, fabs(A[i]));
+    for (i = 0; i < n * n; ++i) anorm = mg_fmax(anorm, mg_fabs(A[i]));
     for (e = 0; e < r; ++e) {
-        double *qr = Qr + n * e, *qi = Qi + n * e, nrm;
+        mg_real *qr = Qr + n * e, *qi = Qi + n * e, nrm;
         for (j = 0; j < n; ++j) /* A^T - conj(lambda) I */
             for (i = 0; i < n; ++i) { Lr[i + n * j] = A[j + n * i]; Li[i + n * j] = 0; }
         for (i = 0; i < n; ++i) { Lr[i + n * i] -= lr[e]; Li[i + n * i] += li[e]; }
         /* an exact zero pivot becomes eps n max|A|, the size of the rounding in lambda
            (1e-300 keeps it non-zero for A = 0) */
-        clu(n, Lr, Li, piv, EPS * anorm * n + 1e-300);
+        clu(n, Lr, Li, piv, EPS * anorm * n + MG_RDF(1e-300, 1e-30));
         /* fixed start with distinct entries, unlikely to miss the wanted eigenvector */
-        for (i = 0; i < n; ++i) { qr[i] = 1.0 / (1 + i); qi[i] = 0; }
+        for (i = 0; i < n; ++i) { qr[i] = MG_R(1.0) / (1 + i); qi[i] = 0; }
         for (it = 0; it < 3; ++it) { /* exactly 3 solves, normalised after each */
             clu_solve(n, Lr, Li, piv, qr, qi);
             nrm = 0;
             for (i = 0; i < n; ++i) nrm += qr[i] * qr[i] + qi[i] * qi[i];
-            nrm = sqrt(nrm);
-            if (!(nrm > 0 && nrm < 1e300)) return 1; /* overflow or NaN: let Schur try */
+            nrm = mg_sqrt(nrm);
+            if (!(nrm > 0 && nrm < MG_RDF(1e300, 1e30))) return 1; /* overflow or NaN: let Schur try */
             for (i = 0; i < n; ++i) { qr[i] /= nrm; qi[i] /= nrm; }
         }
         /* Gram-Schmidt against q_0..q_e-1, each projection applied twice (one pass can
@@ -544,16 +548,16 @@ static int left_subspace(int n, int m, const double *A, const double *B, const d
         }
         nrm = 0;
         for (i = 0; i < n; ++i) nrm += qr[i] * qr[i] + qi[i] * qi[i];
-        nrm = sqrt(nrm);
+        nrm = mg_sqrt(nrm);
         /* q was unit: nrm is the sine of its angle to span(q_0..q_e-1); below 1e-6 the
            basis would be ill-determined (a nearly defective unstable eigenvalue) */
-        if (!(nrm > 1e-6)) return 1;
+        if (!(nrm > MG_RDF(1e-6, 1e-3))) return 1;
         for (i = 0; i < n; ++i) { qr[i] /= nrm; qi[i] /= nrm; }
     }
     /* T22 = Q2^H A Q2 into Lr/Li (r x r, leading dimension r; the LU there is done with) */
     for (j = 0; j < r; ++j) {
         for (i = 0; i < n; ++i) { /* t = A q_j */
-            double ar = 0, ai = 0;
+            mg_real ar = 0, ai = 0;
             for (k = 0; k < n; ++k) { ar += A[i + n * k] * Qr[k + n * j]; ai += A[i + n * k] * Qi[k + n * j]; }
             tr[i] = ar; ti[i] = ai;
         }
@@ -591,7 +595,7 @@ static int left_subspace(int n, int m, const double *A, const double *B, const d
                 int l;
                 fi.r = fi.i = fj.r = fj.i = 0;
                 for (l = 0; l < n; ++l) {
-                    double b = B[l + n * k];
+                    mg_real b = B[l + n * k];
                     fi.r += Qr[l + n * i] * b; fi.i -= Qi[l + n * i] * b;
                     fj.r += Qr[l + n * j] * b; fj.i -= Qi[l + n * j] * b;
                 }
@@ -599,7 +603,7 @@ static int left_subspace(int n, int m, const double *A, const double *B, const d
             }
             Yr[i + r * j] = acc.r; Yi[i + r * j] = acc.i;
         }
-    clu(R, Kr, Ki, piv, 1e-300); /* non-singular (above): tiny only keeps cdiv defined */
+    clu(R, Kr, Ki, piv, MG_RDF(1e-300, 1e-30)); /* non-singular (above): tiny only keeps cdiv defined */
     clu_solve(R, Kr, Ki, piv, Yr, Yi); /* vec Y in place of vec(F F^H) */
     return mg_all_finite(Yr, R) && mg_all_finite(Yi, R) ? 0 : 1;
 }
@@ -612,29 +616,29 @@ size_t mg_care0_work_size(int n, int m) {
     return 14 * N * N + 6 * N + 2 * N * M + K2 + 2 * K2 * K2;
 }
 
-int mg_eigenvalues(int n, const double *A, double *wr, double *wi, double *work,
+int mg_eigenvalues(int n, const mg_real *A, mg_real *wr, mg_real *wi, mg_real *work,
                    size_t n_work) {
-    double *H = work, *v = work + (size_t)n * n;
+    mg_real *H = work, *v = work + (size_t)n * n;
     int st;
     if (n <= 0 || !A || !wr || !wi || !work) return MG_E_ARG;
     if (n_work < (size_t)n * n + n) return MG_E_WORKSPACE; /* H (n^2) | v (n) */
     if (!mg_all_finite(A, n * n)) return MG_E_NONFINITE;
-    memcpy(H, A, sizeof(double) * n * n);
+    memcpy(H, A, sizeof(mg_real) * n * n);
     hessenberg(n, H, NULL, v);
     /* computed into the workspace, copied out only on success: the real parts into v
        (free after the reduction), the imaginary parts into the last column of H, which
        hqr no longer reads by the time it writes there (see hqr) */
     if ((st = hqr(n, H, v, H + (size_t)n * (n - 1)))) return st;
-    memcpy(wr, v, sizeof(double) * n);
-    memcpy(wi, H + (size_t)n * (n - 1), sizeof(double) * n);
+    memcpy(wr, v, sizeof(mg_real) * n);
+    memcpy(wi, H + (size_t)n * (n - 1), sizeof(mg_real) * n);
     return MG_OK;
 }
 
-int mg_care0(int n, int m, const double *A, const double *B, double delta, double *P,
-             int *rank, double *work, size_t n_work) {
+int mg_care0(int n, int m, const mg_real *A, const mg_real *B, mg_real delta, mg_real *P,
+             int *rank, mg_real *work, size_t n_work) {
     cm T, Z;
-    double *v, *lr, *li, *Fr, *Fi, *Qr, *Qi, *Yr, *Yi, *Lr, *Li, *Wr, *Wi, *lw, ymax = 0;
-    int i, j, k, r, s, st, changed, fast = 0;
+    mg_real *v, *lr, *li, *Fr, *Fi, *Qr, *Qi, *Yr, *Yi, *Lr, *Li, *Wr, *Wi, *lw, ymax = 0;
+    int i, j, k, r, s, st, changed, passes = 0, fast = 0;
     if (n <= 0 || m <= 0 || !A || !B || !P || !work) return MG_E_ARG;
     if (n_work < mg_care0_work_size(n, m)) return MG_E_WORKSPACE;
     if (!mg_all_finite(A, n * n) || !mg_all_finite(B, n * m) || !mg_all_finite(&delta, 1))
@@ -652,7 +656,7 @@ int mg_care0(int n, int m, const double *A, const double *B, double delta, doubl
     /* eigenvalues first, cheaply: real Hessenberg + Francis double-shift QR (T.re holds
        the Hessenberg matrix, Z.re and Z.im receive wr and wi; both are free until the
        fallback needs them) */
-    memcpy(T.re, A, sizeof(double) * n * n);
+    memcpy(T.re, A, sizeof(mg_real) * n * n);
     hessenberg(n, T.re, NULL, v);
     if ((st = hqr(n, T.re, Z.re, Z.im))) return st;
     for (r = 0, i = 0; i < n; ++i) /* the unstable ones, Re > delta strictly */
@@ -665,8 +669,11 @@ int mg_care0(int n, int m, const double *A, const double *B, double delta, doubl
         if ((st = schur(n, A, &T, &Z, v))) return st;
         /* bubble sort on the key "unstable": each swap moves one unstable entry past one
            stable one and permutes the diagonal exactly (swap_diag), so the loop ends after
-           at most r (n - r) swaps in at most r + 1 passes; no counter needed */
+           at most r (n - r) swaps in at most r + 1 <= n + 1 passes; the pass count is
+           still checked (MG_SCHUR_ORDER_PASSES n + 1, then MG_E_ITERATION), so that even
+           a broken invariant cannot loop forever */
         do {
+            if (++passes > MG_SCHUR_ORDER_PASSES * (n + 1)) return MG_E_ITERATION;
             changed = 0;
             for (k = 0; k + 1 < n; ++k) /* T[k, k] unstable above T[k+1, k+1] stable */
                 if (T.re[k + n * k] > delta && T.re[(k + 1) * (n + 1)] <= delta) {
@@ -685,9 +692,9 @@ int mg_care0(int n, int m, const double *A, const double *B, double delta, doubl
         /* F = Z2^H B (r x m) */
         for (j = 0; j < m; ++j)
             for (i = 0; i < r; ++i) {
-                double fr = 0, fi = 0;
+                mg_real fr = 0, fi = 0;
                 for (k = 0; k < n; ++k) {
-                    double b = B[k + n * j];
+                    mg_real b = B[k + n * j];
                     fr += Qr[k + n * i] * b;
                     fi -= Qi[k + n * i] * b;
                 }
@@ -727,10 +734,10 @@ int mg_care0(int n, int m, const double *A, const double *B, double delta, doubl
        real), then Cholesky Y = L L^H; a tiny pivot = an unreachable mode */
     for (j = 0; j < r; ++j)
         for (i = 0; i <= j; ++i) {
-            double ar = 0.5 * (Yr[i + r * j] + Yr[j + r * i]), ai = 0.5 * (Yi[i + r * j] - Yi[j + r * i]);
+            mg_real ar = MG_R(0.5) * (Yr[i + r * j] + Yr[j + r * i]), ai = MG_R(0.5) * (Yi[i + r * j] - Yi[j + r * i]);
             Yr[i + r * j] = ar; Yi[i + r * j] = ai; Yr[j + r * i] = ar; Yi[j + r * i] = -ai;
         }
-    for (i = 0; i < r; ++i) ymax = fmax(ymax, Yr[i + r * i]);
+    for (i = 0; i < r; ++i) ymax = mg_fmax(ymax, Yr[i + r * i]);
     /* no positive diagonal: nothing reachable */
     if (!(ymax > 0)) return MG_E_SINGULAR;
     /* the pivots are also compared with yref = max|B|^2 / max|A|, the size of Y for a
@@ -739,19 +746,19 @@ int mg_care0(int n, int m, const double *A, const double *B, double delta, doubl
        direction. Without it a single unreachable mode (r == 1, or all r unreachable)
        passed the relative test with a rounding-level Y and gave a huge, meaningless P */
     {
-        double amax = 0, bmax = 0, yref;
-        for (i = 0; i < n * n; ++i) amax = fmax(amax, fabs(A[i]));
-        for (i = 0; i < n * m; ++i) bmax = fmax(bmax, fabs(B[i]));
+        mg_real amax = 0, bmax = 0, yref;
+        for (i = 0; i < n * n; ++i) amax = mg_fmax(amax, mg_fabs(A[i]));
+        for (i = 0; i < n * m; ++i) bmax = mg_fmax(bmax, mg_fabs(B[i]));
         yref = bmax / amax * bmax; /* amax > 0: A has an eigenvalue with Re > delta */
-        if (yref > ymax) ymax = fmin(yref, 1e300);
+        if (yref > ymax) ymax = mg_fmin(yref, MG_RDF(1e300, 1e30));
     }
     for (j = 0; j < r; ++j) {
-        double d = Yr[j + r * j];
+        mg_real d = Yr[j + r * j];
         for (k = 0; k < j; ++k) d -= Lr[j + r * k] * Lr[j + r * k] + Li[j + r * k] * Li[j + r * k];
         /* relative pivot test: below 1e-13 max(max Y_ii, yref), P ~ Y^-1 would amplify
            rounding by more than 1e13 along an (almost) unreachable unstable direction */
-        if (!(d > 1e-13 * ymax)) return MG_E_SINGULAR;
-        d = sqrt(d);
+        if (!(d > MG_RDF(1e-13, 1e-5) * ymax)) return MG_E_SINGULAR;
+        d = mg_sqrt(d);
         Lr[j + r * j] = d; Li[j + r * j] = 0;
         for (i = j + 1; i < r; ++i) {
             cx acc;
@@ -783,13 +790,13 @@ int mg_care0(int n, int m, const double *A, const double *B, double delta, doubl
        computed and mirrored so P is exactly symmetric; copied out only if finite */
     for (j = 0; j < n; ++j)
         for (i = j; i < n; ++i) {
-            double acc = 0;
+            mg_real acc = 0;
             for (k = 0; k < r; ++k)
                 acc += Wr[i + n * k] * Wr[j + n * k] + Wi[i + n * k] * Wi[j + n * k];
             Yr[i + n * j] = Yr[j + n * i] = acc;
         }
     if (!mg_all_finite(Yr, n * n)) return MG_E_DIVERGED;
-    memcpy(P, Yr, sizeof(double) * n * n);
+    memcpy(P, Yr, sizeof(mg_real) * n * n);
     if (rank) *rank = r; /* outputs written only here, on success */
     return MG_OK;
 }

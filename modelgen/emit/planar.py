@@ -13,9 +13,10 @@ from modelgen import __version__
 from modelgen.description.spec import Robot
 from modelgen.emit.common import environment, casadi_sources
 from modelgen.emit.folder import MANIFEST, manifest, write
+from modelgen.emit.precision import selftest_float
+from modelgen.emit import package
 from modelgen.planar.chain import derive
 from modelgen.planar.functions import FUNCTIONS, SplitFunction, functions
-from modelgen.resources import RUNTIME
 from modelgen.symbolic import GenFunction
 
 _SIZES = ("arg", "res", "iw", "w")
@@ -72,30 +73,38 @@ def _wrapper(g: SplitFunction) -> dict:
                 n_r=max(len(c["outs"]) for c in calls))
 
 
-def render(robot: Robot) -> dict[str, bytes]:
-    """All files of the output folder, name -> bytes (deterministic)."""
+def render(robot: Robot, real: str = "double") -> dict[str, bytes]:
+    """All files of the output folder, name -> bytes (deterministic); real "float" for a
+    single-precision folder (modelgen.emit.precision)."""
     dv = derive(robot)
     fns = functions(robot)
     m = robot.cname
-    files = casadi_sources(m, _emitted(fns))
+    files = casadi_sources(m, _emitted(fns), real)
     sizes = {g.slot: _sizes(g) for g in fns}
     split = {g.slot: g for g in fns if isinstance(g, SplitFunction)}
     ctx = dict(robot=robot, m=m, M=m.upper(), fns=fns, slots=FUNCTIONS,
                present={g.slot: g for g in fns}, K=dv.K, D=dv.D, version=__version__,
                armature=[b.armature for b in robot.bodies], sizes=sizes, split=split,
                wrappers={s: _wrapper(g) for s, g in split.items()},
-               sz={k: max(v[k] for v in sizes.values()) for k in _SIZES})
-    env = environment()
-    for tpl, name in (("model.h.j2", f"{m}_model.h"), ("model.c.j2", f"{m}_model.c"),
+               sz={k: max(v[k] for v in sizes.values()) for k in _SIZES}, real=real)
+    env = environment(real)
+    files.update(package.runtime_files("planar"))   # the folder builds lib<m>.a on its own
+    files[f"{m}_model.c"] = env.get_template("model.c.j2").render(**ctx).encode()
+    ctx.update(package.context(m, "planar", files, __version__, ctx.get("real", "double")))
+    for tpl, name in (("model.h.j2", f"{m}_model.h"),
                       ("selftest.c.j2", f"{m}_selftest.c"), ("Makefile.j2", "Makefile"),
                       ("CMakeLists.txt.j2", "CMakeLists.txt")):
         files[name] = env.get_template(tpl).render(**ctx).encode()
-    files["mg_model.h"] = (RUNTIME / "mg_model.h").read_bytes()
+    if real == "float":
+        st = f"{m}_selftest.c"
+        files[st] = selftest_float(files[st].decode()).encode()
+    files.update(package.render(env, ctx))
     files[MANIFEST] = manifest(files)
     return files
 
 
-def generate(robot: Robot, dest: Path, force: bool = False) -> dict[str, bytes]:
-    files = render(robot)
+def generate(robot: Robot, dest: Path, force: bool = False,
+             real: str = "double") -> dict[str, bytes]:
+    files = render(robot, real)
     write(files, dest, force)
     return files

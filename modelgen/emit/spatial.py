@@ -8,7 +8,7 @@ from modelgen import __version__
 from modelgen.description.urdf import RigidArm
 from modelgen.emit.common import casadi_sources, environment
 from modelgen.emit.folder import MANIFEST, manifest, write
-from modelgen.resources import RUNTIME
+from modelgen.emit import package
 from modelgen.spatial.model import SLOTS, chain, functions
 
 
@@ -24,13 +24,15 @@ def render(arm: RigidArm, mass: str = "crba", inverse: str = "rnea") -> dict:
                sz={k: max(int(getattr(g.fn, f"sz_{k}")()) for g in fns)
                    for k in ("arg", "res", "iw", "w")})
     env = environment()
-    for tpl, name in (("rigid_model.h.j2", f"{m}_model.h"), ("rigid_model.c.j2", f"{m}_model.c"),
+    files.update(package.runtime_files("spatial"))   # the folder builds lib<m>.a on its own
+    files[f"{m}_model.c"] = env.get_template("rigid_model.c.j2").render(**ctx).encode()
+    ctx.update(package.context(m, "spatial", files, __version__, ctx.get("real", "double")))
+    for tpl, name in (("rigid_model.h.j2", f"{m}_model.h"),
                       ("rigid_selftest.c.j2", f"{m}_selftest.c"),
                       ("rigid_Makefile.j2", "Makefile"),
                       ("CMakeLists.txt.j2", "CMakeLists.txt")):
         files[name] = env.get_template(tpl).render(**ctx).encode()
-    for h in ("mg_model.h", "mg_rigid_model.h"):
-        files[h] = (RUNTIME / h).read_bytes()
+    files.update(package.render(env, ctx))
     files[MANIFEST] = manifest(files)
     return files
 
