@@ -4,8 +4,8 @@ import ast
 from pathlib import Path
 
 PKG = Path(__file__).resolve().parent.parent / "modelgen"
-LAYERS = {"resources": 0, "description": 0, "symbolic": 1, "planar": 2, "spatial": 2,
-          "emit": 3, "native": 4, "checks": 5, "studies": 6, "cli": 7, "__init__": 0,
+LAYERS = {"resources": 0, "description": 0, "symbolic": 1, "dynamics": 1, "planar": 2, "spatial": 2,
+          "emit": 3, "native": 4, "checks": 5, "fmi": 5, "studies": 6, "embedded": 6, "cli": 7, "__init__": 0,
           "__main__": 7}
 
 
@@ -49,3 +49,14 @@ def test_every_subpackage_has_a_layer():
     for d in PKG.iterdir():
         if d.is_dir() and (d / "__init__.py").exists():
             assert d.name in LAYERS, d.name
+
+
+def test_every_subpackage_ships_in_the_wheel():
+    """A subpackage missing from pyproject's explicit package list would be absent from
+    the wheel: the checkout works, an installed modelgen fails on import."""
+    import tomllib
+    listed = set(tomllib.loads((PKG.parent / "pyproject.toml").read_text())
+                 ["tool"]["setuptools"]["packages"])
+    found = {"modelgen." + ".".join(d.relative_to(PKG).parts)
+             for d in PKG.rglob("*") if d.is_dir() and (d / "__init__.py").exists()}
+    assert found - listed == set(), f"add to [tool.setuptools] packages: {sorted(found - listed)}"

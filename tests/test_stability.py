@@ -325,3 +325,108 @@ def test_joint_damping_does_not_enter():
         a = st.eigenvalues(r, th, 0.7, LAM, D_ff(0.005, joint_damping=0.0))
         b = st.eigenvalues(r, th, 0.7, LAM, D_ff(0.005, joint_damping=2.0))
         assert _match(a, b) <= 1e-9 * np.abs(a).max()
+
+
+# ------------------------------------------------------------ the reduced, batched scan
+# (issue 13: the 201 x 201 map). Scans at rest test the zero dynamics
+# M~(mu) qe'' + D~(mu) qe' + K_ee qe = 0 (2 n_e states) with the C runtime's batched
+# eigenvalues, close calls on the full A~_mu; the former path (reduced=False) is the
+# reference: the same decisions, hence the same maps, bit for bit.
+
+def _coupled():
+    D = D_ff(0.005)
+    D[3, 0] = D[0, 3] = 0.02            # a D_e_theta block: the D~ = D_ee - mu D_e_theta R term
+    return D
+
+
+def _reduced_spectrum(r, th, mu, D):
+    mdl = st._model(r)
+    M, J = st._eval_rest(mdl, np.atleast_2d(th))
+    rd = st._freeze(mdl, M, J, D).red
+    ne = mdl.ne
+    Mt = rd.Mee[0] - mu * rd.MR[0]
+    Dt = rd.Dee - mu * rd.DR[0]
+    Z = np.block([[np.zeros((ne, ne)), np.eye(ne)], [-np.linalg.solve(Mt, rd.Kee),
+                                                     -np.linalg.solve(Mt, Dt)]])
+    return np.linalg.eigvals(Z)
+
+
+@pytest.mark.parametrize("D", [D_ff(0.005), D_ff(0.001), _coupled(),
+                               damping(robot(), d=0.0, zeta=0.05, joint_damping=0.01)],
+                         ids=["d0.005", "d0.001", "coupled", "zeta"])
+@pytest.mark.parametrize("mu", [0.0, 0.5, 0.9])
+def test_reduced_zero_dynamics_are_the_spectrum_of_A_tilde(D, mu):
+    """The 2 n_e eigenvalues of the reduced companion matrix are those of the full Ã_μ
+    other than its N at −λ (to rounding relative to the spectral radius)."""
+    r = robot()
+    for th in _configs(seed=3, k=4):
+        full = st.eigenvalues(r, th, mu, LAM, D)
+        rest = full[np.argsort(np.abs(full + LAM))][r.n_joints:]
+        red = _reduced_spectrum(r, th, mu, D)
+        assert _match(red, rest) <= 1e-8 * np.abs(full).max()
+
+
+@pytest.mark.parametrize("D,lam", [(D_ff(0.005), LAM), (D_ff(0.0005), 10.0), (_coupled(), LAM),
+                                   (damping(robot(), d=0.0, zeta=0.02, joint_damping=0.0),
+                                    LAM)], ids=["d0.005", "d0.0005", "coupled", "zeta"])
+def test_map_equals_the_former_full_path(D, lam):
+    r = robot()
+    g = np.linspace(-3, 3, 13)          # includes theta2 = 0 (singular) and near-singular rows
+    new = st.stability_map(r, lam, D, g, g, n_grid=41)
+    old = st.stability_map(r, lam, D, g, g, n_grid=41, reduced=False)
+    assert np.array_equal(new.mu_max, old.mu_max)
+    assert np.array_equal(new.n_intervals, old.n_intervals)
+    assert np.array_equal(np.isnan(new.mu_top), np.isnan(old.mu_top))
+    assert new.intervals == old.intervals
+    numpy_eig = st.stability_map(r, lam, D, g, g, n_grid=41, native=False)
+    assert numpy_eig.intervals == old.intervals
+
+
+def test_mu_max_equals_the_former_full_path():
+    r = robot()
+    for D in (D_ff(0.001), D_ff(0.03), _coupled()):
+        for th in list(_configs(seed=5, k=5)) + [TH65, [0, 1e-7, 0.3]]:
+            a = st.mu_max(r, th, LAM, D)
+            b = st.mu_max(r, th, LAM, D, reduced=False)
+            assert a == b
+
+
+def test_native_eigenvalues_against_numpy():
+    r = robot()
+    eig = st.native_eigenvalues(r)
+    assert eig is not None
+    rng = np.random.default_rng(7)
+    A = rng.normal(size=(50, 8, 8))
+    A[:10] = np.triu(A[:10])                    # real eigenvalues on the diagonal
+    w, status = eig(A)
+    assert (status == 0).all()
+    for a, wk in zip(A, w):
+        ref = np.linalg.eigvals(a)
+        assert _match(wk, ref) <= 1e-12 * max(1.0, np.abs(ref).max()) * 100
+    bad = A[:2].copy()
+    bad[1, 0, 0] = np.nan
+    w, status = eig(bad)
+    assert status[0] == 0 and status[1] != 0 and np.isnan(w[1]).all()
+
+
+def test_cond_below_is_numpys_decision():
+    rng = np.random.default_rng(11)
+    d = rng.normal(size=(400, 3, 3))
+    # near the limit: singular values 1 and 1e-12 * (0.2 ... 5)
+    U, _, Vt = np.linalg.svd(rng.normal(size=(200, 3, 3)))
+    s = np.stack([np.ones(200), np.ones(200), 1.0 / (st.MAX_COND * np.geomspace(0.2, 5, 200))], 1)
+    d = np.concatenate([d, U * s[:, None, :] @ Vt, np.zeros((1, 3, 3))])
+    assert np.array_equal(st._cond_below(d, st.MAX_COND), np.linalg.cond(d) < st.MAX_COND)
+
+
+def test_rest_stability_matches_one_by_one():
+    r = robot()
+    ths = np.vstack([_configs(seed=2, k=8), [[0, 0, 0.5]], [TH65]])
+    for mu, D in ((0.7, D_ff(0.005)), (0.999, D_ff(0.005)), (0.5, D_ff(0.0))):
+        got = st.rest_stability(r, ths, mu, LAM, D)
+        for th, g in zip(ths, got):
+            try:
+                want = st.is_stable(st.eigenvalues(r, th, mu, LAM, D))
+            except np.linalg.LinAlgError:
+                want = False
+            assert g == want

@@ -114,6 +114,14 @@ def closed_form_ik(robot: Robot):
     return p, branch, ca.vertcat(*th), ok
 
 
+@lru_cache(maxsize=32)
+def _closed_form_fn(robot: Robot):
+    """closed_form_ik as one CasADi Function, built once per robot (ik is called per
+    sample along a path by the studies)."""
+    ps, bs, th, ok = closed_form_ik(robot)
+    return ca.Function("ik", [ps, bs], [th, ok])
+
+
 # ------------------------------------------------------------------ workspace
 
 def _annulus(links) -> tuple[float, float]:
@@ -206,8 +214,7 @@ def ik(robot: Robot, p, branch: float | None = None, guess=None, fk=None, jac=No
     if has_closed_form(robot):
         if branch is None:
             branch = -1.0 if (guess is not None and N >= 2 and np.sin(guess[1]) < 0) else 1.0
-        ps, bs, th, ok = closed_form_ik(robot)
-        th, ok = ca.Function("ik", [ps, bs], [th, ok])(p, branch)
+        th, ok = _closed_form_fn(robot)(p, branch)
         if float(ok) != 1:
             raise Unreachable(f"{robot.name}: target {p.tolist()} is outside the workspace "
                               f"(wrist at distance beyond |L1 +- L2|)")

@@ -40,6 +40,23 @@ Everything numeric is batched with numpy: M and J come from the model's CasADi F
 evaluated with `Function.map` over all configurations at once, and the eigenvalues of
 all (configuration, μ) pairs of one scan or bisection step are computed in one
 `numpy.linalg.eigvals` call.
+
+Scans at rest (μ_max, maps) use the zero dynamics directly instead of all of Ã_μ: on
+the invariant subspace J_μ v = 0 (the kernel of the left eigenvectors [J_μ, 0]) the
+velocity is v = T v_e with T = [−μ J_θ⁻¹ J_e; I], and the elastic rows of the equations
+of motion, where the torque does not enter, give
+
+    M̃(μ) q̈_e + D̃(μ) q̇_e + K_ee q_e = 0,   M̃ = M_ee − μ M_eθ J_θ⁻¹ J_e,
+                                             D̃ = D_ee − μ D_eθ J_θ⁻¹ J_e,
+
+a 2 n_e × 2 n_e companion matrix whose eigenvalues are the 2 n_e zero dynamics of Ã_μ
+(the other N are exactly −λ). The Hurwitz test is applied to those plus −λ, the same
+test on the same spectrum; only the rounding differs. Where that decision is close
+(largest real part within `GUARD` · max(1, ρ) of the margin), where d_μ counts as
+singular, and where J_θ is ill-conditioned (cond > `REDUCE_COND`), the pair is decided
+on the full Ã_μ, so the decisions are the full Ã_μ's unless an eigenvalue's rounding
+error exceeds GUARD · ρ (tests/test_stability.py compares maps and μ_max with the full
+path). Redundant robots and states away from rest always use the full Ã_μ.
 """
 from __future__ import annotations
 
@@ -60,6 +77,8 @@ from modelgen.description.spec import Robot
 REL_MARGIN = 1e-9     # Hurwitz margin, relative to max(1, spectral radius)
 MAX_COND = 1e12       # d_μ with a larger condition number counts as singular
 _CHUNK = 20000        # (configuration, μ) pairs per batched eigenvalue call
+REDUCE_COND = 1e6     # J_θ better conditioned than this: the reduced zero dynamics
+GUARD = 1e-7          # reduced decisions this close (relative) to the margin: full Ã_μ
 
 
 # ------------------------------------------------------------ model evaluation
@@ -93,9 +112,22 @@ def _eval_rest(mdl: _Model, thetas: np.ndarray):
         M = np.array(fm(Q))[None]
         J = np.array(fj(Q))[None]
     else:
-        M = np.array(fm.map(B)(Q)).reshape(n, B, n).transpose(1, 0, 2)
-        J = np.array(fj.map(B)(Q)).reshape(-1, B, n).transpose(1, 0, 2)
+        M = np.array(_mapped(fm, B)(Q)).reshape(n, B, n).transpose(1, 0, 2)
+        J = np.array(_mapped(fj, B)(Q)).reshape(-1, B, n).transpose(1, 0, 2)
     return M, J
+
+
+_MAPS: dict = {}
+
+
+def _mapped(fn, B: int):
+    """fn.map(B), made once per (function, B): building a map costs milliseconds."""
+    key = (id(fn), B)
+    if key not in _MAPS:
+        if len(_MAPS) > 64:
+            _MAPS.clear()
+        _MAPS[key] = (fn, fn.map(B))     # fn kept alive with its id
+    return _MAPS[key][1]
 
 
 @dataclass
@@ -108,13 +140,58 @@ class _Frozen:
     Jd: np.ndarray      # J̇ (matrix)                  (B, N, n)
     N: int
     ne: int
+    red: "_Reduced | None" = None   # at rest, square: the zero dynamics' own matrices
 
     def take(self, idx):
         return _Frozen(self.G[idx], self.P[idx], self.Q[idx], self.J[idx], self.Jd[idx],
-                       self.N, self.ne)
+                       self.N, self.ne, None if self.red is None else self.red.take(idx))
 
 
-def _freeze(mdl: _Model, M, J, D_ff, Ccor=None, Jdot=None) -> _Frozen:
+@dataclass
+class _Reduced:
+    """M̃(μ) = Mee − μ MeT R, D̃(μ) = Dee − μ DeT R with R = J_θ⁻¹ J_e (module
+    docstring), d_μ = d0 + μ d1; `good`: J_θ finite and conditioned below REDUCE_COND."""
+    Mee: np.ndarray     # (B, n_e, n_e)
+    MR: np.ndarray      # M_eθ R (B, n_e, n_e)
+    DR: np.ndarray      # D_eθ R (B, n_e, n_e)
+    d0: np.ndarray      # J_θ (M⁻¹B)_θ (B, N, N)
+    d1: np.ndarray      # J_e (M⁻¹B)_e (B, N, N)
+    good: np.ndarray    # (B,)
+    Dee: np.ndarray     # (n_e, n_e)
+    Kee: np.ndarray     # (n_e, n_e)
+    eig: object = None  # batched eigenvalues (B x n x n -> values, status); None: numpy
+
+    def take(self, idx):
+        return _Reduced(self.Mee[idx], self.MR[idx], self.DR[idx], self.d0[idx],
+                        self.d1[idx], self.good[idx], self.Dee, self.Kee, self.eig)
+
+
+def native_eigenvalues(robot: Robot):
+    """The C runtime's batched eigenvalues (mg_eigbatch.h, through the robot's cached
+    runtime build), or None where nothing can be compiled (numpy is used then)."""
+    try:
+        from modelgen.native.runtime import Runtime
+        return Runtime(robot).eigenvalues_batch
+    except Exception:               # no compiler, unwritable cache: numpy instead
+        return None
+
+
+def _reduce(mdl: _Model, M, J, D_ff, G) -> _Reduced:
+    N = mdl.N
+    Jt, Je = J[:, :, :N], J[:, :, N:]
+    good = np.isfinite(Jt).all(axis=(1, 2)) & np.isfinite(Je).all(axis=(1, 2))
+    cond = np.full(len(J), np.inf)
+    cond[good] = np.linalg.cond(Jt[good])
+    good &= cond < REDUCE_COND
+    R = np.zeros(Je.shape)
+    if good.any():
+        R[good] = np.linalg.solve(Jt[good], Je[good])
+    return _Reduced(M[:, N:, N:], M[:, N:, :N] @ R, D_ff[N:, :N] @ R,
+                    Jt @ G[:, :N, :], Je @ G[:, N:, :], good, D_ff[N:, N:],
+                    mdl.K[N:, N:])
+
+
+def _freeze(mdl: _Model, M, J, D_ff, Ccor=None, Jdot=None, reduce=True) -> _Frozen:
     D_ff = np.asarray(D_ff, dtype=float)
     if D_ff.shape != (mdl.n, mdl.n):
         raise ValueError(f"D_ff must be {mdl.n} x {mdl.n}, got {D_ff.shape}")
@@ -124,7 +201,10 @@ def _freeze(mdl: _Model, M, J, D_ff, Ccor=None, Jdot=None) -> _Frozen:
     P = Minv @ Dc
     Q = Minv @ mdl.K[:, mdl.N:]
     Jd = np.zeros_like(J) if Jdot is None else np.broadcast_to(Jdot, J.shape)
-    return _Frozen(G, P, Q, J, Jd, mdl.N, mdl.ne)
+    red = None
+    if reduce and Ccor is None and Jdot is None and J.shape[1] == mdl.N and mdl.ne > 0:
+        red = _reduce(mdl, M, J, D_ff, G)
+    return _Frozen(G, P, Q, J, Jd, mdl.N, mdl.ne, red)
 
 
 def _atilde(fz: _Frozen, mu: np.ndarray, lambda_: float):
@@ -231,12 +311,85 @@ def _hurwitz(ev: np.ndarray) -> np.ndarray:
         return np.isfinite(smax) & (smax < -delta)
 
 
-def _stable_pairs(fz: _Frozen, idx: np.ndarray, mu: np.ndarray, lambda_: float) -> np.ndarray:
-    """Stability of (configuration idx[k], μ[k]) pairs, chunked."""
+def _cond_below(d: np.ndarray, limit: float) -> np.ndarray:
+    """cond_2(d_k) < limit for a stack of square matrices, as np.linalg.cond decides it,
+    mostly without an SVD: cond_1 = |d|_1 |d^-1|_1 lies within a factor m (the size) of
+    cond_2, so only the matrices whose cond_1 falls in [limit / m, limit m] need it."""
+    m = d.shape[1]
+    try:
+        di = np.linalg.inv(d)
+    except np.linalg.LinAlgError:           # an exactly singular one in the stack
+        return np.linalg.cond(d) < limit
+    with np.errstate(invalid="ignore", over="ignore"):
+        c1 = np.abs(d).sum(axis=1).max(axis=1) * np.abs(di).sum(axis=1).max(axis=1)
+    out = np.isfinite(c1) & (c1 * m < limit)
+    unsure = ~out & ~(c1 / m >= limit)
+    if unsure.any():
+        out[unsure] = np.linalg.cond(d[unsure]) < limit
+    return out
+
+
+def _stable_reduced(fz: _Frozen, idx: np.ndarray, mu: np.ndarray,
+                    lambda_: float) -> np.ndarray:
+    """The Hurwitz test of Ã_μ at rest for the pairs (configuration idx[k], μ[k]) from the
+    zero dynamics (module docstring); configurations whose J_θ is ill-conditioned, and
+    close calls, go through the full Ã_μ."""
+    rd, N, ne = fz.red, fz.N, fz.ne
+    B = len(idx)
+    mu = np.broadcast_to(np.asarray(mu, dtype=float), (B,))
+    out = np.zeros(B, dtype=bool)
+    good = rd.good[idx]
+    g = np.nonzero(good)[0]
+    bad = np.nonzero(~good)[0]
+    if bad.size:
+        out[bad] = _hurwitz(_spectra(fz.take(idx[bad]), mu[bad], lambda_))
+    if not g.size:
+        return out
+    ig = idx[g]
+    m = mu[g][:, None, None]
+    d = rd.d0[ig] + m * rd.d1[ig]
+    ok = np.isfinite(d).all(axis=(1, 2))
+    ok[ok] = _cond_below(d[ok], MAX_COND)
+    Mt = rd.Mee[ig] - m * rd.MR[ig]
+    rhs = np.concatenate([np.broadcast_to(rd.Kee, Mt.shape), rd.Dee - m * rd.DR[ig]], axis=2)
+    Z = np.zeros((g.size, 2 * ne, 2 * ne))
+    Z[:, :ne, ne:] = np.eye(ne)
+    if ok.any():
+        Z[ok, ne:, :] = -np.linalg.solve(Mt[ok], rhs[ok])
+    ok &= np.isfinite(Z).all(axis=(1, 2))
+    ev = np.full((g.size, 2 * ne + N), np.nan + 0j)
+    ev[:, 2 * ne:] = -lambda_
+    if ok.any() and rd.eig is not None:
+        w, st = rd.eig(Z[ok])
+        ev[ok, :2 * ne] = w
+        ok[np.nonzero(ok)[0][st != 0]] = False      # not converged: the full Ã_μ decides
+    elif ok.any():
+        ev[ok, :2 * ne] = np.linalg.eigvals(Z[ok])
+    out[g] = _hurwitz(ev)
+    # decided again on the full Ã_μ: where d_μ counted as singular, and where the largest
+    # real part lies within GUARD of the stability margin (there the two roundings could
+    # decide differently); so the decisions are the full Ã_μ's
+    with np.errstate(invalid="ignore"):
+        rho = np.maximum(1.0, np.max(np.abs(ev), axis=1))
+        near = np.abs(np.max(ev.real, axis=1) + REL_MARGIN * rho) <= GUARD * rho
+    again = g[~ok | near]
+    if again.size:
+        out[again] = _hurwitz(_spectra(fz.take(idx[again]), mu[again], lambda_))
+    return out
+
+
+def _stable_pairs(fz: _Frozen, idx: np.ndarray, mu: np.ndarray, lambda_: float,
+                  reduced: bool = True) -> np.ndarray:
+    """Stability of (configuration idx[k], μ[k]) pairs, chunked. `reduced` (at rest, as
+    many outputs as joints): from the zero dynamics; False: from all of Ã_μ (the former
+    path, kept as the reference of tests/test_stability.py)."""
     out = np.zeros(len(idx), dtype=bool)
     for a in range(0, len(idx), _CHUNK):
         sl = slice(a, a + _CHUNK)
-        out[sl] = _hurwitz(_spectra(fz.take(idx[sl]), mu[sl], lambda_))
+        if reduced and fz.red is not None:
+            out[sl] = _stable_reduced(fz, idx[sl], mu[sl], lambda_)
+        else:
+            out[sl] = _hurwitz(_spectra(fz.take(idx[sl]), mu[sl], lambda_))
     return out
 
 
@@ -343,14 +496,14 @@ def _mu_grid(mu_hi: float, n_grid: int) -> np.ndarray:
     return np.linspace(0.0, mu_hi, n_grid)
 
 
-def _scan_batch(fz: _Frozen, lambda_: float, mus: np.ndarray, tol: float):
+def _scan_batch(fz: _Frozen, lambda_: float, mus: np.ndarray, tol: float, reduced=True):
     """Scan every configuration of fz on the μ grid and bisect every boundary.
 
     Returns a list (per configuration) of interval lists [(lo, hi), ...].
     """
     B, G = fz.J.shape[0], mus.size
     idx = np.repeat(np.arange(B), G)
-    st = _stable_pairs(fz, idx, np.tile(mus, B), lambda_).reshape(B, G)
+    st = _stable_pairs(fz, idx, np.tile(mus, B), lambda_, reduced).reshape(B, G)
     # boundaries between grid points k and k+1
     cb, kb = np.nonzero(st[:, 1:] != st[:, :-1])
     lo_stable = st[cb, kb]                                # stable side is the lower point
@@ -359,7 +512,7 @@ def _scan_batch(fz: _Frozen, lambda_: float, mus: np.ndarray, tol: float):
     n_iter = max(0, math.ceil(math.log2((mus[1] - mus[0]) / tol))) if len(cb) else 0
     for _ in range(n_iter):
         mid = 0.5 * (s_pt + u_pt)
-        ok = _stable_pairs(fz, cb, mid, lambda_)
+        ok = _stable_pairs(fz, cb, mid, lambda_, reduced)
         s_pt = np.where(ok, mid, s_pt)
         u_pt = np.where(ok, u_pt, mid)
     out = []
@@ -385,7 +538,7 @@ def _summary(iv):
 
 
 def mu_max(robot: Robot, theta, lambda_: float, D_ff, tol: float = 1e-4, mu_hi: float = 1.0,
-           n_grid: int = 201) -> MuScan:
+           n_grid: int = 201, reduced: bool = True) -> MuScan:
     """Stable μ-intervals and μ_max of the modified-tip inverse at θ, at rest.
 
     μ is scanned on `n_grid` equally spaced points of [0, mu_hi] (both directions of the
@@ -394,7 +547,7 @@ def mu_max(robot: Robot, theta, lambda_: float, D_ff, tol: float = 1e-4, mu_hi: 
     """
     mus = _mu_grid(mu_hi, n_grid)
     fz = _frozen_at(robot, theta, D_ff)
-    iv = _scan_batch(fz, lambda_, mus, tol)[0]
+    iv = _scan_batch(fz, lambda_, mus, tol, reduced)[0]
     mmax, mtop = _summary(iv)
     return MuScan(tuple(float(t) for t in np.ravel(theta)), float(lambda_), float(mu_hi),
                   float(tol), tuple(iv), mmax, mtop)
@@ -453,12 +606,17 @@ class StabilityMap:
 def stability_map(robot: Robot, lambda_: float, D_ff, theta2_grid, theta3_grid,
                   theta1: float = 0.0, tol: float = 1e-4, mu_hi: float = 1.0,
                   n_grid: int = 101, label: str | None = None,
-                  progress=None) -> StabilityMap:
+                  progress=None, reduced: bool = True, native: bool = True) -> StabilityMap:
     """μ_max (and the other MuScan summaries) at every (θ2, θ3) of the grid, at rest.
 
     Joints beyond the third are held at 0. The robot needs at least three joints.
     `progress(done_rows, total_rows)`, if given, is called as θ2 rows are finished
     (the rows are scanned in batches; the result does not depend on the batching).
+    `reduced=False` tests stability on all of Ã_μ instead of the zero dynamics (the
+    former path; the same maps up to decisions within rounding of a boundary).
+    `native` (default): the zero dynamics' eigenvalues by the C runtime's batched
+    Hessenberg + QR (mg_eigbatch.h; the robot's runtime is built once, cached) instead
+    of numpy's; close calls are decided on the full Ã_μ by numpy either way.
     """
     t0 = time.perf_counter()
     if robot.n_joints < 3:
@@ -472,12 +630,16 @@ def stability_map(robot: Robot, lambda_: float, D_ff, theta2_grid, theta3_grid,
     th = np.zeros((T2.size, mdl.N))
     th[:, 0], th[:, 1], th[:, 2] = theta1, T2.ravel(), T3.ravel()
     mus = _mu_grid(mu_hi, n_grid)
+    eig = native_eigenvalues(robot) if native and reduced else None
     rows = max(1, _CHUNK // max(1, t3.size * n_grid))   # θ2 rows per batch
     ivs = []
     for r0 in range(0, t2.size, rows):
         sl = slice(r0 * t3.size, min(t2.size, r0 + rows) * t3.size)
         M, J = _eval_rest(mdl, th[sl])
-        ivs += _scan_batch(_freeze(mdl, M, J, D_ff), lambda_, mus, tol)
+        fz = _freeze(mdl, M, J, D_ff)
+        if fz.red is not None:
+            fz.red.eig = eig
+        ivs += _scan_batch(fz, lambda_, mus, tol, reduced)
         if progress:
             progress(min(t2.size, r0 + rows), t2.size)
     summ = np.array([_summary(iv) for iv in ivs]).reshape(T2.shape + (2,))
@@ -544,3 +706,32 @@ def write_map(result: StabilityMap, out_dir) -> tuple[Path, Path]:
     finally:
         plt.close(fig)
     return csv_path, png_path
+
+
+# ------------------------------------------------------------ many configurations at once
+
+_REST: dict = {}     # (id(robot), thetas, D_ff) -> (robot, frozen matrices): paths run after run
+
+
+def rest_stability(robot: Robot, thetas, mu: float, lambda_: float, D_ff,
+                   eig=None) -> np.ndarray:
+    """Whether Ã_μ at rest passes `is_stable` at each configuration of `thetas` (B x N);
+    False also where d_μ is singular (where `eigenvalues` would raise). One batch, the
+    decisions of the scans (`_stable_pairs`: the zero dynamics, close calls on the full
+    Ã_μ), for studies/simulate.check_zero_dynamics along a path. `eig`: a batched
+    eigenvalue function (`native_eigenvalues`), else numpy's. The matrices of a path are
+    kept (per robot, configurations and D_ff) for the next call, which may change μ."""
+    thetas = np.atleast_2d(np.asarray(thetas, dtype=float))
+    D_ff = np.asarray(D_ff, dtype=float)
+    key = (id(robot), thetas.tobytes(), D_ff.tobytes())
+    hit = _REST.get(key)
+    if hit is None or hit[0] is not robot:
+        mdl = _model(robot)
+        if len(_REST) > 64:
+            _REST.clear()
+        hit = _REST[key] = (robot, _freeze(mdl, *_eval_rest(mdl, thetas), D_ff))
+    fz = hit[1]
+    if fz.red is not None:
+        fz.red.eig = eig
+    B = len(thetas)
+    return _stable_pairs(fz, np.arange(B), np.full(B, float(mu)), lambda_)

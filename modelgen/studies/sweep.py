@@ -1,0 +1,517 @@
+"""`modelgen sweep SPEC.toml --out DIR`: a design of simulate runs on Dask (docs/sweeps.md).
+
+The driver (this process) reads and checks the spec (modelgen.studies.sweep_spec), makes
+the list of points, cuts it into chunks of `chunk` points and submits one task per chunk
+that is not yet on disk: to an embedded `distributed.LocalCluster` (processes, one
+thread each) by default, to an existing scheduler with `--scheduler`, or run in this
+process with `--workers 0`. A task is `run_chunk(points)`: each worker process loads
+every robot's C runtime once (the per-process caches below; the shared library itself
+comes from the build cache, which the driver fills before submitting), runs its points
+and returns one row per point. The driver writes each finished chunk as one Parquet
+file, `DIR/data/chunk-NNNNNN.parquet`, written to a temporary name and renamed, so a
+file on disk is always a complete chunk: a sweep interrupted and started again with
+the same spec and DIR runs only the chunks that are missing. A point that fails (its
+zero dynamics unstable, an unreachable path, a runtime status) is a row with its status
+and message; the sweep goes on.
+
+The rows hold every input (the point's own values, the feedforward parameters as
+resolved, the gains as used), every metric of `modelgen simulate` (feedforward alone
+`ff_` and closed loop `cl_`: L_inf, L2 and final error per output coordinate, the tip
+norms, peak torques), the status, the message and the wall times. Everything but the
+wall times is a function of the point alone: a sweep gives the same numbers on one
+process or on many, in any order.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from modelgen.studies import sweep_spec
+from modelgen.studies.sweep_spec import PLANT, Spec, SweepSpecError
+
+STATUSES = ("ok", "unstable", "runtime", "invalid", "error")
+METRICS = ("Linf", "L2", "final")
+WALL = ("wall_s", "c_wall_s")          # excluded from any comparison of results
+
+# ------------------------------------------------------------------ per-process caches
+
+_ROBOTS: dict = {}
+_RUNTIMES: dict = {}
+
+
+def _robot(path: str):
+    if path not in _ROBOTS:
+        from modelgen.description import formats
+        _ROBOTS[path] = formats.find(path).load(path)
+    return _ROBOTS[path]
+
+
+def runtime(robot):
+    """The robot's C runtime, built (or found in the build cache) and loaded once per
+    process."""
+    key = repr(robot)
+    if key not in _RUNTIMES:
+        from modelgen.native.runtime import Runtime
+        _RUNTIMES[key] = Runtime(robot)
+    return _RUNTIMES[key]
+
+
+# ------------------------------------------------------------------ one point
+
+@dataclass(frozen=True)
+class Layout:
+    """The columns of the sweep's rows (the same for every chunk)."""
+    labels: tuple[str, ...]       # output coordinates over every robot of the sweep
+    n_joints: int                 # the largest number of joints
+    tip: dict                     # robot ref -> indices of the coordinates the tip norm takes
+    digest: str = ""              # the driver's modelgen source digest (native/build.py)
+
+    def columns(self) -> list[tuple[str, str]]:
+        from modelgen.native.feedforward import PARAMS
+        cols = [("point", "int64"), ("chunk", "int64"), ("seed", "int64"),
+                ("robot", "string"), ("manoeuvre", "string"), ("ff", "string"),
+                ("model", "string")]
+        cols += [(p, "float64") for p in PARAMS]
+        cols += [("Ts", "float64"), ("kp_scale", "float64"), ("kd_scale", "float64")]
+        cols += [(f"{g}_{j + 1}", "float64") for g in ("kp", "kd") for j in range(self.n_joints)]
+        cols += [("tau_max", "float64"), ("quantum", "float64")]
+        cols += [(f"theta0_{j + 1}", "float64") for j in range(self.n_joints)]
+        cols += [(k, "float64") for k in PLANT]
+        for side in ("ff", "cl"):
+            cols += [(f"{side}_{m}_{l}", "float64") for m in METRICS for l in self.labels]
+            cols += [(f"{side}_{m}_tip", "float64") for m in METRICS]
+            cols += [(f"{side}_tau_peak_{j + 1}", "float64") for j in range(self.n_joints)]
+            cols += [(f"{side}_tau_peak", "float64")]
+        cols += [("status", "string"), ("message", "string"), ("wall_s", "float64"),
+                 ("c_wall_s", "float64")]
+        return cols
+
+
+def layout(spec: Spec) -> Layout:
+    from modelgen.description.outputs import OUTPUTS
+    labels, tip = [], {}
+    for ref, r in spec.robots.items():
+        o = OUTPUTS[r.output]
+        for l in o.labels:
+            if l not in labels:
+                labels.append(l)
+        tip[ref] = tuple(range(2)) if o.has_path else tuple(range(o.size))
+    from modelgen.native.build import source_digest
+    return Layout(tuple(labels), max(r.n_joints for r in spec.robots.values()), tip,
+                  source_digest())
+
+
+def _settings(p: dict, robot):
+    """simulate.Settings of a point: the feedforward parameters that apply to its method
+    (the others are not passed), the gains scaled, the plant mismatch if any."""
+    from modelgen.native.feedforward import METHODS
+    from modelgen.studies.simulate import Settings, gains
+    ff = p.get("ff", "modified-tip")
+    params = {k: p[k] for k in METHODS[ff].params if k in p}
+    s = Settings(ff=ff, model=p.get("model", "full"), params=params, Ts=p.get("Ts", 1e-3),
+                 kp=p.get("kp"), kd=p.get("kd"), tau_max=p.get("tau_max", 0.0),
+                 quantum=p.get("quantum", 0.0), theta0=p.get("theta0"))
+    kp, kd = gains(robot, s)
+    s.kp = list(kp * p.get("kp_scale", 1.0))
+    s.kd = list(kd * p.get("kd_scale", 1.0))
+    plant = {k: p[k] for k in PLANT if p.get(k) is not None}
+    if plant:
+        s.plant = plant
+    return s
+
+
+def _status(e: BaseException) -> str:
+    from modelgen.native.cabi import StatusError
+    from modelgen.studies.simulate import ZeroDynamicsUnstable
+    if isinstance(e, ZeroDynamicsUnstable):
+        return "unstable"
+    if isinstance(e, StatusError):
+        return "runtime"
+    if isinstance(e, ValueError):
+        return "invalid"
+    return "error"
+
+
+def _tip_norms(t, p_d, p, idx) -> tuple[float, float, float]:
+    """L_inf, L2 and final of the Euclidean norm of the error over the coordinates idx
+    (the tip position x, y; the angle of an angle output)."""
+    from modelgen.checks.metrics import metrics
+    e = np.asarray(p, float)[:, idx] - np.asarray(p_d, float)[:, idx]
+    n = np.sqrt((e * e).sum(axis=1))
+    m = metrics(t, np.zeros_like(n), n)
+    return float(m["Linf"][0]), float(m["L2"][0]), float(abs(m["final"][0]))
+
+
+def run_point(p: dict, lay: Layout) -> dict:
+    """One row: the point's inputs, the run's metrics, status, message, wall times."""
+    from modelgen.native.feedforward import METHODS, PARAMS
+    from modelgen.studies import simulate
+    t0 = time.perf_counter()
+    row = {k: p.get(k) for k in ("point", "chunk", "seed", "robot", "manoeuvre")}
+    row["ff"] = p.get("ff", "modified-tip")
+    row["model"] = p.get("model", "full")
+    row.update({k: p.get(k) for k in PLANT})
+    row["Ts"] = p.get("Ts", 1e-3)
+    for k, d in (("kp_scale", 1.0), ("kd_scale", 1.0), ("tau_max", 0.0), ("quantum", 0.0)):
+        row[k] = p.get(k, d)
+    status, message = "ok", ""
+    try:
+        robot = _robot(p["robot_path"])
+        s = _settings(p, robot)
+        for k, v in s.resolved().items():
+            row[k] = v
+        for g in ("kp", "kd"):
+            for j, v in enumerate(getattr(s, g)):
+                row[f"{g}_{j + 1}"] = float(v)
+        rt = runtime(robot)
+        res = simulate.run(robot, p["manoeuvre_path"], s, rt)
+        for j, v in enumerate(res.theta0):
+            row[f"theta0_{j + 1}"] = float(v)
+        from modelgen.description.outputs import OUTPUTS
+        labels = OUTPUTS[robot.output].labels
+        idx = list(lay.tip[p["robot"]])
+        for side, m, key in (("ff", res.ff_metrics, "p_ff"), ("cl", res.cl_metrics, "p_tip")):
+            for name in METRICS:
+                for l, v in zip(labels, m[name]):
+                    row[f"{side}_{name}_{l}"] = float(v)
+            for name, v in zip(METRICS, _tip_norms(res.traj.t, res.traj.p, res.out[key], idx)):
+                row[f"{side}_{name}_tip"] = v
+            for j, v in enumerate(m["tau_peak"]):
+                row[f"{side}_tau_peak_{j + 1}"] = float(v)
+            row[f"{side}_tau_peak"] = float(np.max(m["tau_peak"]))
+        row["c_wall_s"] = res.wall_s
+        bad = [k for k in ("cl_L2_tip", "ff_L2_tip") if not math.isfinite(row[k])]
+        if bad:
+            status, message = "runtime", f"non-finite {', '.join(bad)}"
+    except KeyboardInterrupt:
+        raise
+    except Exception as e:          # every failure is a row, never a crashed sweep
+        status = _status(e)
+        message = f"{type(e).__name__}: {e}" if status == "error" else str(e)
+        if status == "error":
+            message += " | " + traceback.format_exc(limit=3).replace("\n", " ")[-600:]
+    row["status"], row["message"] = status, message
+    row["wall_s"] = time.perf_counter() - t0
+    return row
+
+
+def _adopt_digest(digest: str) -> None:
+    """A worker takes the driver's source digest as its own before its first build, so
+    it finds the library the driver built (the same binary for every worker, even if a
+    source file was touched since the driver started)."""
+    from modelgen.native import build
+    if digest and not build._digest:
+        build._digest.append(digest)
+
+
+def run_chunk(index: int, pts: list[dict], lay: Layout) -> tuple[int, list[dict]]:
+    """A task: the rows of one chunk of points (run on a worker)."""
+    _adopt_digest(lay.digest)
+    rows = []
+    for p in pts:
+        p = dict(p, chunk=index)
+        rows.append(run_point(p, lay))
+    return index, rows
+
+
+# ------------------------------------------------------------------ the files
+
+def chunk_path(out: Path, index: int) -> Path:
+    return Path(out) / "data" / f"chunk-{index:06d}.parquet"
+
+
+def _arrow_schema(lay: Layout):
+    import pyarrow as pa
+    types = {"int64": pa.int64(), "float64": pa.float64(), "string": pa.string()}
+    return pa.schema([(n, types[t]) for n, t in lay.columns()])
+
+
+def write_chunk(out: Path, index: int, rows: list[dict], lay: Layout) -> Path:
+    """One chunk as a Parquet file, written to a temporary name and renamed."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    schema = _arrow_schema(lay)
+    cols = {}
+    for f in schema:
+        vals = [r.get(f.name) for r in rows]
+        if pa.types.is_floating(f.type):
+            vals = [np.nan if v is None else float(v) for v in vals]
+        cols[f.name] = pa.array(vals, type=f.type)
+    table = pa.Table.from_pydict(cols, schema=schema)
+    dest = chunk_path(out, index)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent)
+    os.close(fd)
+    try:
+        pq.write_table(table, tmp)
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(tmp, 0o666 & ~mask)           # mkstemp's 0600 -> the usual file mode
+        os.replace(tmp, dest)
+        tmp = None
+    finally:
+        if tmp is not None and os.path.exists(tmp):
+            os.unlink(tmp)
+    return dest
+
+
+def read(out) -> "object":
+    """The sweep's rows as a pyarrow Table, sorted by point."""
+    import pyarrow.parquet as pq
+    files = sorted((Path(out) / "data").glob("chunk-*.parquet"))
+    if not files:
+        raise ValueError(f"{out}: no chunks written yet")
+    import pyarrow as pa
+    t = pa.concat_tables([pq.read_table(f) for f in files])
+    return t.sort_by("point")
+
+
+MANIFEST = "sweep.json"
+
+
+def prepare_out(out: Path, spec: Spec, force: bool = False) -> list[int]:
+    """Check DIR (new, empty, or a sweep of this very spec) before anything is written;
+    return the chunks already done."""
+    out = Path(out)
+    man = out / MANIFEST
+    if out.exists() and not out.is_dir():
+        raise SweepSpecError(out, "--out", "exists and is not a folder")
+    if man.is_file():
+        try:
+            old = json.loads(man.read_text())
+        except (OSError, ValueError) as e:
+            raise SweepSpecError(out, "--out", f"unreadable {MANIFEST}: {e}") from None
+        if old.get("digest") != spec.digest():
+            raise SweepSpecError(out, "--out", f"holds a sweep of another spec "
+                                 f"({old.get('spec', '?')}); choose another folder, or "
+                                 "delete this one to start again")
+    elif out.is_dir() and any(out.iterdir()):
+        raise SweepSpecError(out, "--out", "is not empty and holds no sweep "
+                             f"({MANIFEST}); choose a new or empty folder")
+    done = []
+    for f in sorted((out / "data").glob("chunk-*.parquet")):
+        try:
+            k = int(f.stem.split("-")[1])
+        except (IndexError, ValueError):
+            continue
+        if 0 <= k < spec.n_chunks:
+            done.append(k)
+    return done
+
+
+def _write_manifest(out: Path, spec: Spec, text: str) -> None:
+    from modelgen import __version__
+    from modelgen.studies.output import write_text
+    man = out / MANIFEST
+    if man.is_file():
+        return
+    write_text(out / "spec.toml", text)
+    write_text(man, json.dumps({"spec": spec.source, "digest": spec.digest(),
+                                "points": spec.n_points, "chunk": spec.chunk,
+                                "chunks": spec.n_chunks, "modelgen": __version__,
+                                "design": spec.design, "seed": spec.seed,
+                                "dims": spec.varying()}, indent=2) + "\n")
+
+
+# ------------------------------------------------------------------ progress
+
+class Progress:
+    """Points done and rate on stderr: one updating line on a terminal, a line per
+    tenth otherwise."""
+
+    def __init__(self, total: int, done: int = 0, stream=None, what="sweep"):
+        self.total, self.done, self.what = total, done, what
+        self.start_done = done
+        self.stream = stream if stream is not None else sys.stderr
+        self.tty = getattr(self.stream, "isatty", lambda: False)()
+        self.t0 = time.perf_counter()
+        self.next_mark = 0.1
+        self._show(force=True)
+
+    def add(self, n: int):
+        self.done += n
+        self._show()
+
+    def rate(self) -> float:
+        el = time.perf_counter() - self.t0
+        return (self.done - self.start_done) / el if el > 0 else 0.0
+
+    def _show(self, force=False):
+        frac = self.done / self.total if self.total else 1.0
+        r = self.rate()
+        left = (self.total - self.done) / r if r > 0 else float("nan")
+        width = 24
+        bar = "#" * int(width * frac) + "-" * (width - int(width * frac))
+        eta = f", {left:.0f} s left" if math.isfinite(left) and self.done < self.total else ""
+        text = (f"  {self.what} [{bar}] {self.done}/{self.total} points "
+                f"({r:.1f}/s{eta})")
+        if self.tty:
+            self.stream.write("\r" + text + ("\n" if self.done >= self.total else ""))
+            self.stream.flush()
+        elif force or frac >= self.next_mark or self.done >= self.total:
+            while self.next_mark <= frac:
+                self.next_mark += 0.1
+            self.stream.write(text + "\n")
+            self.stream.flush()
+
+
+# ------------------------------------------------------------------ the cluster
+
+def _client(scheduler: str | None, workers: int):
+    """A distributed Client: to `scheduler`, or to an embedded LocalCluster of `workers`
+    processes with one thread each. Returns (client, cluster or None)."""
+    import logging
+
+    from distributed import Client, LocalCluster
+    if scheduler:
+        try:
+            return Client(scheduler, timeout="20s"), None
+        except (OSError, TimeoutError) as e:
+            raise SweepSpecError(scheduler, "--scheduler", f"cannot connect: {e}") from None
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                           dashboard_address=":0", silence_logs=logging.ERROR)
+    return Client(cluster), cluster
+
+
+def prebuild(spec: Spec) -> None:
+    """Every robot's runtime library into the build cache (once, here), so the workers
+    only load it."""
+    from modelgen.native.runtime import build
+    for r in spec.robots.values():
+        build(r)
+    sets = sweep_spec.plant_sets(spec)
+    if sets:
+        from modelgen.studies import mismatch
+        for ref, r in spec.robots.items():
+            rt = runtime(r)
+            for combo in sets:
+                kw = {k: v for k, v in zip(PLANT, combo) if v is not None}
+                plant = mismatch.perturb(r, **kw)
+                if plant != r:
+                    rt.plant_model(plant)
+
+
+def execute(spec: Spec, out: Path, chunks: list[int], pts: list[dict], lay: Layout,
+            scheduler=None, workers: int = 2, progress: Progress | None = None) -> int:
+    """Run the given chunks and write each as it finishes; returns the rows written."""
+    groups = {k: pts[k * spec.chunk:(k + 1) * spec.chunk] for k in chunks}
+    written = 0
+    if not scheduler and workers == 0:
+        for k in chunks:
+            _, rows = run_chunk(k, groups[k], lay)
+            write_chunk(out, k, rows, lay)
+            written += len(rows)
+            if progress:
+                progress.add(len(rows))
+        return written
+    from distributed import as_completed
+    client, cluster = _client(scheduler, workers)
+    try:
+        tag = spec.digest()[:12]
+        futures = [client.submit(run_chunk, k, groups[k], lay, key=f"modelgen-sweep-{tag}-{k:06d}",
+                                 pure=False, retries=2) for k in chunks]
+        for fut in as_completed(futures):
+            try:
+                k, rows = fut.result()
+            except Exception as e:     # KilledWorker, a lost scheduler, a failed task
+                raise RuntimeError(f"a chunk failed on the cluster: {type(e).__name__}: "
+                                   f"{e}") from e
+            write_chunk(out, k, rows, lay)
+            written += len(rows)
+            fut.release()
+            if progress:
+                progress.add(len(rows))
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return written
+
+
+@dataclass
+class Outcome:
+    spec: Spec
+    out: Path
+    points: int
+    skipped_chunks: int
+    ran_points: int
+    seconds: float                # running the points (cluster start included)
+    setup_s: float                # building the runtimes
+    counts: dict
+    plots: list
+    best: dict | None
+
+
+def sweep(spec_path, out, scheduler=None, workers=None, progress=True, plots=True) -> Outcome:
+    """The whole command: check, run what is missing, plot."""
+    if workers is not None and workers < 0:
+        raise SweepSpecError("--workers", "", f"{workers}: must be >= 0")
+    spec = sweep_spec.load(spec_path)
+    out = Path(out)
+    done = prepare_out(out, spec)
+    if workers is None:
+        workers = max(1, min(os.cpu_count() or 1, 8))
+    lay = layout(spec)
+    pts = sweep_spec.points(spec)
+    todo = [k for k in range(spec.n_chunks) if k not in set(done)]
+    out.mkdir(parents=True, exist_ok=True)
+    _write_manifest(out, spec, Path(spec_path).read_text())
+    t0 = time.perf_counter()
+    ran = 0
+    setup = 0.0
+    if todo:
+        prebuild(spec)
+        setup = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        n_done = sum(len(pts[k * spec.chunk:(k + 1) * spec.chunk]) for k in done)
+        pr = Progress(spec.n_points, n_done) if progress else None
+        ran = execute(spec, out, todo, pts, lay, scheduler, workers, pr)
+    seconds = time.perf_counter() - t0
+    table = read(out)
+    st = table.column("status").to_pylist()
+    counts = {s: st.count(s) for s in STATUSES if st.count(s)}
+    if len(st) != spec.n_points:
+        raise RuntimeError(f"{out}: {len(st)} rows for {spec.n_points} points")
+    files = []
+    if plots:
+        from modelgen.studies import sweep_plots
+        files = sweep_plots.write(table, spec, out / "plots")
+    best = None
+    ok = [i for i, s in enumerate(st) if s == "ok"]
+    if ok:
+        err = table.column("cl_L2_tip").to_pylist()
+        i = min(ok, key=lambda j: err[j])
+        best = {"point": i, "cl_L2_tip": err[i],
+                **{d: table.column(d)[i].as_py() for d in spec.varying()}}
+    return Outcome(spec, out, spec.n_points, len(done), ran, seconds, setup, counts, files, best)
+
+
+def summary(o: Outcome) -> str:
+    c = ", ".join(f"{n} {s}" for s, n in o.counts.items())
+    lines = [f"sweep {o.spec.source}: {o.points} points ({c})"]
+    if o.ran_points:
+        lines.append(f"  ran {o.ran_points} points in {o.seconds:.1f} s "
+                     f"({o.ran_points / max(o.seconds, 1e-9):.1f} points/s, cluster start "
+                     f"included; building the runtimes {o.setup_s:.1f} s)"
+                     + (f"; {o.skipped_chunks} chunks were already on disk"
+                        if o.skipped_chunks else ""))
+    else:
+        lines.append("  every chunk was already on disk: nothing to run")
+    if o.best:
+        vals = ", ".join(f"{k} = {v:g}" if isinstance(v, float) else f"{k} = {v}"
+                         for k, v in o.best.items() if k not in ("point", "cl_L2_tip"))
+        lines.append(f"  smallest closed-loop L2 tip error {o.best['cl_L2_tip']:.4g} "
+                     f"(m s^1/2 for position outputs) at point {o.best['point']}"
+                     + (f": {vals}" if vals else ""))
+    lines.append(f"  wrote {o.out / 'data'} ({o.spec.n_chunks} Parquet chunks)"
+                 + (f" and {len(o.plots)} plots in {o.out / 'plots'}" if o.plots else ""))
+    return "\n".join(lines)
