@@ -40,6 +40,8 @@ def test_wheel_and_sdist_carry_templates_runtime_and_robots(wheel, tmp_path):
         assert f"modelgen/templates/{f.name}" in names
     for f in sorted((ROOT / "runtime_c").glob("*.[ch]")):
         assert f"modelgen/runtime_c/{f.name}" in names
+    for f in sorted((ROOT / "runtime_c" / "fmi").iterdir()):   # the FMU sources
+        assert f"modelgen/runtime_c/fmi/{f.name}" in names
     for f in sorted((ROOT / "modelgen" / "description" / "robots").iterdir()):
         assert f"modelgen/description/robots/{f.name}" in names
     meta = zipfile.ZipFile(wheel).read(
@@ -75,4 +77,10 @@ def test_installed_wheel_runs_outside_the_checkout(wheel, tmp_path):
     out = _run([mg, "simulate", "single-link", "--manoeuvre", "single-link-slew"], cwd=work,
                env=env)
     assert "angle L_inf" in out
-    assert sorted(p.name for p in work.iterdir()) == ["gen"]
+    # the commands that read runtime_c/fmi and write single files, from the wheel too
+    out = _run([mg, "fmu", "single-link", "--kind", "plant", "--out", "plant.fmu"],
+               cwd=work, env=env)
+    assert zipfile.is_zipfile(work / "plant.fmu"), out
+    _run([mg, "export", "single-link", "--casadi", "ode.casadi"], cwd=work, env=env)
+    assert sorted(p.name for p in work.iterdir()) == ["gen", "ode.casadi",
+                                                      "ode_implicit.casadi", "plant.fmu"]

@@ -1,0 +1,690 @@
+"""Build a Functional Mock-up Unit (FMI 2.0 or 3.0) from a robot description.
+
+One list of variables (`variables`) is the source of truth: the model description (XML)
+and the C table of the FMU (mg_fmu_config.h, read by runtime_c/fmi/mg_fmu.c) are both
+written from it, so names, value references, ranges and start values cannot disagree.
+The feedforward parameters, their units, ranges and defaults and the method names come
+from the registry (modelgen/native/feedforward.py); nothing here lists them.
+
+Kinds: "plant" (planar flexible plant: model exchange and co-simulation), "feedforward"
+and "closed-loop" (co-simulation, one controller sample per period Ts), and for rigid URDF
+arms "plant" (model exchange and co-simulation of M_s(q) qdd = tau - nle_s(q, qd)).
+docs/fmi.md describes every variable and the timing conventions.
+"""
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import shutil
+import subprocess
+import tempfile
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+from modelgen import __version__
+from modelgen.description.outputs import OUTPUTS
+from modelgen.native import feedforward as ffreg
+from modelgen.native.build import STRICT, BuildError, compiler
+from modelgen.resources import RUNTIME
+
+FMI_DIR = RUNTIME / "fmi"
+KINDS = ("plant", "feedforward", "closed-loop")
+KIND_CODE = {"plant": 1, "feedforward": 2, "closed-loop": 3, "rigid-plant": 4}
+FMI_HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
+               3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")}
+PLATFORM = {2: "linux64", 3: "x86_64-linux"}
+INF = math.inf
+MAX_NSUB = 1000000
+
+# unit name -> SI base-unit exponents (FMI <UnitDefinitions>)
+UNITS = {"m": dict(m=1), "rad": dict(rad=1), "s": dict(s=1), "1/s": dict(s=-1),
+         "m/s": dict(m=1, s=-1), "m/s2": dict(m=1, s=-2), "rad/s": dict(rad=1, s=-1),
+         "rad/s2": dict(rad=1, s=-2), "N.m": dict(kg=1, m=2, s=-2),
+         "N.m/rad": dict(kg=1, m=2, s=-2, rad=-1), "N.m.s/rad": dict(kg=1, m=2, s=-1, rad=-1)}
+
+
+class FMUError(ValueError):
+    """A build option is wrong; str() names it and the value."""
+
+
+@dataclass
+class Var:
+    name: str
+    block: str                 # the C offset macro MGF_O_<block> of its block
+    causality: str             # parameter | input | output | local | independent
+    variability: str           # fixed | tunable | continuous | discrete
+    start: float | None = None
+    unit: str = ""
+    description: str = ""
+    lo: float = -INF
+    hi: float = INF
+    type: str = "Real"         # Real | Integer | Enumeration
+    enum: str | None = None    # declared type of an Enumeration
+    derivative: int | None = None   # vr of the state this is the derivative of
+    vr: int = 0
+
+
+MAX_MAN_VALUES = 3_000_000   # entries of a built-in manoeuvre table (24 MB of doubles)
+
+
+@dataclass
+class Manoeuvre:
+    """A desired tip trajectory sampled at Ts (sample k at t0 + k Ts), built into a
+    feedforward or closed-loop FMU: p, pd, pdd are n x n_out."""
+    name: str
+    p: list
+    pd: list
+    pdd: list
+
+    @property
+    def n(self) -> int:
+        return len(self.p)
+
+    @classmethod
+    def of(cls, name, p, pd, pdd, nout: int) -> "Manoeuvre":
+        rows = [[[float(x) for x in r] for r in a] for a in (p, pd, pdd)]
+        n = len(rows[0])
+        if n < 1 or any(len(a) != n for a in rows) or any(
+                len(r) != nout for a in rows for r in a):
+            raise FMUError(f"--manoeuvre {name}: needs the same number (>= 1) of samples of "
+                           f"p_d, pd_d, pdd_d with {nout} entries each")
+        if 3 * n * nout > MAX_MAN_VALUES:
+            raise FMUError(f"--manoeuvre {name}: {n} samples are too many to build into the "
+                           f"FMU (at most {MAX_MAN_VALUES // (3 * nout)}; use a longer --Ts "
+                           "or feed the inputs)")
+        if not all(math.isfinite(x) for a in rows for r in a for x in r):
+            raise FMUError(f"--manoeuvre {name}: a sample is not finite")
+        return cls(str(name), *rows)
+
+
+def c_methods() -> list:
+    """The registry's methods with a row in the C table (the causal ones, stepped one
+    sample at a time); an offline method such as the optimal feedforward has none."""
+    return [m for m in ffreg.METHODS.values() if m.c_names]
+
+
+def c_params() -> list:
+    """The registry's parameters that are fields of mg_ff_args."""
+    return [p for p in ffreg.PARAMS.values() if getattr(p, "c_arg", True)]
+
+
+def _unit(u: str) -> str:
+    u = u.strip().replace(" ", ".")
+    return u
+
+
+def _rate(u: str, k: int) -> str:
+    return u if k == 0 else f"{u}/s" if k == 1 else f"{u}/s2"
+
+
+class Builder:
+    """The variables of one FMU kind for one model, in value-reference order."""
+
+    def __init__(self):
+        self.vars: list[Var] = []
+        self.blocks: dict[str, int] = {}
+        self.enums: dict[str, list[tuple[str, str]]] = {}
+        self.manoeuvre: Manoeuvre | None = None
+
+    def block(self, block, names, **kw):
+        self.blocks.setdefault(block, len(self.vars))
+        starts = kw.pop("starts", None)
+        descs = kw.pop("descs", None)
+        units = kw.pop("units", None)
+        for i, nm in enumerate(names):
+            v = Var(nm, block, **kw)
+            if starts is not None:
+                v.start = float(starts[i])
+            if descs is not None:
+                v.description = descs[i]
+            if units is not None:
+                v.unit = units[i]
+            v.vr = len(self.vars)
+            self.vars.append(v)
+        return self
+
+    def one(self, block, name, **kw):
+        return self.block(block, [name], **kw)
+
+
+def _vec(name, n):
+    return [f"{name}[{i + 1}]" for i in range(n)]
+
+
+@dataclass
+class ModelInfo:
+    """What the FMU needs to know of the model: planar Robot or rigid URDF arm."""
+    cname: str
+    name: str
+    spatial: bool
+    N: int            # joints
+    nq: int           # coordinates (= N for a rigid arm)
+    nout: int         # tip output entries (planar: the output type; rigid: position 3)
+    out_labels: tuple
+    out_units: tuple
+    joint_names: tuple
+
+    @classmethod
+    def of(cls, robot) -> "ModelInfo":
+        if hasattr(robot, "n_q"):
+            ot = OUTPUTS[robot.output]
+            return cls(robot.cname, robot.name, False, robot.n_joints, robot.n_q, robot.n_out,
+                       tuple(ot.labels), tuple(ot.units),
+                       tuple(f"joint {i + 1}" for i in range(robot.n_joints)))
+        return cls(robot.cname, robot.name, True, robot.n, robot.n, 3, ("x", "y", "z"),
+                   ("m", "m", "m"), tuple(robot.joint_names))
+
+
+def variables(mi: ModelInfo, kind: str, opts: dict) -> Builder:
+    """The variables of an FMU of `kind` ("plant", "feedforward", "closed-loop",
+    "rigid-plant") with start values from opts."""
+    N, nq, no = mi.N, mi.nq, mi.nout
+    b = Builder()
+    b.one("TIME", "time", causality="independent", variability="continuous", unit="s",
+          description="simulation time")
+    jn = mi.joint_names
+    ang = ["rad"] * N
+    if kind in ("plant", "rigid-plant"):
+        b.block("TAU_IN", _vec("tau", N), causality="input", variability="continuous",
+                starts=[0.0] * N, unit="N.m",
+                descs=[f"joint torque of {j} (held over each co-simulation period)" for j in jn])
+        b.block("P", _vec("p", no), causality="output", variability="continuous",
+                units=list(mi.out_units), descs=[f"tip {lbl}" for lbl in mi.out_labels])
+        if kind == "rigid-plant":
+            b.block("R", [f"R[{i + 1},{j + 1}]" for j in range(3) for i in range(3)],
+                    causality="output", variability="continuous",
+                    descs=[f"end-frame rotation (world <- end), row {i + 1} column {j + 1}"
+                           for j in range(3) for i in range(3)])
+        b.block("TH", _vec("theta", N), causality="output", variability="continuous",
+                units=ang, descs=[f"angle of {j}" for j in jn])
+        b.block("THD", _vec("thetad", N), causality="output", variability="continuous",
+                unit="rad/s", descs=[f"rate of {j}" for j in jn])
+        qdesc = [f"angle of {j}" for j in jn] + [f"elastic coordinate {i + 1}"
+                                                for i in range(nq - N)]
+        qunit = ang + [""] * (nq - N)
+        b.block("Q", _vec("q", nq), causality="local", variability="continuous",
+                units=qunit, descs=["state: " + d for d in qdesc])
+        b.block("QD", _vec("qd", nq), causality="local", variability="continuous",
+                units=[u and u + "/s" for u in qunit],
+                descs=["state: rate of " + d for d in qdesc])
+        q0 = b.blocks["Q"]
+        b.block("DQ", [f"der(q[{i + 1}])" for i in range(nq)], causality="local",
+                variability="continuous", units=[u and u + "/s" for u in qunit])
+        for i in range(nq):
+            b.vars[-nq + i].derivative = q0 + i
+        b.block("DQD", [f"der(qd[{i + 1}])" for i in range(nq)], causality="local",
+                variability="continuous", units=[u and u + "/s2" for u in qunit])
+        for i in range(nq):
+            b.vars[-nq + i].derivative = q0 + nq + i
+    else:
+        ou = list(mi.out_units)
+        for blk, nm, k, what in (("P_D", "p_d", 0, "desired tip"), ("PD_D", "pd_d", 1,
+                                 "desired tip rate of"),
+                                 ("PDD_D", "pdd_d", 2, "desired tip acceleration of")):
+            b.block(blk, _vec(nm, no), causality="input", variability="discrete",
+                    starts=[0.0] * no, units=[_rate(u, k) for u in ou],
+                    descs=[f"{what} {lbl} (sample k, held over the period)"
+                           for lbl in mi.out_labels])
+        b.block("TAU_FF", _vec("tau_ff", N), causality="output", variability="discrete",
+                unit="N.m", descs=[f"feedforward torque of {j}, last sample" for j in jn])
+        b.block("THETA_D", _vec("theta_d", N), causality="output", variability="discrete",
+                unit="rad", descs=[f"joint reference of {j}, last sample" for j in jn])
+        b.block("THETAD_D", _vec("thetad_d", N), causality="output", variability="discrete",
+                unit="rad/s", descs=[f"joint rate reference of {j}, last sample" for j in jn])
+        b.block("P_FF", _vec("p_ff", no), causality="output", variability="discrete",
+                units=ou, descs=[f"tip {lbl} of the feedforward model, last sample"
+                                 for lbl in mi.out_labels])
+        if kind == "closed-loop":
+            b.block("TAU_OUT", _vec("tau", N), causality="output", variability="discrete",
+                    unit="N.m", descs=[f"torque applied to {j} over the last period" for j in jn])
+            b.block("P", _vec("p", no), causality="output", variability="continuous",
+                    units=ou, descs=[f"plant tip {lbl}" for lbl in mi.out_labels])
+            b.block("TH", _vec("theta", N), causality="output", variability="continuous",
+                    units=ang, descs=[f"plant angle of {j}" for j in jn])
+            b.block("THD", _vec("thetad", N), causality="output", variability="continuous",
+                    unit="rad/s", descs=[f"plant rate of {j}" for j in jn])
+            b.block("Q", _vec("q", nq), causality="local", variability="continuous",
+                    descs=[f"plant coordinate {i + 1}" for i in range(nq)])
+            b.block("QD", _vec("qd", nq), causality="local", variability="continuous",
+                    descs=[f"plant rate {i + 1}" for i in range(nq)])
+    # parameters
+    th0 = opts.get("theta0")
+    th0 = [0.0] * N if th0 is None else list(th0)
+    b.block("THETA0", _vec("theta0", N), causality="parameter", variability="fixed",
+            starts=th0, units=ang, lo=-1e3, hi=1e3,
+            descs=[f"start angle of {j} (elastic coordinates and rates start at 0)" for j in jn])
+    b.one("TS", "Ts", causality="parameter", variability="fixed", start=opts["Ts"], unit="s",
+          lo=1e-7, hi=1.0, description="controller / zero-order-hold period: every "
+          "communication step is a whole number of periods")
+    if kind in ("plant", "closed-loop", "rigid-plant"):
+        b.one("NSUB", "nsub", causality="parameter", variability="fixed", type="Integer",
+              start=opts.get("nsub", 0) or (4 if kind == "rigid-plant" else 0), lo=0,
+              hi=MAX_NSUB,
+              description=("RK4 sub-steps per period of the rigid plant" if kind == "rigid-plant"
+                           else "ROS34PW2 sub-steps per period of the plant (0: the rule of "
+                                "mg_loop.h, from the slow modes)"))
+    if kind in ("plant", "closed-loop"):
+        b.one("DSCALE", "damping_scale", causality="parameter", variability="tunable",
+              start=opts.get("damping_scale", 1.0), lo=0.0, hi=1e3,
+              description="plant damping D = damping_scale x the description's D "
+                          "(tunable during the simulation)")
+    if kind == "rigid-plant":
+        b.block("BSCALE", _vec("body_scale", N), causality="parameter", variability="tunable",
+                starts=opts.get("body_scale") or [1.0] * N, lo=1e-6, hi=1e6,
+                descs=[f"inertia factor of the body moved by {j} (mass, first and second "
+                       "moments; a payload change; tunable)" for j in jn])
+    if kind in ("feedforward", "closed-loop"):
+        methods = c_methods()
+        b.enums["FeedforwardMethod"] = [(m.name, m.summary) for m in methods]
+        b.enums["FeedforwardModel"] = [("full", "the full model"),
+                                       ("modal", "modes frozen at theta_star")]
+        b.one("METHOD", "method", causality="parameter", variability="fixed",
+              type="Enumeration", enum="FeedforwardMethod", lo=1, hi=len(methods),
+              start=1 + [m.name for m in methods].index(opts.get("ff", "modified-tip")),
+              description="feedforward method (the rows of runtime_c/mg_ff.c)")
+        b.one("MODEL", "model", causality="parameter", variability="fixed", type="Enumeration",
+              enum="FeedforwardModel", lo=1, hi=2,
+              start=1 + ("full", "modal").index(opts.get("model", "full")),
+              description="full model, or modes frozen at theta_star")
+        vals = opts.get("params") or {}
+        for p in c_params():
+            lo = p.lo if not p.lo_open else math.nextafter(p.lo, INF)
+            hi = p.hi if not p.hi_open or p.hi == INF else math.nextafter(p.hi, -INF)
+            u = _unit(p.unit)
+            b.one("FF_" + p.c_field.upper(), p.c_field, causality="parameter",
+                  variability="fixed", start=vals.get(p.name, p.default),
+                  unit=u if u in UNITS else "", lo=lo, hi=hi,
+                  description=f"{p.help}{'' if u in UNITS or not u else ' [' + p.unit + ']'} "
+                  f"(CLI {p.option}; applies to: "
+                  f"{', '.join(m.name for m in methods if p.name in m.params) or 'none'})")
+        ts = opts.get("theta_star")
+        b.block("THETA_STAR", _vec("theta_star", N), causality="parameter", variability="fixed",
+                starts=list(ts) if ts is not None else th0, units=ang, lo=-1e3, hi=1e3,
+                descs=[f"model = modal: angle of {j} the modes are frozen at" for j in jn])
+    if kind == "closed-loop":
+        kp, kd = opts["kp"], opts["kd"]
+        b.block("KP", _vec("Kp", N), causality="parameter", variability="fixed", starts=kp,
+                unit="N.m/rad", lo=0.0, hi=1e12, descs=[f"PD position gain of {j}" for j in jn])
+        b.block("KD", _vec("Kd", N), causality="parameter", variability="fixed", starts=kd,
+                unit="N.m.s/rad", lo=0.0, hi=1e12, descs=[f"PD rate gain of {j}" for j in jn])
+        b.one("TAU_MAX", "tau_max", causality="parameter", variability="fixed",
+              start=opts.get("tau_max", 0.0), unit="N.m", lo=0.0, hi=1e12,
+              description="torque saturation |tau_i| <= tau_max (0: none)")
+        b.one("QUANTUM", "quantum", causality="parameter", variability="fixed",
+              start=opts.get("quantum", 0.0), unit="rad", lo=0.0, hi=1.0,
+              description="encoder resolution (0: exact angles and rates)")
+    man = opts.get("manoeuvre")
+    if man is not None and kind in ("feedforward", "closed-loop"):
+        b.manoeuvre = man
+        b.one("USE_MAN", "use_builtin_manoeuvre", causality="parameter", variability="fixed",
+              type="Integer", start=1, lo=0, hi=1,
+              description=f"1: sample k takes p_d, pd_d, pdd_d from the built-in manoeuvre "
+                          f"{man.name} ({man.n} samples, the last held after its end) and "
+                          "the inputs are ignored; 0: from the inputs")
+    return b
+
+
+# ------------------------------------------------------------------ C configuration
+
+def _cnum(x: float) -> str:
+    if x == INF:
+        return "HUGE_VAL"
+    if x == -INF:
+        return "-HUGE_VAL"
+    return repr(float(x))
+
+
+def _cstr(s: str) -> str:
+    return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def config_header(mi: ModelInfo, kind: str, b: Builder, ident: str, token: str) -> str:
+    lines = [f"/* mg_fmu_config.h - generated by modelgen {__version__} for {ident}; do not "
+             "edit. The variable table of the FMU (value reference = index) and the offsets of",
+             " * its blocks, read by mg_fmu.c. */",
+             "#ifndef MG_FMU_CONFIG_H", "#define MG_FMU_CONFIG_H", "#include <math.h>",
+             "#include <stddef.h>", f'#include "{mi.cname}_model.h"']
+    if kind in ("plant", "closed-loop"):
+        lines.append('#include "mg_loop.h"')
+    if kind in ("feedforward", "closed-loop"):
+        lines.append('#include "mg_ff.h"')
+    code = KIND_CODE[kind]
+    lines += [f"#define MGF_KIND {code}", f"#define MGF_MODEL {mi.cname}_model",
+              f"#define MGF_ID {_cstr(ident)}", f"#define MGF_TOKEN {_cstr(token)}",
+              f"#define MGF_NJ {mi.N}", f"#define MGF_NQ {mi.nq}", f"#define MGF_NOUT {mi.nout}",
+              f"#define MGF_NOUT_FK {12 if mi.spatial else mi.nout}",
+              f"#define MGF_HAS_ME {1 if kind in ('plant', 'rigid-plant') else 0}",
+              f"#define MGF_NV {len(b.vars)}"]
+    for blk, off in b.blocks.items():
+        lines.append(f"#define MGF_O_{blk} {off}")
+    lines += ["typedef struct {", "    const char *name;",
+              "    char type, causality, variability; /* r|i; p|i|o|l|t; f|t|c|d */",
+              "    double start, lo, hi;", "} mgf_var;",
+              "static const mgf_var mgf_vars[MGF_NV] = {"]
+    for v in b.vars:
+        t = "r" if v.type == "Real" else "i"
+        c = {"parameter": "p", "input": "i", "output": "o", "local": "l",
+             "independent": "t"}[v.causality]
+        lines.append(f"    {{{_cstr(v.name)}, '{t}', '{c}', '{v.variability[0]}', "
+                     f"{_cnum(v.start or 0.0)}, {_cnum(v.lo)}, {_cnum(v.hi)}}},")
+    lines.append("};")
+    if "USE_MAN" in b.blocks:
+        man = b.manoeuvre
+        lines += [f"/* the built-in manoeuvre {man.name}: per sample p_d, pd_d, pdd_d */",
+                  f"#define MGF_MAN_N {man.n}",
+                  "static const double mgf_man[MGF_MAN_N * 3 * MGF_NOUT] = {"]
+        for k in range(man.n):
+            row = [*man.p[k], *man.pd[k], *man.pdd[k]]
+            lines.append("    " + ", ".join(_cnum(float(x)) for x in row) + ",")
+        lines.append("};")
+    if kind in ("feedforward", "closed-loop"):
+        lines += ["typedef struct { int vr; size_t offset; } mgf_ffparam;",
+                  f"#define MGF_N_FFPARAMS {len(c_params())}",
+                  "static const mgf_ffparam mgf_ffparams[MGF_N_FFPARAMS] = {"]
+        for p in c_params():
+            lines.append(f"    {{MGF_O_FF_{p.c_field.upper()}, offsetof(mg_ff_args, "
+                         f"{p.c_field})}},")
+        lines += ["};", f"static const char *const mgf_ff_rows[{len(c_methods())}][2] = {{"]
+        for m in c_methods():
+            rows = [m.c_names.get("full"), m.c_names.get("modal")]
+            lines.append("    {" + ", ".join(_cstr(r) if r else "NULL" for r in rows) + "},")
+        lines.append("};")
+    lines += ["#endif", ""]
+    return "\n".join(lines)
+
+
+# ------------------------------------------------------------------ model description
+
+def _attrs(**kw) -> str:
+    return "".join(f" {k}={quoteattr(str(v))}" for k, v in kw.items() if v is not None and v != "")
+
+
+def _num(x) -> str:
+    return repr(float(x)) if isinstance(x, float) else str(x)
+
+
+def _initial(v: Var, fmi: int):
+    if v.causality == "parameter":
+        return "exact"
+    if v.causality in ("output", "local"):
+        return "calculated"
+    return None
+
+
+def _start(v: Var):
+    if v.causality in ("parameter", "input"):
+        return int(v.start) if v.type != "Real" else _num(float(v.start))
+    return None
+
+
+def _bounds(v: Var):
+    lo = None if v.lo == -INF else (int(v.lo) if v.type != "Real" else _num(v.lo))
+    hi = None if v.hi == INF else (int(v.hi) if v.type != "Real" else _num(v.hi))
+    return lo, hi
+
+
+def _units_xml(units, ind="  ") -> list[str]:
+    out = [f"{ind}<UnitDefinitions>"]
+    for u in units:
+        out.append(f"{ind}  <Unit{_attrs(name=u)}><BaseUnit{_attrs(**UNITS[u])}/></Unit>")
+    out.append(f"{ind}</UnitDefinitions>")
+    return out
+
+
+def model_description(mi: ModelInfo, kind: str, b: Builder, fmi: int, ident: str, token: str,
+                      sources: list[str], stop: float) -> str:
+    has_me = kind in ("plant", "rigid-plant")
+    Ts = next(v.start for v in b.vars if v.name == "Ts")
+    what = {"plant": "the flexible plant", "rigid-plant": "the rigid plant",
+            "feedforward": "the feedforward", "closed-loop": "the PD loop around the plant "
+            "with the feedforward"}[kind]
+    desc = f"modelgen {kind} FMU of {mi.name}: {what} (docs/fmi.md)"
+    units = sorted({v.unit for v in b.vars if v.unit})
+    for u in units:
+        if u not in UNITS:
+            raise FMUError(f"unit {u!r} has no FMI definition")
+    outs = [v for v in b.vars if v.causality == "output"]
+    states = [v for v in b.vars if v.block in ("Q", "QD")] if has_me else []
+    ders = [v for v in b.vars if v.derivative is not None] if has_me else []
+    L = ['<?xml version="1.0" encoding="UTF-8"?>']
+    if fmi == 2:
+        L.append(f"<fmiModelDescription{_attrs(fmiVersion='2.0', modelName=mi.name + ' ' + kind, guid=token, description=desc, generationTool='modelgen ' + __version__, variableNamingConvention='structured', numberOfEventIndicators=0)}>")
+        srcs = ["    <SourceFiles>"] + [f"      <File{_attrs(name=s)}/>" for s in sources] + \
+            ["    </SourceFiles>"]
+        if has_me:
+            L += [f"  <ModelExchange{_attrs(modelIdentifier=ident)}>", *srcs, "  </ModelExchange>"]
+        L += [f"  <CoSimulation{_attrs(modelIdentifier=ident, canHandleVariableCommunicationStepSize='true')}>",
+              *srcs, "  </CoSimulation>"]
+        L += _units_xml(units)
+        if b.enums:
+            L.append("  <TypeDefinitions>")
+            for name, items in b.enums.items():
+                L.append(f"    <SimpleType{_attrs(name=name)}>")
+                L.append("      <Enumeration>")
+                for i, (it, d) in enumerate(items):
+                    L.append(f"        <Item{_attrs(name=it, value=i + 1, description=d)}/>")
+                L += ["      </Enumeration>", "    </SimpleType>"]
+            L.append("  </TypeDefinitions>")
+        L += ["  <LogCategories>",
+              '    <Category name="logEvents" description="instantiation and initialisation"/>',
+              '    <Category name="logStatusError" description="error messages"/>',
+              "  </LogCategories>",
+              f"  <DefaultExperiment{_attrs(startTime='0.0', stopTime=_num(float(stop)), stepSize=_num(float(Ts)))}/>",
+              "  <ModelVariables>"]
+        for v in b.vars:
+            L.append(f"    <!-- {v.vr + 1} -->")
+            L.append(f"    <ScalarVariable{_attrs(name=v.name, valueReference=v.vr, description=v.description, causality=v.causality, variability=v.variability, initial=_initial(v, 2))}>")
+            lo, hi = _bounds(v)
+            if v.type == "Real":
+                L.append(f"      <Real{_attrs(unit=v.unit, min=lo, max=hi, start=_start(v), derivative=None if v.derivative is None else v.derivative + 1)}/>")
+            elif v.type == "Integer":
+                L.append(f"      <Integer{_attrs(min=lo, max=hi, start=_start(v))}/>")
+            else:
+                L.append(f"      <Enumeration{_attrs(declaredType=v.enum, start=_start(v))}/>")
+            L.append("    </ScalarVariable>")
+        L += ["  </ModelVariables>", "  <ModelStructure>"]
+        if outs:
+            L.append("    <Outputs>")
+            L += [f"      <Unknown{_attrs(index=v.vr + 1)}/>" for v in outs]
+            L.append("    </Outputs>")
+        if ders:
+            L.append("    <Derivatives>")
+            L += [f"      <Unknown{_attrs(index=v.vr + 1)}/>" for v in ders]
+            L.append("    </Derivatives>")
+        init = sorted(outs + states + ders, key=lambda v: v.vr)
+        L.append("    <InitialUnknowns>")
+        L += [f"      <Unknown{_attrs(index=v.vr + 1)}/>" for v in init]
+        L += ["    </InitialUnknowns>", "  </ModelStructure>", "</fmiModelDescription>", ""]
+        return "\n".join(L)
+    # FMI 3.0
+    L.append(f"<fmiModelDescription{_attrs(fmiVersion='3.0', modelName=mi.name + ' ' + kind, instantiationToken=token, description=desc, generationTool='modelgen ' + __version__, variableNamingConvention='structured')}>")
+    if has_me:
+        L.append(f"  <ModelExchange{_attrs(modelIdentifier=ident)}/>")
+    L.append(f"  <CoSimulation{_attrs(modelIdentifier=ident, canHandleVariableCommunicationStepSize='true', fixedInternalStepSize=_num(float(Ts)))}/>")
+    L += _units_xml(units)
+    if b.enums:
+        L.append("  <TypeDefinitions>")
+        for name, items in b.enums.items():
+            L.append(f"    <EnumerationType{_attrs(name=name)}>")
+            for i, (it, d) in enumerate(items):
+                L.append(f"      <Item{_attrs(name=it, value=i + 1, description=d)}/>")
+            L.append("    </EnumerationType>")
+        L.append("  </TypeDefinitions>")
+    L += ["  <LogCategories>",
+          '    <Category name="logEvents" description="instantiation and initialisation"/>',
+          '    <Category name="logStatusError" description="error messages"/>',
+          "  </LogCategories>",
+          f"  <DefaultExperiment{_attrs(startTime='0.0', stopTime=_num(float(stop)), stepSize=_num(float(Ts)))}/>",
+          "  <ModelVariables>"]
+    for v in b.vars:
+        lo, hi = _bounds(v)
+        tag = {"Real": "Float64", "Integer": "Int32", "Enumeration": "Enumeration"}[v.type]
+        L.append(f"    <{tag}{_attrs(name=v.name, valueReference=v.vr, description=v.description, causality=v.causality, variability=v.variability, initial=_initial(v, 3), declaredType=v.enum, unit=v.unit if v.type == 'Real' else None, min=lo if v.type != 'Enumeration' else None, max=hi if v.type != 'Enumeration' else None, start=_start(v), derivative=v.derivative)}/>")
+    L += ["  </ModelVariables>", "  <ModelStructure>"]
+    L += [f"    <Output{_attrs(valueReference=v.vr)}/>" for v in outs]
+    L += [f"    <ContinuousStateDerivative{_attrs(valueReference=v.vr)}/>" for v in ders]
+    init = sorted(outs + states + ders, key=lambda v: v.vr)
+    L += [f"    <InitialUnknown{_attrs(valueReference=v.vr)}/>" for v in init]
+    L += ["  </ModelStructure>", "</fmiModelDescription>", ""]
+    return "\n".join(L)
+
+
+def build_description(ident: str, sources: list[str]) -> str:
+    L = ['<?xml version="1.0" encoding="UTF-8"?>', '<fmiBuildDescription fmiVersion="3.0">',
+         f"  <BuildConfiguration{_attrs(modelIdentifier=ident)}>",
+         '    <SourceFileSet language="C99">']
+    L += [f"      <SourceFile{_attrs(name=s)}/>" for s in sources]
+    L += ["    </SourceFileSet>", "  </BuildConfiguration>", "</fmiBuildDescription>", ""]
+    return "\n".join(L)
+
+
+# ------------------------------------------------------------------ sources and build
+
+PLANAR_RT = {"plant": ("mg_linalg.c", "mg_loop.c"),
+             "feedforward": ffreg.SOURCES,
+             "closed-loop": ffreg.SOURCES + ("mg_loop.c",),
+             "rigid-plant": ("mg_linalg.c",)}
+
+
+def model_files(robot, spatial: bool) -> dict[str, bytes]:
+    """The generated model's own C files (the descriptor and its functions)."""
+    if spatial:
+        from modelgen.emit import spatial as em
+    else:
+        from modelgen.emit import planar as em
+    files = em.render(robot)
+    m = robot.cname
+    keep = [f"{m}_casadi.c", f"{m}_casadi.h", f"{m}_model.c", f"{m}_model.h"]
+    return {k: files[k] for k in keep}
+
+
+def sources(robot, mi: ModelInfo, kind: str, fmi: int, config: str) -> dict[str, bytes]:
+    files = model_files(robot, mi.spatial)
+    rt_c = list(dict.fromkeys(PLANAR_RT[kind]))
+    for h in sorted(RUNTIME.glob("*.h")):
+        files[h.name] = h.read_bytes()
+    for c in rt_c:
+        files[c] = (RUNTIME / c).read_bytes()
+    for f in ("mg_fmu.h", "mg_fmu.c", f"mg_fmu{fmi}.c", *FMI_HEADERS[fmi]):
+        files[f] = (FMI_DIR / f).read_bytes()
+    files["mg_fmu_config.h"] = config.encode()
+    return files
+
+
+def c_sources(files: dict) -> list[str]:
+    return sorted(k for k in files if k.endswith(".c"))
+
+
+def compile_binary(src: Path, names: list[str], out: Path, extra=("-O2",)) -> None:
+    cmd = [compiler(), *STRICT, *extra, "-fPIC", "-shared", "-fvisibility=hidden", "-I",
+           str(src), "-o", str(out), *(str(src / n) for n in names), "-lm"]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode:
+        raise BuildError(f"compiling the FMU failed:\n$ {' '.join(cmd)}\n{r.stderr}")
+
+
+def identifier(mi: ModelInfo, kind: str) -> str:
+    return f"{mi.cname}_{kind.replace('-', '_')}"
+
+
+def build(robot, kind: str, out, fmi: int = 2, *, ff: str = "modified-tip",
+          model: str = "full", params: dict | None = None, theta0=None, theta_star=None,
+          Ts: float | None = None, nsub: int = 0, kp=None, kd=None, tau_max: float = 0.0,
+          quantum: float = 0.0, damping_scale: float = 1.0, body_scale=None,
+          stop: float | None = None, manoeuvre: Manoeuvre | None = None,
+          extra=("-O2",)) -> dict:
+    """Write the FMU to `out` (atomically) and return facts about it (identifier, size,
+    the variables). `params` are feedforward parameters by registry name (checked and
+    completed with the registry's defaults). `manoeuvre` (feedforward and closed-loop):
+    the desired tip samples built into the FMU, used when the parameter
+    use_builtin_manoeuvre is 1 (its start value)."""
+    mi = ModelInfo.of(robot)
+    if fmi not in (2, 3):
+        raise FMUError(f"--fmi {fmi}: choose 2 or 3")
+    if kind not in KINDS:
+        raise FMUError(f"--kind {kind}: choose from {', '.join(KINDS)}")
+    if mi.spatial:
+        if kind != "plant":
+            raise FMUError(f"--kind {kind}: a rigid URDF arm exports its plant only (the "
+                           "feedforward and closed-loop FMUs are the planar flexible "
+                           "runtimes; URDF arms run mg_ctl's control laws instead)")
+        kind = "rigid-plant"
+    N = mi.N
+    for nm, vec in (("--theta0", theta0), ("--theta-star", theta_star), ("--kp", kp),
+                    ("--kd", kd), ("--body-scale", body_scale)):
+        if vec is not None and (len(vec) != N or not all(math.isfinite(x) for x in vec)):
+            raise FMUError(f"{nm}: needs {N} finite values, got {list(vec)}")
+    Ts = Ts if Ts is not None else (2e-3 if mi.spatial else 1e-3)
+    if not (1e-7 <= Ts <= 1.0):
+        raise FMUError(f"--Ts {Ts:g}: a period must be between 1e-7 and 1 s")
+    if not (0 <= nsub <= MAX_NSUB):
+        raise FMUError(f"--nsub {nsub}: must be between 0 and {MAX_NSUB}")
+    values = None
+    if kind in ("feedforward", "closed-loop"):
+        if ff in ffreg.METHODS and ff not in [m.name for m in c_methods()]:
+            raise FMUError(f"--ff {ff}: computed offline over the whole manoeuvre, it has no "
+                           "per-sample C step to put in an FMU (choose from "
+                           f"{', '.join(m.name for m in c_methods())})")
+        values = ffreg.resolve(ff, dict(params or {}), model)
+    if manoeuvre is not None:
+        if kind not in ("feedforward", "closed-loop"):
+            raise FMUError(f"--builtin-manoeuvre: applies to --kind feedforward and "
+                           f"closed-loop (the {kind} FMU's input is the joint torque)")
+        manoeuvre = Manoeuvre.of(manoeuvre.name, manoeuvre.p, manoeuvre.pd, manoeuvre.pdd,
+                                 mi.nout)
+        if stop is None:
+            stop = (manoeuvre.n - 1) * Ts
+    if kind == "closed-loop" and (kp is None or kd is None):
+        raise FMUError("--kp/--kd: the closed-loop FMU needs the PD gains")
+    opts = dict(theta0=theta0, theta_star=theta_star, Ts=Ts, nsub=nsub, kp=kp, kd=kd,
+                tau_max=tau_max, quantum=quantum, damping_scale=damping_scale,
+                body_scale=body_scale, ff=ff, model=model, params=values,
+                manoeuvre=manoeuvre)
+    b = variables(mi, kind, opts)
+    ident = identifier(mi, kind)
+    # the token: a digest of what the FMU is (model, kind, version, variables)
+    h = hashlib.sha256(repr((repr(robot), kind, fmi, __version__,
+                             [(v.name, v.start) for v in b.vars],
+                             None if manoeuvre is None else
+                             (manoeuvre.p, manoeuvre.pd, manoeuvre.pdd))).encode()).hexdigest()
+    token = "{%s-%s-%s-%s-%s}" % (h[:8], h[8:12], h[12:16], h[16:20], h[20:32])
+    config = config_header(mi, kind, b, ident, token)
+    files = sources(robot, mi, kind, fmi, config)
+    csrc = c_sources(files)
+    md = model_description(mi, kind, b, fmi, ident, token, csrc, stop or 1.0)
+    out = Path(out)
+    tmp = Path(tempfile.mkdtemp(prefix=".fmu-", dir=out.parent if out.parent.exists() else None))
+    try:
+        src = tmp / "sources"
+        src.mkdir()
+        for k, v in files.items():
+            (src / k).write_bytes(v)
+        if fmi == 3:
+            (src / "buildDescription.xml").write_text(build_description(ident, csrc))
+        lic = tmp / "documentation" / "licenses"
+        lic.mkdir(parents=True)
+        shutil.copy(FMI_DIR / "LICENSE-FMI.txt", lic / "LICENSE-FMI.txt")
+        bindir = tmp / "binaries" / PLATFORM[fmi]
+        bindir.mkdir(parents=True)
+        compile_binary(src, csrc, bindir / f"{ident}.so", extra)
+        (tmp / "modelDescription.xml").write_text(md)
+        part = out.with_name(f".{out.name}.part")
+        with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
+            z.write(tmp / "modelDescription.xml", "modelDescription.xml")
+            for f in sorted(tmp.rglob("*")):
+                rel = f.relative_to(tmp).as_posix()
+                if f.is_file() and rel != "modelDescription.xml":
+                    z.write(f, rel)
+        os.replace(part, out)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return dict(path=out, identifier=ident, kind=kind, fmi=fmi, size=out.stat().st_size,
+                variables=b.vars, token=token)
+
+
+def vrs(fmu_vars, prefix: str) -> list[int]:
+    """Value references of the variables named prefix[1], prefix[2], ... in order."""
+    return [v.vr for v in fmu_vars if v.name.startswith(prefix + "[")]

@@ -1,0 +1,415 @@
+"""FMI export (modelgen/fmi, runtime_c/fmi): the FMUs checked with clients nobody here
+wrote. FMPy validates each model description and simulates each FMU with input signals;
+the results are compared sample by sample with the C runtimes as `modelgen simulate` and
+mg_ctl run them (relative 1e-9: the FMU calls the same runtime with the same arithmetic,
+so any difference is a wrapper bug), and model exchange with CVode against the
+co-simulation plant, with a tolerance from the plant integrator's own error. A second
+importer builds the binary from the FMU's sources alone (FMPy's CMake build), and C
+harnesses fuzz the FMI 2 and FMI 3 entry points of the plant, feedforward and closed-loop
+FMUs under ASan/UBSan. The feedforward and closed-loop FMUs carry the line manoeuvre
+(use_builtin_manoeuvre): with no inputs they reproduce `modelgen simulate` too."""
+import shutil
+import subprocess
+import zipfile
+
+import numpy as np
+import pytest
+
+fmpy = pytest.importorskip("fmpy")
+from fmpy.validation import validate_fmu  # noqa: E402
+
+from modelgen.description import spec, urdf  # noqa: E402
+from modelgen.fmi import fmu  # noqa: E402
+from modelgen.native.build import compiler  # noqa: E402
+
+REL = 1e-9
+
+
+@pytest.fixture(scope="module")
+def ref():
+    """thesis-3dof, the line manoeuvre through `modelgen simulate`'s runtime."""
+    from modelgen.studies.simulate import Settings, gains, run
+    r = spec.load("thesis-3dof")
+    st = Settings()
+    res = run(r, "line", st)
+    kp, kd = gains(r, st)
+    return r, res, list(kp), list(kd)
+
+
+def _signal(names_values, Ts):
+    K = len(names_values[0][1])
+    cols = [(f"{n}[{i + 1}]", a[:, i]) for n, a in names_values for i in range(a.shape[1])]
+    sig = np.zeros(K, dtype=[("time", float)] + [(c, float) for c, _ in cols])
+    sig["time"] = np.arange(K) * Ts
+    for c, a in cols:
+        sig[c] = a
+    return sig
+
+
+def _stack(rr, name, n):
+    return np.stack([rr[f"{name}[{i + 1}]"] for i in range(n)], 1)
+
+
+def _rel(a, b):
+    return np.abs(a - b).max() / max(np.abs(b).max(), 1e-300)
+
+
+@pytest.fixture(scope="module")
+def plant_fmus(ref, tmp_path_factory):
+    r, res, _, _ = ref
+    d = tmp_path_factory.mktemp("fmu")
+    return {v: fmu.build(r, "plant", d / f"plant{v}.fmu", v, theta0=list(res.theta0))
+            for v in (2, 3)}
+
+
+@pytest.mark.parametrize("ver", [2, 3])
+def test_plant_cs_equals_simulate(ref, plant_fmus, ver):
+    r, res, _, _ = ref
+    info = plant_fmus[ver]
+    assert validate_fmu(str(info["path"])) == []
+    out, Ts = res.out, 1e-3
+    K = len(out["tau"])
+    rr = fmpy.simulate_fmu(str(info["path"]), fmi_type="CoSimulation", stop_time=(K - 1) * Ts,
+                           output_interval=Ts, input=_signal([("tau", out["tau"])], Ts),
+                           output=[f"q[{i + 1}]" for i in range(r.n_q)] +
+                           [f"p[{i + 1}]" for i in range(r.n_out)])
+    assert len(rr) == K
+    assert _rel(_stack(rr, "q", r.n_q), out["q"]) <= REL
+    assert _rel(_stack(rr, "p", r.n_out), out["p_tip"]) <= REL
+
+
+def test_plant_me_cvode_matches_cs(ref, plant_fmus, tmp_path):
+    """ME (CVode, rtol 1e-10, torque held by input events) against the CS plant: both
+    approximate the same ODE; the tolerance is twice the CS plant's own error, estimated
+    against the same CS plant with 8x the sub-steps (ROS34PW2 is of order 3), plus CVode's."""
+    r, res, _, _ = ref
+    Ts, K = 1e-3, 301
+    tau = res.out["tau"][:K]
+    t = np.repeat(np.arange(K) * Ts, 2)[1:]
+    vals = np.repeat(tau, 2, axis=0)[:-1]
+    sig = np.zeros(len(t), dtype=[("time", float)] + [(f"tau[{i + 1}]", float) for i in range(3)])
+    sig["time"] = t
+    for i in range(3):
+        sig[f"tau[{i + 1}]"] = vals[:, i]
+    names = [f"q[{i + 1}]" for i in range(r.n_q)]
+    path = str(plant_fmus[2]["path"])
+    me = fmpy.simulate_fmu(path, fmi_type="ModelExchange", solver="CVode",
+                           relative_tolerance=1e-10, stop_time=(K - 1) * Ts, output_interval=Ts,
+                           input=sig, output=names)
+    _, idx = np.unique(np.round(me["time"] / Ts).astype(int), return_index=True)
+    q_me = _stack(me, "q", r.n_q)[idx]
+    fine = fmpy.simulate_fmu(path, fmi_type="CoSimulation", stop_time=(K - 1) * Ts,
+                             output_interval=Ts, input=_signal([("tau", tau)], Ts), output=names,
+                             start_values={"nsub": 8 * _nsub(r, res)})
+    q_fine = _stack(fine, "q", r.n_q)
+    q_cs = res.out["q"][:K]
+    scale = np.abs(q_cs).max()
+    err_cs = np.abs(q_cs - q_fine).max() * 8 / 7
+    tol = 2 * err_cs + 1e-8 * scale
+    assert np.abs(q_me - q_cs).max() <= tol
+    assert np.abs(q_me - q_fine).max() <= tol / 2   # the finer plant is the closer one
+
+
+def _nsub(r, res):
+    from modelgen.native.runtime import Runtime  # noqa: F401  (the same rule as mg_loop.h)
+    return 4
+
+
+@pytest.fixture(scope="module")
+def ctl_fmus(ref, tmp_path_factory):
+    """The feedforward and closed-loop FMUs, FMI 2 and 3, each carrying the line manoeuvre
+    (use_builtin_manoeuvre, start 1); the FMI 3 closed loop is built by the CLI."""
+    from modelgen.cli import main
+    r, res, kp, kd = ref
+    tr = res.traj
+    d = tmp_path_factory.mktemp("ctl")
+    man = fmu.Manoeuvre("line", tr.p, tr.pd, tr.pdd)
+    out = {(k, v): fmu.build(r, k, d / f"{k}{v}.fmu", v, theta0=list(res.theta0),
+                             params=res.params, kp=kp, kd=kd, manoeuvre=man)["path"]
+           for k in ("feedforward", "closed-loop") for v in (2, 3) if (k, v) != ("closed-loop", 3)}
+    cl3 = d / "closed-loop3.fmu"
+    assert main(["fmu", "thesis-3dof", "--kind", "closed-loop", "--fmi", "3", "--manoeuvre",
+                 "line", "--builtin-manoeuvre", "--out", str(cl3)]) == 0
+    out[("closed-loop", 3)] = cl3
+    return out
+
+
+def _ctl_names(r, kind):
+    names = [f"{n}[{i + 1}]" for n in ("tau_ff", "theta_d", "thetad_d") for i in range(3)]
+    if kind == "closed-loop":
+        names += [f"q[{i + 1}]" for i in range(r.n_q)] + [f"tau[{i + 1}]" for i in range(3)]
+    return names
+
+
+def _check_ctl(r, out, rr, kind):
+    for n in ("tau_ff", "theta_d", "thetad_d"):
+        assert _rel(_stack(rr, n, 3)[1:], out[n][:-1]) <= REL, n
+    if kind == "closed-loop":
+        assert _rel(_stack(rr, "q", r.n_q), out["q"]) <= REL
+        assert _rel(_stack(rr, "tau", 3)[1:], out["tau"][:-1]) <= REL
+
+
+def test_feedforward_and_closed_loop_equal_simulate(ref, ctl_fmus):
+    """One controller sample per communication step: outputs after doStep(t_k) are sample
+    k (the feedforward's, one step later in the result), the plant's state at t_k+1. The
+    desired tip from the inputs (use_builtin_manoeuvre = 0)."""
+    r, res, kp, kd = ref
+    tr, out, Ts = res.traj, res.out, 1e-3
+    K = len(tr.t)
+    sig = _signal([("p_d", tr.p), ("pd_d", tr.pd), ("pdd_d", tr.pdd)], Ts)
+    for kind in ("feedforward", "closed-loop"):
+        path = str(ctl_fmus[kind, 2])
+        assert validate_fmu(path) == []
+        rr = fmpy.simulate_fmu(path, fmi_type="CoSimulation", stop_time=(K - 1) * Ts,
+                               output_interval=Ts, input=sig, output=_ctl_names(r, kind),
+                               start_values={"use_builtin_manoeuvre": 0})
+        _check_ctl(r, out, rr, kind)
+
+
+@pytest.mark.parametrize("ver", [2, 3])
+def test_builtin_manoeuvre_needs_no_inputs(ref, ctl_fmus, ver):
+    """The manoeuvre built into the FMU: FMPy with no input signal and the model
+    description's default experiment (stop time = the manoeuvre's end) reproduces
+    `modelgen simulate` sample by sample; the inputs are ignored (zero here)."""
+    r, res, _, _ = ref
+    out, Ts = res.out, 1e-3
+    K = len(res.traj.t)
+    for kind in ("feedforward", "closed-loop"):
+        path = str(ctl_fmus[kind, ver])
+        assert validate_fmu(path) == []
+        md = fmpy.read_model_description(path)
+        assert float(md.defaultExperiment.stopTime) == pytest.approx((K - 1) * Ts, rel=1e-12)
+        rr = fmpy.simulate_fmu(path, fmi_type="CoSimulation", output_interval=Ts,
+                               output=_ctl_names(r, kind))
+        assert len(rr) == K
+        _check_ctl(r, out, rr, kind)
+    # without the table: a different (here: zero-input) run, so the check can fail
+    rr = fmpy.simulate_fmu(str(ctl_fmus["closed-loop", ver]), fmi_type="CoSimulation",
+                           output_interval=Ts, output=_ctl_names(r, "closed-loop"),
+                           start_values={"use_builtin_manoeuvre": 0}, stop_time=0.1)
+    assert _rel(_stack(rr, "tau_ff", 3)[1:], out["tau_ff"][:len(rr) - 1]) > 1e-3
+
+
+def test_rigid_urdf_plant_equals_mg_ctl(tmp_path):
+    """dd-arm: the torques of mg_ctl's computed-torque loop fed to the plant FMU give
+    mg_ctl's plant states (the same RK4 sub-steps); model exchange with CVode agrees to
+    the RK4 plant's error."""
+    from modelgen.studies import control
+    arm = urdf.load("dd-arm")
+    res = control.simulate(arm, "ct")
+    out, Ts = res.out, res.Ts
+    K = 400
+    info = fmu.build(arm, "plant", tmp_path / "dd3.fmu", 3, theta0=list(res.traj.q[0]))
+    assert validate_fmu(str(info["path"])) == []
+    rr = fmpy.simulate_fmu(str(info["path"]), fmi_type="CoSimulation", stop_time=(K - 1) * Ts,
+                           output_interval=Ts, input=_signal([("tau", out["tau"][:K])], Ts),
+                           output=[f"theta[{i + 1}]" for i in range(3)] +
+                           [f"thetad[{i + 1}]" for i in range(3)])
+    assert _rel(_stack(rr, "theta", 3), out["q"][:K]) <= REL
+    assert _rel(_stack(rr, "thetad", 3), out["qd"][:K]) <= REL
+
+
+def test_source_fmu_built_by_fmpy_gives_the_same_results(ref, plant_fmus, tmp_path):
+    """Second importer: FMPy's CMake build of the FMU's sources (its own CMakeLists, not
+    ours) replaces the binary; the co-simulation results are unchanged."""
+    if not shutil.which("cmake"):
+        pytest.skip("cmake not available")
+    from fmpy.build import build_platform_binary
+    r, res, _, _ = ref
+    src = plant_fmus[2]["path"]
+    d = tmp_path / "unz"
+    with zipfile.ZipFile(src) as z:
+        z.extractall(d)
+    so = d / "binaries" / "linux64" / f"{plant_fmus[2]['identifier']}.so"
+    so.unlink()
+    (tmp_path / "build").mkdir()
+    build_platform_binary(d, tmp_path / "build")
+    assert so.is_file()
+    Ts, K = 1e-3, 500
+    tau = res.out["tau"][:K]
+    rr = fmpy.simulate_fmu(str(d), fmi_type="CoSimulation", stop_time=(K - 1) * Ts,
+                           output_interval=Ts, input=_signal([("tau", tau)], Ts),
+                           output=[f"q[{i + 1}]" for i in range(r.n_q)])
+    assert _rel(_stack(rr, "q", r.n_q), res.out["q"][:K]) <= REL
+
+
+def test_errors_are_fmi_errors_with_a_message(plant_fmus):
+    """NaN input, out-of-order call, bad parameter, bad step: fmi2Error and a log line
+    naming the problem; the instance stays usable after a refused set."""
+    import ctypes
+    from fmpy import extract, read_model_description
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2StepFinishedTYPE)
+    from fmpy import calloc, free
+    from fmpy.logging import addLoggerProxy
+    path = str(plant_fmus[2]["path"])
+    md = read_model_description(path)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    msgs = []
+
+    def log(env, name, status, cat, msg):
+        msgs.append(msg.decode())
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(log)
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    cb.stepFinished = fmi2StepFinishedTYPE()
+    addLoggerProxy(ctypes.byref(cb))    # formats the variadic logger's message
+    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
+                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName="t")
+    s.instantiate(callbacks=cb)
+    cases = [(lambda: s.doStep(0.0, 1e-3), "not allowed in instantiated")]
+    for call, text in cases:
+        with pytest.raises(FMICallException):
+            call()
+        assert text in msgs[-1]
+    s.setupExperiment(startTime=0.0)
+    with pytest.raises(FMICallException):
+        s.setReal([vr["Ts"]], [-1.0])
+    assert "Ts = -1" in msgs[-1] and "outside" in msgs[-1]
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    for call, text in ((lambda: s.setReal([vr["tau[1]"]], [float("nan")]), "tau[1] = nan"),
+                       (lambda: s.setReal([vr["theta0[1]"]], [0.0]), "fixed parameter"),
+                       (lambda: s.setReal([vr["p[1]"]], [0.0]), "an output"),
+                       (lambda: s.doStep(0.0, 1.5e-3), "multiple of Ts"),
+                       (lambda: s.doStep(1.0, 1e-3), "not the FMU's time")):
+        with pytest.raises(FMICallException):
+            call()
+        assert text in msgs[-1], msgs[-1]
+    s.setReal([vr["tau[1]"]], [0.1])
+    s.doStep(0.0, 2e-3)                             # two periods in one step
+    assert s.getReal([vr["time"]])[0] == pytest.approx(2e-3, rel=1e-12)
+    s.terminate()
+    s.freeInstance()
+
+
+SAN = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-g", "-O1",
+       "-fsanitize=address,undefined", "-fno-sanitize-recover=all"]
+
+
+@pytest.fixture(scope="module")
+def objcache(tmp_path_factory):
+    """Sanitized objects of the FMU sources that do not include mg_fmu_config.h (the
+    model, the runtimes, the FMI front ends), shared by the FMUs of one model: keyed by
+    the source and every header but the configuration, so a changed file recompiles."""
+    return tmp_path_factory.mktemp("obj"), {}
+
+
+def _sanitized_harness(fmu_path, ver, objcache, tmp_path):
+    import hashlib
+    from concurrent.futures import ThreadPoolExecutor
+    from pathlib import Path
+    cache_dir, cache = objcache
+    d = tmp_path / f"unz-{Path(fmu_path).stem}"
+    with zipfile.ZipFile(fmu_path) as z:
+        z.extractall(d)
+    src = d / "sources"
+    hdr = hashlib.sha256(b"".join(h.name.encode() + h.read_bytes()
+                                  for h in sorted(src.glob("*.h"))
+                                  if h.name != "mg_fmu_config.h")).hexdigest()
+    harness = Path(__file__).parent / "c" / f"fmu_fuzz_fmi{ver}.c"
+    own, jobs, objs = [str(harness)], [], []
+    for c in sorted(src.glob("*.c")):
+        if b"mg_fmu_config.h" in c.read_bytes():
+            own.append(str(c))
+            continue
+        key = hashlib.sha256(hdr.encode() + c.read_bytes()).hexdigest()[:24]
+        o = cache_dir / f"{c.stem}-{key}.o"
+        objs.append(str(o))
+        if key not in cache:
+            cache[key] = o
+            jobs.append([compiler(), *SAN, "-c", "-I", str(src), str(c), "-o", str(o)])
+    with ThreadPoolExecutor(2) as ex:
+        rs = list(ex.map(lambda cmd: subprocess.run(cmd, capture_output=True, text=True), jobs))
+    exe = tmp_path / f"fuzz-{Path(fmu_path).stem}"
+    rs.append(subprocess.run([compiler(), *SAN, "-I", str(src), *own, *objs, "-o", str(exe),
+                              "-lm"], capture_output=True, text=True))
+    for r in rs:
+        if r.returncode and "sanitize" in r.stderr:
+            pytest.skip("no sanitizer runtime: " + r.stderr[:200])
+        assert r.returncode == 0, r.stderr
+    return exe
+
+
+def _fuzz(exe, iters, seeds):
+    import os
+    env = dict(os.environ, ASAN_OPTIONS="detect_leaks=1:abort_on_error=0")
+    for seed in seeds:
+        p = subprocess.run([str(exe), str(iters), str(seed)], capture_output=True, text=True,
+                           timeout=120, env=env)
+        assert p.returncode == 0, p.stdout + p.stderr
+        counts = dict(zip(p.stdout.split()[::2], map(int, p.stdout.split()[1::2])))
+        assert counts["ok"] > 100 and counts["error"] > 100   # both paths exercised
+        assert counts["log"] >= counts["error"]               # every error was logged
+        assert counts["fatal"] == 0 and counts["nonfinite"] == 0
+        yield counts
+
+
+@pytest.mark.parametrize("kind", ["plant", "feedforward", "closed-loop"])
+def test_fuzz_fmi2_under_sanitizers(kind, plant_fmus, ctl_fmus, objcache, tmp_path):
+    path = plant_fmus[2]["path"] if kind == "plant" else ctl_fmus[kind, 2]
+    exe = _sanitized_harness(path, 2, objcache, tmp_path)
+    for counts in _fuzz(exe, 6000, (1, 2, 3) if kind == "plant" else (1, 2)):
+        assert counts["leaked"] == 0
+
+
+@pytest.mark.parametrize("kind", ["plant", "feedforward", "closed-loop"])
+def test_fuzz_fmi3_under_sanitizers(kind, plant_fmus, ctl_fmus, objcache, tmp_path):
+    """The FMI 3 entry points (the plant's model exchange and co-simulation instances side
+    by side): every fmi3Error and every refused instantiation logged an error message
+    during that very call (silent 0); leaks are LeakSanitizer's."""
+    path = plant_fmus[3]["path"] if kind == "plant" else ctl_fmus[kind, 3]
+    exe = _sanitized_harness(path, 3, objcache, tmp_path)
+    for counts in _fuzz(exe, 6000, (1, 2)):
+        assert counts["silent"] == 0
+        assert counts["errlog"] >= counts["error"]
+
+
+def test_cli_refuses_bad_input_before_building(tmp_path, capsys):
+    from modelgen.cli import main
+    out = tmp_path / "x.fmu"
+    assert main(["fmu", "dd-arm", "--kind", "closed-loop", "--out", str(out)]) == 2
+    assert main(["fmu", "thesis-3dof", "--kind", "plant", "--mu", "0.5", "--out", str(out)]) == 2
+    assert main(["fmu", "thesis-3dof", "--kind", "plant", "--out", str(tmp_path / "x.zip")]) == 2
+    assert main(["fmu", "thesis-3dof", "--kind", "feedforward", "--mu", "2",
+                 "--out", str(out)]) == 2
+    assert main(["fmu", "thesis-3dof", "--kind", "closed-loop", "--ff", "optimal",
+                 "--out", str(out)]) == 2
+    assert main(["fmu", "thesis-3dof", "--kind", "plant", "--manoeuvre", "line",
+                 "--builtin-manoeuvre", "--out", str(out)]) == 2
+    assert main(["fmu", "thesis-3dof", "--kind", "closed-loop", "--builtin-manoeuvre",
+                 "--out", str(out)]) == 2
+    assert not out.exists()
+    err = capsys.readouterr().err
+    assert "--mu" in err and "--kind closed-loop" in err
+    assert "--ff optimal: computed offline" in err and "no per-sample C step" in err
+    assert err.count("--builtin-manoeuvre:") == 2
+
+
+def test_fmu_help_lists_only_causal_parameters(capsys):
+    """`modelgen fmu --help` offers the options of the parameters that are mg_ff_args
+    fields of a method with a C row, and no offline-only ones (read from the registry);
+    an offline option is refused by argparse (exit 2)."""
+    from modelgen.cli import main
+    from modelgen.native import feedforward as ffreg
+    with pytest.raises(SystemExit):
+        main(["fmu", "--help"])
+    text = capsys.readouterr().out
+    causal = [m for m in ffreg.METHODS.values() if m.c_names]
+    offline = [m for m in ffreg.METHODS.values() if not m.c_names]
+    assert offline, "the registry has no offline method: this test checks nothing"
+    shown = {p.option for p in ffreg.PARAMS.values()
+             if any(p.name in m.params for m in causal) and p.c_arg}
+    hidden = {p.option for p in ffreg.PARAMS.values()} - shown
+    assert hidden and shown
+    opts = {w.rstrip(",") for w in text.split() if w.startswith("--")}
+    assert shown <= opts
+    assert not hidden & opts, hidden & opts
+    for m in offline:          # the method itself is still named, with the refusal
+        assert m.name in text
+    for opt in sorted(hidden):
+        with pytest.raises(SystemExit) as e:
+            main(["fmu", "thesis-3dof", "--kind", "closed-loop", opt, "1", "--out", "x.fmu"])
+        assert e.value.code == 2
