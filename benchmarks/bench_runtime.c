@@ -88,6 +88,7 @@ int main(int argc, char **argv) {
         st = mg_io_init_modal(&ff, m, &p, &q, th0, rw, RW, iw, IW);
       } else {
         mg_loop_params lp; lp.Kp = Kp; lp.Kd = Kd; lp.Ts = 1e-3; lp.tau_max = 0; lp.quantum = 0;
+        lp.noise = 0; lp.seed = 0;
         st = mg_loop_init(&lo, m, &lp, th0, rw2, RW, iw2, IW);
       }
       if (st) { fprintf(stderr, "%s init: %s\n", names[kind], mg_status_str(st)); return 1; }

@@ -73,6 +73,7 @@ int main(void) {
     fp.mu = 0.75; fp.lambda = 30.0; fp.D = Dff; fp.Ts = TS;
     if (!st) st = mg_mtip_init(&ff, &M_MODEL, &fp, theta0, rw_ff, RW, iw_ff, IW);
     lp.Kp = Kp; lp.Kd = Kd; lp.Ts = TS; lp.tau_max = 0.0; lp.quantum = 0.0;
+    lp.noise = 0.0; lp.seed = 0;
     if (!st) st = mg_loop_init(&robot, &M_MODEL, &lp, theta0, rw_loop, RW, iw_loop, IW);
     if (st) { fprintf(stderr, "init: %s\n", mg_status_str(st)); return 1; }
 

@@ -422,6 +422,45 @@ class RigidInverse:
 
 # ------------------------------------------------------------------ PD loop + plant
 
+_M64 = (1 << 64) - 1
+
+
+def encoder_normals(seed: int, n: int) -> np.ndarray:
+    """The encoder-noise stream of runtime_c/mg_loop.c, rewritten from the published
+    algorithms in plain Python integers: splitmix64 seeds xoshiro256**, Box-Muller makes
+    pairs (cos first, then sin) from u1 = (top 53 bits + 1) 2^-53, u2 = top 53 bits 2^-53."""
+    x = int(seed) & _M64
+    st = []
+    for _ in range(4):
+        x = (x + 0x9E3779B97F4A7C15) & _M64
+        z = x
+        z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & _M64
+        z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & _M64
+        st.append(z ^ (z >> 31))
+
+    def rotl(v, k):
+        return ((v << k) | (v >> (64 - k))) & _M64
+
+    def nxt():
+        s0, s1, s2, s3 = st
+        r = (rotl((s1 * 5) & _M64, 7) * 9) & _M64
+        t = (s1 << 17) & _M64
+        s2 ^= s0; s3 ^= s1; s1 ^= s2; s0 ^= s3
+        s2 ^= t; s3 = rotl(s3, 45)
+        st[:] = [s0, s1, s2, s3]
+        return r
+
+    out = np.empty(max(int(n), 0))
+    for i in range(0, out.size, 2):
+        u1 = ((nxt() >> 11) + 1) * 2.0 ** -53
+        u2 = (nxt() >> 11) * 2.0 ** -53
+        r, a = math.sqrt(-2.0 * math.log(u1)), 2 * math.pi * u2
+        out[i] = r * math.cos(a)
+        if i + 1 < out.size:
+            out[i + 1] = r * math.sin(a)
+    return out
+
+
 class PDLoop:
     """Decoupled PD with ZOH around the full plant (description damping), ROS34PW2.
 
@@ -435,6 +474,12 @@ class PDLoop:
     2n x 2n systems by LU; n_sub from the slow modes of scipy's eigh(K, M(q0)).
     integrator="rk4" is the former classical RK4 (n_sub from the spectral-radius bound);
     n_sub fixes the sub-steps of either (the fine-step references of the tests).
+
+    noise: a given K x N sequence of encoder angle errors [rad] (row k added to the
+    angles measured at tick k, before quantisation); then, as with quantum > 0, the
+    measured rate is the backward difference of the measured angles (0 at the first
+    tick). encoder_normals(seed, K * N) times sigma, reshaped K x N, is the sequence the
+    C loop adds with noise = sigma and that seed.
     """
 
     # ROS34PW2 (Rang & Angermann 2005): stage i solves (I - g h W) k_i =
@@ -454,7 +499,7 @@ class PDLoop:
 
     def __init__(self, robot: Robot, Kp, Kd, Ts: float, theta0, tau_max: float = 0.0,
                  quantum: float = 0.0, D=None, integrator: str = "ros34pw2",
-                 n_sub: int | None = None):
+                 n_sub: int | None = None, noise=None):
         self.md = md = model(robot)
         N, n = md.N, md.n
         self.Kp = self._gain(Kp, N, "Kp")
@@ -483,6 +528,7 @@ class PDLoop:
         self.n_sub = int(n_sub) if n_sub is not None else rule
         self.th_m_prev = None
         self.k = 0
+        self.noise = None if noise is None else np.asarray(noise, float).reshape(-1, N)
 
     def slow_speed(self, q0) -> float:
         """omega_slow: the largest |s| over the slow modes at q0 (joints free). Modes:
@@ -546,7 +592,16 @@ class PDLoop:
         theta_d = _vec(theta_d, N, "theta_d")
         thetad_d = _vec(thetad_d, N, "thetad_d")
         th = self.q[:N]
-        if self.quantum > 0:
+        if self.noise is not None:
+            if self.k >= self.noise.shape[0]:
+                raise RuntimeFailure("MG_E_ARG", f"noise sequence has {self.noise.shape[0]} "
+                                     f"rows, tick {self.k} needs one more")
+            th_n = th + self.noise[self.k]
+            th_m = np.round(th_n / self.quantum) * self.quantum if self.quantum > 0 else th_n
+            thd_m = (np.zeros(N) if self.th_m_prev is None
+                     else (th_m - self.th_m_prev) / self.Ts)
+            self.th_m_prev = th_m
+        elif self.quantum > 0:
             th_m = np.round(th / self.quantum) * self.quantum
             thd_m = (np.zeros(N) if self.th_m_prev is None
                      else (th_m - self.th_m_prev) / self.Ts)
@@ -595,8 +650,10 @@ def simulate(robot: Robot, traj, ff: str = "modified-tip", mu: float = 0.75,
              lambda_: float = 30.0, d: float = 0.03, zeta: float = 0.0,
              joint_damping: float = 0.01, Kp=None, Kd=None, theta0=None,
              branch: float | None = None, tau_max: float = 0.0, quantum: float = 0.0,
-             closed_loop: bool = True, model_kind: str = "full", theta_star=None) -> dict:
+             closed_loop: bool = True, model_kind: str = "full", theta_star=None,
+             noise=None) -> dict:
     """Run feedforward -> PD -> plant over every sample of `traj` (t, p_d, pd_d, pdd_d).
+    noise: the encoder angle errors, K x N (PDLoop).
 
     theta0 defaults to the rigid IK of p_d(0) on `branch` (default: traj.branch, else +1;
     kinematics.ik for chains without a closed form). model_kind "modal" (modified tip):
@@ -633,7 +690,8 @@ def simulate(robot: Robot, traj, ff: str = "modified-tip", mu: float = 0.75,
         Kp0, Kd0 = THESIS_GAINS.get(robot.name, (None, None))
         Kp = Kp0 if Kp is None else Kp
         Kd = Kd0 if Kd is None else Kd
-    loop = PDLoop(robot, Kp, Kd, Ts, theta0, tau_max, quantum) if closed_loop else None
+    loop = (PDLoop(robot, Kp, Kd, Ts, theta0, tau_max, quantum, noise=noise)
+            if closed_loop else None)
     K, N, n = t.size, md.N, md.n
     out = {"t": t, "p_d": np.asarray(p_d), "p_ff": np.empty((K, md.m)),
            "tau_ff": np.empty((K, N)), "theta_d": np.empty((K, N)),
