@@ -18,32 +18,55 @@ mg_worksize mg_sim_work_size(const mg_model *m) {
     return r;
 }
 
+mg_worksize mg_sim_plant_work_size(const mg_model *m, const mg_model *plant) {
+    mg_worksize r = {0, 0}, a, b;
+    if (!m) return r;
+    r = mg_sim_work_size(m);
+    if (!plant || plant == m) return r;
+    a = mg_loop_work_size(m);
+    b = mg_loop_work_size(plant);
+    r.n_real = r.n_real - a.n_real + b.n_real;
+    r.n_int = r.n_int - a.n_int + b.n_int;
+    return r;
+}
+
 int mg_simulate(const mg_model *m, const mg_ff_method *ff, const mg_ff_args *fa,
-                const mg_loop_params *lp, const double *theta0, long K, const double *p_d,
-                const double *pd_d, const double *pdd_d, double *tau_ff, double *theta_d,
-                double *thetad_d, double *p_ff, double *tau, double *p_tip, double *q,
-                long *done, double *rwork, size_t n_real, mg_int *iwork, size_t n_int) {
+                const mg_loop_params *lp, const mg_real *theta0, long K, const mg_real *p_d,
+                const mg_real *pd_d, const mg_real *pdd_d, mg_real *tau_ff, mg_real *theta_d,
+                mg_real *thetad_d, mg_real *p_ff, mg_real *tau, mg_real *p_tip, mg_real *q,
+                long *done, mg_real *rwork, size_t n_real, mg_int *iwork, size_t n_int) {
+    return mg_simulate_plant(m, m, ff, fa, lp, theta0, K, p_d, pd_d, pdd_d, tau_ff, theta_d,
+                             thetad_d, p_ff, tau, p_tip, q, done, rwork, n_real, iwork, n_int);
+}
+
+int mg_simulate_plant(const mg_model *m, const mg_model *plant, const mg_ff_method *ff,
+                      const mg_ff_args *fa, const mg_loop_params *lp, const mg_real *theta0,
+                      long K, const mg_real *p_d, const mg_real *pd_d, const mg_real *pdd_d,
+                      mg_real *tau_ff, mg_real *theta_d, mg_real *thetad_d, mg_real *p_ff,
+                      mg_real *tau, mg_real *p_tip, mg_real *q, long *done, mg_real *rwork,
+                      size_t n_real, mg_int *iwork, size_t n_int) {
     mg_ff_state st_ff;
     mg_loop lo;
     mg_worksize wf, wl;
     long k;
     int st, N, no, n;
-    if (!m || !ff || !fa || !theta0 || !p_d || !pd_d || !pdd_d || !tau_ff || !theta_d ||
+    if (!m || !plant || !ff || !fa || !theta0 || !p_d || !pd_d || !pdd_d || !tau_ff || !theta_d ||
         !thetad_d || !p_ff || !done || !rwork || !iwork || K < 0)
         return MG_E_ARG;
     if (lp && (!tau || !p_tip || !q)) return MG_E_ARG;
+    if (plant->n_joints != m->n_joints || plant->n_out != m->n_out) return MG_E_ARG;
     *done = 0;
-    N = m->n_joints; no = m->n_out; n = m->n_q;
+    N = m->n_joints; no = m->n_out; n = plant->n_q;
     wf = ff->work_size(m);
-    wl = mg_loop_work_size(m);
+    wl = mg_loop_work_size(plant);
     if (wf.n_real + wl.n_real > n_real || wf.n_int + wl.n_int > n_int) return MG_E_WORKSPACE;
     if ((st = ff->init(&st_ff, m, fa, theta0, rwork, wf.n_real, iwork, wf.n_int))) return st;
-    if (lp && (st = mg_loop_init(&lo, m, lp, theta0, rwork + wf.n_real, wl.n_real,
+    if (lp && (st = mg_loop_init(&lo, plant, lp, theta0, rwork + wf.n_real, wl.n_real,
                                  iwork + wf.n_int, wl.n_int)))
         return st;
     for (k = 0; k < K; ++k) {
-        const double *pk = p_d + k * no, *pdk = pd_d + k * no, *pddk = pdd_d + k * no;
-        double *tk = tau_ff + k * N, *thk = theta_d + k * N, *thdk = thetad_d + k * N;
+        const mg_real *pk = p_d + k * no, *pdk = pd_d + k * no, *pddk = pdd_d + k * no;
+        mg_real *tk = tau_ff + k * N, *thk = theta_d + k * N, *thdk = thetad_d + k * N;
         if ((st = ff->step(&st_ff, pk, pdk, pddk, tk, thk, thdk, p_ff + k * no))) return st;
         if (lp && (st = mg_loop_step(&lo, tk, thk, thdk, tau + k * N, p_tip + k * no,
                                      q + k * n)))

@@ -20,10 +20,23 @@ extern "C" {
  * the number of samples completed in *done. The work size covers every method. */
 mg_worksize mg_sim_work_size(const mg_model *m);
 int mg_simulate(const mg_model *m, const mg_ff_method *ff, const mg_ff_args *fa,
-                const mg_loop_params *lp, const double *theta0, long K, const double *p_d,
-                const double *pd_d, const double *pdd_d, double *tau_ff, double *theta_d,
-                double *thetad_d, double *p_ff, double *tau, double *p_tip, double *q,
-                long *done, double *rwork, size_t n_real, mg_int *iwork, size_t n_int);
+                const mg_loop_params *lp, const mg_real *theta0, long K, const mg_real *p_d,
+                const mg_real *pd_d, const mg_real *pdd_d, mg_real *tau_ff, mg_real *theta_d,
+                mg_real *thetad_d, mg_real *p_ff, mg_real *tau, mg_real *p_tip, mg_real *q,
+                long *done, mg_real *rwork, size_t n_real, mg_int *iwork, size_t n_int);
+
+/* Plant/model mismatch: the feedforward runs on m, the PD loop's simulated plant on
+ * `plant` (another model of the same robot: perturbed payload, stiffness, armature, or
+ * other assumed modes). plant must have m's n_joints and n_out (else MG_E_ARG); q is
+ * K x plant->n_q. mg_simulate(m, ...) is mg_simulate_plant(m, m, ...). The work size
+ * covers every method on m with the loop on plant. */
+mg_worksize mg_sim_plant_work_size(const mg_model *m, const mg_model *plant);
+int mg_simulate_plant(const mg_model *m, const mg_model *plant, const mg_ff_method *ff,
+                      const mg_ff_args *fa, const mg_loop_params *lp, const mg_real *theta0,
+                      long K, const mg_real *p_d, const mg_real *pd_d, const mg_real *pdd_d,
+                      mg_real *tau_ff, mg_real *theta_d, mg_real *thetad_d, mg_real *p_ff,
+                      mg_real *tau, mg_real *p_tip, mg_real *q, long *done, mg_real *rwork,
+                      size_t n_real, mg_int *iwork, size_t n_int);
 
 #ifdef __cplusplus
 }

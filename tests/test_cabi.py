@@ -83,7 +83,10 @@ def test_registry_parameters_are_mg_ff_args_fields():
     from modelgen.native.cabi import FFArgs
     fields = {f for f, *_ in FFArgs._fields_}
     for p in ffreg.PARAMS.values():
-        assert p.c_field in fields, p.name
+        if p.c_arg:
+            assert p.c_field in fields, p.name
+        else:   # an offline solver's parameter: no C row may take it
+            assert not any(p.name in m.params for m in ffreg.METHODS.values() if m.causal)
 
 
 def test_resolve_refuses_what_does_not_apply_and_checks_ranges():

@@ -28,19 +28,29 @@ class _Fn(ctypes.Structure):
                 ("sz_iw", ctypes.c_int), ("sz_w", ctypes.c_int)]
 
 
-class _Model(ctypes.Structure):
-    _fields_ = ([("name", ctypes.c_char_p)]
-                + [(k, ctypes.c_int) for k in ("n_joints", "n_elastic", "n_q", "n_out")]
-                + [("arm_modes", ctypes.POINTER(ctypes.c_int))]
-                + [(k, ctypes.POINTER(ctypes.c_double)) for k in ("K", "D", "armature")]
-                + [(s, _Fn) for s in FUNCTIONS]
-                + [(k, ctypes.c_int) for k in ("sz_arg", "sz_res", "sz_iw", "sz_w")])
+def _model_struct(real):
+    """mg_model with mg_real = real (ctypes.c_double, or c_float for -DMG_REAL_FLOAT)."""
+    class _M(ctypes.Structure):
+        _fields_ = ([("name", ctypes.c_char_p)]
+                    + [(k, ctypes.c_int) for k in ("n_joints", "n_elastic", "n_q", "n_out")]
+                    + [("arm_modes", ctypes.POINTER(ctypes.c_int))]
+                    + [(k, ctypes.POINTER(real)) for k in ("K", "D", "armature")]
+                    + [(s, _Fn) for s in FUNCTIONS]
+                    + [(k, ctypes.c_int) for k in ("sz_arg", "sz_res", "sz_iw", "sz_w")])
+    return _M
 
 
-_EVAL = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.POINTER(ctypes.POINTER(ctypes.c_double)),
-                         ctypes.POINTER(ctypes.POINTER(ctypes.c_double)),
-                         ctypes.POINTER(ctypes.c_longlong), ctypes.POINTER(ctypes.c_double),
-                         ctypes.c_int)
+def _eval_type(real):
+    """mg_eval_fn with mg_real = real."""
+    return ctypes.CFUNCTYPE(ctypes.c_int, ctypes.POINTER(ctypes.POINTER(real)),
+                            ctypes.POINTER(ctypes.POINTER(real)),
+                            ctypes.POINTER(ctypes.c_longlong), ctypes.POINTER(real), ctypes.c_int)
+
+
+_Model, _EVAL = _model_struct(ctypes.c_double), _eval_type(ctypes.c_double)
+_ModelF, _EVALF = _model_struct(ctypes.c_float), _eval_type(ctypes.c_float)
+# mg_real -> (ctypes type, numpy dtype) of a library built with that real type
+REAL_TYPES = {"double": (ctypes.c_double, np.float64), "float": (ctypes.c_float, np.float32)}
 
 
 class CallsThroughDescriptor:
@@ -73,7 +83,8 @@ class CallsThroughDescriptor:
         """A lean caller of one function: buffers and pointer arrays made once, so a call
         costs a copy of the inputs and the C (see BoundCall)."""
         fn, meta = self._fns[slot]
-        return BoundCall(fn, meta, self._in_sizes(slot), self.shapes[slot], self.iw, self.w)
+        return BoundCall(fn, meta, self._in_sizes(slot), self.shapes[slot], self.iw, self.w,
+                         getattr(self, "real", "double"))
 
     def _in_sizes(self, slot: str) -> list[int]:
         f = self._fns[slot][1]
@@ -89,8 +100,9 @@ class CallsThroughDescriptor:
         if len(inputs) != meta.n_in:
             raise ValueError(f"{slot} takes {meta.n_in} inputs")
         ins, K = [], None
+        ct, dt = REAL_TYPES[getattr(self, "real", "double")]
         for x, sz in zip(inputs, sizes):
-            a = np.ascontiguousarray(np.asarray(x, dtype=float))
+            a = np.ascontiguousarray(np.asarray(x, dtype=dt))
             a = a.reshape(-1, sz) if a.size != sz or a.ndim > 1 else a.reshape(1, sz)
             if a.shape[0] != 1:
                 if K is not None and a.shape[0] != K:
@@ -99,8 +111,8 @@ class CallsThroughDescriptor:
             ins.append(a)
         K = 1 if K is None else K
         shapes = self.shapes[slot]
-        outs = [np.empty((K, int(np.prod(s)))) for s in shapes]
-        P = ctypes.POINTER(ctypes.c_double)
+        outs = [np.empty((K, int(np.prod(s))), dtype=dt) for s in shapes]
+        P = ctypes.POINTER(ct)
         in_p = (P * len(ins))(*[a.ctypes.data_as(P) for a in ins])
         in_s = (ctypes.c_long * len(ins))(*[0 if a.shape[0] == 1 else a.shape[1] for a in ins])
         out_p = (P * len(outs))(*[o.ctypes.data_as(P) for o in outs])
@@ -120,11 +132,12 @@ class BoundCall:
     returned arrays are views of internal buffers, overwritten by the next call (copy
     them to keep them). `f.inputs[j][:] = ...` and `f.run()` skip even the input copy."""
 
-    def __init__(self, fn, meta, in_sizes, shapes, iw, w):
-        P = ctypes.POINTER(ctypes.c_double)
+    def __init__(self, fn, meta, in_sizes, shapes, iw, w, real="double"):
+        ct, dt = REAL_TYPES[real]
+        P = ctypes.POINTER(ct)
         self._fn, self._iw, self._w = fn, iw, w
-        self.inputs = [np.zeros(s) for s in in_sizes]
-        self._outs = [np.zeros(int(np.prod(s))) for s in shapes]
+        self.inputs = [np.zeros(s, dtype=dt) for s in in_sizes]
+        self._outs = [np.zeros(int(np.prod(s)), dtype=dt) for s in shapes]
         self.outputs = [o.reshape(s, order="F") for o, s in zip(self._outs, shapes)]
         self._arg = (P * max(meta.sz_arg, 1))(*[a.ctypes.data_as(P) for a in self.inputs])
         self._res = (P * max(meta.sz_res, 1))(*[o.ctypes.data_as(P) for o in self._outs])
@@ -143,12 +156,13 @@ class BoundCall:
 
 
 class CModel(CallsThroughDescriptor):
-    """A compiled planar model; `call(slot, *inputs)` returns the outputs as numpy arrays."""
+    """A compiled planar model; `call(slot, *inputs)` returns the outputs as numpy arrays
+    (float32 ones for a library built with real "float", -DMG_REAL_FLOAT)."""
 
-    def __init__(self, lib_path: Path, robot: Robot):
-        self.robot = robot
+    def __init__(self, lib_path: Path, robot: Robot, real: str = "double"):
+        self.robot, self.real = robot, real
         self.lib = ctypes.CDLL(str(lib_path))
-        self.desc = _Model.in_dll(self.lib, f"{robot.cname}_model")
+        self.desc = (_ModelF if real == "float" else _Model).in_dll(self.lib, f"{robot.cname}_model")
         d = self.desc
         if (d.n_joints, d.n_elastic, d.n_q, d.n_out) != (
                 robot.n_joints, robot.n_elastic, robot.n_q, robot.n_out):
@@ -158,7 +172,7 @@ class CModel(CallsThroughDescriptor):
         self.K = np.ctypeslib.as_array(d.K, (n * n,)).reshape((n, n), order="F").copy()
         self.D = np.ctypeslib.as_array(d.D, (n * n,)).reshape((n, n), order="F").copy()
         self.iw = (ctypes.c_longlong * max(d.sz_iw, 1))()
-        self.w = (ctypes.c_double * max(d.sz_w, 1))()
+        self.w = (REAL_TYPES[real][0] * max(d.sz_w, 1))()
         self._fns = {}
         N, no = robot.n_joints, robot.n_out
         self.shapes = {
@@ -166,22 +180,24 @@ class CModel(CallsThroughDescriptor):
             "mass": [(n, n)], "coriolis": [(n, n)], "bias": [(n,)],
             "bundle": [(n, n), (n,), (no,), (no, n), (no,)],
             "rigid_fk": [(no,)], "rigid_jac": [(no, N)], "rigid_jdot_qd": [(no,)],
-            "rigid_mass": [(N, N)], "rigid_coriolis": [(N, N)], "rigid_ik": [(N,), (1,)]}
+            "rigid_mass": [(N, N)], "rigid_coriolis": [(N, N)], "rigid_ik": [(N,), (1,)],
+            "fd": [(n,)], "fd_derivs": [(n,), (n, n), (n, n), (n, N)]}
         for s in FUNCTIONS:
             f = getattr(d, s)
             if f.eval:
-                self._fns[s] = (_EVAL(f.eval), f)
+                self._fns[s] = ((_EVALF if real == "float" else _EVAL)(f.eval), f)
         two = {"jdot", "jdot_qd", "coriolis", "bias", "bundle"}
         rigid2 = {"rigid_jdot_qd", "rigid_coriolis"}
         self._sizes_in = {s: ([n, n] if s in two else [N, N] if s in rigid2 else
                               [no, 1] if s == "rigid_ik" else [N] if s.startswith("rigid_")
+                              else [n, n, N] if s in ("fd", "fd_derivs")
                               else [n]) for s in FUNCTIONS}
-        _batch_signature(self.lib)
+        _batch_signature(self.lib, REAL_TYPES[real][0])
 
 
-def _batch_signature(lib):
+def _batch_signature(lib, real=ctypes.c_double):
     f = lib.mg_eval_batch
-    P = ctypes.POINTER(ctypes.c_double)
+    P = ctypes.POINTER(real)
     f.argtypes = [ctypes.c_void_p, ctypes.c_long, ctypes.POINTER(P), ctypes.POINTER(ctypes.c_long),
                   ctypes.POINTER(P), ctypes.POINTER(ctypes.c_long), ctypes.c_void_p,
                   ctypes.c_void_p, ctypes.POINTER(ctypes.c_long)]
@@ -197,28 +213,37 @@ class RigidModelStruct(ctypes.Structure):
                 + [(k, ctypes.c_int) for k in ("sz_arg", "sz_res", "sz_iw", "sz_w")])
 
 
+class RigidModelStructF(ctypes.Structure):
+    """mg_rigid_model of a library built with -DMG_REAL_FLOAT (mg_real float)."""
+    _fields_ = [(k, ctypes.POINTER(ctypes.c_float) if k in ("gravity", "body_mass") else t)
+                for k, t in RigidModelStruct._fields_]
+
 
 class RigidCModel(CallsThroughDescriptor):
-    """A compiled rigid model read through its descriptor; call(slot, *inputs)."""
+    """A compiled rigid model read through its descriptor; call(slot, *inputs) (float32
+    arrays for a library built with real "float", -DMG_REAL_FLOAT)."""
 
-    def __init__(self, lib_path: Path, arm: RigidArm):
-        self.arm = arm
+    def __init__(self, lib_path: Path, arm: RigidArm, real: str = "double"):
+        self.arm, self.real = arm, real
         self.lib = ctypes.CDLL(str(lib_path))
-        self.desc = d = RigidModelStruct.in_dll(self.lib, f"{arm.cname}_model")
+        self.desc = d = (RigidModelStructF if real == "float" else RigidModelStruct).in_dll(
+            self.lib, f"{arm.cname}_model")
         if d.n != arm.n:
             raise BuildError(f"descriptor has n = {d.n}, the arm {arm.n}")
         self.iw = (ctypes.c_longlong * max(d.sz_iw, 1))()
-        self.w = (ctypes.c_double * max(d.sz_w, 1))()
+        self.w = (REAL_TYPES[real][0] * max(d.sz_w, 1))()
         n = arm.n
         self.shapes = {"mass": [(n, n)], "bias": [(n,)], "gravity_torque": [(n,)],
                        "nle": [(n,)], "id": [(n,)], "fk": [(3,), (3, 3)],
-                       "jac": [(6, n)], "mass_s": [(n, n)], "nle_s": [(n,)]}
-        self._fns = {s: (_EVAL(getattr(d, s).eval), getattr(d, s)) for s in SLOTS
+                       "jac": [(6, n)], "mass_s": [(n, n)], "nle_s": [(n,)],
+                       "fd": [(n,)], "fd_derivs": [(n,), (n, n), (n, n), (n, n)]}
+        ev = _EVALF if real == "float" else _EVAL
+        self._fns = {s: (ev(getattr(d, s).eval), getattr(d, s)) for s in SLOTS
                      if getattr(d, s).eval}
         self._sizes_in = {"mass": [n], "bias": [n, n], "gravity_torque": [n], "nle": [n, n],
                           "id": [n, n, n], "fk": [n], "jac": [n], "mass_s": [n, n],
-                          "nle_s": [n, n, n]}
-        _batch_signature(self.lib)
+                          "nle_s": [n, n, n], "fd": [n, n, n], "fd_derivs": [n, n, n]}
+        _batch_signature(self.lib, REAL_TYPES[real][0])
         self.gravity = np.ctypeslib.as_array(d.gravity, (3,)).copy()
         self.body_mass = np.ctypeslib.as_array(d.body_mass, (n,)).copy()
         self.joint_names = [d.joint_names[i].decode() for i in range(n)]
@@ -264,7 +289,13 @@ class IOParams(ctypes.Structure):
 class LoopParams(ctypes.Structure):
     """mg_loop_params (mg_loop.h)."""
     _fields_ = [("Kp", _P), ("Kd", _P), ("Ts", ctypes.c_double), ("tau_max", ctypes.c_double),
-                ("quantum", ctypes.c_double)]
+                ("quantum", ctypes.c_double), ("noise", ctypes.c_double),
+                ("seed", ctypes.c_uint64)]
+
+
+class Rng(ctypes.Structure):
+    """mg_rng (mg_loop.h): the encoder-noise generator's state."""
+    _fields_ = [("s", ctypes.c_uint64 * 4), ("spare", ctypes.c_double), ("has_spare", ctypes.c_int)]
 
 
 class CtlParams(ctypes.Structure):
@@ -292,6 +323,7 @@ LAYOUTS = {
     "mg_mtip_params": (MtipParams, "mg_mtip.h"),
     "mg_mtip_modal_params": (ModalParams, "mg_mtip.h"),
     "mg_io_params": (IOParams, "mg_mtip.h"), "mg_loop_params": (LoopParams, "mg_loop.h"),
+    "mg_rng": (Rng, "mg_loop.h"),
     "mg_ctl_params": (CtlParams, "mg_ctl.h"), "mg_ctl": (CtlState, "mg_ctl.h"),
 }
 

@@ -35,6 +35,7 @@ class Param:
     hi: float = INF
     lo_open: bool = False
     hi_open: bool = True
+    c_arg: bool = True     # a field of mg_ff_args (False: used by an offline solver only)
 
     @property
     def c_field(self) -> str:
@@ -76,6 +77,20 @@ PARAMS: dict[str, Param] = {p.name: p for p in (
           "inverse's d are raised to this", hi=1e3, lo_open=True, hi_open=False),
     Param("delta", "--delta", 1e-6, "1/s", "eigenvalues of A~ with Re <= delta count as "
           "stable in the inner-outer factorisation", hi=1e3, hi_open=False),
+    # the optimal (offline, noncausal) feedforward, modelgen/studies/optimal.py
+    Param("preview", "--preview", 0.0, "s", "optimal: pre-actuation window before the "
+          "manoeuvre (desired tip held at its start, torque free)", hi=10.0, hi_open=False,
+          c_arg=False),
+    Param("post", "--post", 0.0, "s", "optimal: window after the manoeuvre (desired tip "
+          "held at its end)", hi=10.0, hi_open=False, c_arg=False),
+    Param("rate_weight", "--rate-weight", 1e-10, "unit^2 s^2/(N m)^2", "optimal: weight "
+          "of int |dtau/dt|^2 dt against int |tip error|^2 dt", hi=1.0, hi_open=False,
+          c_arg=False),
+    Param("window", "--window", 0.0, "s", "optimal: length of each receding-horizon NLP "
+          "(0: automatic, one NLP up to 4000 intervals, else windows)", hi=1000.0,
+          hi_open=False, c_arg=False),
+    Param("overlap", "--overlap", 1.0, "s", "optimal: the part of each window re-solved by "
+          "the next one (not committed)", hi=10.0, hi_open=False, c_arg=False),
 )}
 
 _DAMPING = ("d", "zeta", "joint_damping")
@@ -92,12 +107,25 @@ class Method:
     c_names: dict = field(default_factory=dict)
     references: dict = field(default_factory=dict)
     why_not: dict = field(default_factory=dict)   # parameter -> why it does not apply
+    # an offline method computed over the whole manoeuvre in Python ("module:function");
+    # its torques then drive the C loop (runtime_c/mg_replay.c). No C row, not causal.
+    solver: str = ""
+
+    @property
+    def causal(self) -> bool:
+        return not self.solver
 
     @property
     def models(self) -> tuple[str, ...]:
+        if self.solver:
+            return ("full",)
         return tuple(self.c_names)
 
     def c_name(self, model: str) -> str:
+        if self.solver and model in self.models:
+            raise ValueError(f"--ff {self.name}: computed offline over the whole manoeuvre "
+                             "(noncausal), it has no causal C row; a streaming or "
+                             "per-sample use needs a causal method")
         if model not in self.c_names:
             raise ValueError(f"--model {model}: the {self.name} feedforward has only "
                              f"{' and '.join(self.c_names)}")
@@ -126,7 +154,21 @@ METHODS: dict[str, Method] = {m.name: m for m in (
     Method("rigid", "inverse of the equivalent rigid robot (the baseline)", (),
            {"full": "rigid"}, {"full": "modelgen.checks.refsim:RigidInverse"},
            {p: "the rigid inverse has no parameters" for p in PARAMS}),
+    Method("optimal", "noncausal optimum over the whole manoeuvre: min int |tip error|^2 + "
+           "rate-weight int |dtau/dt|^2 on the nominal model (CasADi + IPOPT, offline)",
+           ("preview", "post", "rate_weight", "window", "overlap"),
+           why_not={p: "the optimal feedforward uses the nominal model with the plant's own "
+                       "damping and tracks the true tip; it has no inverse parameters"
+                    for p in ("mu", "lambda_", "d", "zeta", "joint_damping", "sigma_min",
+                              "delta")},
+           solver="modelgen.studies.optimal:run"),
 )}
+for _m in METHODS.values():   # the optimal feedforward's parameters belong to it alone
+    if _m.causal:
+        _m.why_not.update({p: "it belongs to --ff optimal (the offline optimum)"
+                           for p in ("preview", "post", "rate_weight", "window",
+                                     "overlap")
+                           if p not in _m.why_not})
 
 # every runtime_c source the table (mg_ff.c) links, in link order
 SOURCES = ("mg_linalg.c", "mg_svd.c", "mg_sdre.c", "mg_mtip.c", "mg_rigid.c", "mg_ff.c")
@@ -140,7 +182,8 @@ def resolve(method: str, given: dict, model: str = "full") -> dict:
         raise ValueError(f"--ff: unknown feedforward {method!r} (choose from "
                          f"{', '.join(METHODS)})")
     m = METHODS[method]
-    m.c_name(model)
+    if m.causal or model not in m.models:
+        m.c_name(model)
     out = {}
     for name, value in given.items():
         if name not in PARAMS:
@@ -168,7 +211,8 @@ def c_args(values: dict, Ts: float, theta_star=None) -> tuple[FFArgs, object]:
     import numpy as np
     a = FFArgs()
     for p in PARAMS.values():
-        setattr(a, p.c_field, float(values.get(p.name, p.default)))
+        if p.c_arg:
+            setattr(a, p.c_field, float(values.get(p.name, p.default)))
     a.Ts = float(Ts)
     keep = None
     if theta_star is not None:

@@ -18,7 +18,7 @@ from modelgen.native.build import build_with_runtime
 from modelgen.native.cabi import (FFArgs, LoopParams, StatusError, WorkSize, _Model, ptr,
                                   status_names)
 
-SOURCES = ffreg.SOURCES + ("mg_loop.c", "mg_sim.c")
+SOURCES = ffreg.SOURCES + ("mg_loop.c", "mg_sim.c", "mg_replay.c", "mg_eigbatch.c")
 
 _P = ctypes.POINTER(ctypes.c_double)
 
@@ -31,6 +31,14 @@ def build(robot: Robot, extra=("-O2",)) -> Path:
     """Shared library of runtime_c + the robot's generated C (cached)."""
     return build_with_runtime(lambda: emit_planar.render(robot), robot.cname, SOURCES,
                               "the runtime", extra, key=repr(robot))
+
+
+def _seed(seed) -> int:
+    """A noise seed as mg_loop_params takes it (uint64_t), refused rather than wrapped."""
+    s = int(seed)
+    if s != seed or not 0 <= s < 2**64:
+        raise ValueError(f"seed must be an integer in 0 ... 2**64 - 1, got {seed!r}")
+    return s
 
 
 class Runtime:
@@ -53,6 +61,61 @@ class Runtime:
                                   _P, _P, _P, _P, ctypes.POINTER(ctypes.c_long), _P,
                                   ctypes.c_size_t, ctypes.POINTER(ctypes.c_longlong),
                                   ctypes.c_size_t]
+        L.mg_sim_plant_work_size.restype = WorkSize
+        L.mg_sim_plant_work_size.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+        L.mg_simulate_plant.argtypes = [ctypes.c_void_p] + L.mg_simulate.argtypes
+        L.mg_eigenvalues_batch.argtypes = [ctypes.c_long, ctypes.c_int, _P, _P, _P,
+                                           ctypes.POINTER(ctypes.c_int), _P, ctypes.c_size_t]
+        self._plants = {}
+
+    def eigenvalues_batch(self, A: np.ndarray):
+        """Eigenvalues of a stack of real square matrices A (B x n x n) by the C
+        runtime's Hessenberg + Francis QR (mg_eigbatch.h): (complex B x n, status B);
+        a row whose status is non-zero is NaN."""
+        A = np.ascontiguousarray(A, dtype=float)
+        B, n = A.shape[0], A.shape[1]
+        # C reads each matrix column-major, i.e. A^T: the same eigenvalues
+        wr, wi = np.full((B, n), np.nan), np.full((B, n), np.nan)
+        status = np.zeros(B, dtype=np.intc)
+        work = np.zeros(n * n + n)
+        st = self.lib.mg_eigenvalues_batch(B, n, ptr(A), ptr(wr), ptr(wi),
+                                           status.ctypes.data_as(ctypes.POINTER(ctypes.c_int)),
+                                           ptr(work), work.size)
+        if st:
+            raise RuntimeError_(self.lib, "mg_eigenvalues_batch", st)
+        return wr + 1j * wi, status
+
+    def plant_model(self, plant: Robot):
+        """The descriptor of `plant` (another description of the same robot: plant/model
+        mismatch), from its own library: built under the name <plant>-plant so that its
+        symbols never meet the nominal model's, and kept loaded with this Runtime."""
+        key = repr(plant)
+        if key not in self._plants:
+            from dataclasses import replace
+            if plant.n_joints != self.robot.n_joints or plant.n_out != self.robot.n_out:
+                raise ValueError(f"plant {plant.name}: {plant.n_joints} joints and "
+                                 f"{plant.n_out} outputs, the model {self.robot.n_joints} "
+                                 f"and {self.robot.n_out}")
+            r = self.robot
+            same_but_EI = replace(r, bodies=tuple(
+                replace(b, arm=replace(b.arm, EI=p.arm.EI)) if b.arm and p.arm else b
+                for b, p in zip(r.bodies, plant.bodies)))
+            if same_but_EI == plant:
+                # only the stiffness differs: EI enters K (and D through the damping)
+                # alone, never M, h or the kinematics, so the plant is this model's
+                # descriptor with the plant's K and D (as its own build would write them)
+                from modelgen.planar.chain import derive
+                dv = derive(plant)
+                K, D = (np.ascontiguousarray(np.asarray(a, float).flatten(order="F"))
+                        for a in (dv.K, dv.D))
+                desc = _Model.from_buffer_copy(self.model)
+                desc.K, desc.D = ptr(K), ptr(D)
+                self._plants[key] = ((K, D), desc)
+                return desc
+            renamed = replace(plant, name=plant.name + "-plant")
+            lib = ctypes.CDLL(str(build(renamed)))
+            self._plants[key] = (lib, _Model.in_dll(lib, f"{renamed.cname}_model"))
+        return self._plants[key][1]
 
     @property
     def _mref(self):
@@ -74,14 +137,32 @@ class Runtime:
             raise RuntimeError_(self.lib, "mg_damping", st)
         return D.reshape((n, n), order="F")
 
+    def normals(self, seed: int, n: int) -> np.ndarray:
+        """The first n standard normals of the encoder-noise stream of `seed`
+        (mg_rng_normals, mg_loop.h): a loop with noise sigma adds sigma times these,
+        joint by joint, tick by tick."""
+        L = self.lib
+        L.mg_rng_normals.restype = ctypes.c_int
+        L.mg_rng_normals.argtypes = [ctypes.c_uint64, _P, ctypes.c_long]
+        out = np.zeros(max(int(n), 0))
+        st = L.mg_rng_normals(int(seed), ptr(out), int(n))
+        if st:
+            raise RuntimeError_(self.lib, "mg_rng_normals", st)
+        return out
+
     def simulate(self, samples, ff="modified-tip", theta0=None, params=None, Ts=1e-3,
-                 Kp=None, Kd=None, tau_max=0.0, quantum=0.0, loop=True, theta_star=None):
-        """Run a manoeuvre; samples = (p_d, pd_d, pdd_d), each K x n_out.
+                 Kp=None, Kd=None, tau_max=0.0, quantum=0.0, loop=True, theta_star=None,
+                 plant: Robot | None = None, noise=0.0, seed=0):
+        """Run a manoeuvre; samples = (p_d, pd_d, pdd_d), each K x n_out. With `plant`
+        (a Robot, see plant_model) the loop's plant is that description's model while the
+        feedforward keeps this one's (mg_simulate_plant); q is then K x plant.n_q.
 
         ff is a row of the C table (feedforward.METHODS[...].c_name(model), e.g.
         "modified-tip-modal"); params maps parameter names (feedforward.PARAMS: mu,
         lambda_, d, zeta, joint_damping, sigma_min, delta) to values, defaults for the
-        rest; theta_star (modal rows) defaults to theta0."""
+        rest; theta_star (modal rows) defaults to theta0. noise: standard deviation of
+        the encoder angle noise [rad] (0: none), drawn from the stream of `seed`
+        (mg_loop.h; 0 <= seed < 2**64)."""
         r = self.robot
         p_d, pd_d, pdd_d = (np.ascontiguousarray(np.asarray(a, float)) for a in samples)
         K = p_d.shape[0]
@@ -100,14 +181,22 @@ class Runtime:
         if loop:
             Kp = np.ascontiguousarray(np.asarray(Kp, float))
             Kd = np.ascontiguousarray(np.asarray(Kd, float))
-            lp = LoopParams(ptr(Kp), ptr(Kd), Ts, tau_max, quantum)
-            out.update(tau=np.zeros((K, N)), p_tip=np.zeros((K, no)), q=np.zeros((K, n)))
-        ws = self.lib.mg_sim_work_size(self._mref)
+            lp = LoopParams(ptr(Kp), ptr(Kd), Ts, tau_max, quantum, noise, _seed(seed))
+            pm = None if plant is None else ctypes.byref(self.plant_model(plant))
+            out.update(tau=np.zeros((K, N)), p_tip=np.zeros((K, no)),
+                       q=np.zeros((K, n if plant is None else plant.n_q)))
+        if loop and plant is not None:
+            ws = self.lib.mg_sim_plant_work_size(self._mref, pm)
+        else:
+            ws = self.lib.mg_sim_work_size(self._mref)
         rw = np.zeros(ws.n_real)
         iw = (ctypes.c_longlong * max(ws.n_int, 1))()
         done = ctypes.c_long(0)
         nul = ctypes.cast(None, _P)
-        st = self.lib.mg_simulate(
+        call = self.lib.mg_simulate
+        if loop and plant is not None:
+            call = lambda *a: self.lib.mg_simulate_plant(a[0], pm, *a[1:])  # noqa: E731
+        st = call(
             self._mref, method, ctypes.byref(fa), ctypes.byref(lp) if lp else None,
             ptr(th0), K, ptr(p_d), ptr(pd_d), ptr(pdd_d), ptr(out["tau_ff"]),
             ptr(out["theta_d"]), ptr(out["thetad_d"]), ptr(out["p_ff"]),
@@ -117,4 +206,44 @@ class Runtime:
         del keep
         if st:
             raise RuntimeError_(self.lib, f"{ff} simulation of {r.name}", st, done.value)
+        return out
+
+    def replay(self, tau_ff, theta_d, thetad_d, theta0, Ts=1e-3, Kp=None, Kd=None,
+               tau_max=0.0, quantum=0.0, plant: Robot | None = None, noise=0.0, seed=0):
+        """A precomputed feedforward (K x N each: tau_ff, theta_d, thetad_d; e.g. the
+        optimal one) through the PD loop around the plant (runtime_c/mg_replay.c, the
+        same mg_loop as simulate). Kp = Kd = 0 (the default): the feedforward alone
+        applied to the plant; noise, seed as in simulate. Returns tau, p_tip, q (K rows
+        each)."""
+        r = self.robot
+        N = r.n_joints
+        tf, td, tdd = (np.ascontiguousarray(np.asarray(a, float)) for a in
+                       (tau_ff, theta_d, thetad_d))
+        K = tf.shape[0]
+        if any(a.shape != (K, N) for a in (tf, td, tdd)):
+            raise ValueError(f"replay: tau_ff, theta_d, thetad_d must be {K} x {N}")
+        pm = self.model if plant is None else self.plant_model(plant)
+        n = pm.n_q
+        Kp = np.ascontiguousarray(np.zeros(N) if Kp is None else np.asarray(Kp, float))
+        Kd = np.ascontiguousarray(np.zeros(N) if Kd is None else np.asarray(Kd, float))
+        lp = LoopParams(ptr(Kp), ptr(Kd), Ts, tau_max, quantum, noise, _seed(seed))
+        th0 = np.ascontiguousarray(np.asarray(theta0, float))
+        L = self.lib
+        L.mg_replay_work_size.restype = WorkSize
+        L.mg_replay_work_size.argtypes = [ctypes.c_void_p]
+        L.mg_replay.argtypes = [ctypes.c_void_p, ctypes.c_void_p, _P, ctypes.c_long, _P, _P,
+                                _P, _P, _P, _P, ctypes.POINTER(ctypes.c_long), _P,
+                                ctypes.c_size_t, ctypes.POINTER(ctypes.c_longlong),
+                                ctypes.c_size_t]
+        ws = L.mg_replay_work_size(ctypes.byref(pm))
+        rw = np.zeros(ws.n_real)
+        iw = (ctypes.c_longlong * max(ws.n_int, 1))()
+        out = {"tau": np.zeros((K, N)), "p_tip": np.zeros((K, r.n_out)), "q": np.zeros((K, n))}
+        done = ctypes.c_long(0)
+        st = L.mg_replay(ctypes.byref(pm), ctypes.byref(lp), ptr(th0), K, ptr(tf), ptr(td),
+                         ptr(tdd), ptr(out["tau"]), ptr(out["p_tip"]), ptr(out["q"]),
+                         ctypes.byref(done), ptr(rw), ws.n_real, iw, ws.n_int)
+        if st:
+            raise RuntimeError_(self.lib, f"replay through the plant of {r.name}", st,
+                                done.value)
         return out

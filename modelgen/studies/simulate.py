@@ -9,6 +9,7 @@ import csv
 import json
 import time
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -38,8 +39,13 @@ class Settings:
     kd: list | None = None
     tau_max: float = 0.0
     quantum: float = 0.0
+    noise: float = 0.0               # encoder angle noise, standard deviation [rad]; 0: none
+    seed: int = 0                    # its stream (mg_loop.h), 0 <= seed < 2**64
     theta_star: list | None = None   # modal: frozen configuration (default: the end)
     theta0: list | None = None       # start joint angles, or the IK's guess (branch)
+    # plant/model mismatch: keyword arguments of modelgen.studies.mismatch.perturb
+    # (payload_mass, ei_scale, armature_scale, description); None: plant = model
+    plant: dict | None = None
 
     def resolved(self) -> dict:
         """Every parameter of the method, checked, with defaults filled in."""
@@ -61,9 +67,14 @@ class Result:
 
 
 def _bundled(robot: Robot) -> bool:
+    return _bundled_source(robot.source)
+
+
+@lru_cache(maxsize=256)
+def _bundled_source(source: str) -> bool:     # resolving paths costs, once per source
     from modelgen.description.spec import ROBOTS_DIR
     try:
-        return Path(robot.source).resolve().parent == ROBOTS_DIR.resolve()
+        return Path(source).resolve().parent == ROBOTS_DIR.resolve()
     except (OSError, ValueError):
         return False
 
@@ -103,11 +114,35 @@ def trajectory(robot: Robot, name: str, Ts: float):
     return manoeuvres.get(name, robot, Ts)
 
 
+_TRAJECTORIES: dict = {}
+
+
+def _trajectory(robot: Robot, manoeuvre: str, Ts: float):
+    """trajectory() checked reachable; a bundled manoeuvre is made and checked once per
+    (robot, name, Ts) and shared read-only by the runs of a study (a CSV file is read
+    every time: it may change)."""
+    key = (id(robot), manoeuvre, float(Ts))      # by identity: hashing a Robot costs
+    hit = _TRAJECTORIES.get(key)
+    if hit is not None and hit[0] is robot and not Path(manoeuvre).is_file():
+        return hit[1]
+    traj = trajectory(robot, manoeuvre, Ts)
+    manoeuvres.check_reachable(robot, traj)
+    if manoeuvre in manoeuvres.MANOEUVRES and not Path(manoeuvre).is_file():
+        for a in (traj.t, traj.p, traj.pd, traj.pdd):
+            if isinstance(a, np.ndarray):
+                a.setflags(write=False)
+        if len(_TRAJECTORIES) > 64:
+            _TRAJECTORIES.clear()
+        _TRAJECTORIES[key] = (robot, traj)
+    return traj
+
+
 def run(robot: Robot, manoeuvre: str, s: Settings, rt: Runtime | None = None) -> Result:
     values = s.resolved()
     if s.theta_star is not None and s.model != "modal":
         raise ValueError("--theta-star applies to --model modal only")
     # everything that can be refused is checked before the runtime is compiled
+    plant = _plant(robot, s)
     kinematics.check_invertible(robot)
     if s.ff == "inner-outer" and robot.n_out < robot.n_joints:
         raise ValueError(f"--ff inner-outer: {robot.name} has more joints ({robot.n_joints}) "
@@ -120,15 +155,20 @@ def run(robot: Robot, manoeuvre: str, s: Settings, rt: Runtime | None = None) ->
         if guess.size != robot.n_joints or not np.all(np.isfinite(guess)):
             raise ValueError(f"--theta0: {robot.name} needs {robot.n_joints} finite joint "
                              f"angles [rad], got {np.asarray(s.theta0).ravel().tolist()}")
-    traj = trajectory(robot, manoeuvre, s.Ts)
-    manoeuvres.check_reachable(robot, traj)
+    traj = _trajectory(robot, manoeuvre, s.Ts)
     kp, kd = gains(robot, s)
     # the start: the IK solution nearest --theta0 (which picks the branch), else on the
     # manoeuvre's suggested branch; the modal default theta* the end's nearest the start
     branch = None if guess is not None else getattr(traj, "branch", 1.0)
     theta0 = kinematics.ik(robot, traj.p[0], branch=branch, guess=guess)
     if s.ff == "modified-tip" and s.model == "full":
-        check_zero_dynamics(robot, traj, values, theta0)
+        check_zero_dynamics(robot, traj, values, theta0,
+                            eig=getattr(rt, "eigenvalues_batch", None))
+    if not ffreg.METHODS[s.ff].causal:   # offline (e.g. studies/optimal.py), then the C loop
+        import importlib
+        mod, attr = ffreg.METHODS[s.ff].solver.split(":")
+        return getattr(importlib.import_module(mod), attr)(robot, traj, theta0, s, values,
+                                                           kp, kd, rt, plant)
     kind = ffreg.METHODS[s.ff].c_name(s.model)
     ts = None
     if s.model == "modal":
@@ -139,31 +179,73 @@ def run(robot: Robot, manoeuvre: str, s: Settings, rt: Runtime | None = None) ->
     t0 = time.perf_counter()
     out = rt.simulate((traj.p, traj.pd, traj.pdd), ff=kind, theta0=theta0, params=values,
                       Ts=s.Ts, Kp=kp, Kd=kd, tau_max=s.tau_max, quantum=s.quantum,
-                      theta_star=ts)
+                      theta_star=ts, plant=plant, noise=s.noise, seed=s.seed)
     wall = time.perf_counter() - t0
     ffm = metrics(traj.t, traj.p, out["p_ff"], out["tau_ff"])
     clm = metrics(traj.t, traj.p, out["p_tip"], out["tau"])
-    return Result(robot, s, traj, theta0, out, ffm, clm, wall, values)
+    return Result(robot, s, traj, theta0, out, ffm, clm, wall, values,
+                  extra={} if plant is None else {"plant": plant})
+
+
+def _plant(robot: Robot, s: Settings) -> Robot | None:
+    """The plant's description (studies/mismatch.py), None when it is the model's."""
+    if not s.plant:
+        return None
+    from modelgen.studies import mismatch
+    p = mismatch.perturb(robot, **s.plant)
+    return None if p == robot else p
 
 
 class ZeroDynamicsUnstable(ValueError):
     """The requested mu makes the modified-tip inverse unstable somewhere on the path."""
 
 
-def check_zero_dynamics(robot: Robot, traj, values: dict, theta0, points: int = 41) -> None:
+_PATHS: dict = {}
+_VERDICTS: dict = {}
+
+
+def _path_configurations(robot: Robot, P: np.ndarray, theta0) -> np.ndarray:
+    """Rigid IK of the tip samples P, each solved from the previous one (from theta0);
+    cached per (robot, samples, start): a study repeats them run after run."""
+    key = (id(robot), P.tobytes(), np.asarray(theta0, float).tobytes())
+    if key not in _PATHS or _PATHS[key][0] is not robot:
+        th, rows = np.asarray(theta0, float), []
+        for p in P:
+            th = kinematics.ik(robot, p, guess=th)
+            rows.append(th)
+        if len(_PATHS) > 256:
+            _PATHS.clear()
+        _PATHS[key] = (robot, np.array(rows))
+    return _PATHS[key][1]
+
+
+def check_zero_dynamics(robot: Robot, traj, values: dict, theta0, points: int = 41,
+                        eig=None) -> None:
     """Before a modified-tip run: A~_mu (docs/theory.md section 3.3) at rest at `points`
     configurations along the path (rigid IK of the desired tip, each solved from the
     previous one) must be Hurwitz at the requested mu. Where it is not, the run would
     diverge part-way ("singular matrix" at some step); instead say so now, with mu_max
-    there. Costs a few ms per configuration."""
+    there. All configurations in one batched test (stability.rest_stability; `eig`: the
+    runtime's batched eigenvalues when one is at hand); the path's IK and matrices are
+    kept for the next run of the same path."""
     from modelgen.planar.bodies import damping
     from modelgen.studies import stability
     D = damping(robot, d=values["d"], zeta=values["zeta"], joint_damping=values["joint_damping"])
     mu, lambda_ = values["mu"], values["lambda_"]
     ks = np.unique(np.linspace(0, len(traj.t) - 1, points).round().astype(int))
-    th = np.asarray(theta0, float)
-    for k in ks:
-        th = kinematics.ik(robot, traj.p[k], guess=th)
+    ths = _path_configurations(robot, traj.p[ks], theta0)
+    vkey = (id(robot), ths.tobytes(), float(mu), float(lambda_), D.tobytes())
+    if vkey in _VERDICTS and _VERDICTS[vkey][0] is robot:
+        stable = _VERDICTS[vkey][1]                   # this path, mu and D passed before
+    else:
+        stable = stability.rest_stability(robot, ths, mu, lambda_, D, eig=eig)
+        if len(_VERDICTS) > 1024:
+            _VERDICTS.clear()
+        _VERDICTS[vkey] = (robot, stable)
+    # all configurations in one batch; those that fail are checked (and reported) one by
+    # one, in path order, as before
+    for i in np.nonzero(~stable)[0]:
+        k, th = ks[i], ths[i]
         try:
             ev = stability.eigenvalues(robot, th, mu, lambda_, D)
         except np.linalg.LinAlgError as e:
@@ -208,6 +290,13 @@ def table(res: Result) -> str:
     lines = [f"{r.name}, manoeuvre {res.traj.name}, feedforward {describe(res)}, "
              f"T = {res.traj.T:g} s, Ts = {s.Ts:g} s",
              f"{'tip error x 1e-2':<28}{'feedforward':>14}{'closed loop':>14}"]
+    if "plant" in res.extra:
+        from modelgen.studies.mismatch import describe as _mm
+        lines.insert(1, f"plant/model mismatch: the plant is {_mm(s.plant)} "
+                        "(the feedforward uses the nominal description)")
+    if s.noise > 0:
+        lines.insert(1, f"encoder noise: standard deviation {s.noise:g} rad on the measured "
+                        f"joint angles, seed {s.seed} (rates: backward differences)")
     for i, (l, u) in enumerate(zip(lab, un)):
         rows = (("Linf", "L_inf", u, 1.0), ("L2", "L2", u + " s^1/2", 1.0),
                 ("L2", "RMS", u, 1.0 / np.sqrt(T) if T > 0 else np.nan),
@@ -220,6 +309,7 @@ def table(res: Result) -> str:
     for j in range(r.n_joints):
         lines.append(f"{'|tau_' + str(j + 1) + '| [N m]':<28}"
                      f"{res.ff_metrics['tau_peak'][j]:>14.3f}{res.cl_metrics['tau_peak'][j]:>14.3f}")
+    lines += res.extra.get("lines", [])    # method-specific (the optimal solver's report)
     lines.append("L2 = sqrt(integral of e^2 dt) over the manoeuvre, RMS = L2 / sqrt(T); "
                  "final = error at the last sample")
     lines.append(f"wall time of the C simulation: {res.wall_s * 1e3:.1f} ms "
@@ -236,14 +326,23 @@ def as_json(res: Result) -> dict:
     settings = {"ff": s.ff, "model": s.model, **res.params, "Ts": s.Ts,
                 "kp": None if s.kp is None else list(s.kp),
                 "kd": None if s.kd is None else list(s.kd), "tau_max": s.tau_max,
-                "quantum": s.quantum,
-                "theta_star": None if s.theta_star is None else list(s.theta_star)}
+                "quantum": s.quantum, "noise": s.noise, "seed": s.seed if s.noise > 0 else None,
+                "theta_star": None if s.theta_star is None else list(s.theta_star),
+                "plant": _plant_json(s.plant)}
     return {"robot": r.name, "manoeuvre": res.traj.name, "settings": settings,
             "units": {"Linf": "coordinate unit", "L2": "coordinate unit s^1/2",
                       "final": "coordinate unit", "tau_peak": "N m"},
             "theta0": res.theta0.tolist(), "feedforward": pack(res.ff_metrics),
             "closed_loop": pack(res.cl_metrics), "wall_s": res.wall_s,
-            "samples": int(len(res.traj.t))}
+            "samples": int(len(res.traj.t))} | (
+                {"optimal": res.extra["optimal"]} if "optimal" in res.extra else {})
+
+
+def _plant_json(plant: dict | None):
+    if not plant:
+        return None
+    return {k: (getattr(v, "source", None) or str(v)) if k == "description" else v
+            for k, v in plant.items()}
 
 
 def deflections(robot: Robot, q: np.ndarray) -> np.ndarray:
@@ -264,7 +363,7 @@ def write(res: Result, out_dir: Path) -> list[Path]:
     r, o, tr = res.robot, res.out, res.traj
     lab = _labels(r)
     N = r.n_joints
-    defl = deflections(r, o["q"])
+    defl = deflections(res.extra.get("plant", r), o["q"])
     cols = (["t"] + [f"{l}_d" for l in lab] + [f"{l}_ff" for l in lab] + [f"{l}_tip" for l in lab]
             + [f"tau_ff_{j + 1}" for j in range(N)] + [f"tau_{j + 1}" for j in range(N)]
             + [f"theta_d_{j + 1}" for j in range(N)] + [f"theta_{j + 1}" for j in range(N)]
