@@ -51,7 +51,10 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         try:
             run = H.run(case, t, H.workdir(f"bench-{ff}-{tname}"))
-        except RuntimeError as e:   # e.g. the SDRE inverse in float (docs/embedded.md)
+        except H.Refused as e:      # the SDRE inverse in float (docs/embedded.md)
+            print(f"{ff:>13} @ {tname:<15} ({t.real}) refused at init: {e}")
+            continue
+        except RuntimeError as e:
             msg = [ln for ln in str(e).splitlines() if ln.startswith("ERROR")]
             print(f"{ff:>13} @ {tname:<15} ({t.real}) FAILED on the target: "
                   f"{msg[0] if msg else str(e).splitlines()[0]}")

@@ -37,6 +37,7 @@ const char *mg_status_str(int status) {
     case MG_E_MODEL: return "model function failed";
     case MG_E_WORKSPACE: return "workspace too small";
     case MG_E_ITERATION: return "iteration limit reached";
+    case MG_E_PRECISION: return "not accurate in float: build with double";
     default: return "unknown status";
     }
 }

@@ -600,6 +600,9 @@ int mg_io_init(mg_mtip *s, const mg_model *m, const mg_io_params *p, const mg_re
     if (!p || !m) return MG_E_ARG;
     if (m->n_out != m->n_joints) return MG_E_ARG; /* see io_square */
     if ((st = io_check(p))) return st;
+#ifdef MG_REAL_FLOAT
+    return MG_E_PRECISION; /* no reliable digit in float: mg_mtip.h, docs/embedded.md */
+#endif
     mp.mu = MG_R(1.0); mp.lambda = p->lambda; mp.D = p->D; mp.Ts = p->Ts;
     if ((st = mg_mtip_init(s, m, &mp, theta0, rwork, n_real, iwork, n_int))) return st;
     if ((st = io_setup(s, p))) { s->m = 0; return st; }
@@ -614,6 +617,9 @@ int mg_io_init_modal(mg_mtip *s, const mg_model *m, const mg_io_params *p,
     if (!p || !mp || !m) return MG_E_ARG;
     if (m->n_out != m->n_joints) return MG_E_ARG; /* see io_square */
     if ((st = io_check(p))) return st;
+#ifdef MG_REAL_FLOAT
+    return MG_E_PRECISION; /* as mg_io_init */
+#endif
     q = *mp;
     q.mu = MG_R(1.0); q.lambda = p->lambda; q.Ts = p->Ts;
     if ((st = mg_mtip_init_modal(s, m, &q, theta0, rwork, n_real, iwork, n_int))) return st;

@@ -92,7 +92,13 @@ int mg_mtip_init_modal(mg_mtip *s, const mg_model *m, const mg_mtip_modal_params
                        const mg_real *theta0, mg_real *rwork, size_t n_real, mg_int *iwork,
                        size_t n_int);
 /* The inner-outer inverse, full model (damping matrix p->D) or modal (modes frozen at
- * mp->theta_star, damping from mp; mp->mu is ignored); stepped by mg_mtip_step. */
+ * mp->theta_star, damping from mp; mp->mu is ignored); stepped by mg_mtip_step.
+ * Built with -DMG_REAL_FLOAT both return MG_E_PRECISION once the parameters are valid
+ * (nothing initialised): its matrix A~ = A - Bt C has kappa_2 ~ 2.6e9 on thesis-3dof
+ * (1.5e4 after row/column equilibration), far above 1/u = 1.7e7 of float, and its
+ * eigenvalues, the SDRE's input, come out of a float Schur form with relative errors
+ * u |A~| cond(lambda) / |lambda| of 0.1 to 150; measured, float tau_ff deviates by 71 %
+ * of max|tau_ff| in the first 50 steps (docs/embedded.md). Use the double build. */
 int mg_io_init(mg_mtip *s, const mg_model *m, const mg_io_params *p, const mg_real *theta0,
                mg_real *rwork, size_t n_real, mg_int *iwork, size_t n_int);
 int mg_io_init_modal(mg_mtip *s, const mg_model *m, const mg_io_params *p,

@@ -20,8 +20,10 @@ enum {
     MG_E_DIVERGED = 5,    /* the new state would not be finite */
     MG_E_MODEL = 6,       /* a generated model function returned non-zero */
     MG_E_WORKSPACE = 7,   /* the caller's workspace is too small */
-    MG_E_ITERATION = 8    /* an iterative method reached its fixed maximum without
+    MG_E_ITERATION = 8,   /* an iterative method reached its fixed maximum without
                              converging (eigenvalues, SVD, QR) */
+    MG_E_PRECISION = 9    /* the method has no reliable digit in this build's real type:
+                             the inner-outer inverse refuses at init in float (mg_mtip.h) */
 };
 
 /* A short English name for a status code (never NULL). */

@@ -295,6 +295,6 @@ def test_status_doc_covers_every_code():
     header = (ROOT / "runtime_c" / "mg_status.h").read_text()
     codes = dict((int(v), k) for k, v in re.findall(r"(MG_\w+) = (\d+)", header))
     names = status_names(Runtime(spec.load("single-link")).lib)
-    assert set(codes) == set(names) == set(range(9))
+    assert set(codes) == set(names) == set(range(10))
     for code, name in codes.items():
         assert re.search(rf"^\| {code} \| `{name}` \|", doc, re.M), name

@@ -109,3 +109,103 @@ def test_float_line_manoeuvre_matches_double():
     assert 0 < c["tau_ff_max_rel"] <= 2 * 16 * ROBOT.n_q * U * cond, (c, cond)
     # the tip errors of the loop: float within 1 % of double (the issue's target)
     assert max(c["L2_rel_diff"]) <= 0.01, c
+
+
+# ------------------------------------------------------------------ rigid URDF arms
+
+def load_arm(name):
+    from modelgen.description import formats
+    return formats.find(name).load(name)
+
+
+def _arm(name):
+    """A bundled arm; ur5 comes from example-robot-data (skipped without it)."""
+    from modelgen.description.spec import SpecError
+    try:
+        return load_arm(name)
+    except SpecError as e:
+        pytest.skip(f"{name}: example-robot-data is not installed ({e})")
+
+
+@pytest.mark.parametrize("name", ["dd-arm", "ur5"])
+def test_arm_float_generate_make_check_and_check(tmp_path, name):
+    """A URDF arm in float: the folder is float throughout (-Wdouble-promotion
+    -Wfloat-conversion clean with mg_ctl.c, the URDF control loops), its `make check`
+    passes with the precision-derived tolerances, and `modelgen check --real float`
+    agrees with CasADi double within 16 n u (1 + kappa)."""
+    from modelgen import cli
+    arm = _arm(name)
+    d = tmp_path / "gen"
+    assert cli.main(["generate", name, "--out", str(d), "--real", "float"]) == 0
+    m = arm.cname
+    code = _code((d / f"{m}_casadi.c").read_text())
+    assert not _FLOAT_LIT.findall(code) and "#define casadi_real float" in code
+    sel = (d / f"{m}_selftest.c").read_text()
+    assert "double" not in _code(sel).replace("(double)err, (double)tol", "")
+    for c in sorted(d.glob("*.c")):
+        r = subprocess.run([compiler(), *STRICT, *precision.FLOAT_FLAGS, "-I", str(d), "-c",
+                            str(c), "-o", str(tmp_path / "x.o")], capture_output=True, text=True)
+        assert r.returncode == 0 and not r.stderr, (c.name, r.stderr)
+    assert "mg_ctl.c" in [c.name for c in d.glob("*.c")]
+    r = subprocess.run(["make", "-s", "check"], cwd=d, capture_output=True, text=True)
+    assert r.returncode == 0 and "17 passed, 0 failed" in r.stdout, r.stdout + r.stderr
+    # the precision-derived tolerances are what the float self-test applies
+    assert re.search(r"J linear rows .* tolerance 0\.066\)", r.stdout), r.stdout
+    assert "h <= 8e-4" in r.stdout and "16 n u rel." in r.stdout
+    res = precision.run_float(arm, d, n_samples=4)
+    assert all(x.ok for x in res), [(x.name, x.worst, x.tol, x.detail) for x in res]
+    assert 0 < res[0].worst <= res[0].tol <= 16 * arm.n * U * 1e4
+
+
+def test_arm_float_check_catches_corruption(tmp_path):
+    """A float model off by 1e-3 relative (outputs scaled) fails the comparison, and so
+    does a folder whose CasADi C has one constant changed by 1 %."""
+    from modelgen.checks.spatial import samples as arm_samples
+    from modelgen.emit import folder, spatial
+    from modelgen.native.build import build_shared
+    from modelgen.native.cabi import RigidCModel
+    arm = load_arm("dd-arm")
+    gen = tmp_path / "f"
+    folder.write(spatial.render(arm, real="float"), gen)
+    cm = RigidCModel(build_shared(gen, arm, tmp_path / "l.so", extra=precision.FLOAT_FLAGS),
+                     arm, real="float")
+    assert cm.call("mass", np.zeros(arm.n)).dtype == np.float32
+    pts = list(arm_samples(arm, 3, 1))
+    assert precision.check_arm_float_vs_double(cm, arm, pts).ok
+    call = cm.call
+    cm.call = lambda slot, *a: (lambda o: tuple(x * (1 + 1e-3) for x in o) if isinstance(o, tuple)
+                                else o * (1 + 1e-3))(call(slot, *a))
+    bad = precision.check_arm_float_vs_double(cm, arm, pts)
+    assert not bad.ok and bad.n_failed > 0
+    # one literal of the generated mass matrix 1 % off
+    src = (gen / f"{arm.cname}_casadi.c").read_text()
+    start = src.index(f"{arm.cname}_mass")
+    lit = re.compile(r"(\d\.\d{3,}e[+-]\d+)f").search(src, start)
+    src = src[:lit.start()] + repr(float(lit.group(1)) * 1.01) + "f" + src[lit.end():]
+    (gen / f"{arm.cname}_casadi.c").write_text(src)
+    res = precision.run_float(arm, gen, n_samples=3)
+    assert not res[0].ok and res[0].n_failed > 0
+
+
+def test_inner_outer_refuses_at_init_in_float(tmp_path):
+    """The SDRE inner-outer inverse has no reliable digit in float (runtime_c/mg_mtip.h,
+    docs/embedded.md): its float build refuses at init with MG_E_PRECISION, full and
+    modal, instead of failing at the first step; mg_status_str names the status."""
+    import dataclasses
+    from modelgen.embedded import harness as H
+    case = H.line_case(ROBOT, "inner-outer", n=3)
+    for method in (case.method, case.method + "-modal"):
+        with pytest.raises(H.Refused, match="MG_E_PRECISION"):
+            H.run(dataclasses.replace(case, method=method), H.TARGETS["x86-64-float"],
+                  tmp_path / method)
+    src = tmp_path / "s.c"
+    src.write_text('#include <stdio.h>\n#include "mg_status.h"\n'
+                   'int main(void) { printf("%d %s\\n", MG_E_PRECISION, '
+                   'mg_status_str(MG_E_PRECISION)); return 0; }\n')
+    exe = tmp_path / "s"
+    r = subprocess.run([compiler(), *STRICT, "-DMG_REAL_FLOAT", "-I", str(RUNTIME), "-o",
+                        str(exe), str(src), str(RUNTIME / "mg_linalg.c"), "-lm"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    out = subprocess.run([str(exe)], capture_output=True, text=True).stdout
+    assert out == f"{H.MG_E_PRECISION} not accurate in float: build with double\n"

@@ -36,6 +36,14 @@ class Unavailable(RuntimeError):
     """A toolchain or emulator the target needs is not installed."""
 
 
+MG_E_PRECISION = 9      # runtime_c/mg_status.h
+
+
+class Refused(RuntimeError):
+    """The method refused at init in the target's real type (MG_E_PRECISION: the
+    inner-outer inverse in float, runtime_c/mg_mtip.h)."""
+
+
 _FLOAT_WARN = ["-Wdouble-promotion", "-Wfloat-conversion"]
 _M_COMMON = ["-mthumb", "-mfloat-abi=hard", "-O2", "-ffunction-sections", "-fdata-sections",
              "--specs=rdimon.specs", "-nostartfiles", "-Wl,--gc-sections"]
@@ -292,6 +300,9 @@ def run(case: Case, target: Target, work: Path, count: bool = True,
         else:
             cmd += [str(exe)]
     res = _run(cmd, timeout=timeout)
+    if f"ERROR init {MG_E_PRECISION}" in res.stdout:
+        raise Refused(f"{target.name}: {case.method} refused at init in {target.real} "
+                      f"(MG_E_PRECISION, \"not accurate in float: build with double\")")
     if res.returncode or "DONE" not in res.stdout:
         raise RuntimeError(f"{target.name}: the program failed (status {res.returncode}):\n"
                            f"$ {' '.join(cmd)}\n{res.stdout[-2000:]}\n{res.stderr[-2000:]}")

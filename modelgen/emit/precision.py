@@ -116,3 +116,32 @@ def selftest_float(src: str) -> str:
     t = t.replace("wh > MG_R(1e-4)", "wh > MG_R(8e-2)").replace(
         "h *= MG_R(1e-4) / wh", "h *= MG_R(8e-2) / wh")
     return t
+
+
+# The rigid self-test's central-difference checks (h against the Lagrangian identity, J
+# against the pose) use a fixed step eps = 1e-6 and a fixed tolerance 1e-7. Their error is
+# truncation ~ eps^2 plus rounding ~ u / eps; with eps scaled by r^(1/3), r = FLT_EPSILON /
+# DBL_EPSILON = 2^29, both terms grow by r^(2/3) = 2^(58/3) = 6.6e5, and so does the
+# tolerance (1e-7 -> 0.066 of the terms' size). Every other fixed tolerance is a sum of
+# roundings and scales by r (as in the planar self-test).
+_R23 = "MG_R(6.6e5)"
+_FD_REPORT = re.compile(r"(report\(\"[^\"]*\", (?:eH|eJl|eJa), MG_R\([0-9.eE+-]+\)) \* "
+                        + re.escape(_U_RATIO) + r"\)")
+
+
+def rigid_selftest_float(src: str) -> str:
+    """The rendered double rigid self-test (templates/rigid_selftest.c.j2), in float."""
+    t = selftest_float(src)
+    t, n_fd = _FD_REPORT.subn(lambda m: f"{m.group(1)} * {_R23})", t)
+    t = t.replace("eps = MG_R(1e-6);", "eps = MG_R(8e-4);")
+    t = t.replace("MG_R(1e-300)", "MG_R(1e-30)")   # "not zero" guards: 1e-300 is 0 in float
+    # mass_s, nle_s at s = 1: bit-identical in double, but in float a constant CasADi folded
+    # in double (m c) is rounded once where the scaled graph rounds m, c and s m c: a few
+    # u per term, carried through the n bodies' sums like the nominal one (checks.spatial
+    # SCALED_ULPS): 16 n u of the terms' size
+    old = 'report("mass_s, nle_s at s = 1 equal mass, nle exactly", eS1, 0);'
+    assert old in t, "rigid self-test template changed"
+    t = t.replace(old, 'report("mass_s, nle_s at s = 1 = mass, nle (16 n u rel.)", eS1, '
+                       '16 * N * MG_EPS);')
+    assert n_fd == 3 and "eps = MG_R(8e-4);" in t, "rigid self-test template changed"
+    return t

@@ -9,21 +9,24 @@ from modelgen.description.urdf import RigidArm
 from modelgen.emit.common import casadi_sources, environment
 from modelgen.emit.folder import MANIFEST, manifest, write
 from modelgen.emit import package
+from modelgen.emit.precision import rigid_selftest_float
 from modelgen.spatial.model import SLOTS, chain, functions
 
 
-def render(arm: RigidArm, mass: str = "crba", inverse: str = "rnea") -> dict:
-    """All files of the output folder for a rigid arm, name -> bytes (deterministic)."""
+def render(arm: RigidArm, mass: str = "crba", inverse: str = "rnea",
+           real: str = "double") -> dict:
+    """All files of the output folder for a rigid arm, name -> bytes (deterministic); real
+    "float" for a single-precision folder (modelgen.emit.precision)."""
     fns = functions(arm, mass, inverse)
     m = arm.cname
-    files = casadi_sources(m, fns)
+    files = casadi_sources(m, fns, real)
     links, _, _ = chain(arm)
     ctx = dict(arm=arm, robot=arm, m=m, M=m.upper(), fns=fns, slots=SLOTS, version=__version__,
                present={g.slot: g for g in fns}, gravity=list(arm.gravity),
                masses=[b.mass for b in arm.bodies], formulation=f"M: {mass}, id: {inverse}",
                sz={k: max(int(getattr(g.fn, f"sz_{k}")()) for g in fns)
-                   for k in ("arg", "res", "iw", "w")})
-    env = environment()
+                   for k in ("arg", "res", "iw", "w")}, real=real)
+    env = environment(real)
     files.update(package.runtime_files("spatial"))   # the folder builds lib<m>.a on its own
     files[f"{m}_model.c"] = env.get_template("rigid_model.c.j2").render(**ctx).encode()
     ctx.update(package.context(m, "spatial", files, __version__, ctx.get("real", "double")))
@@ -32,14 +35,17 @@ def render(arm: RigidArm, mass: str = "crba", inverse: str = "rnea") -> dict:
                       ("rigid_Makefile.j2", "Makefile"),
                       ("CMakeLists.txt.j2", "CMakeLists.txt")):
         files[name] = env.get_template(tpl).render(**ctx).encode()
+    if real == "float":
+        st = f"{m}_selftest.c"
+        files[st] = rigid_selftest_float(files[st].decode()).encode()
     files.update(package.render(env, ctx))
     files[MANIFEST] = manifest(files)
     return files
 
 
-def generate(arm: RigidArm, dest: Path, force: bool = False) -> dict:
+def generate(arm: RigidArm, dest: Path, force: bool = False, real: str = "double") -> dict:
     """Render and write the folder atomically (modelgen.emit.folder.write)."""
-    files = render(arm)
+    files = render(arm, real=real)
     write(files, Path(dest), force)
     return files
 
