@@ -146,7 +146,8 @@ def cmd_generate(args) -> int:
     r = _robot(args)
     arm = _is_arm(r)
     t0 = time.perf_counter()
-    files = emit_spatial.render(r) if arm else emit_planar.render(r)
+    files = (emit_spatial.render(r, real=args.real) if arm
+             else emit_planar.render(r, real=args.real))
     t1 = time.perf_counter()
     folder.write(files, out, force=args.force)
     print(f"{r.name}: wrote {len(files)} files to {args.out} "
@@ -172,6 +173,11 @@ def cmd_check(args) -> int:
     r = _robot(args)
     if args.dir is not None:
         _check_generated_dir(Path(args.dir), r)
+        hdr = Path(args.dir) / f"{r.cname}_casadi.h"
+        real = "float" if "--real float" in hdr.read_text(errors="replace") else "double"
+        if real != args.real:
+            raise InputError(f"--dir {args.dir}: generated with --real {real}; check it "
+                             f"with --real {real}")
     def show(res):
         # worst and tolerance of the same comparison (the largest error/tolerance ratio):
         # "ok" always means worst <= the tolerance printed next to it
@@ -185,7 +191,11 @@ def cmd_check(args) -> int:
             print(f"  ... and {res.n_failed - len(shown)} more mismatches")
 
     where = Path(args.dir) if args.dir else None
-    if _is_arm(r):
+    if args.real == "float":
+        from modelgen.checks import precision
+        results = precision.run_float(r, where, n_samples=args.samples, seed=args.seed,
+                                      on_result=show)
+    elif _is_arm(r):
         results = spatial_checks.check(r, where, n_samples=args.samples, seed=args.seed)
         for res in results:
             show(res)
@@ -261,6 +271,17 @@ def cmd_derive(args) -> int:
     return 0
 
 
+def _noise_args(args) -> dict:
+    """--noise and --seed, checked: --noise at most 1 rad, --seed only with --noise > 0
+    (without noise a seed would change nothing, so it is refused rather than ignored)."""
+    if args.noise > 1.0:
+        raise InputError(f"--noise {args.noise:g}: the encoder noise is a standard deviation "
+                         "of at most 1 rad")
+    if args.seed is not None and not args.noise > 0:
+        raise InputError(f"--seed {args.seed}: applies with --noise > 0 (the noise it seeds)")
+    return {"noise": args.noise, "seed": 0 if args.seed is None else args.seed}
+
+
 def _simulate_arm(args, r) -> int:
     from modelgen.studies import control
     from modelgen.studies.output import staged
@@ -268,7 +289,9 @@ def _simulate_arm(args, r) -> int:
         raise InputError("--loop: a rigid URDF arm needs --loop ct|fed|rfed|all")
     planar_only = [o for o, v in (("--manoeuvre", args.manoeuvre), ("--theta-star", args.theta_star),
                                   ("--theta0", args.theta0), ("--quantum", args.quantum or None),
-                                  ("--model", None if args.model == "full" else args.model))
+                                  ("--noise", args.noise or None), ("--seed", args.seed),
+                                  ("--model", None if args.model == "full" else args.model),
+                                  ("--plant ...", _plant_args(args)))
                    if v is not None]
     args.trajectory = args.trajectory or "khosla-t1"
     Ts = args.Ts if args.Ts is not None else 2e-3
@@ -314,6 +337,15 @@ def _simulate_arm(args, r) -> int:
     return 0
 
 
+def _plant_args(args) -> dict | None:
+    """--plant FILE and --plant-payload/-ei-scale/-armature-scale as the keyword arguments
+    of studies.mismatch.perturb (checked there, before anything is built)."""
+    p = {k: v for k, v in (("description", args.plant), ("payload_mass", args.plant_payload),
+                           ("ei_scale", args.plant_ei_scale),
+                           ("armature_scale", args.plant_armature_scale)) if v is not None}
+    return p or None
+
+
 def cmd_simulate(args) -> int:
     from modelgen.native.feedforward import METHODS
     from modelgen.studies.output import staged
@@ -344,9 +376,10 @@ def cmd_simulate(args) -> int:
                   Ts=args.Ts if args.Ts is not None else 1e-3,
                   kp=_vector(args.kp, N, "--kp", "position gains [N m/rad]"),
                   kd=_vector(args.kd, N, "--kd", "velocity gains [N m s/rad]"),
-                  tau_max=args.tau_max, quantum=args.quantum,
+                  tau_max=args.tau_max, quantum=args.quantum, **_noise_args(args),
                   theta_star=_vector(args.theta_star, N, "--theta-star", "joint angles [rad]"),
-                  theta0=_vector(args.theta0, N, "--theta0", "joint angles [rad]"))
+                  theta0=_vector(args.theta0, N, "--theta0", "joint angles [rad]"),
+                  plant=_plant_args(args))
     if args.theta_star is not None and args.model != "modal":
         raise InputError("--theta-star: applies to --model modal (the configuration the "
                          "modes are frozen at)")
@@ -475,6 +508,63 @@ def cmd_stream(args) -> int:
     return run_stream(r, args)
 
 
+def cmd_sweep(args) -> int:
+    from modelgen.studies import sweep
+    try:
+        o = sweep.sweep(args.spec, args.out, scheduler=args.scheduler, workers=args.workers,
+                        progress=not args.quiet)
+    except RuntimeError as e:        # a task that failed on the cluster, a lost scheduler
+        from modelgen.native.build import BuildError
+        if isinstance(e, BuildError):
+            raise
+        print(f"modelgen: sweep stopped: {e} (the chunks written so far stay; run the "
+              "same command again to finish)", file=sys.stderr)
+        return EXIT_FAIL
+    print(sweep.summary(o))
+    return 0
+
+
+def cmd_tune(args) -> int:
+    import os
+
+    from modelgen.studies import tune
+    r = _robot(args, urdf_ok=False)
+    N = r.n_joints
+    fixed = {k: v for k, v in (("kp", _vector(args.kp, N, "--kp", "position gains")),
+                               ("kd", _vector(args.kd, N, "--kd", "velocity gains")))
+             if v is not None}
+    path = str(Path(args.robot).resolve()) if os.path.isfile(args.robot) else args.robot
+    man = str(Path(args.manoeuvre).resolve()) if os.path.isfile(args.manoeuvre) else args.manoeuvre
+    pb = tune.problem(args.robot, path, r, man, args.ff, args.params, args.bounds, fixed)
+    workers = args.workers if args.workers is not None else max(1, min(os.cpu_count() or 1, 8))
+    batch = args.batch or max(2, 2 * workers)
+    try:
+        o = tune.tune(pb, trials=args.trials, batch=batch, seed=args.seed,
+                      scheduler=args.scheduler, workers=workers)
+    except RuntimeError as e:
+        from modelgen.native.build import BuildError
+        if isinstance(e, BuildError):
+            raise
+        print(f"modelgen: tune: {e}", file=sys.stderr)
+        return EXIT_FAIL
+    print(json.dumps(tune.as_json(o), indent=2) if args.json else tune.report(o))
+    return 0
+
+
+def cmd_export(args) -> int:
+    from modelgen.studies import export
+    export.check_target(args.casadi)        # bad FILE: exit 2 before any derivation
+    r = _robot(args)
+    print(export.describe(r, export.export(r, args.casadi)))
+    return 0
+
+
+def cmd_fmu(args) -> int:
+    from modelgen.fmi import cli as fmi_cli
+    from modelgen.studies import simulate
+    return fmi_cli.run(args, _robot(args), _ff_given(args), InputError, simulate)
+
+
 def cmd_list(args) -> int:
     from modelgen.description import urdf
     for name in spec.bundled():
@@ -543,8 +633,10 @@ def parser() -> argparse.ArgumentParser:
         sp.add_argument("--lock", metavar="JOINT", nargs="+",
                         help="URDF: joints locked at 0")
 
-    def ff_args(sp):
+    def ff_args(sp, names=None):
         for name, q in PARAMS.items():
+            if names is not None and name not in names:
+                continue
             unit = f" [{q.unit}]" if q.unit else ""
             sp.add_argument(q.option, dest=name, type=_finite, default=None,
                             metavar=name.rstrip("_").upper(),
@@ -560,6 +652,9 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--force", action="store_true",
                    help="replace DIR even if it holds files modelgen did not write "
                         "(they are deleted)")
+    g.add_argument("--real", choices=("double", "float"), default="double",
+                   help="the real type of the generated C and its runtimes (default double; "
+                        "float builds with -DMG_REAL_FLOAT, see docs/embedded.md)")
     g.set_defaults(fn=cmd_generate)
 
     c = sub.add_parser("check", help="compile the generated C and validate it",
@@ -572,6 +667,10 @@ def parser() -> argparse.ArgumentParser:
                    help="random states per check (default 20)")
     c.add_argument("--seed", type=_int_in(0, 2**32 - 1), default=0,
                    help="random seed, 0 to 2^32 - 1 (default 0)")
+    c.add_argument("--real", choices=("double", "float"), default="double",
+                   help="check the single-precision build against double references "
+                        "(float; tolerances from u = 2^-24, docs/embedded.md) or the double "
+                        "build (default)")
     c.set_defaults(fn=cmd_check)
 
     m = sub.add_parser("modes", help="natural frequencies at a configuration")
@@ -626,10 +725,27 @@ def parser() -> argparse.ArgumentParser:
                     help="rigid URDF arms: plant body inertias x S (one, or one per body)")
     si.add_argument("--nsub", type=_int_in(1, 1000), default=None, metavar="N",
                     help="rigid URDF arms: plant RK4 sub-steps per period (default 4)")
+    si.add_argument("--plant", metavar="FILE",
+                    help="plant/model mismatch: simulate the plant from this description "
+                         "(same joints and output; other modes allowed) while the "
+                         "feedforward uses ROBOT (docs/mismatch.md)")
+    si.add_argument("--plant-payload", type=_finite, default=None, metavar="KG",
+                    help="plant's payload mass [kg] (the [payload], else the last body's "
+                         "tip; its inertia scales with it), 1e-6 ... 1e5")
+    si.add_argument("--plant-ei-scale", type=_finite, default=None, metavar="S",
+                    help="plant's EI of every flexible arm x S, 1e-3 ... 1e3")
+    si.add_argument("--plant-armature-scale", type=_finite, default=None, metavar="S",
+                    help="plant's armature of every joint x S, 0 ... 1e3")
     si.add_argument("--tau-max", type=_nonneg, default=0.0, metavar="NM",
                     help="torque saturation [N m] (0: none)")
     si.add_argument("--quantum", type=_nonneg, default=0.0, metavar="RAD",
                     help="encoder resolution [rad] (0: exact)")
+    si.add_argument("--noise", type=_nonneg, default=0.0, metavar="RAD",
+                    help="encoder noise: standard deviation of the measured joint angles "
+                         "[rad], 0 ... 1 (0: none); rates then come from backward differences")
+    si.add_argument("--seed", type=_int_in(0, 2 ** 64 - 1), default=None, metavar="N",
+                    help="--noise: seed of its deterministic sequence, 0 ... 2^64-1 "
+                         "(default 0)")
     si.add_argument("--out", metavar="DIR", help="write CSV time series and PNG plots here")
     si.add_argument("--json", action="store_true", help="machine-readable output")
     si.set_defaults(fn=cmd_simulate)
@@ -676,6 +792,80 @@ def parser() -> argparse.ArgumentParser:
     sr.add_argument("--branch", type=float, choices=(-1.0, 1.0), default=None,
                     help="elbow branch for --start: 1 or -1 (default -1)")
     sr.set_defaults(fn=cmd_stream)
+
+    sw = sub.add_parser("sweep", help="a design of simulate runs on Dask, to Parquet",
+                        description="Grid, random or Latin-hypercube designs over simulate "
+                                    "inputs (docs/sweeps.md), run on an embedded Dask "
+                                    "cluster or an existing one; one Parquet row per run, "
+                                    "summary plots beside the data. Started again with the "
+                                    "same spec and DIR, a sweep runs only the missing chunks.")
+    sw.add_argument("spec", metavar="SPEC.toml", help="the sweep specification")
+    sw.add_argument("--out", required=True, metavar="DIR",
+                    help="folder for data/ (Parquet chunks), plots/, spec.toml, sweep.json")
+    sw.add_argument("--scheduler", metavar="ADDRESS",
+                    help="an existing Dask scheduler (tcp://host:port) instead of the "
+                         "embedded local cluster")
+    sw.add_argument("--workers", type=_int_in(0, 1024), default=None, metavar="N",
+                    help="worker processes of the embedded cluster (default: the number of "
+                         "cores, at most 8; 0: run in this process without Dask)")
+    sw.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
+    sw.set_defaults(fn=cmd_sweep)
+
+    tu = sub.add_parser("tune", help="feedforward parameters minimising the closed-loop "
+                        "tip error (Optuna TPE on Dask)",
+                        description="Chooses the feedforward's parameters to minimise the "
+                                    "closed-loop L2 tip error sqrt(int |p_tip - p_d|^2 dt) "
+                                    "[m s^1/2], subject to stable zero dynamics along the "
+                                    "path (modified-tip); reports them against the thesis' "
+                                    "defaults. docs/sweeps.md.")
+    tu.add_argument("robot", metavar="ROBOT",
+                    help="a bundled planar robot (modelgen list) or a TOML description")
+    tu.add_argument("--manoeuvre", required=True, metavar="NAME|CSV",
+                    help=f"{', '.join(MANOEUVRES)}, or a CSV file of tip samples")
+    tu.add_argument("--ff", choices=ff_names, default="modified-tip",
+                    help="feedforward method (default modified-tip)")
+    tu.add_argument("--params", nargs="+", metavar="NAME",
+                    help="parameters to tune (default: modified-tip mu lambda_ d; "
+                         "inner-outer lambda_ d sigma_min)")
+    tu.add_argument("--bounds", nargs="+", metavar="NAME=LO:HI",
+                    help="search range of a tuned parameter (defaults in docs/sweeps.md)")
+    tu.add_argument("--trials", type=_int_in(1, 100000), default=40, metavar="N",
+                    help="trials in all, the thesis defaults first (default 40)")
+    tu.add_argument("--batch", type=_int_in(1, 4096), default=None, metavar="B",
+                    help="trials asked and evaluated together (default 2 x workers)")
+    tu.add_argument("--seed", type=_int_in(0, 2**32 - 1), default=0,
+                    help="the sampler's seed (default 0)")
+    tu.add_argument("--kp", type=_nonneg, nargs="+", metavar="K",
+                    help="PD position gains, one per joint (default: the thesis')")
+    tu.add_argument("--kd", type=_nonneg, nargs="+", metavar="K",
+                    help="PD velocity gains, one per joint")
+    tu.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler")
+    tu.add_argument("--workers", type=_int_in(0, 1024), default=None, metavar="N",
+                    help="worker processes of the embedded cluster (default: cores, at "
+                         "most 8; 0: in this process)")
+    tu.add_argument("--json", action="store_true", help="machine-readable output")
+    tu.set_defaults(fn=cmd_tune)
+
+    ex = sub.add_parser("export", help="the dynamics as serialised CasADi Functions",
+                        description="Write the explicit ODE xdot = f(x, u) (x = [q; qd], "
+                                    "u = tau) to FILE and its implicit form F(xdot, x, u) = 0 "
+                                    "to FILE with _implicit before the suffix, as CasADi "
+                                    "Function.save files (docs/forward_dynamics.md).")
+    robot_args(ex)
+    ex.add_argument("--casadi", required=True, metavar="FILE",
+                    help="the explicit ODE's file (e.g. arm.casadi); the implicit form goes "
+                         "beside it (arm_implicit.casadi)")
+    ex.set_defaults(fn=cmd_export)
+
+    fm = sub.add_parser("fmu", help="export the plant, the feedforward or the closed loop "
+                        "as an FMI 2.0/3.0 FMU", description="Write a Functional Mock-up Unit "
+                        "(sources, a binary for this platform, the model description); "
+                        "docs/fmi.md lists its variables.")
+    robot_args(fm)
+    from modelgen.fmi import cli as fmi_cli
+    fmi_cli.add_arguments(fm, _finite, _nonneg, _positive, _angle, _int_in)
+    ff_args(fm, fmi_cli.ff_param_names())
+    fm.set_defaults(fn=cmd_fmu)
 
     ls = sub.add_parser("list", help="bundled robots")
     ls.set_defaults(fn=cmd_list)

@@ -83,7 +83,7 @@ class Layout:
         cols += [(p, "float64") for p in PARAMS]
         cols += [("Ts", "float64"), ("kp_scale", "float64"), ("kd_scale", "float64")]
         cols += [(f"{g}_{j + 1}", "float64") for g in ("kp", "kd") for j in range(self.n_joints)]
-        cols += [("tau_max", "float64"), ("quantum", "float64")]
+        cols += [("tau_max", "float64"), ("quantum", "float64"), ("noise", "float64")]
         cols += [(f"theta0_{j + 1}", "float64") for j in range(self.n_joints)]
         cols += [(k, "float64") for k in PLANT]
         for side in ("ff", "cl"):
@@ -119,7 +119,8 @@ def _settings(p: dict, robot):
     params = {k: p[k] for k in METHODS[ff].params if k in p}
     s = Settings(ff=ff, model=p.get("model", "full"), params=params, Ts=p.get("Ts", 1e-3),
                  kp=p.get("kp"), kd=p.get("kd"), tau_max=p.get("tau_max", 0.0),
-                 quantum=p.get("quantum", 0.0), theta0=p.get("theta0"))
+                 quantum=p.get("quantum", 0.0), theta0=p.get("theta0"),
+                 noise=p.get("noise", 0.0), seed=int(p.get("seed") or 0))
     kp, kd = gains(robot, s)
     s.kp = list(kp * p.get("kp_scale", 1.0))
     s.kd = list(kd * p.get("kd_scale", 1.0))
@@ -161,7 +162,8 @@ def run_point(p: dict, lay: Layout) -> dict:
     row["model"] = p.get("model", "full")
     row.update({k: p.get(k) for k in PLANT})
     row["Ts"] = p.get("Ts", 1e-3)
-    for k, d in (("kp_scale", 1.0), ("kd_scale", 1.0), ("tau_max", 0.0), ("quantum", 0.0)):
+    for k, d in (("kp_scale", 1.0), ("kd_scale", 1.0), ("tau_max", 0.0), ("quantum", 0.0),
+                 ("noise", 0.0)):
         row[k] = p.get(k, d)
     status, message = "ok", ""
     try:

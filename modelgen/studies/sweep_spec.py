@@ -118,6 +118,8 @@ def _inputs() -> dict[str, Input]:
                   _float_in(0, 1e6), 1.0),
             Input("tau_max", "float", "torque saturation [N m] (0: none)", _float_in(0, 1e9), 0.0),
             Input("quantum", "float", "encoder resolution [rad] (0: exact)", _float_in(0, 1.0), 0.0),
+            Input("noise", "float", "encoder angle noise, standard deviation [rad] (0: none); "
+                  "its sequence is seeded by the point's seed", _float_in(0, 1.0), 0.0),
             Input("theta0", "vector", "start joint angles [rad] or the IK's guess",
                   _vector_of(_float_in(-1e3, 1e3))),
             Input("payload_mass", "float", "plant payload mass [kg] (plant/model mismatch)",
