@@ -2,13 +2,106 @@
 #include "clamped_beam_model.h"
 
 const int clamped_beam_arm_modes[CLAMPED_BEAM_N_JOINTS] = { 10 };
-const double clamped_beam_armature[CLAMPED_BEAM_N_JOINTS] = { 0.0 };
-const double clamped_beam_K[CLAMPED_BEAM_N_Q * CLAMPED_BEAM_N_Q] = {
+const mg_real clamped_beam_armature[CLAMPED_BEAM_N_JOINTS] = { 0.0 };
+const mg_real clamped_beam_K[CLAMPED_BEAM_N_Q * CLAMPED_BEAM_N_Q] = {
   0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 928.5166600102256, -470.26256999748, 322.43941970193487, -240.440320010375, 188.31371932653556, -152.8752918528167, 127.38072984309424, -108.29723711455844, 93.5634078248665, -81.90208901928104, 0.0, -470.26256999748, 50560.85172052379, 87960.93566982324, 187476.94438407526, 290380.61000631243, 447893.4830356387, 622996.3096115574, 850899.0181600864, 1105938.2265977885, 1414220.2883731285, 0.0, 322.43941970193487, 87960.93566982324, 617071.459930226, 998096.7849801314, 1882927.1525622725, 2731172.359339293, 4030211.197304438, 5394320.747183012, 7182887.786000148, 9109705.925279519, 0.0, -240.440320010375, 187476.94438407526, 998096.7849801314, 3484014.6689860416, 5245395.237881667, 9149021.546065554, 12598155.600227207, 18017034.113147493, 23350354.481467318, 30511454.316355236, 0.0, 188.31371932653556, 290380.61000631243, 1882927.1525622725, 5245395.237881667, 13481111.980950179, 19175241.804164305, 31532382.03209294, 41685821.65075386, 58153812.03110165, 73364588.03749362, 0.0, -152.8752918528167, 447893.4830356387, 2731172.359339293, 9149021.546065554, 19175241.804164305, 41287660.79126021, 56133987.80562336, 88130807.5486962, 112760960.75413859, 154111995.19165224, 0.0, 127.38072984309424, 622996.3096115574, 4030211.197304438, 12598155.600227207, 31532382.03209294, 56133987.80562336, 107568419.68540026, 141010516.00561908, 213250111.47973758, 265629921.16011494, 0.0, -108.29723711455844, 850899.0181600864, 5394320.747183012, 18017034.113147493, 41685821.65075386, 88130807.5486962, 141010516.00561908, 248699567.76867333, 316391602.93214023, 463908539.2142428, 0.0, 93.5634078248665, 1105938.2265977885, 7182887.786000148, 23350354.481467318, 58153812.03110165, 112760960.75413859, 213250111.47973758, 316391602.93214023, 524342260.3705209, 650574287.3080857, 0.0, -81.90208901928104, 1414220.2883731285, 9109705.925279519, 30511454.316355236, 73364588.03749362, 154111995.19165224, 265629921.16011494, 463908539.2142428, 650574287.3080857, 1027121292.8674197
 };
-const double clamped_beam_D[CLAMPED_BEAM_N_Q * CLAMPED_BEAM_N_Q] = {
+const mg_real clamped_beam_D[CLAMPED_BEAM_N_Q * CLAMPED_BEAM_N_Q] = {
   0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -0.0, 0.0, -0.0, 0.0, -0.0, 0.0, -0.0, 0.0, -0.0, 0.0, -0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
 };
+
+/* ------------------------------------------------------------------ split functions
+ * A large model's mass matrix, Coriolis matrix and bundle are generated as several C
+ * functions of bounded size (modelgen/planar/functions.py: the compile time of one
+ * function grows faster than its length). Each function below runs them in turn with
+ * CasADi's calling convention and the semantics of the one-piece function it stands
+ * for: stage values in the first part of w, each piece's own work after them; a NULL
+ * result skips the pieces that only it needs; 0 on success, 1 if a piece fails. */
+
+/* clamped_beam_fd_derivs: qdd and its Jacobians d/dq, d/dqd, d/dtau (-M^-1 dID/dx at fixed qdd) */
+int clamped_beam_fd_derivs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  const casadi_real* a[4];
+  casadi_real* r[4];
+  (void)mem;
+  if (res[0] || res[1] || res[2] || res[3]) {
+    a[0] = arg[0];
+    a[1] = arg[1];
+    a[2] = arg[2];
+    r[0] = w;
+    if (clamped_beam_fd_derivs_part0(a, r, iw, w + 386, 0)) return 1;
+    a[0] = arg[0];
+    a[1] = arg[1];
+    a[2] = arg[2];
+    a[3] = w;
+    r[0] = w + 184;
+    if (clamped_beam_fd_derivs_part1(a, r, iw, w + 386, 0)) return 1;
+    a[0] = arg[0];
+    a[1] = arg[1];
+    a[2] = arg[2];
+    a[3] = w;
+    r[0] = w + 276;
+    if (clamped_beam_fd_derivs_part2(a, r, iw, w + 386, 0)) return 1;
+    a[0] = arg[0];
+    a[1] = arg[1];
+    a[2] = arg[2];
+    a[3] = w;
+    r[0] = res[0];
+    r[1] = res[1];
+    r[2] = res[2];
+    r[3] = res[3];
+    if (clamped_beam_fd_derivs_part3(a, r, iw, w + 386, 0)) return 1;
+  }
+  return 0;
+}
+
+/* CasADi's interface functions of clamped_beam_fd_derivs, as for the one-piece functions */
+int clamped_beam_fd_derivs_checkout(void) { return 0; }
+void clamped_beam_fd_derivs_release(int mem) { (void)mem; }
+void clamped_beam_fd_derivs_incref(void) { }
+void clamped_beam_fd_derivs_decref(void) { }
+casadi_int clamped_beam_fd_derivs_n_in(void) { return 3; }
+casadi_int clamped_beam_fd_derivs_n_out(void) { return 4; }
+casadi_real clamped_beam_fd_derivs_default_in(casadi_int i) { (void)i; return 0; }
+const char* clamped_beam_fd_derivs_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "qd";
+    case 2: return "tau";
+    default: return 0;
+  }
+}
+const char* clamped_beam_fd_derivs_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "qdd";
+    case 1: return "dqdd_dq";
+    case 2: return "dqdd_dqd";
+    case 3: return "dqdd_dtau";
+    default: return 0;
+  }
+}
+/* dense sparsity patterns in CasADi's compact form {rows, columns, 1} */
+static const casadi_int clamped_beam_fd_derivs_sp_in[3][3] = { { 11, 1, 1 }, { 11, 1, 1 }, { 1, 1, 1 } };
+static const casadi_int clamped_beam_fd_derivs_sp_out[4][3] = { { 11, 1, 1 }, { 11, 11, 1 }, { 11, 11, 1 }, { 11, 1, 1 } };
+const casadi_int* clamped_beam_fd_derivs_sparsity_in(casadi_int i) {
+  return i >= 0 && i < 3 ? clamped_beam_fd_derivs_sp_in[i] : 0;
+}
+const casadi_int* clamped_beam_fd_derivs_sparsity_out(casadi_int i) {
+  return i >= 0 && i < 4 ? clamped_beam_fd_derivs_sp_out[i] : 0;
+}
+int clamped_beam_fd_derivs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3;
+  if (sz_res) *sz_res = 4;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 598;
+  return 0;
+}
+int clamped_beam_fd_derivs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 598*sizeof(casadi_real);
+  return 0;
+}
 
 /* every field by name (C99 designated initialisers), so the order of mg_model.h does
    not matter here; a slot the chain does not provide stays NULL (eval = 0) */
@@ -58,5 +151,11 @@ const mg_model clamped_beam_model = {
   /* rigid_ik: closed-form inverse kinematics of the rigid equivalent */
   .rigid_ik = { .name = "clamped_beam_rigid_ik", .eval = clamped_beam_rigid_ik, .n_in = 2, .n_out = 2,
     .sz_arg = 2, .sz_res = 2, .sz_iw = 0, .sz_w = 1 },
+  /* fd: qdd = M^-1 (B tau - h - K q - D qd), B = [I_N; 0], by M = L diag(d) L^T */
+  .fd = { .name = "clamped_beam_fd", .eval = clamped_beam_fd, .n_in = 3, .n_out = 1,
+    .sz_arg = 3, .sz_res = 1, .sz_iw = 0, .sz_w = 167 },
+  /* fd_derivs: qdd and its Jacobians d/dq, d/dqd, d/dtau (-M^-1 dID/dx at fixed qdd) */
+  .fd_derivs = { .name = "clamped_beam_fd_derivs", .eval = clamped_beam_fd_derivs, .n_in = 3, .n_out = 4,
+    .sz_arg = 3, .sz_res = 4, .sz_iw = 0, .sz_w = 598 },
   .sz_arg = CLAMPED_BEAM_SZ_ARG, .sz_res = CLAMPED_BEAM_SZ_RES, .sz_iw = CLAMPED_BEAM_SZ_IW, .sz_w = CLAMPED_BEAM_SZ_W
 };

@@ -20,20 +20,50 @@ extern "C" {
 #define CLAMPED_BEAM_N_ELASTIC 10
 #define CLAMPED_BEAM_N_Q 11
 #define CLAMPED_BEAM_N_OUT 1
-#define CLAMPED_BEAM_SZ_ARG 2
+#define CLAMPED_BEAM_SZ_ARG 3
 #define CLAMPED_BEAM_SZ_RES 5
 #define CLAMPED_BEAM_SZ_IW 0
-#define CLAMPED_BEAM_SZ_W 68
+#define CLAMPED_BEAM_SZ_W 598
 #define CLAMPED_BEAM_HAS_RIGID_IK 1
 
+/* what this is: the modelgen version that wrote it, the model's name, and the SHA-256 of
+   the library's sources (every .c and .h of libclamped_beam.a but this header; docs/packaging.md) */
+#define CLAMPED_BEAM_MODELGEN_VERSION "0.1.0"
+#define CLAMPED_BEAM_MODELGEN_VERSION_MAJOR 0
+#define CLAMPED_BEAM_MODELGEN_VERSION_MINOR 1
+#define CLAMPED_BEAM_MODELGEN_VERSION_PATCH 0
+#define CLAMPED_BEAM_MODEL_NAME "clamped-beam"
+#define CLAMPED_BEAM_MODEL_DIGEST "1da4484c1942c465f26a22574dcfc4c6aa4502ea72c3b4a50461935cb39686e8"
+
 extern const int clamped_beam_arm_modes[CLAMPED_BEAM_N_JOINTS];
-extern const double clamped_beam_armature[CLAMPED_BEAM_N_JOINTS];
+extern const mg_real clamped_beam_armature[CLAMPED_BEAM_N_JOINTS];
 /* stiffness K and the description's damping D, n_q x n_q column-major */
-extern const double clamped_beam_K[CLAMPED_BEAM_N_Q * CLAMPED_BEAM_N_Q];
-extern const double clamped_beam_D[CLAMPED_BEAM_N_Q * CLAMPED_BEAM_N_Q];
+extern const mg_real clamped_beam_K[CLAMPED_BEAM_N_Q * CLAMPED_BEAM_N_Q];
+extern const mg_real clamped_beam_D[CLAMPED_BEAM_N_Q * CLAMPED_BEAM_N_Q];
 
 /* the descriptor runtime_c is written against */
 extern const mg_model clamped_beam_model;
+
+/* Functions generated in pieces (see clamped_beam_model.c), with CasADi's interface as the
+   one-piece functions in clamped_beam_casadi.h have it */
+int clamped_beam_fd_derivs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int clamped_beam_fd_derivs_checkout(void);
+void clamped_beam_fd_derivs_release(int mem);
+void clamped_beam_fd_derivs_incref(void);
+void clamped_beam_fd_derivs_decref(void);
+casadi_int clamped_beam_fd_derivs_n_in(void);
+casadi_int clamped_beam_fd_derivs_n_out(void);
+casadi_real clamped_beam_fd_derivs_default_in(casadi_int i);
+const char* clamped_beam_fd_derivs_name_in(casadi_int i);
+const char* clamped_beam_fd_derivs_name_out(casadi_int i);
+const casadi_int* clamped_beam_fd_derivs_sparsity_in(casadi_int i);
+const casadi_int* clamped_beam_fd_derivs_sparsity_out(casadi_int i);
+int clamped_beam_fd_derivs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int clamped_beam_fd_derivs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define clamped_beam_fd_derivs_SZ_ARG 3
+#define clamped_beam_fd_derivs_SZ_RES 4
+#define clamped_beam_fd_derivs_SZ_IW 0
+#define clamped_beam_fd_derivs_SZ_W 598
 
 #ifdef __cplusplus
 }

@@ -31,6 +31,7 @@ extern "C" {
 /* Add prefix to internal symbols */
 #define casadi_f0 CASADI_PREFIX(f0)
 #define casadi_f1 CASADI_PREFIX(f1)
+#define casadi_f10 CASADI_PREFIX(f10)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -38,9 +39,11 @@ extern "C" {
 #define casadi_f6 CASADI_PREFIX(f6)
 #define casadi_f7 CASADI_PREFIX(f7)
 #define casadi_f8 CASADI_PREFIX(f8)
+#define casadi_f9 CASADI_PREFIX(f9)
 #define casadi_s0 CASADI_PREFIX(s0)
 #define casadi_s1 CASADI_PREFIX(s1)
 #define casadi_s2 CASADI_PREFIX(s2)
+#define casadi_sq CASADI_PREFIX(sq)
 
 /* Symbol visibility in DLLs */
 #ifndef CASADI_SYMBOL_EXPORT
@@ -56,6 +59,8 @@ extern "C" {
     #define CASADI_SYMBOL_EXPORT
   #endif
 #endif
+
+casadi_real casadi_sq(casadi_real x) { return x*x;}
 
 /* Configuration this file was compiled with */
 CASADI_SYMBOL_EXPORT void dd_arm__casadi_version(int* major, int* minor, int* patch) {
@@ -1597,6 +1602,1167 @@ CASADI_SYMBOL_EXPORT int dd_arm_nle_s_work(casadi_int *sz_arg, casadi_int* sz_re
 CASADI_SYMBOL_EXPORT int dd_arm_nle_s_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dd_arm_fd:(q[3],qd[3],tau[3])->(qdd[3]) */
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33;
+  a00=arg[2]? arg[2][0] : 0;
+  a01=arg[0]? arg[0][1] : 0;
+  a02=sin(a01);
+  a03=5.0000000000000000e-01;
+  a04=arg[1]? arg[1][0] : 0;
+  a05=(a03*a04);
+  a06=(a02*a05);
+  a07=7.;
+  a01=cos(a01);
+  a05=(a01*a05);
+  a08=(a07*a05);
+  a09=2.1000000000000001e+00;
+  a10=arg[1]? arg[1][1] : 0;
+  a04=(a04+a10);
+  a11=(a09*a04);
+  a08=(a08+a11);
+  a11=(a06*a08);
+  a12=(a07*a06);
+  a13=(a05*a12);
+  a11=(a11-a13);
+  a13=(a06*a10);
+  a09=(a09*a13);
+  a11=(a11-a09);
+  a09=arg[0]? arg[0][2] : 0;
+  a14=sin(a09);
+  a15=2.5000000000000006e-01;
+  a09=cos(a09);
+  a16=(a09*a04);
+  a17=arg[1]? arg[1][2] : 0;
+  a18=(a16*a17);
+  a19=(a15*a18);
+  a10=(a05*a10);
+  a19=(a19-a10);
+  a20=(a15*a17);
+  a21=4.0000000000000002e-01;
+  a22=(a21*a04);
+  a05=(a05+a22);
+  a22=(a09*a05);
+  a20=(a20+a22);
+  a23=(a16*a20);
+  a24=2.0000000000000000e-02;
+  a25=(a24*a16);
+  a26=(a17*a25);
+  a23=(a23-a26);
+  a26=5.;
+  a05=(a14*a05);
+  a27=(a26*a05);
+  a28=(a06*a27);
+  a29=(a26*a06);
+  a30=(a14*a04);
+  a29=(a29-a30);
+  a31=(a05*a29);
+  a28=(a28-a31);
+  a23=(a23+a28);
+  a19=(a19+a23);
+  a19=(a14*a19);
+  a23=(a15*a30);
+  a23=(a23-a06);
+  a28=(a17*a23);
+  a20=(a30*a20);
+  a28=(a28-a20);
+  a20=(a26*a22);
+  a20=(a20+a17);
+  a06=(a06*a20);
+  a31=(a22*a29);
+  a06=(a06-a31);
+  a28=(a28+a06);
+  a06=(a30*a17);
+  a06=(a24*a06);
+  a28=(a28-a06);
+  a28=(a09*a28);
+  a19=(a19+a28);
+  a28=9.8100000000000005e+00;
+  a06=(a28*a14);
+  a31=(a09*a13);
+  a06=(a06-a31);
+  a31=(a05*a17);
+  a06=(a06-a31);
+  a31=(a26*a06);
+  a32=(a16*a29);
+  a33=(a17*a27);
+  a32=(a32+a33);
+  a31=(a31+a32);
+  a31=(a09*a31);
+  a32=(a14*a13);
+  a28=(a28*a09);
+  a32=(a32+a28);
+  a28=(a22*a17);
+  a32=(a32-a28);
+  a32=(a26*a32);
+  a17=(a17*a20);
+  a29=(a30*a29);
+  a17=(a17-a29);
+  a32=(a32+a17);
+  a32=(a14*a32);
+  a31=(a31-a32);
+  a32=(a21*a31);
+  a19=(a19+a32);
+  a11=(a11+a19);
+  a19=(a07*a10);
+  a08=(a04*a08);
+  a19=(a19-a08);
+  a26=(a26*a10);
+  a26=(a26-a18);
+  a18=(a30*a27);
+  a10=(a16*a20);
+  a18=(a18+a10);
+  a26=(a26-a18);
+  a19=(a19+a26);
+  a19=(a02*a19);
+  a04=(a04*a12);
+  a07=(a07*a13);
+  a04=(a04-a07);
+  a04=(a04+a31);
+  a04=(a01*a04);
+  a19=(a19+a04);
+  a19=(a03*a19);
+  a19=(a11+a19);
+  a00=(a00-a19);
+  a19=3.2000000000000002e+00;
+  a04=1.1800000000000002e+00;
+  a31=(a15*a14);
+  a31=(a31*a14);
+  a24=(a24*a09);
+  a24=(a24*a09);
+  a31=(a31+a24);
+  a24=-8.0000000000000016e-01;
+  a31=(a31-a24);
+  a04=(a04+a31);
+  a31=4.0999999999999996e+00;
+  a31=(a31*a01);
+  a02=(a02*a14);
+  a31=(a31-a02);
+  a02=(a04+a31);
+  a14=-3.;
+  a02=(a02-a14);
+  a19=(a19+a02);
+  a02=(a00/a19);
+  a31=(a03*a31);
+  a31=(a04+a31);
+  a14=(a31/a19);
+  a24=arg[2]? arg[2][1] : 0;
+  a24=(a24-a11);
+  a11=(a14*a00);
+  a24=(a24-a11);
+  a11=(a14*a31);
+  a04=(a04-a11);
+  a11=(a24/a04);
+  a21=(a21*a09);
+  a01=(a01*a09);
+  a03=(a03*a01);
+  a03=(a21+a03);
+  a19=(a03/a19);
+  a31=(a19*a31);
+  a21=(a21-a31);
+  a04=(a21/a04);
+  a31=arg[2]? arg[2][2] : 0;
+  a30=(a30*a25);
+  a16=(a16*a23);
+  a30=(a30-a16);
+  a05=(a05*a20);
+  a22=(a22*a27);
+  a05=(a05-a22);
+  a30=(a30+a05);
+  a06=(a06+a30);
+  a31=(a31-a06);
+  a00=(a19*a00);
+  a31=(a31-a00);
+  a24=(a04*a24);
+  a31=(a31-a24);
+  a03=(a19*a03);
+  a15=(a15-a03);
+  a21=(a04*a21);
+  a15=(a15-a21);
+  a31=(a31/a15);
+  a04=(a04*a31);
+  a11=(a11-a04);
+  a14=(a14*a11);
+  a02=(a02-a14);
+  a19=(a19*a31);
+  a02=(a02-a19);
+  if (res[0]!=0) res[0][0]=a02;
+  if (res[0]!=0) res[0][1]=a11;
+  if (res[0]!=0) res[0][2]=a31;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dd_arm_fd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  return casadi_f9(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dd_arm_fd_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dd_arm_fd_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dd_arm_fd_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dd_arm_fd_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dd_arm_fd_n_in(void) { return 3;}
+
+CASADI_SYMBOL_EXPORT casadi_int dd_arm_fd_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real dd_arm_fd_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dd_arm_fd_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "qd";
+    case 2: return "tau";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dd_arm_fd_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "qdd";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dd_arm_fd_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dd_arm_fd_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dd_arm_fd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dd_arm_fd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dd_arm_fd_derivs:(q[3],qd[3],tau[3])->(qdd[3],dqdd_dq[3x3],dqdd_dqd[3x3],dqdd_dtau[3x3]) */
+static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58, a59;
+  casadi_real a60, a61, a62, a63, a64, a65, a66, a67, a68, a69, a70, a71;
+  casadi_real a72, a73, a74, a75, a76;
+  a00=arg[2]? arg[2][0] : 0;
+  a01=arg[0]? arg[0][1] : 0;
+  a02=sin(a01);
+  a03=5.0000000000000000e-01;
+  a04=arg[1]? arg[1][0] : 0;
+  a05=(a03*a04);
+  a06=(a02*a05);
+  a07=7.;
+  a01=cos(a01);
+  a08=(a01*a05);
+  a09=(a07*a08);
+  a10=2.1000000000000001e+00;
+  a11=arg[1]? arg[1][1] : 0;
+  a04=(a04+a11);
+  a12=(a10*a04);
+  a13=(a09+a12);
+  a14=(a06*a13);
+  a15=(a07*a06);
+  a16=(a08*a15);
+  a14=(a14-a16);
+  a16=(a06*a11);
+  a17=(a10*a16);
+  a14=(a14-a17);
+  a17=arg[0]? arg[0][2] : 0;
+  a18=sin(a17);
+  a19=2.5000000000000006e-01;
+  a17=cos(a17);
+  a20=(a17*a04);
+  a21=arg[1]? arg[1][2] : 0;
+  a22=(a20*a21);
+  a23=(a19*a22);
+  a24=(a08*a11);
+  a23=(a23-a24);
+  a25=(a19*a21);
+  a26=4.0000000000000002e-01;
+  a27=(a26*a04);
+  a27=(a08+a27);
+  a28=(a17*a27);
+  a25=(a25+a28);
+  a29=(a20*a25);
+  a30=2.0000000000000000e-02;
+  a31=(a30*a20);
+  a32=(a21*a31);
+  a29=(a29-a32);
+  a32=5.;
+  a33=(a18*a27);
+  a34=(a32*a33);
+  a35=(a06*a34);
+  a36=(a32*a06);
+  a37=(a18*a04);
+  a36=(a36-a37);
+  a38=(a33*a36);
+  a35=(a35-a38);
+  a29=(a29+a35);
+  a23=(a23+a29);
+  a23=(a18*a23);
+  a35=(a19*a37);
+  a38=(a35-a06);
+  a39=(a21*a38);
+  a40=(a37*a25);
+  a39=(a39-a40);
+  a40=(a32*a28);
+  a41=(a40+a21);
+  a42=(a06*a41);
+  a43=(a28*a36);
+  a42=(a42-a43);
+  a39=(a39+a42);
+  a42=(a37*a21);
+  a43=(a30*a42);
+  a43=(a39-a43);
+  a43=(a17*a43);
+  a23=(a23+a43);
+  a43=9.8100000000000005e+00;
+  a44=(a43*a18);
+  a45=(a17*a16);
+  a45=(a44-a45);
+  a46=(a33*a21);
+  a45=(a45-a46);
+  a47=(a32*a45);
+  a48=(a20*a36);
+  a49=(a21*a34);
+  a48=(a48+a49);
+  a47=(a47+a48);
+  a47=(a17*a47);
+  a49=(a18*a16);
+  a43=(a43*a17);
+  a49=(a49+a43);
+  a50=(a28*a21);
+  a49=(a49-a50);
+  a49=(a32*a49);
+  a51=(a21*a41);
+  a52=(a37*a36);
+  a51=(a51-a52);
+  a49=(a49+a51);
+  a49=(a18*a49);
+  a47=(a47-a49);
+  a49=(a26*a47);
+  a23=(a23+a49);
+  a14=(a14+a23);
+  a23=(a07*a24);
+  a49=(a04*a13);
+  a23=(a23-a49);
+  a52=(a32*a24);
+  a52=(a52-a22);
+  a53=(a37*a34);
+  a54=(a20*a41);
+  a53=(a53+a54);
+  a52=(a52-a53);
+  a23=(a23+a52);
+  a23=(a02*a23);
+  a52=(a04*a15);
+  a54=(a07*a16);
+  a54=(a52-a54);
+  a54=(a54+a47);
+  a54=(a01*a54);
+  a23=(a23+a54);
+  a23=(a03*a23);
+  a23=(a14+a23);
+  a00=(a00-a23);
+  a23=3.2000000000000002e+00;
+  a54=1.1800000000000002e+00;
+  a47=(a19*a18);
+  a55=(a47*a18);
+  a56=(a30*a17);
+  a57=(a56*a17);
+  a55=(a55+a57);
+  a57=-8.0000000000000016e-01;
+  a55=(a55-a57);
+  a54=(a54+a55);
+  a55=4.0999999999999996e+00;
+  a55=(a55*a01);
+  a57=(a02*a18);
+  a55=(a55-a57);
+  a57=(a54+a55);
+  a58=-3.;
+  a57=(a57-a58);
+  a23=(a23+a57);
+  a57=(a00/a23);
+  a55=(a03*a55);
+  a55=(a54+a55);
+  a58=(a55/a23);
+  a59=arg[2]? arg[2][1] : 0;
+  a59=(a59-a14);
+  a14=(a58*a00);
+  a59=(a59-a14);
+  a14=(a58*a55);
+  a54=(a54-a14);
+  a14=(a59/a54);
+  a60=(a26*a17);
+  a61=(a01*a17);
+  a61=(a03*a61);
+  a61=(a60+a61);
+  a62=(a61/a23);
+  a55=(a62*a55);
+  a55=(a60-a55);
+  a63=(a55/a54);
+  a64=arg[2]? arg[2][2] : 0;
+  a65=(a37*a31);
+  a66=(a20*a38);
+  a65=(a65-a66);
+  a66=(a33*a41);
+  a67=(a28*a34);
+  a66=(a66-a67);
+  a65=(a65+a66);
+  a45=(a45+a65);
+  a64=(a64-a45);
+  a00=(a62*a00);
+  a64=(a64-a00);
+  a59=(a63*a59);
+  a64=(a64-a59);
+  a61=(a62*a61);
+  a61=(a19-a61);
+  a55=(a63*a55);
+  a61=(a61-a55);
+  a64=(a64/a61);
+  a55=(a63*a64);
+  a14=(a14-a55);
+  a55=(a58*a14);
+  a57=(a57-a55);
+  a55=(a62*a64);
+  a57=(a57-a55);
+  if (res[0]!=0) res[0][0]=a57;
+  if (res[0]!=0) res[0][1]=a14;
+  if (res[0]!=0) res[0][2]=a64;
+  a55=0.;
+  if (res[1]!=0) res[1][0]=a55;
+  if (res[1]!=0) res[1][1]=a55;
+  if (res[1]!=0) res[1][2]=a55;
+  a55=(a05*a01);
+  a59=(a13*a55);
+  a05=(a05*a02);
+  a00=(a07*a05);
+  a45=(a06*a00);
+  a59=(a59-a45);
+  a45=(a07*a55);
+  a65=(a08*a45);
+  a66=(a15*a05);
+  a65=(a65-a66);
+  a59=(a59-a65);
+  a65=(a03*a57);
+  a66=(a65*a02);
+  a67=(a11*a55);
+  a66=(a66+a67);
+  a67=(a10*a66);
+  a59=(a59-a67);
+  a67=(a34*a55);
+  a68=(a18*a05);
+  a69=(a32*a68);
+  a70=(a06*a69);
+  a67=(a67-a70);
+  a70=(a32*a55);
+  a71=(a33*a70);
+  a72=(a36*a68);
+  a71=(a71-a72);
+  a67=(a67-a71);
+  a71=(a17*a05);
+  a72=(a20*a71);
+  a67=(a67-a72);
+  a72=(a65*a01);
+  a05=(a11*a05);
+  a72=(a72-a05);
+  a67=(a67-a72);
+  a67=(a18*a67);
+  a05=(a37*a71);
+  a73=(a21*a55);
+  a05=(a05-a73);
+  a73=(a41*a55);
+  a74=(a32*a71);
+  a75=(a06*a74);
+  a73=(a73-a75);
+  a75=(a28*a70);
+  a76=(a36*a71);
+  a75=(a75-a76);
+  a73=(a73-a75);
+  a05=(a05+a73);
+  a05=(a17*a05);
+  a67=(a67+a05);
+  a05=(a21*a68);
+  a73=(a17*a66);
+  a05=(a05-a73);
+  a73=(a32*a05);
+  a75=(a20*a70);
+  a76=(a21*a69);
+  a75=(a75-a76);
+  a73=(a73+a75);
+  a73=(a17*a73);
+  a75=(a18*a66);
+  a76=(a21*a71);
+  a75=(a75+a76);
+  a75=(a32*a75);
+  a76=(a21*a74);
+  a70=(a37*a70);
+  a76=(a76+a70);
+  a75=(a75-a76);
+  a75=(a18*a75);
+  a73=(a73-a75);
+  a75=(a26*a73);
+  a67=(a67+a75);
+  a59=(a59+a67);
+  a67=(a02*a65);
+  a67=(a67+a24);
+  a24=(a07*a67);
+  a24=(a24-a49);
+  a49=(a32*a67);
+  a57=(a57+a14);
+  a14=(a18*a57);
+  a14=(a14+a22);
+  a49=(a49-a14);
+  a49=(a49-a53);
+  a24=(a24+a49);
+  a24=(a24*a01);
+  a49=(a07*a72);
+  a00=(a04*a00);
+  a49=(a49+a00);
+  a72=(a32*a72);
+  a00=(a37*a69);
+  a53=(a20*a74);
+  a00=(a00+a53);
+  a72=(a72+a00);
+  a49=(a49+a72);
+  a49=(a02*a49);
+  a24=(a24+a49);
+  a45=(a04*a45);
+  a66=(a07*a66);
+  a45=(a45-a66);
+  a45=(a45+a73);
+  a45=(a01*a45);
+  a65=(a01*a65);
+  a65=(a65-a16);
+  a16=(a07*a65);
+  a73=(a10*a57);
+  a16=(a16+a73);
+  a16=(a16+a52);
+  a52=(a26*a57);
+  a65=(a65+a52);
+  a52=(a17*a65);
+  a52=(a52+a44);
+  a52=(a52-a46);
+  a52=(a32*a52);
+  a52=(a52+a64);
+  a52=(a52+a48);
+  a48=(a17*a52);
+  a64=(a18*a65);
+  a64=(a43-a64);
+  a64=(a64-a50);
+  a64=(a32*a64);
+  a64=(a64+a51);
+  a51=(a18*a64);
+  a48=(a48-a51);
+  a16=(a16+a48);
+  a16=(a16*a02);
+  a45=(a45-a16);
+  a24=(a24+a45);
+  a24=(a03*a24);
+  a24=(a59+a24);
+  a45=(a24/a23);
+  a16=(a58*a24);
+  a16=(a16-a59);
+  a59=(a16/a54);
+  a24=(a62*a24);
+  a55=(a20*a55);
+  a71=(a34*a71);
+  a69=(a28*a69);
+  a71=(a71+a69);
+  a68=(a41*a68);
+  a74=(a33*a74);
+  a68=(a68+a74);
+  a71=(a71-a68);
+  a55=(a55+a71);
+  a05=(a05+a55);
+  a24=(a24-a05);
+  a16=(a63*a16);
+  a24=(a24-a16);
+  a24=(a24/a61);
+  a16=(a63*a24);
+  a59=(a59-a16);
+  a16=(a58*a59);
+  a45=(a45+a16);
+  a16=(a62*a24);
+  a45=(a45+a16);
+  a45=(-a45);
+  if (res[1]!=0) res[1][3]=a45;
+  if (res[1]!=0) res[1][4]=a59;
+  if (res[1]!=0) res[1][5]=a24;
+  a14=(a19*a14);
+  a14=(a14-a67);
+  a14=(a14+a29);
+  a14=(a14*a17);
+  a29=(a57*a17);
+  a67=(a04*a18);
+  a24=(a21*a67);
+  a29=(a29-a24);
+  a24=(a19*a29);
+  a59=(a30*a67);
+  a45=(a21*a59);
+  a16=(a25*a67);
+  a05=(a27*a18);
+  a55=(a20*a05);
+  a16=(a16+a55);
+  a45=(a45-a16);
+  a27=(a27*a17);
+  a16=(a32*a27);
+  a55=(a06*a16);
+  a71=(a36*a27);
+  a68=(a04*a17);
+  a74=(a33*a68);
+  a71=(a71-a74);
+  a55=(a55-a71);
+  a45=(a45+a55);
+  a24=(a24+a45);
+  a24=(a18*a24);
+  a14=(a14+a24);
+  a24=(a19*a68);
+  a45=(a21*a24);
+  a55=(a25*a68);
+  a71=(a37*a05);
+  a55=(a55-a71);
+  a45=(a45-a55);
+  a55=(a36*a05);
+  a71=(a28*a68);
+  a55=(a55+a71);
+  a71=(a32*a05);
+  a74=(a06*a71);
+  a55=(a55-a74);
+  a45=(a45+a55);
+  a55=(a57*a18);
+  a74=(a21*a68);
+  a55=(a55+a74);
+  a55=(a30*a55);
+  a45=(a45-a55);
+  a45=(a17*a45);
+  a57=(a17*a57);
+  a57=(a57-a42);
+  a57=(a30*a57);
+  a57=(a57+a39);
+  a57=(a57*a18);
+  a45=(a45-a57);
+  a14=(a14+a45);
+  a45=(a65*a18);
+  a43=(a43-a45);
+  a45=(a21*a27);
+  a43=(a43-a45);
+  a45=(a32*a43);
+  a57=(a21*a16);
+  a39=(a36*a67);
+  a42=casadi_sq(a20);
+  a39=(a39+a42);
+  a57=(a57-a39);
+  a45=(a45+a57);
+  a45=(a17*a45);
+  a52=(a52*a18);
+  a45=(a45-a52);
+  a64=(a64*a17);
+  a52=(a21*a05);
+  a65=(a65*a17);
+  a44=(a44+a65);
+  a52=(a52-a44);
+  a52=(a32*a52);
+  a44=(a21*a71);
+  a65=(a36*a68);
+  a57=(a37*a68);
+  a65=(a65-a57);
+  a44=(a44+a65);
+  a52=(a52-a44);
+  a52=(a18*a52);
+  a64=(a64+a52);
+  a45=(a45-a64);
+  a64=(a26*a45);
+  a14=(a14+a64);
+  a45=(a01*a45);
+  a64=(a34*a68);
+  a52=(a37*a16);
+  a64=(a64+a52);
+  a52=(a41*a67);
+  a44=(a20*a71);
+  a52=(a52+a44);
+  a64=(a64-a52);
+  a29=(a29+a64);
+  a29=(a02*a29);
+  a45=(a45-a29);
+  a45=(a03*a45);
+  a45=(a14+a45);
+  a29=(a45/a23);
+  a64=(a58*a45);
+  a64=(a64-a14);
+  a14=(a64/a54);
+  a45=(a62*a45);
+  a68=(a31*a68);
+  a59=(a37*a59);
+  a68=(a68-a59);
+  a24=(a20*a24);
+  a67=(a38*a67);
+  a24=(a24-a67);
+  a68=(a68-a24);
+  a27=(a41*a27);
+  a71=(a33*a71);
+  a27=(a27-a71);
+  a16=(a28*a16);
+  a05=(a34*a05);
+  a16=(a16-a05);
+  a27=(a27-a16);
+  a68=(a68+a27);
+  a43=(a43+a68);
+  a45=(a45-a43);
+  a64=(a63*a64);
+  a45=(a45-a64);
+  a45=(a45/a61);
+  a64=(a63*a45);
+  a14=(a14-a64);
+  a64=(a58*a14);
+  a29=(a29+a64);
+  a64=(a62*a45);
+  a29=(a29+a64);
+  a29=(-a29);
+  if (res[1]!=0) res[1][6]=a29;
+  if (res[1]!=0) res[1][7]=a14;
+  if (res[1]!=0) res[1][8]=a45;
+  a45=(a03*a02);
+  a14=(a13*a45);
+  a29=3.5000000000000000e+00;
+  a64=(a29*a01);
+  a64=(a64+a10);
+  a43=(a06*a64);
+  a14=(a14+a43);
+  a43=(a03*a01);
+  a68=(a15*a43);
+  a29=(a29*a02);
+  a27=(a08*a29);
+  a68=(a68+a27);
+  a14=(a14-a68);
+  a68=(a11*a45);
+  a10=(a10*a68);
+  a14=(a14-a10);
+  a10=(a21*a17);
+  a27=(a19*a10);
+  a11=(a11*a43);
+  a16=(a27-a11);
+  a05=(a25*a17);
+  a43=(a43+a26);
+  a71=(a17*a43);
+  a24=(a20*a71);
+  a24=(a05+a24);
+  a67=(a21*a56);
+  a24=(a24-a67);
+  a59=(a34*a45);
+  a43=(a18*a43);
+  a52=(a32*a43);
+  a44=(a06*a52);
+  a59=(a59+a44);
+  a44=(a36*a43);
+  a65=2.5000000000000000e+00;
+  a65=(a65*a02);
+  a65=(a65-a18);
+  a57=(a33*a65);
+  a44=(a44+a57);
+  a59=(a59-a44);
+  a24=(a24+a59);
+  a16=(a16+a24);
+  a16=(a18*a16);
+  a24=(a47-a45);
+  a59=(a21*a24);
+  a25=(a25*a18);
+  a44=(a37*a71);
+  a44=(a25+a44);
+  a59=(a59-a44);
+  a45=(a41*a45);
+  a44=(a32*a71);
+  a57=(a06*a44);
+  a45=(a45+a57);
+  a57=(a36*a71);
+  a39=(a28*a65);
+  a57=(a57+a39);
+  a45=(a45-a57);
+  a59=(a59+a45);
+  a45=(a21*a18);
+  a45=(a30*a45);
+  a59=(a59-a45);
+  a59=(a17*a59);
+  a16=(a16+a59);
+  a59=(a36*a17);
+  a57=(a20*a65);
+  a57=(a59+a57);
+  a39=(a21*a52);
+  a57=(a57+a39);
+  a39=(a17*a68);
+  a42=(a21*a43);
+  a39=(a39+a42);
+  a42=(a32*a39);
+  a57=(a57-a42);
+  a57=(a17*a57);
+  a42=(a18*a68);
+  a55=(a21*a71);
+  a42=(a42-a55);
+  a42=(a32*a42);
+  a55=(a21*a44);
+  a74=(a36*a18);
+  a65=(a37*a65);
+  a65=(a74+a65);
+  a55=(a55-a65);
+  a42=(a42+a55);
+  a42=(a18*a42);
+  a57=(a57-a42);
+  a42=(a26*a57);
+  a16=(a16+a42);
+  a14=(a14+a16);
+  a16=(a07*a11);
+  a64=(a04*a64);
+  a64=(a13+a64);
+  a16=(a16-a64);
+  a11=(a32*a11);
+  a11=(a11-a10);
+  a64=(a34*a18);
+  a42=(a37*a52);
+  a42=(a64+a42);
+  a55=(a41*a17);
+  a65=(a20*a44);
+  a65=(a55+a65);
+  a42=(a42+a65);
+  a11=(a11-a42);
+  a16=(a16+a11);
+  a16=(a02*a16);
+  a04=(a04*a29);
+  a15=(a15+a04);
+  a07=(a07*a68);
+  a15=(a15-a07);
+  a15=(a15+a57);
+  a15=(a01*a15);
+  a16=(a16+a15);
+  a16=(a03*a16);
+  a16=(a14+a16);
+  a15=(a16/a23);
+  a57=(a58*a16);
+  a57=(a57-a14);
+  a14=(a57/a54);
+  a16=(a62*a16);
+  a07=(a31*a18);
+  a56=(a37*a56);
+  a07=(a07+a56);
+  a56=(a38*a17);
+  a24=(a20*a24);
+  a24=(a56+a24);
+  a24=(a07-a24);
+  a43=(a41*a43);
+  a44=(a33*a44);
+  a43=(a43+a44);
+  a71=(a34*a71);
+  a52=(a28*a52);
+  a71=(a71+a52);
+  a43=(a43-a71);
+  a24=(a24+a43);
+  a24=(a24-a39);
+  a16=(a16-a24);
+  a57=(a63*a57);
+  a16=(a16-a57);
+  a16=(a16/a61);
+  a57=(a63*a16);
+  a14=(a14-a57);
+  a57=(a58*a14);
+  a15=(a15+a57);
+  a57=(a62*a16);
+  a15=(a15+a57);
+  a15=(-a15);
+  if (res[2]!=0) res[2][0]=a15;
+  if (res[2]!=0) res[2][1]=a14;
+  if (res[2]!=0) res[2][2]=a16;
+  a27=(a27-a08);
+  a16=(a20*a60);
+  a05=(a05+a16);
+  a05=(a05-a67);
+  a67=(2.*a18);
+  a16=(a06*a67);
+  a14=(a26*a18);
+  a15=(a36*a14);
+  a57=(a33*a18);
+  a15=(a15-a57);
+  a16=(a16-a15);
+  a05=(a05+a16);
+  a27=(a27+a05);
+  a27=(a18*a27);
+  a05=(a21*a47);
+  a16=(a37*a60);
+  a25=(a25+a16);
+  a05=(a05-a25);
+  a25=(2.*a17);
+  a16=(a06*a25);
+  a36=(a36*a60);
+  a15=(a28*a18);
+  a36=(a36-a15);
+  a16=(a16-a36);
+  a05=(a05+a16);
+  a05=(a05-a45);
+  a05=(a17*a05);
+  a27=(a27+a05);
+  a05=(a20*a18);
+  a59=(a59-a05);
+  a05=(a21*a67);
+  a59=(a59+a05);
+  a05=(a17*a06);
+  a45=(a21*a14);
+  a05=(a05+a45);
+  a45=(a32*a05);
+  a59=(a59-a45);
+  a59=(a17*a59);
+  a45=(a18*a06);
+  a16=(a21*a60);
+  a45=(a45-a16);
+  a45=(a32*a45);
+  a16=(a21*a25);
+  a36=(a37*a18);
+  a74=(a74-a36);
+  a16=(a16-a74);
+  a45=(a45+a16);
+  a45=(a18*a45);
+  a59=(a59-a45);
+  a45=(a26*a59);
+  a27=(a27+a45);
+  a13=(a13+a12);
+  a09=(a09-a13);
+  a32=(a32*a08);
+  a32=(a32-a10);
+  a10=(a37*a67);
+  a64=(a64+a10);
+  a10=(a20*a25);
+  a55=(a55+a10);
+  a64=(a64+a55);
+  a32=(a32-a64);
+  a09=(a09+a32);
+  a09=(a02*a09);
+  a59=(a01*a59);
+  a09=(a09+a59);
+  a09=(a03*a09);
+  a09=(a27+a09);
+  a59=(a09/a23);
+  a32=(a58*a09);
+  a32=(a32-a27);
+  a27=(a32/a54);
+  a09=(a62*a09);
+  a47=(a20*a47);
+  a56=(a56+a47);
+  a07=(a07-a56);
+  a14=(a41*a14);
+  a33=(a33*a25);
+  a14=(a14+a33);
+  a34=(a34*a60);
+  a28=(a28*a67);
+  a34=(a34+a28);
+  a14=(a14-a34);
+  a07=(a07+a14);
+  a07=(a07-a05);
+  a09=(a09-a07);
+  a32=(a63*a32);
+  a09=(a09-a32);
+  a09=(a09/a61);
+  a32=(a63*a09);
+  a27=(a27-a32);
+  a32=(a58*a27);
+  a59=(a59+a32);
+  a32=(a62*a09);
+  a59=(a59+a32);
+  a59=(-a59);
+  if (res[2]!=0) res[2][3]=a59;
+  if (res[2]!=0) res[2][4]=a27;
+  if (res[2]!=0) res[2][5]=a09;
+  a19=(a19*a20);
+  a31=(a19-a31);
+  a19=(a19+a31);
+  a19=(a18*a19);
+  a38=(a38-a35);
+  a38=(a38+a06);
+  a30=(a30*a37);
+  a38=(a38-a30);
+  a17=(a17*a38);
+  a19=(a19+a17);
+  a41=(a41+a21);
+  a41=(a41-a40);
+  a18=(a18*a41);
+  a26=(a26*a18);
+  a19=(a19-a26);
+  a20=(2.*a20);
+  a02=(a02*a20);
+  a01=(a01*a18);
+  a02=(a02+a01);
+  a03=(a03*a02);
+  a03=(a19-a03);
+  a02=(a03/a23);
+  a01=(a58*a03);
+  a01=(a01-a19);
+  a19=(a01/a54);
+  a03=(a62*a03);
+  a01=(a63*a01);
+  a03=(a03-a01);
+  a03=(a03/a61);
+  a01=(a63*a03);
+  a19=(a19-a01);
+  a01=(a58*a19);
+  a02=(a02+a01);
+  a01=(a62*a03);
+  a02=(a02+a01);
+  a02=(-a02);
+  if (res[2]!=0) res[2][6]=a02;
+  if (res[2]!=0) res[2][7]=a19;
+  if (res[2]!=0) res[2][8]=a03;
+  a23=(1./a23);
+  a03=(a58/a54);
+  a19=(a63*a58);
+  a19=(a19-a62);
+  a19=(a19/a61);
+  a02=(a63*a19);
+  a03=(a03+a02);
+  a02=(a58*a03);
+  a23=(a23+a02);
+  a02=(a62*a19);
+  a23=(a23-a02);
+  if (res[3]!=0) res[3][0]=a23;
+  a03=(-a03);
+  if (res[3]!=0) res[3][1]=a03;
+  if (res[3]!=0) res[3][2]=a19;
+  a19=(a63/a61);
+  a03=(a62*a19);
+  a54=(1./a54);
+  a63=(a63*a19);
+  a54=(a54+a63);
+  a63=(a58*a54);
+  a03=(a03-a63);
+  if (res[3]!=0) res[3][3]=a03;
+  if (res[3]!=0) res[3][4]=a54;
+  a54=(-a19);
+  if (res[3]!=0) res[3][5]=a54;
+  a58=(a58*a19);
+  a62=(a62/a61);
+  a58=(a58-a62);
+  if (res[3]!=0) res[3][6]=a58;
+  if (res[3]!=0) res[3][7]=a54;
+  a61=(1./a61);
+  if (res[3]!=0) res[3][8]=a61;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dd_arm_fd_derivs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  return casadi_f10(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dd_arm_fd_derivs_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dd_arm_fd_derivs_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dd_arm_fd_derivs_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dd_arm_fd_derivs_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dd_arm_fd_derivs_n_in(void) { return 3;}
+
+CASADI_SYMBOL_EXPORT casadi_int dd_arm_fd_derivs_n_out(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_real dd_arm_fd_derivs_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dd_arm_fd_derivs_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "qd";
+    case 2: return "tau";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dd_arm_fd_derivs_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "qdd";
+    case 1: return "dqdd_dq";
+    case 2: return "dqdd_dqd";
+    case 3: return "dqdd_dtau";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dd_arm_fd_derivs_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dd_arm_fd_derivs_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s1;
+    case 2: return casadi_s1;
+    case 3: return casadi_s1;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dd_arm_fd_derivs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3;
+  if (sz_res) *sz_res = 4;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dd_arm_fd_derivs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;

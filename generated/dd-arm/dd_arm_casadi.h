@@ -179,6 +179,42 @@ int dd_arm_nle_s_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *
 #define dd_arm_nle_s_SZ_RES 1
 #define dd_arm_nle_s_SZ_IW 0
 #define dd_arm_nle_s_SZ_W 0
+int dd_arm_fd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int dd_arm_fd_checkout(void);
+void dd_arm_fd_release(int mem);
+void dd_arm_fd_incref(void);
+void dd_arm_fd_decref(void);
+casadi_int dd_arm_fd_n_in(void);
+casadi_int dd_arm_fd_n_out(void);
+casadi_real dd_arm_fd_default_in(casadi_int i);
+const char* dd_arm_fd_name_in(casadi_int i);
+const char* dd_arm_fd_name_out(casadi_int i);
+const casadi_int* dd_arm_fd_sparsity_in(casadi_int i);
+const casadi_int* dd_arm_fd_sparsity_out(casadi_int i);
+int dd_arm_fd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int dd_arm_fd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define dd_arm_fd_SZ_ARG 3
+#define dd_arm_fd_SZ_RES 1
+#define dd_arm_fd_SZ_IW 0
+#define dd_arm_fd_SZ_W 0
+int dd_arm_fd_derivs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int dd_arm_fd_derivs_checkout(void);
+void dd_arm_fd_derivs_release(int mem);
+void dd_arm_fd_derivs_incref(void);
+void dd_arm_fd_derivs_decref(void);
+casadi_int dd_arm_fd_derivs_n_in(void);
+casadi_int dd_arm_fd_derivs_n_out(void);
+casadi_real dd_arm_fd_derivs_default_in(casadi_int i);
+const char* dd_arm_fd_derivs_name_in(casadi_int i);
+const char* dd_arm_fd_derivs_name_out(casadi_int i);
+const casadi_int* dd_arm_fd_derivs_sparsity_in(casadi_int i);
+const casadi_int* dd_arm_fd_derivs_sparsity_out(casadi_int i);
+int dd_arm_fd_derivs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int dd_arm_fd_derivs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define dd_arm_fd_derivs_SZ_ARG 3
+#define dd_arm_fd_derivs_SZ_RES 4
+#define dd_arm_fd_derivs_SZ_IW 0
+#define dd_arm_fd_derivs_SZ_W 0
 void dd_arm__casadi_version(int* major, int* minor, int* patch);
 int dd_arm__casadi_int_size(void);
 int dd_arm__casadi_real_size(void);

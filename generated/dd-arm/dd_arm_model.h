@@ -20,12 +20,21 @@ extern "C" {
 
 #define DD_ARM_N 3
 #define DD_ARM_SZ_ARG 3
-#define DD_ARM_SZ_RES 2
+#define DD_ARM_SZ_RES 4
 #define DD_ARM_SZ_IW 0
-#define DD_ARM_SZ_W 37
+#define DD_ARM_SZ_W 77
 
-extern const double dd_arm_gravity[3];
-extern const double dd_arm_body_mass[DD_ARM_N];
+/* what this is: the modelgen version that wrote it, the arm's name, and the SHA-256 of
+   the library's sources (every .c and .h of libdd_arm.a but this header; docs/packaging.md) */
+#define DD_ARM_MODELGEN_VERSION "0.1.0"
+#define DD_ARM_MODELGEN_VERSION_MAJOR 0
+#define DD_ARM_MODELGEN_VERSION_MINOR 1
+#define DD_ARM_MODELGEN_VERSION_PATCH 0
+#define DD_ARM_MODEL_NAME "dd-arm"
+#define DD_ARM_MODEL_DIGEST "9b3b37cd72a7b0c45f36b2c1f131c03bfd937f2137b58ffef2fd679b96e9fcf3"
+
+extern const mg_real dd_arm_gravity[3];
+extern const mg_real dd_arm_body_mass[DD_ARM_N];
 extern const char *const dd_arm_joint_names[DD_ARM_N];
 
 /* the descriptor runtime_c is written against */

@@ -4,9 +4,12 @@
  * id = M qdd + h + g, nle = h + g, id(q, 0, 0) = g, h against the Lagrangian identity
  * h = Mdot qd - 1/2 d(qd^T M qd)/dq (central differences of M), J against central
  * differences of the pose (linear rows: dp/dq; angular rows: dR/dq R^T), the scaled
- * plant functions at s = 1 equal to the nominal ones bit for bit and linear in s.
+ * plant functions at s = 1 equal to the nominal ones bit for bit and linear in s, the
+ * forward dynamics fd against M qdd = tau - h - g and fd_derivs against fd and central
+ * differences of fd (the block "forward dynamics" below).
  * Prints one line per check and "N passed, N failed"; exit status 1 on any failure.
  */
+#include <float.h>
 #include <math.h>
 #include <stdio.h>
 #include "dd_arm_model.h"
@@ -59,6 +62,289 @@ static double quad(const double *M, const double *x) {
   return s;
 }
 
+#define FD_N N
+#define FD_NU N
+#define FD_W "52"   /* width of the check names in report() */
+#define FD_SZ_ARG DD_ARM_SZ_ARG
+#define FD_SZ_RES DD_ARM_SZ_RES
+/* ---- forward dynamics: fd and fd_derivs (the same text in both self-tests) ----------
+ *
+ * None of these checks uses the code under test to build its reference: the residual
+ * uses the descriptor's own mass and bias functions (and K, D), the Jacobians central
+ * differences of fd. Arrays are FD_N (coordinates) by FD_NU (torques); tau acts on the
+ * first FD_NU rows (B = [I; 0]).
+ *
+ * (a) residual r = M qdd + c - B tau, c the rest of the dynamics (planar h + K q + D qd,
+ *     URDF h + g), with qdd from fd. A backward-stable L diag(d) L^T solve returns qdd
+ *     with (M + dM) qdd = f + df, |dM| <= gamma_{3n+1} |L| |diag(d)| |L^T| and
+ *     (|L| |diag(d)| |L^T|)_ij <= sqrt(M_ii M_jj) (Cauchy-Schwarz on L diag(d) L^T = M).
+ *     Per row i the residual is then at most
+ *       b_i = (3n+1) u sqrt(M_ii) sum_j sqrt(M_jj) |qdd_j|   (the solve)
+ *           + n u (|M| |qdd|)_i                               (fd's M against mass)
+ *           + (n+3) u (C_i + |tau_i|)                         (fd's and our right side)
+ *           + n u max|M| max|qd|^2                            (the terms that cancel in h)
+ *     with C_i the size of the terms of c_i; the tolerance is 2 b_i: n u times the
+ *     size of |M||qdd| + |c| + |tau| and a factor of about 6, whatever M's condition.
+ * (b) fd_derivs' qdd against fd's: the same expressions, so normally bit-identical;
+ *     the tolerance is the forward error bound of one solve, delta = |M^-1| 2 b (any
+ *     two correct evaluations are within it; contracted multiply-adds may differ).
+ * (c) each Jacobian against central differences of fd along each input coordinate,
+ *     as the other central-difference checks: truncation |D(2h) - D(h)|/3 (Richardson)
+ *     per entry, rounding delta_i / h with delta the forward error bound of (b), plus the
+ *     rounding of the Jacobian itself (each column is a solve with M: |M^-1| times the
+ *     backward error of that solve); tolerance 2 (sum) + n u |D|, relative to max|D| of
+ *     the Jacobian at the sample. h = 1e-6 along q, shortened as in cdiff_step; fd is
+ *     quadratic in qd and affine in tau, where central differences have no truncation
+ *     error (the Richardson estimate, still added, confirms it), so there the step is
+ *     1e3 times longer (times max(1, |tau_j|) along tau), which divides delta / h by 1e3. |M^-1| comes from this file's own Cholesky factor of M; samples
+ *     with n u kappa_1(M) > 1e-3 (no digits left for the bounds to be first order) are
+ *     not compared and counted. Skipped, not failed, when fd_derivs' eval is NULL.
+ */
+#define FD_NN (FD_N * FD_N)
+
+typedef struct { double err, tol, ratio; int n; } fd_worst_t;
+static void fd_track(fd_worst_t *w, double err, double tol) {
+  double r;
+  if (!(tol < HUGE_VAL)) tol = 0;
+  r = err == 0 ? 0 : (err <= HUGE_VAL && tol > 0 ? err / tol : HUGE_VAL);
+  if (w->n == 0 || r > w->ratio) { w->err = err; w->tol = tol; w->ratio = r; }
+  ++w->n;
+}
+
+static int fd_eval(const mg_function *f, work_t *wk, const double *const x[3], double *r0,
+                   double *r1, double *r2, double *r3) {
+  const double *arg[FD_SZ_ARG + 3]; double *res[FD_SZ_RES + 4];
+  int i;
+  for (i = 0; i < FD_SZ_ARG + 3; ++i) arg[i] = 0;
+  for (i = 0; i < FD_SZ_RES + 4; ++i) res[i] = 0;
+  arg[0] = x[0]; arg[1] = x[1]; arg[2] = x[2];
+  res[0] = r0; res[1] = r1; res[2] = r2; res[3] = r3;
+  return f->eval(arg, res, wk->iw, wk->w, 0);
+}
+
+/* |M^-1| (entrywise absolute value) from a Cholesky factor of M computed here, and the
+   1-norm condition number; returns 1 if M is not numerically positive definite */
+static int fd_absinv(const double *M, double *Ai, double *kappa) {
+  double L[FD_NN], y[FD_N], n1 = 0, ni = 0;
+  int i, j, k;
+  for (i = 0; i < FD_NN; ++i) L[i] = M[i];
+  for (j = 0; j < FD_N; ++j) {
+    double d = L[j + FD_N * j];
+    for (k = 0; k < j; ++k) d -= L[j + FD_N * k] * L[j + FD_N * k];
+    if (!(d > 0)) return 1;
+    d = sqrt(d); L[j + FD_N * j] = d;
+    for (i = j + 1; i < FD_N; ++i) {
+      double v = L[i + FD_N * j];
+      for (k = 0; k < j; ++k) v -= L[i + FD_N * k] * L[j + FD_N * k];
+      L[i + FD_N * j] = v / d;
+    }
+  }
+  for (j = 0; j < FD_N; ++j) {           /* column j of M^-1: L y = e_j, L^T x = y */
+    double cs = 0, ms = 0;
+    for (i = 0; i < FD_N; ++i) {
+      double v = i == j ? 1.0 : 0.0;
+      for (k = 0; k < i; ++k) v -= L[i + FD_N * k] * y[k];
+      y[i] = v / L[i + FD_N * i];
+    }
+    for (i = FD_N - 1; i >= 0; --i) {
+      double v = y[i];
+      for (k = i + 1; k < FD_N; ++k) v -= L[k + FD_N * i] * Ai[k + FD_N * j];
+      Ai[i + FD_N * j] = v / L[i + FD_N * i];
+    }
+    for (i = 0; i < FD_N; ++i) {
+      Ai[i + FD_N * j] = fabs(Ai[i + FD_N * j]);
+      cs += Ai[i + FD_N * j];
+      ms += fabs(M[i + FD_N * j]);
+    }
+    if (cs > ni) ni = cs;
+    if (ms > n1) n1 = ms;
+  }
+  *kappa = n1 * ni;
+  return 0;
+}
+
+/* the per-row residual bound 2 b of (a) for the solution x */
+static void fd_bound(const double *M, const double *C, const double *tau, const double *qd,
+                     const double *x, double *b) {
+  const double u = DBL_EPSILON;
+  double sdx = 0, aqd = maxabs(qd, FD_N), aM = maxabs(M, FD_NN);
+  int i, j;
+  for (j = 0; j < FD_N; ++j) sdx += sqrt(fabs(M[j + FD_N * j])) * fabs(x[j]);
+  for (i = 0; i < FD_N; ++i) {
+    double mx = 0;
+    for (j = 0; j < FD_N; ++j) mx += fabs(M[i + FD_N * j] * x[j]);
+    b[i] = 2 * ((3 * FD_N + 1) * u * sqrt(fabs(M[i + FD_N * i])) * sdx + FD_N * u * mx
+                + (FD_N + 3) * u * (C[i] + (i < FD_NU ? fabs(tau[i]) : 0))
+                + FD_N * u * aM * aqd * aqd);
+  }
+}
+
+/* D = (fd(x + h e_j) - fd(x - h e_j)) / 2h along input k; T = |D(2h) - D(h)| / 3 per
+   entry (truncation estimate); returns max T */
+static double fd_cdiff(const mg_function *f, work_t *wk, const double *const x[3], int k,
+                       int j, double h, double *D, double *T, int *bad) {
+  double y[FD_N], a[4][FD_N], tr = 0;
+  const double *xs[3];
+  const int dim = k == 2 ? FD_NU : FD_N;
+  static const double st[4] = {1, -1, 2, -2};
+  int s, i;
+  for (s = 0; s < 4; ++s) {
+    for (i = 0; i < dim; ++i) y[i] = x[k][i] + (i == j ? st[s] * h : 0);
+    xs[0] = x[0]; xs[1] = x[1]; xs[2] = x[2]; xs[k] = y;
+    *bad |= fd_eval(f, wk, xs, a[s], 0, 0, 0);
+  }
+  for (i = 0; i < FD_N; ++i) {
+    double d1 = (a[0][i] - a[1][i]) / (2 * h), d2 = (a[2][i] - a[3][i]) / (4 * h);
+    D[i] = d1;
+    T[i] = (d1 != d1 || d2 != d2) ? HUGE_VAL : fabs(d2 - d1) / 3;
+    if (!(T[i] <= tr)) tr = T[i];
+  }
+  return tr;
+}
+
+/* fd_cdiff at h = 1e-6 sc, shortened (at most three times) while omega h > 1e-4, omega h
+   estimated from the truncation less its rounding (dmax / h) as in cdiff_step, with S the
+   size of qdd */
+static double fd_cdiff_step(const mg_function *f, work_t *wk, const double *const x[3],
+                            int k, int j, double sc, double S, double dmax, double *D,
+                            double *T, double *hp, int *bad) {
+  double h = 1e-6 * sc, tr = 0;
+  int it;
+  for (it = 0; it < 4; ++it) {
+    double ex, d1, wh = 0;
+    tr = fd_cdiff(f, wk, x, k, j, h, D, T, bad);
+    ex = tr - dmax / h;
+    d1 = maxabs(D, FD_N);
+    if (ex > 0 && S > 0) wh = cbrt(6 * ex * h / S);
+    if (ex > 0 && d1 > 0 && sqrt(6 * ex / d1) > wh) wh = sqrt(6 * ex / d1);
+    if (!(wh > 1e-4 && wh < HUGE_VAL) || it == 3) break;
+    h *= 1e-4 / wh;
+  }
+  *hp = h;
+  return tr;
+}
+
+/* (a), (b), (c) at one sample; c = the rest of the dynamics, C the size of its terms */
+static int fd_sample(const mg_function *fd, const mg_function *fdd, work_t *wk,
+                     const double *q, const double *qd, const double *tau, const double *M,
+                     const double *c, const double *C, fd_worst_t *w, int *nskip) {
+  const double u = DBL_EPSILON;
+  const double *x[3];
+  double qdd[FD_N], qdd2[FD_N], X[3][FD_N * FD_N], Ai[FD_NN], b[FD_N], dl[FD_N];
+  double kappa = HUGE_VAL, dmax = 0, s;
+  int i, j, k, bad = 0, sing;
+  x[0] = q; x[1] = qd; x[2] = tau;
+  bad |= fd_eval(fd, wk, x, qdd, 0, 0, 0);
+  fd_bound(M, C, tau, qd, qdd, b);
+  /* (a), relative to the larger of max|M qdd| and max 2 b */
+  s = maxabs(b, FD_N);
+  for (i = 0; i < FD_N; ++i) {
+    double r = c[i] - (i < FD_NU ? tau[i] : 0), mx = 0;
+    for (j = 0; j < FD_N; ++j) { r += M[i + FD_N * j] * qdd[j]; mx += fabs(M[i + FD_N * j] * qdd[j]); }
+    if (mx > s) s = mx;
+    dl[i] = r;
+  }
+  if (!(s > 0)) s = 1;
+  for (i = 0; i < FD_N; ++i) fd_track(&w[0], fabs(dl[i]) / s, b[i] / s);
+  sing = fd_absinv(M, Ai, &kappa);
+  for (i = 0; i < FD_N; ++i) {
+    dl[i] = 0;
+    for (j = 0; j < FD_N; ++j) dl[i] += (sing ? HUGE_VAL : Ai[i + FD_N * j]) * b[j];
+    if (!(dl[i] <= dmax)) dmax = dl[i];
+  }
+  if (fdd->eval == 0) return bad;
+  /* (b) */
+  bad |= fd_eval(fdd, wk, x, qdd2, X[0], X[1], X[2]);
+  s = maxabs(qdd, FD_N);
+  if (!(s > 0)) s = 1;
+  for (i = 0; i < FD_N; ++i) {
+    double d = fabs(qdd2[i] - qdd[i]);
+    if (qdd2[i] != qdd2[i] || qdd[i] != qdd[i]) d = HUGE_VAL;
+    fd_track(&w[1], d / s, dl[i] / s);
+  }
+  /* (c) */
+  if (sing || !(FD_N * u * kappa <= 1e-3)) { ++*nskip; return bad; }
+  for (k = 0; k < 3; ++k) {
+    const int dim = k == 2 ? FD_NU : FD_N;
+    double Dk[FD_N * FD_N], Tk[FD_N * FD_N], Ek[FD_N], hs, sD;
+    double S = maxabs(qdd, FD_N);
+    for (j = 0; j < dim; ++j) {
+      double sc = k == 0 ? 1 : k == 1 || !(fabs(tau[j]) > 1) ? 1e3 : 1e3 * fabs(tau[j]);
+      fd_cdiff_step(fd, wk, x, k, j, sc, S, dmax, Dk + FD_N * j, Tk + FD_N * j, &hs, &bad);
+      for (i = 0; i < FD_N; ++i) Tk[i + FD_N * j] += dl[i] / hs;
+    }
+    /* the Jacobian's own rounding, column j: |M^-1| ((3n+1) u d (d.|X_j|) + 2 n u |M||X_j|) */
+    for (j = 0; j < dim; ++j) {
+      const double *Xj = X[k] + FD_N * j;
+      double sdx = 0;
+      for (i = 0; i < FD_N; ++i) sdx += sqrt(fabs(M[i + FD_N * i])) * fabs(Xj[i]);
+      for (i = 0; i < FD_N; ++i) {
+        double mx = 0; int l;
+        for (l = 0; l < FD_N; ++l) mx += fabs(M[i + FD_N * l] * Xj[l]);
+        Ek[i] = (3 * FD_N + 1) * u * sqrt(fabs(M[i + FD_N * i])) * sdx + 2 * FD_N * u * mx;
+      }
+      for (i = 0; i < FD_N; ++i) {
+        double v = 0; int l;
+        for (l = 0; l < FD_N; ++l) v += Ai[i + FD_N * l] * Ek[l];
+        Tk[i + FD_N * j] += v;
+      }
+    }
+    sD = maxabs(Dk, FD_N * dim);
+    if (!(sD > 1e-30)) sD = 1e-30;
+    for (i = 0; i < FD_N * dim; ++i) {
+      double d = fabs(X[k][i] - Dk[i]);
+      if (X[k][i] != X[k][i] || Dk[i] != Dk[i]) d = HUGE_VAL;
+      fd_track(&w[2 + k], d / sD, (2 * Tk[i] + FD_N * u * fabs(Dk[i])) / sD);
+    }
+  }
+  return bad;
+}
+
+/* prints the five lines; returns nothing, counts through report() */
+static void fd_report(const mg_function *fdd, const fd_worst_t *w, int nskip, int nsamples) {
+  static const char *const jn[3] = {"fd_derivs d/dq against central diff. of fd",
+                                    "fd_derivs d/dqd against central diff. of fd",
+                                    "fd_derivs d/dtau against central diff. of fd"};
+  int k;
+  report("fd: M qdd + c - B tau = 0 (backward error)", w[0].err, w[0].tol);
+  printf("    tolerance = 2 ((3n+1) u sqrt(M_ii) sum_j sqrt(M_jj)|qdd_j| + n u (|M||qdd|)_i"
+         " + (n+3) u (|c_i| terms + |tau_i|) + n u |M| |qd|^2) per row\n");
+  if (fdd->eval == 0) {
+    printf("%-" FD_W "s skipped (fd_derivs not generated: eval NULL)\n", "fd_derivs qdd = fd qdd");
+    for (k = 0; k < 3; ++k) printf("%-" FD_W "s skipped (fd_derivs not generated: eval NULL)\n", jn[k]);
+    return;
+  }
+  report("fd_derivs qdd = fd qdd", w[1].err, w[1].tol);
+  printf("    tolerance = |M^-1| (residual tolerance of fd) per entry\n");
+  for (k = 0; k < 3; ++k) {
+    if (w[2 + k].n == 0) {
+      printf("%-" FD_W "s skipped (n u kappa_1(M) > 1e-3 at every sample)\n", jn[k]);
+      continue;
+    }
+    report(jn[k], w[2 + k].err, w[2 + k].tol);
+  }
+  printf("    tolerance = 2 (|D(2h) - D(h)|/3 + delta/h + e_X) + n u |D|, delta = |M^-1| (fd"
+         " residual tol.), h <= 1e-6" "\n");
+  if (nskip) printf("    %d of %d samples not compared: n u kappa_1(M) > 1e-3\n", nskip, nsamples);
+}
+
+/* the size of the gravity terms for the residual bound of fd: max |g| over NSAMPLES
+   configurations drawn from a generator of its own (the other samples are unchanged) */
+static double gravity_scale(const mg_rigid_model *mdl, work_t *wk) {
+  unsigned long st = 777u;
+  double q[N], g[N], G = 0;
+  int s, i, bad = 0;
+  for (s = 0; s < NSAMPLES; ++s) {
+    for (i = 0; i < N; ++i) {
+      st = (st * 1103515245u + 12345u) & 0x7fffffffu;
+      q[i] = -3.1 + 6.2 * (double)st / 2147483647.0;
+    }
+    bad |= call(&mdl->gravity_torque, wk, q, 0, 0, g, 0);
+    if (maxabs(g, N) > G) G = maxabs(g, N);
+  }
+  return bad ? HUGE_VAL : G;
+}
+
 int main(void) {
   const mg_rigid_model *mdl = &dd_arm_model;
   work_t wk;
@@ -69,9 +355,13 @@ int main(void) {
   double eSym = 0, eChol = 0, eId = 0, eNle = 0, eG = 0, eH = 0, eJl = 0, eJa = 0, eS1 = 0,
          eSl = 0, eR = 0;
   const double eps = 1e-6;
+  fd_worst_t wFd[5] = {{0, 0, 0, 0}, {0, 0, 0, 0}, {0, 0, 0, 0}, {0, 0, 0, 0}, {0, 0, 0, 0}};
+  int fdskip = 0;
+  double G;
   int s, i, j, k, bad = 0;
 
   for (i = 0; i < N; ++i) { z[i] = 0; one[i] = 1; two[i] = 2; }
+  G = gravity_scale(mdl, &wk);
   for (s = 0; s < NSAMPLES; ++s) {
     double sM, sT;
     for (i = 0; i < N; ++i) {
@@ -153,14 +443,26 @@ int main(void) {
       upd(&eR, fabs(d));
     }
     /* scaled plant functions */
-    upd(&eS1, maxdiff(Ms, M, N * N));
-    upd(&eS1, maxdiff(nles, nle, N));
+    /* relative to the size of the terms (zero in double: the same sums bit for bit; in
+       float CasADi's folded constants round once more, modelgen.emit.precision) */
+    upd(&eS1, maxdiff(Ms, M, N * N) / sM);
+    upd(&eS1, maxdiff(nles, nle, N) / (maxabs(h, N) + G > 1e-300 ? maxabs(h, N) + G : 1));
     bad |= call(&mdl->mass_s, &wk, q, two, 0, Ms2, 0);
     bad |= call(&mdl->nle_s, &wk, q, qd, two, nles2, 0);
     for (i = 0; i < N * N; ++i) Ms[i] *= 2;
     for (i = 0; i < N; ++i) nles[i] *= 2;
     upd(&eSl, maxdiff(Ms, Ms2, N * N) / sM);
     upd(&eSl, maxdiff(nles, nles2, N) / (maxabs(nles2, N) > 1e-300 ? maxabs(nles2, N) : 1));
+    /* forward dynamics: tau = g + M_ii 5 sin(7 q_i + i + 1) (accelerations up to about
+       5 rad/s^2), c = nle = h + g, C = |nle| + G the size of its terms */
+    {
+      double Cs[N];
+      for (i = 0; i < N; ++i) {
+        r[i] = g[i] + M[i + N * i] * 5.0 * sin(7.0 * q[i] + i + 1);
+        Cs[i] = fabs(nle[i]) + G;
+      }
+      bad |= fd_sample(&mdl->fd, &mdl->fd_derivs, &wk, q, qd, r, M, nle, Cs, wFd, &fdskip);
+    }
   }
   report("mass matrix symmetric (relative)", eSym, 1e-14);
   report("mass matrix positive definite", eChol, 0);
@@ -173,6 +475,7 @@ int main(void) {
   report("R orthonormal", eR, 1e-13);
   report("mass_s, nle_s at s = 1 equal mass, nle exactly", eS1, 0);
   report("mass_s, nle_s linear in s", eSl, 1e-14);
+  fd_report(&mdl->fd_derivs, wFd, fdskip, NSAMPLES);
   report("every call returned 0", (double)bad, 0);
   printf("%d passed, %d failed\n", npass, nfail);
   return nfail ? 1 : 0;

@@ -26,8 +26,8 @@ extern "C" {
 typedef struct {
     const char *name;
     int n;                          /* joints = entries of q, qd, qdd, tau */
-    const double *gravity;          /* 3: world gravity vector the model was derived with */
-    const double *body_mass;        /* n: mass of each moving body (lumped links included) */
+    const mg_real *gravity;          /* 3: world gravity vector the model was derived with */
+    const mg_real *body_mass;        /* n: mass of each moving body (lumped links included) */
     const char *const *joint_names; /* n */
     const char *end_frame;          /* URDF link of the end frame */
 
@@ -41,6 +41,10 @@ typedef struct {
     /* the same with body i's whole spatial inertia scaled by s[i] (plant mismatch) */
     mg_function mass_s;   /* q, s -> M[n x n] */
     mg_function nle_s;    /* q, qd, s -> h + g [n] */
+    /* forward dynamics qdd = M^-1 (tau - h - g), by M = L diag(d) L^T, and its Jacobians
+     * (docs/forward_dynamics.md): inputs (q[n], qd[n], tau[n]) */
+    mg_function fd;        /* -> qdd[n] */
+    mg_function fd_derivs; /* -> qdd[n], dqdd/dq[n x n], dqdd/dqd[n x n], dqdd/dtau[n x n] */
 
     int sz_arg, sz_res, sz_iw, sz_w;  /* maxima over all functions above */
 } mg_rigid_model;

@@ -269,6 +269,42 @@ int single_link_rigid_ik_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casa
 #define single_link_rigid_ik_SZ_RES 2
 #define single_link_rigid_ik_SZ_IW 0
 #define single_link_rigid_ik_SZ_W 0
+int single_link_fd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int single_link_fd_checkout(void);
+void single_link_fd_release(int mem);
+void single_link_fd_incref(void);
+void single_link_fd_decref(void);
+casadi_int single_link_fd_n_in(void);
+casadi_int single_link_fd_n_out(void);
+casadi_real single_link_fd_default_in(casadi_int i);
+const char* single_link_fd_name_in(casadi_int i);
+const char* single_link_fd_name_out(casadi_int i);
+const casadi_int* single_link_fd_sparsity_in(casadi_int i);
+const casadi_int* single_link_fd_sparsity_out(casadi_int i);
+int single_link_fd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int single_link_fd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define single_link_fd_SZ_ARG 3
+#define single_link_fd_SZ_RES 1
+#define single_link_fd_SZ_IW 0
+#define single_link_fd_SZ_W 0
+int single_link_fd_derivs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int single_link_fd_derivs_checkout(void);
+void single_link_fd_derivs_release(int mem);
+void single_link_fd_derivs_incref(void);
+void single_link_fd_derivs_decref(void);
+casadi_int single_link_fd_derivs_n_in(void);
+casadi_int single_link_fd_derivs_n_out(void);
+casadi_real single_link_fd_derivs_default_in(casadi_int i);
+const char* single_link_fd_derivs_name_in(casadi_int i);
+const char* single_link_fd_derivs_name_out(casadi_int i);
+const casadi_int* single_link_fd_derivs_sparsity_in(casadi_int i);
+const casadi_int* single_link_fd_derivs_sparsity_out(casadi_int i);
+int single_link_fd_derivs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int single_link_fd_derivs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define single_link_fd_derivs_SZ_ARG 3
+#define single_link_fd_derivs_SZ_RES 4
+#define single_link_fd_derivs_SZ_IW 0
+#define single_link_fd_derivs_SZ_W 0
 void single_link__casadi_version(int* major, int* minor, int* patch);
 int single_link__casadi_int_size(void);
 int single_link__casadi_real_size(void);

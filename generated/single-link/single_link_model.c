@@ -2,11 +2,11 @@
 #include "single_link_model.h"
 
 const int single_link_arm_modes[SINGLE_LINK_N_JOINTS] = { 2 };
-const double single_link_armature[SINGLE_LINK_N_JOINTS] = { 0.0 };
-const double single_link_K[SINGLE_LINK_N_Q * SINGLE_LINK_N_Q] = {
+const mg_real single_link_armature[SINGLE_LINK_N_JOINTS] = { 0.0 };
+const mg_real single_link_K[SINGLE_LINK_N_Q * SINGLE_LINK_N_Q] = {
   0.0, 0.0, 0.0, 0.0, 1014.9262348418019, -514.0261237200802, 0.0, -514.0261237200802, 55266.143384590156
 };
-const double single_link_D[SINGLE_LINK_N_Q * SINGLE_LINK_N_Q] = {
+const mg_real single_link_D[SINGLE_LINK_N_Q * SINGLE_LINK_N_Q] = {
   0.01, 0.0, 0.0, 0.0, 1.014926234841802, -0.5140261237200803, 0.0, -0.5140261237200803, 55.26614338459016
 };
 
@@ -58,5 +58,11 @@ const mg_model single_link_model = {
   /* rigid_ik: closed-form inverse kinematics of the rigid equivalent */
   .rigid_ik = { .name = "single_link_rigid_ik", .eval = single_link_rigid_ik, .n_in = 2, .n_out = 2,
     .sz_arg = 2, .sz_res = 2, .sz_iw = 0, .sz_w = 1 },
+  /* fd: qdd = M^-1 (B tau - h - K q - D qd), B = [I_N; 0], by M = L diag(d) L^T */
+  .fd = { .name = "single_link_fd", .eval = single_link_fd, .n_in = 3, .n_out = 1,
+    .sz_arg = 3, .sz_res = 1, .sz_iw = 0, .sz_w = 34 },
+  /* fd_derivs: qdd and its Jacobians d/dq, d/dqd, d/dtau (-M^-1 dID/dx at fixed qdd) */
+  .fd_derivs = { .name = "single_link_fd_derivs", .eval = single_link_fd_derivs, .n_in = 3, .n_out = 4,
+    .sz_arg = 3, .sz_res = 4, .sz_iw = 0, .sz_w = 83 },
   .sz_arg = SINGLE_LINK_SZ_ARG, .sz_res = SINGLE_LINK_SZ_RES, .sz_iw = SINGLE_LINK_SZ_IW, .sz_w = SINGLE_LINK_SZ_W
 };

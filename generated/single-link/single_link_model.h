@@ -20,17 +20,26 @@ extern "C" {
 #define SINGLE_LINK_N_ELASTIC 2
 #define SINGLE_LINK_N_Q 3
 #define SINGLE_LINK_N_OUT 1
-#define SINGLE_LINK_SZ_ARG 2
+#define SINGLE_LINK_SZ_ARG 3
 #define SINGLE_LINK_SZ_RES 5
 #define SINGLE_LINK_SZ_IW 0
-#define SINGLE_LINK_SZ_W 36
+#define SINGLE_LINK_SZ_W 83
 #define SINGLE_LINK_HAS_RIGID_IK 1
 
+/* what this is: the modelgen version that wrote it, the model's name, and the SHA-256 of
+   the library's sources (every .c and .h of libsingle_link.a but this header; docs/packaging.md) */
+#define SINGLE_LINK_MODELGEN_VERSION "0.1.0"
+#define SINGLE_LINK_MODELGEN_VERSION_MAJOR 0
+#define SINGLE_LINK_MODELGEN_VERSION_MINOR 1
+#define SINGLE_LINK_MODELGEN_VERSION_PATCH 0
+#define SINGLE_LINK_MODEL_NAME "single-link"
+#define SINGLE_LINK_MODEL_DIGEST "d0f79fbb62d3daf54de352d267df677db540de08ca6443a4769cf2ba610ccec7"
+
 extern const int single_link_arm_modes[SINGLE_LINK_N_JOINTS];
-extern const double single_link_armature[SINGLE_LINK_N_JOINTS];
+extern const mg_real single_link_armature[SINGLE_LINK_N_JOINTS];
 /* stiffness K and the description's damping D, n_q x n_q column-major */
-extern const double single_link_K[SINGLE_LINK_N_Q * SINGLE_LINK_N_Q];
-extern const double single_link_D[SINGLE_LINK_N_Q * SINGLE_LINK_N_Q];
+extern const mg_real single_link_K[SINGLE_LINK_N_Q * SINGLE_LINK_N_Q];
+extern const mg_real single_link_D[SINGLE_LINK_N_Q * SINGLE_LINK_N_Q];
 
 /* the descriptor runtime_c is written against */
 extern const mg_model single_link_model;

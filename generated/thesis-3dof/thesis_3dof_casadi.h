@@ -269,6 +269,78 @@ int thesis_3dof_rigid_ik_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casa
 #define thesis_3dof_rigid_ik_SZ_RES 2
 #define thesis_3dof_rigid_ik_SZ_IW 0
 #define thesis_3dof_rigid_ik_SZ_W 0
+int thesis_3dof_fd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int thesis_3dof_fd_checkout(void);
+void thesis_3dof_fd_release(int mem);
+void thesis_3dof_fd_incref(void);
+void thesis_3dof_fd_decref(void);
+casadi_int thesis_3dof_fd_n_in(void);
+casadi_int thesis_3dof_fd_n_out(void);
+casadi_real thesis_3dof_fd_default_in(casadi_int i);
+const char* thesis_3dof_fd_name_in(casadi_int i);
+const char* thesis_3dof_fd_name_out(casadi_int i);
+const casadi_int* thesis_3dof_fd_sparsity_in(casadi_int i);
+const casadi_int* thesis_3dof_fd_sparsity_out(casadi_int i);
+int thesis_3dof_fd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int thesis_3dof_fd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define thesis_3dof_fd_SZ_ARG 3
+#define thesis_3dof_fd_SZ_RES 1
+#define thesis_3dof_fd_SZ_IW 0
+#define thesis_3dof_fd_SZ_W 0
+int thesis_3dof_fd_derivs_part0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int thesis_3dof_fd_derivs_part0_checkout(void);
+void thesis_3dof_fd_derivs_part0_release(int mem);
+void thesis_3dof_fd_derivs_part0_incref(void);
+void thesis_3dof_fd_derivs_part0_decref(void);
+casadi_int thesis_3dof_fd_derivs_part0_n_in(void);
+casadi_int thesis_3dof_fd_derivs_part0_n_out(void);
+casadi_real thesis_3dof_fd_derivs_part0_default_in(casadi_int i);
+const char* thesis_3dof_fd_derivs_part0_name_in(casadi_int i);
+const char* thesis_3dof_fd_derivs_part0_name_out(casadi_int i);
+const casadi_int* thesis_3dof_fd_derivs_part0_sparsity_in(casadi_int i);
+const casadi_int* thesis_3dof_fd_derivs_part0_sparsity_out(casadi_int i);
+int thesis_3dof_fd_derivs_part0_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int thesis_3dof_fd_derivs_part0_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define thesis_3dof_fd_derivs_part0_SZ_ARG 3
+#define thesis_3dof_fd_derivs_part0_SZ_RES 1
+#define thesis_3dof_fd_derivs_part0_SZ_IW 0
+#define thesis_3dof_fd_derivs_part0_SZ_W 0
+int thesis_3dof_fd_derivs_part1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int thesis_3dof_fd_derivs_part1_checkout(void);
+void thesis_3dof_fd_derivs_part1_release(int mem);
+void thesis_3dof_fd_derivs_part1_incref(void);
+void thesis_3dof_fd_derivs_part1_decref(void);
+casadi_int thesis_3dof_fd_derivs_part1_n_in(void);
+casadi_int thesis_3dof_fd_derivs_part1_n_out(void);
+casadi_real thesis_3dof_fd_derivs_part1_default_in(casadi_int i);
+const char* thesis_3dof_fd_derivs_part1_name_in(casadi_int i);
+const char* thesis_3dof_fd_derivs_part1_name_out(casadi_int i);
+const casadi_int* thesis_3dof_fd_derivs_part1_sparsity_in(casadi_int i);
+const casadi_int* thesis_3dof_fd_derivs_part1_sparsity_out(casadi_int i);
+int thesis_3dof_fd_derivs_part1_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int thesis_3dof_fd_derivs_part1_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define thesis_3dof_fd_derivs_part1_SZ_ARG 4
+#define thesis_3dof_fd_derivs_part1_SZ_RES 1
+#define thesis_3dof_fd_derivs_part1_SZ_IW 0
+#define thesis_3dof_fd_derivs_part1_SZ_W 0
+int thesis_3dof_fd_derivs_part2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int thesis_3dof_fd_derivs_part2_checkout(void);
+void thesis_3dof_fd_derivs_part2_release(int mem);
+void thesis_3dof_fd_derivs_part2_incref(void);
+void thesis_3dof_fd_derivs_part2_decref(void);
+casadi_int thesis_3dof_fd_derivs_part2_n_in(void);
+casadi_int thesis_3dof_fd_derivs_part2_n_out(void);
+casadi_real thesis_3dof_fd_derivs_part2_default_in(casadi_int i);
+const char* thesis_3dof_fd_derivs_part2_name_in(casadi_int i);
+const char* thesis_3dof_fd_derivs_part2_name_out(casadi_int i);
+const casadi_int* thesis_3dof_fd_derivs_part2_sparsity_in(casadi_int i);
+const casadi_int* thesis_3dof_fd_derivs_part2_sparsity_out(casadi_int i);
+int thesis_3dof_fd_derivs_part2_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int thesis_3dof_fd_derivs_part2_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define thesis_3dof_fd_derivs_part2_SZ_ARG 4
+#define thesis_3dof_fd_derivs_part2_SZ_RES 4
+#define thesis_3dof_fd_derivs_part2_SZ_IW 0
+#define thesis_3dof_fd_derivs_part2_SZ_W 0
 void thesis_3dof__casadi_version(int* major, int* minor, int* patch);
 int thesis_3dof__casadi_int_size(void);
 int thesis_3dof__casadi_real_size(void);

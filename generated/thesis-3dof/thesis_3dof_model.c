@@ -2,13 +2,100 @@
 #include "thesis_3dof_model.h"
 
 const int thesis_3dof_arm_modes[THESIS_3DOF_N_JOINTS] = { 2, 2, 0 };
-const double thesis_3dof_armature[THESIS_3DOF_N_JOINTS] = { 0.0, 0.05, 0.03 };
-const double thesis_3dof_K[THESIS_3DOF_N_Q * THESIS_3DOF_N_Q] = {
+const mg_real thesis_3dof_armature[THESIS_3DOF_N_JOINTS] = { 0.0, 0.05, 0.03 };
+const mg_real thesis_3dof_K[THESIS_3DOF_N_Q * THESIS_3DOF_N_Q] = {
   0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 39947.95550080028, -20232.30064578963, 0.0, 0.0, 0.0, 0.0, 0.0, -20232.30064578963, 2175300.3921241467, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 82669.58232688584, -41869.37286104425, 0.0, 0.0, 0.0, 0.0, 0.0, -41869.37286104425, 4501636.5067496775
 };
-const double thesis_3dof_D[THESIS_3DOF_N_Q * THESIS_3DOF_N_Q] = {
+const mg_real thesis_3dof_D[THESIS_3DOF_N_Q * THESIS_3DOF_N_Q] = {
   0.01, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 39.94795550080028, -20.232300645789632, 0.0, 0.0, 0.0, 0.0, 0.0, -20.232300645789632, 2175.3003921241466, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 82.66958232688584, -41.86937286104425, 0.0, 0.0, 0.0, 0.0, 0.0, -41.86937286104425, 4501.636506749677
 };
+
+/* ------------------------------------------------------------------ split functions
+ * A large model's mass matrix, Coriolis matrix and bundle are generated as several C
+ * functions of bounded size (modelgen/planar/functions.py: the compile time of one
+ * function grows faster than its length). Each function below runs them in turn with
+ * CasADi's calling convention and the semantics of the one-piece function it stands
+ * for: stage values in the first part of w, each piece's own work after them; a NULL
+ * result skips the pieces that only it needs; 0 on success, 1 if a piece fails. */
+
+/* thesis_3dof_fd_derivs: qdd and its Jacobians d/dq, d/dqd, d/dtau (-M^-1 dID/dx at fixed qdd) */
+int thesis_3dof_fd_derivs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  const casadi_real* a[4];
+  casadi_real* r[4];
+  (void)mem;
+  if (res[0] || res[1] || res[2] || res[3]) {
+    a[0] = arg[0];
+    a[1] = arg[1];
+    a[2] = arg[2];
+    r[0] = w;
+    if (thesis_3dof_fd_derivs_part0(a, r, iw, w + 343, 0)) return 1;
+    a[0] = arg[0];
+    a[1] = arg[1];
+    a[2] = arg[2];
+    a[3] = w;
+    r[0] = w + 279;
+    if (thesis_3dof_fd_derivs_part1(a, r, iw, w + 343, 0)) return 1;
+    a[0] = arg[0];
+    a[1] = arg[1];
+    a[2] = arg[2];
+    a[3] = w;
+    r[0] = res[0];
+    r[1] = res[1];
+    r[2] = res[2];
+    r[3] = res[3];
+    if (thesis_3dof_fd_derivs_part2(a, r, iw, w + 343, 0)) return 1;
+  }
+  return 0;
+}
+
+/* CasADi's interface functions of thesis_3dof_fd_derivs, as for the one-piece functions */
+int thesis_3dof_fd_derivs_checkout(void) { return 0; }
+void thesis_3dof_fd_derivs_release(int mem) { (void)mem; }
+void thesis_3dof_fd_derivs_incref(void) { }
+void thesis_3dof_fd_derivs_decref(void) { }
+casadi_int thesis_3dof_fd_derivs_n_in(void) { return 3; }
+casadi_int thesis_3dof_fd_derivs_n_out(void) { return 4; }
+casadi_real thesis_3dof_fd_derivs_default_in(casadi_int i) { (void)i; return 0; }
+const char* thesis_3dof_fd_derivs_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "qd";
+    case 2: return "tau";
+    default: return 0;
+  }
+}
+const char* thesis_3dof_fd_derivs_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "qdd";
+    case 1: return "dqdd_dq";
+    case 2: return "dqdd_dqd";
+    case 3: return "dqdd_dtau";
+    default: return 0;
+  }
+}
+/* dense sparsity patterns in CasADi's compact form {rows, columns, 1} */
+static const casadi_int thesis_3dof_fd_derivs_sp_in[3][3] = { { 7, 1, 1 }, { 7, 1, 1 }, { 3, 1, 1 } };
+static const casadi_int thesis_3dof_fd_derivs_sp_out[4][3] = { { 7, 1, 1 }, { 7, 7, 1 }, { 7, 7, 1 }, { 7, 3, 1 } };
+const casadi_int* thesis_3dof_fd_derivs_sparsity_in(casadi_int i) {
+  return i >= 0 && i < 3 ? thesis_3dof_fd_derivs_sp_in[i] : 0;
+}
+const casadi_int* thesis_3dof_fd_derivs_sparsity_out(casadi_int i) {
+  return i >= 0 && i < 4 ? thesis_3dof_fd_derivs_sp_out[i] : 0;
+}
+int thesis_3dof_fd_derivs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3;
+  if (sz_res) *sz_res = 4;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 603;
+  return 0;
+}
+int thesis_3dof_fd_derivs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 603*sizeof(casadi_real);
+  return 0;
+}
 
 /* every field by name (C99 designated initialisers), so the order of mg_model.h does
    not matter here; a slot the chain does not provide stays NULL (eval = 0) */
@@ -58,5 +145,11 @@ const mg_model thesis_3dof_model = {
   /* rigid_ik: closed-form inverse kinematics of the rigid equivalent */
   .rigid_ik = { .name = "thesis_3dof_rigid_ik", .eval = thesis_3dof_rigid_ik, .n_in = 2, .n_out = 2,
     .sz_arg = 2, .sz_res = 2, .sz_iw = 0, .sz_w = 10 },
+  /* fd: qdd = M^-1 (B tau - h - K q - D qd), B = [I_N; 0], by M = L diag(d) L^T */
+  .fd = { .name = "thesis_3dof_fd", .eval = thesis_3dof_fd, .n_in = 3, .n_out = 1,
+    .sz_arg = 3, .sz_res = 1, .sz_iw = 0, .sz_w = 92 },
+  /* fd_derivs: qdd and its Jacobians d/dq, d/dqd, d/dtau (-M^-1 dID/dx at fixed qdd) */
+  .fd_derivs = { .name = "thesis_3dof_fd_derivs", .eval = thesis_3dof_fd_derivs, .n_in = 3, .n_out = 4,
+    .sz_arg = 3, .sz_res = 4, .sz_iw = 0, .sz_w = 603 },
   .sz_arg = THESIS_3DOF_SZ_ARG, .sz_res = THESIS_3DOF_SZ_RES, .sz_iw = THESIS_3DOF_SZ_IW, .sz_w = THESIS_3DOF_SZ_W
 };

@@ -20,20 +20,50 @@ extern "C" {
 #define THESIS_3DOF_N_ELASTIC 4
 #define THESIS_3DOF_N_Q 7
 #define THESIS_3DOF_N_OUT 3
-#define THESIS_3DOF_SZ_ARG 2
+#define THESIS_3DOF_SZ_ARG 3
 #define THESIS_3DOF_SZ_RES 5
 #define THESIS_3DOF_SZ_IW 0
-#define THESIS_3DOF_SZ_W 106
+#define THESIS_3DOF_SZ_W 603
 #define THESIS_3DOF_HAS_RIGID_IK 1
 
+/* what this is: the modelgen version that wrote it, the model's name, and the SHA-256 of
+   the library's sources (every .c and .h of libthesis_3dof.a but this header; docs/packaging.md) */
+#define THESIS_3DOF_MODELGEN_VERSION "0.1.0"
+#define THESIS_3DOF_MODELGEN_VERSION_MAJOR 0
+#define THESIS_3DOF_MODELGEN_VERSION_MINOR 1
+#define THESIS_3DOF_MODELGEN_VERSION_PATCH 0
+#define THESIS_3DOF_MODEL_NAME "thesis-3dof"
+#define THESIS_3DOF_MODEL_DIGEST "246d42d5a999dc5aa533f8377ed1aa3f8c5bd2d255ec8c8e7c58d82ad0dbc2f9"
+
 extern const int thesis_3dof_arm_modes[THESIS_3DOF_N_JOINTS];
-extern const double thesis_3dof_armature[THESIS_3DOF_N_JOINTS];
+extern const mg_real thesis_3dof_armature[THESIS_3DOF_N_JOINTS];
 /* stiffness K and the description's damping D, n_q x n_q column-major */
-extern const double thesis_3dof_K[THESIS_3DOF_N_Q * THESIS_3DOF_N_Q];
-extern const double thesis_3dof_D[THESIS_3DOF_N_Q * THESIS_3DOF_N_Q];
+extern const mg_real thesis_3dof_K[THESIS_3DOF_N_Q * THESIS_3DOF_N_Q];
+extern const mg_real thesis_3dof_D[THESIS_3DOF_N_Q * THESIS_3DOF_N_Q];
 
 /* the descriptor runtime_c is written against */
 extern const mg_model thesis_3dof_model;
+
+/* Functions generated in pieces (see thesis_3dof_model.c), with CasADi's interface as the
+   one-piece functions in thesis_3dof_casadi.h have it */
+int thesis_3dof_fd_derivs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int thesis_3dof_fd_derivs_checkout(void);
+void thesis_3dof_fd_derivs_release(int mem);
+void thesis_3dof_fd_derivs_incref(void);
+void thesis_3dof_fd_derivs_decref(void);
+casadi_int thesis_3dof_fd_derivs_n_in(void);
+casadi_int thesis_3dof_fd_derivs_n_out(void);
+casadi_real thesis_3dof_fd_derivs_default_in(casadi_int i);
+const char* thesis_3dof_fd_derivs_name_in(casadi_int i);
+const char* thesis_3dof_fd_derivs_name_out(casadi_int i);
+const casadi_int* thesis_3dof_fd_derivs_sparsity_in(casadi_int i);
+const casadi_int* thesis_3dof_fd_derivs_sparsity_out(casadi_int i);
+int thesis_3dof_fd_derivs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int thesis_3dof_fd_derivs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define thesis_3dof_fd_derivs_SZ_ARG 3
+#define thesis_3dof_fd_derivs_SZ_RES 4
+#define thesis_3dof_fd_derivs_SZ_IW 0
+#define thesis_3dof_fd_derivs_SZ_W 603
 
 #ifdef __cplusplus
 }
