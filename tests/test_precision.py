@@ -67,7 +67,7 @@ def test_float_check_passes_and_detects_errors(tmp_path):
     res = precision.run_float(ROBOT, n_samples=4)
     assert all(r.ok for r in res), [(r.name, r.worst, r.tol, r.detail) for r in res]
     assert res[0].worst > 0            # float really differs from double
-    # the comparison fails for an error of 1e-3 relative (far above 16 n_q u (1 + kappa)
+    # the comparison fails for an error of 1e-3 relative (far above 2 u S_k
     # at these samples): the check can fail
     from modelgen.emit import folder
     from modelgen.native.build import build_shared
@@ -132,7 +132,7 @@ def test_arm_float_generate_make_check_and_check(tmp_path, name):
     """A URDF arm in float: the folder is float throughout (-Wdouble-promotion
     -Wfloat-conversion clean with mg_ctl.c, the URDF control loops), its `make check`
     passes with the precision-derived tolerances, and `modelgen check --real float`
-    agrees with CasADi double within 16 n u (1 + kappa)."""
+    agrees with CasADi double within 2 u S_k (precision.rounding_scale)."""
     from modelgen import cli
     arm = _arm(name)
     d = tmp_path / "gen"
@@ -209,3 +209,76 @@ def test_inner_outer_refuses_at_init_in_float(tmp_path):
     assert r.returncode == 0, r.stderr
     out = subprocess.run([str(exe)], capture_output=True, text=True).stdout
     assert out == f"{H.MG_E_PRECISION} not accurate in float: build with double\n"
+
+
+# ------------------------------------------- tolerance from a running error analysis
+
+@pytest.mark.parametrize("name", ["single-link", "clamped-beam"])
+def test_float_check_passes_on_cancelling_outputs(name):
+    """single-link's rigid Jdot qd vanishes identically (terms of size |qd|^2 cancel: ~1e-16
+    in double, ~1e-7 in float) and clamped-beam's bundle has small outputs made of large
+    terms: a tolerance relative to |f| fails them, the running-error bound 2 u S_k (S_k the
+    size of the rounded terms) does not, and the self-test's summary is its real worst."""
+    robot = load(name)
+    res = precision.run_float(robot, n_samples=4)
+    assert all(r.ok for r in res), [(r.name, r.worst, r.tol, r.detail) for r in res]
+    assert 0 < res[0].worst <= res[0].tol == 2 * U
+    st = res[1]
+    assert 0 < st.worst <= st.tol and re.search(r"^\d+ passed, 0 failed; worst: ", st.detail)
+
+
+def test_rounding_scale_is_the_size_of_the_rounded_terms():
+    """S_k against hand-derived sums: f = (x + z)(x - z) + z^2 equals x^2 but is computed
+    by cancellation, with z = 1e3 S must carry z^2, not |f|; libm calls count 2 u, exact
+    operations 0, a literal inexact in float u |c|."""
+    import casadi as ca
+    x, y, z = ca.SX.sym("x"), ca.SX.sym("y"), ca.SX.sym("z")
+    f = ca.Function("f", [x, y, z], [(x + z) * (x - z) + z * z, ca.sin(x) * 3.0 * y,
+                                     -ca.fabs(x)])
+    S = precision.rounding_scale(f)
+    xv, yv, zv = 0.7, -1.3, 1e3
+    s0, s1, s2 = (float(v) for v in S(xv, yv, zv))
+    # a = x + z, b = x - z (1 rounding each) reach a b through |b|, |a|; a b, z^2 and
+    # the sum round once each: S = 3 |a b| + z^2 + |f|
+    a, b = xv + zv, xv - zv
+    assert s0 == pytest.approx(3 * abs(a * b) + zv ** 2 + abs(a * b + zv ** 2), rel=1e-12)
+    assert s0 > 1e6 * abs(xv ** 2)          # the terms' size, not the result's
+    # sin (libm: 2) reaches sin(x) 3 y with factor 3 |y|; 3.0 is exact; two products
+    sv = abs(np.sin(xv))
+    assert s1 == pytest.approx(2 * sv * 3 * abs(yv) + 2 * 3 * sv * abs(yv), rel=1e-12)
+    assert s2 == 0.0                        # fabs and negation are exact
+    # 0.1 x: the literal's rounding |x| |0.1| plus the product's |0.1 x|
+    g = ca.Function("g", [x], [0.1 * x])
+    assert float(precision.rounding_scale(g)(2.0)) == pytest.approx(0.2 + 0.2, rel=1e-12)
+
+
+def test_float_selftest_summary_reports_its_worst(tmp_path):
+    """The self-test's result is its worst error/tolerance line, not its last line; a
+    FAIL line fails it."""
+    robot = load("single-link")
+    gen = tmp_path / "g"
+    from modelgen.emit import folder
+    folder.write(planar.render(robot, real="float"), gen)
+    res = precision.check_float_selftest(gen, robot, tmp_path)
+    out = subprocess.run([str(tmp_path / f"{robot.cname}_selftest_float")],
+                         capture_output=True, text=True).stdout
+    pairs = [(float(e), float(t)) for e, t in
+             re.findall(r"\s(?:ok|FAIL)\s+\(error (\S+), tolerance (\S+)\)", out)]
+    assert len(pairs) >= 10 and res.ok
+    ratio = max(e / t for e, t in pairs if e > 0)
+    assert res.worst / res.tol == pytest.approx(ratio) and res.worst > 0
+    # the same folder with a self-test that reports one failure
+    src = gen / f"{robot.cname}_selftest.c"
+    text = src.read_text()
+    assert "every call returned 0" in text
+    fake = tmp_path / "fake"
+    fake.mkdir()
+    for f in gen.iterdir():
+        (fake / f.name).write_bytes(f.read_bytes())
+    (fake / src.name).write_text(
+        '#include <stdio.h>\nint main(void) {\n'
+        '  printf("a  ok    (error 1e-05, tolerance 0.001)\\n");\n'
+        '  printf("b  FAIL  (error 0.5, tolerance 0.1)\\n");\n'
+        '  printf("1 passed, 1 failed\\n");\n  return 1;\n}\n')
+    bad = precision.check_float_selftest(fake, robot, tmp_path)
+    assert not bad.ok and bad.n_failed == 1 and (bad.worst, bad.tol) == (0.5, 0.1)

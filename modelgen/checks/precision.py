@@ -4,20 +4,29 @@
    with -DMG_REAL_FLOAT -Wdouble-promotion -Wfloat-conversion, called through its
    descriptor with float arrays) against CasADi's double evaluation of the same
    expressions at the same, float-rounded, inputs. So only the rounding inside the float
-   evaluation is measured, and the tolerance follows from it: with u = 2^-24 (6.0e-8,
-   float's unit round-off) and the function's condition kappa = |J_f| |x| / |f| (max
-   norms; J_f by central differences in double along random directions), the error
-   relative to max|f| must stay below 16 n_q u (1 + kappa): each stage's sums have at most
-   n_q terms, each rounded with relative error u, and rounding inside the expression is
-   amplified like a perturbation of the inputs, which kappa measures.
+   evaluation is measured, and the tolerance follows from it by a running error analysis
+   of the very expression graph that was emitted as C (`rounding_scale`): every
+   operation w of the graph rounds its result with relative error at most rho u (u =
+   2^-24, float's unit round-off; rho = 1 for + - * / sqrt, 2 for libm calls, which are
+   within one ulp, 0 for exact ones such as negation, fabs, fmin), a literal is rounded
+   once, and each rounding reaches output k through the partial derivative of f_k with
+   respect to w. To first order |float - double| <= u S_k, with
+   S_k = sum_w rho_w |df_k/dw| |w| (w over operations and inexact literals):
+   the size of the terms that are rounded and summed into f_k, not the size of f_k,
+   so an output that is ~0 by cancellation (a Jdot qd that vanishes identically) keeps
+   the size of what cancels. The check demands error <= 2 u S_k (factor 2 for the
+   second-order terms and the double reference's own rounding); the error printed is
+   |float - double| / S_k, the tolerance 2 u.
 2. The generated self-test of the float folder, compiled and run: its own tolerances are
    those of the double self-test scaled by FLT_EPSILON / DBL_EPSILON (modelgen.emit.precision).
+   Its result reports the worst error/tolerance over its checks.
 """
 from __future__ import annotations
 
 import re
 import subprocess
 import tempfile
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -32,63 +41,117 @@ from modelgen.planar.functions import functions
 
 U_FLOAT = 2.0 ** -24
 FLOAT_FLAGS = ("-O2", "-DMG_REAL_FLOAT", "-Wdouble-promotion", "-Wfloat-conversion")
+TOL_FACTOR = 2.0      # error <= TOL_FACTOR u S_k
+DETAIL = ("error |float - double| / S, S = sum over the graph's operations of "
+          "rho |df/dw| |w| (running error analysis), tolerance 2 u, u = 2^-24")
 
 
-def _condition(fn, ins, rng, ndir: int = 4) -> float:
-    """max over random directions of |f'(x) v| |x| / |f(x)| (max norms, inputs together)."""
-    x = np.concatenate([np.ravel(a) for a in ins])
-    sizes = np.cumsum([np.size(a) for a in ins])[:-1]
-    f0 = np.concatenate([np.ravel(np.array(o)) for o in _outs(fn(*ins))])
-    fmax = np.abs(f0).max()
-    xmax = max(np.abs(x).max(), 1.0)
-    if fmax == 0:
-        return 0.0
-    h = 1e-6 * xmax
-    k = 0.0
-    for _ in range(ndir):
-        v = rng.uniform(-1, 1, x.size)
-        fp = np.concatenate([np.ravel(np.array(o)) for o in _outs(fn(*np.split(x + h * v, sizes)))])
-        fm = np.concatenate([np.ravel(np.array(o)) for o in _outs(fn(*np.split(x - h * v, sizes)))])
-        k = max(k, np.abs(fp - fm).max() / (2 * h) * xmax / fmax)
-    return float(k)
+def _rho() -> dict:
+    """Rounding of each CasADi operation in float C, in units of u (absent: 2)."""
+    import casadi as ca
+    exact = ("NEG", "FABS", "SIGN", "FMIN", "FMAX", "TWICE", "LT", "LE", "EQ", "NE", "NOT",
+             "AND", "OR", "IF_ELSE_ZERO", "FLOOR", "CEIL", "COPYSIGN", "ASSIGN", "INPUT")
+    rounded = ("ADD", "SUB", "MUL", "DIV", "INV", "SQ", "SQRT", "FMOD")
+    rho = {getattr(ca, "OP_" + n): 0.0 for n in exact if hasattr(ca, "OP_" + n)}
+    rho.update({getattr(ca, "OP_" + n): 1.0 for n in rounded if hasattr(ca, "OP_" + n)})
+    return rho
+
+
+@lru_cache(maxsize=None)
+def _template(op: int, arity: int):
+    """w = op(a[, b]) and its partial derivatives, as a CasADi function of scalars."""
+    import casadi as ca
+    a, b = ca.SX.sym("a"), ca.SX.sym("b")
+    w = ca.SX.unary(op, a) if arity == 1 else ca.SX.binary(op, a, b)
+    args = [a] if arity == 1 else [a, b]
+    return ca.Function(f"op{op}", args, [w, *[ca.jacobian(w, x) for x in args]])
+
+
+def rounding_scale(fn):
+    """S_k of every output of the SX function fn (see the module docstring), as a CasADi
+    function with fn's inputs and outputs: replays fn's algorithm instruction by
+    instruction, carrying each value w with its first-order rounding bound E_w / u:
+    E_w = sum_args |dw/da| E_a + rho u |w|, E = u |c| for a literal c not exact in
+    float (0 if exact), 0 for an input (the inputs are the same float numbers on both sides)."""
+    import casadi as ca
+    rho = _rho()
+    ins = fn.sx_in()
+    val, err = {}, {}
+    outs = [[ca.SX(0)] * fn.sparsity_out(i).nnz() for i in range(fn.n_out())]
+    for k in range(fn.n_instructions()):
+        op, i_in, i_out = fn.instruction_id(k), fn.instruction_input(k), fn.instruction_output(k)
+        if op == ca.OP_INPUT:
+            val[i_out[0]], err[i_out[0]] = ins[i_in[0]].nz[i_in[1]], ca.SX(0)
+        elif op == ca.OP_OUTPUT:
+            outs[i_out[0]][i_out[1]] = err[i_in[0]]
+        elif op == ca.OP_CONST:
+            c = fn.instruction_constant(k)
+            val[i_out[0]] = ca.SX(c)
+            # a literal not exact in float is rounded once (to within u |c|; from its
+            # decimal form, not via double, so not necessarily to float(c))
+            e = abs(c) if np.isfinite(c) and float(np.float32(c)) != c else 0.0
+            err[i_out[0]] = ca.SX(e)
+        else:
+            args = [val[i] for i in i_in]
+            res = _template(op, len(args))(*args)
+            w, ds = res[0], res[1:]
+            e = rho.get(op, 2.0) * ca.fabs(w)
+            for d, i in zip(ds, i_in):
+                # if_else_zero: an exact input (E = 0) adds 0 even where dw/da is inf
+                e = e + ca.if_else(err[i] != 0, ca.fabs(d) * err[i], 0)
+            val[i_out[0]], err[i_out[0]] = w, e
+    return ca.Function(fn.name() + "_rounding", ins,
+                       [ca.SX(fn.sparsity_out(i), ca.vertcat(*o) if o else ca.SX(0, 1))
+                        for i, o in enumerate(outs)])
 
 
 def _outs(r):
     return list(r) if isinstance(r, (list, tuple)) else [r]
 
 
+def _compare(res: CheckResult, state: list, label: str, ins: dict, r, o, s) -> None:
+    """One output: entries' error |o - r| / S against TOL_FACTOR u (S = 0: exact)."""
+    diff = np.abs(o - r)
+    if not np.all(np.isfinite(o)) or not np.all(np.isfinite(s)):
+        rel = np.full(o.shape, np.inf)
+    else:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rel = np.where(s > 0, diff / np.where(s > 0, s, 1.0),
+                           np.where(diff > 0, np.inf, 0.0))
+    tol = TOL_FACTOR * U_FLOAT
+    idx = np.unravel_index(int(np.argmax(rel)), rel.shape) if rel.size else ()
+    err = float(rel[idx]) if rel.size else 0.0
+    if err / tol > state[0]:
+        state[0], res.worst, res.tol = err / tol, err, tol
+    if not err <= tol:
+        res.add(Mismatch(res.name, label, ins, r, o, err, tol, idx))
+
+
 def check_float_vs_double(cm: CModel, robot: Robot, pts, seed: int = 0) -> CheckResult:
     res = CheckResult("float C vs CasADi double (same float-rounded inputs)", 0.0, 0.0,
-                      detail="tolerance 16 n_q u (1 + kappa) of max|f|, u = 2^-24")
-    rng = np.random.default_rng(seed)
+                      detail=DETAIL)
     fns = functions(robot)
     rigid_fk = next(g.fn for g in fns if g.slot == "rigid_fk")
-    worst_ratio = -1.0
-    n = robot.n_q
+    state = [-1.0]
     for g in fns:
         if not cm.has(g.slot):
             res.add(Mismatch(res.name, g.cname, {}, "present", "absent", np.inf, 0.0))
-            res.worst, res.tol, worst_ratio = np.inf, 0.0, np.inf
+            res.worst, res.tol, state[0] = np.inf, 0.0, np.inf
             continue
+        scale = rounding_scale(g.fn)
         for q, qd in pts:
             ins = [np.asarray(a, np.float32).astype(float)
                    for a in _inputs(g.slot, robot, q, qd, rigid_fk)]
             ref = [np.array(o) for o in _outs(g.fn(*ins))]
+            sk = [np.array(o) for o in _outs(scale(*ins))]
             got = [np.asarray(o, float) for o in _outs(cm.call(g.slot, *ins))]
-            kappa = 0.0 if g.slot == "rigid_ik" else _condition(g.fn, ins, rng)
-            for k, (r, o) in enumerate(zip(ref, got)):
-                r = r.reshape(o.shape)
-                scale = max(np.abs(r).max(), np.finfo(float).tiny)
-                err = float(np.abs(o - r).max() / scale) if np.all(np.isfinite(o)) else np.inf
-                tol = 16 * n * U_FLOAT * (1 + kappa)
-                ratio = err / tol
-                if ratio > worst_ratio:
-                    worst_ratio, res.worst, res.tol = ratio, err, tol
-                if not err <= tol:
-                    idx = np.unravel_index(int(np.argmax(np.abs(o - r))), o.shape)
-                    res.add(Mismatch(res.name, f"{g.cname}[out {k}]",
-                                     dict(zip(g.fn.name_in(), ins)), r, o, err, tol, idx))
+            for k, (r, s, o) in enumerate(zip(ref, sk, got)):
+                _compare(res, state, f"{g.cname}[out {k}]", dict(zip(g.fn.name_in(), ins)),
+                         r.reshape(o.shape), o, s.reshape(o.shape))
     return res
+
+
+_SELFTEST_LINE = re.compile(r"^(.*?)\s+(ok|FAIL)\s+\(error (\S+), tolerance (\S+)\)", re.M)
 
 
 def check_float_selftest(gen_dir: Path, robot: Robot, work: Path) -> CheckResult:
@@ -102,12 +165,30 @@ def check_float_selftest(gen_dir: Path, robot: Robot, work: Path) -> CheckResult
         res.worst, res.detail = np.inf, f"build failed: {r.stderr[-500:]}"
         res.failed = 1
         return res
-    out = subprocess.run([str(exe)], capture_output=True, text=True, timeout=600).stdout
+    run = subprocess.run([str(exe)], capture_output=True, text=True, timeout=600)
+    out = run.stdout
     mm = re.search(r"^(\d+) passed, (\d+) failed$", out, re.M)
+    lines = _SELFTEST_LINE.findall(out)
+    # worst and tolerance of the self-test check with the largest error/tolerance
+    # (an error > 0 against tolerance 0 counts as inf; a FAIL line at least as 1+)
+    best, worst_name = -1.0, ""
+    for name, verdict, e, t in lines:
+        e, t = float(e), float(t)
+        ratio = 0.0 if e == 0 else (e / t if t > 0 else np.inf)
+        if verdict == "FAIL":
+            ratio = max(ratio, np.nextafter(1.0, 2.0))
+        if ratio > best:
+            best, worst_name, res.worst, res.tol = ratio, name.strip(), e, t
     failed = int(mm.group(2)) if mm else 1
-    res.worst = float(failed)
-    res.failed = failed
-    res.detail = mm.group(0) if mm else "no summary line"
+    failed = max(failed, sum(v == "FAIL" for _, v, _, _ in lines))
+    if run.returncode and not failed:
+        failed = 1
+    if failed:
+        res.failed = failed
+        if not res.worst > res.tol:
+            res.worst, res.tol = np.inf, 0.0
+    summary = mm.group(0) if mm else f"no summary line (exit status {run.returncode})"
+    res.detail = summary + (f"; worst: {worst_name}" if worst_name else "")
     return res
 
 
@@ -121,69 +202,37 @@ def _arm_inputs(slot: str, q, qd, qdd, s):
             "fd": [q, qd, tau], "fd_derivs": [q, qd, tau]}[slot]
 
 
-def _condition_outputs(fn, ins, rng, ndir: int = 4) -> list[float]:
-    """_condition per output of fn: max over random directions v of |f_k'(x) v| |x| /
-    |f_k(x)| (max norms), each output k against its own size."""
-    x = np.concatenate([np.ravel(a) for a in ins])
-    sizes = np.cumsum([np.size(a) for a in ins])[:-1]
-    f0 = [np.ravel(np.array(o)) for o in _outs(fn(*ins))]
-    xmax = max(np.abs(x).max(), 1.0)
-    h = 1e-6 * xmax
-    k = [0.0] * len(f0)
-    for _ in range(ndir):
-        v = rng.uniform(-1, 1, x.size)
-        fp = _outs(fn(*np.split(x + h * v, sizes)))
-        fm = _outs(fn(*np.split(x - h * v, sizes)))
-        for i, (a, b, c) in enumerate(zip(fp, fm, f0)):
-            fmax = np.abs(c).max()
-            if fmax > 0:
-                d = np.abs(np.ravel(np.array(a)) - np.ravel(np.array(b))).max() / (2 * h)
-                k[i] = max(k[i], float(d * xmax / fmax))
-    return k
-
-
 def check_arm_float_vs_double(cm, arm, pts, seed: int = 0) -> CheckResult:
     """A rigid arm's float C against CasADi's double evaluation at the same float-rounded
-    inputs. Per output k: error relative to max|f_k| below 16 n u (1 + kappa_k), kappa_k
-    the output's condition (as for planar models); for fd and fd_derivs, which solve with
-    M = L diag(d) L^T, plus kappa_inf(M): the factorisation's backward error (|dM| of
-    order n u |M|) is not a perturbation of the inputs, and reaches the solution times
-    cond(M)."""
+    inputs, every output entry within 2 u S_k (rounding_scale; as for planar models). fd
+    and fd_derivs factorise M = L diag(d) L^T inside the expression graph, so the
+    factorisation's rounding is part of S_k."""
     from modelgen.spatial.model import functions as arm_functions
     res = CheckResult("float C vs CasADi double (same float-rounded inputs)", 0.0, 0.0,
-                      detail="tolerance 16 n u (1 + kappa [+ kappa_inf(M) for fd]) of "
-                             "max|f|, u = 2^-24")
+                      detail=DETAIL)
     rng = np.random.default_rng(seed)
-    fns = arm_functions(arm)
-    mass = next(g.fn for g in fns if g.slot == "mass")
-    worst_ratio, n = -1.0, arm.n
-    for g in fns:
+    state = [-1.0]
+    for g in arm_functions(arm):
         if not cm.has(g.slot):
             res.add(Mismatch(res.name, g.cname, {}, "present", "absent", np.inf, 0.0))
-            res.worst, res.tol, worst_ratio = np.inf, 0.0, np.inf
+            res.worst, res.tol, state[0] = np.inf, 0.0, np.inf
             continue
+        scale = rounding_scale(g.fn)
         for q, qd, qdd in pts:
-            s = rng.uniform(0.5, 1.5, n)
+            s = rng.uniform(0.5, 1.5, arm.n)
             ins = [np.asarray(a, np.float32).astype(float)
                    for a in _arm_inputs(g.slot, q, qd, qdd, s)]
             ref = [np.array(o) for o in _outs(g.fn(*ins))]
+            sk = [np.array(o) for o in _outs(scale(*ins))]
             got = _outs(cm.call(g.slot, *ins))
-            kap = _condition_outputs(g.fn, ins, rng)
-            if g.slot in ("fd", "fd_derivs"):
-                kap = [k + float(np.linalg.cond(np.array(mass(ins[0])), np.inf)) for k in kap]
-            for k, (r, o) in enumerate(zip(ref, got)):
+            for k, (r, sc, o) in enumerate(zip(ref, sk, got)):
                 o = np.asarray(o, float)
-                r = r.reshape(o.shape, order="F") if r.size == o.size else r
-                scale = max(np.abs(r).max(), np.finfo(float).tiny)
-                err = float(np.abs(o - r).max() / scale) if np.all(np.isfinite(o)) else np.inf
-                tol = 16 * n * U_FLOAT * (1 + kap[k])
-                ratio = err / tol
-                if ratio > worst_ratio:
-                    worst_ratio, res.worst, res.tol = ratio, err, tol
-                if not err <= tol:
-                    idx = np.unravel_index(int(np.argmax(np.abs(o - r))), o.shape)
-                    res.add(Mismatch(res.name, f"{g.cname}[out {k}]",
-                                     dict(zip(g.fn.name_in(), ins)), r, o, err, tol, idx))
+                if r.size == o.size:
+                    r, sc = r.reshape(o.shape, order="F"), sc.reshape(o.shape, order="F")
+                else:   # shape mismatch: fails as not finite-comparable
+                    o = np.full(r.shape, np.inf)
+                _compare(res, state, f"{g.cname}[out {k}]", dict(zip(g.fn.name_in(), ins)),
+                         r, o, sc)
     return res
 
 
