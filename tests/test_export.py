@@ -78,3 +78,30 @@ def test_bad_input_exits_2_and_writes_nothing(args, what, tmp_path, capsys):
     assert cli.main(args) == 2
     assert what in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_implicit_target_a_folder_refused_before_writing(tmp_path, capsys):
+    """Both targets are checked up front: with FILE_implicit a folder nothing is written
+    (neither FILE nor a temporary file)."""
+    (tmp_path / "b_implicit.casadi").mkdir()
+    assert cli.main(["export", "single-link", "--casadi", str(tmp_path / "b.casadi")]) == 2
+    err = capsys.readouterr().err
+    assert "--casadi" in err and "b_implicit.casadi" in err and "is a folder" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["b_implicit.casadi"]
+
+
+@pytest.mark.parametrize("mask", [0o022, 0o077, 0o002])
+def test_files_honour_the_umask(tmp_path, capsys, mask):
+    """Written like any new file: mode 0666 less the umask (not mkstemp's 0600)."""
+    import os
+    import stat
+    old = os.umask(mask)
+    try:
+        assert cli.main(["export", "single-link", "--casadi", str(tmp_path / "a.casadi")]) == 0
+    finally:
+        os.umask(old)
+    capsys.readouterr()
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == ["a.casadi", "a_implicit.casadi"]      # no temporary file left
+    for n in names:
+        assert stat.S_IMODE((tmp_path / n).stat().st_mode) == 0o666 & ~mask, n

@@ -413,3 +413,41 @@ def test_fmu_help_lists_only_causal_parameters(capsys):
         with pytest.raises(SystemExit) as e:
             main(["fmu", "thesis-3dof", "--kind", "closed-loop", opt, "1", "--out", "x.fmu"])
         assert e.value.code == 2
+
+
+@pytest.mark.parametrize("kind, extra, words", [
+    ("plant", ["--tau-max", "5"], ["--tau-max", "--kind plant"]),
+    ("plant", ["--model", "modal"], ["--model", "--kind plant"]),
+    ("plant", ["--quantum", "0.001"], ["--quantum", "--kind plant"]),
+    ("feedforward", ["--quantum", "0.001"], ["--quantum", "closed-loop only"]),
+    ("feedforward", ["--tau-max", "5"], ["--tau-max", "closed-loop only"]),
+    ("feedforward", ["--kd", "1", "1", "1"], ["--kd", "closed-loop only"]),
+    ("closed-loop", ["--theta-star", "0", "0", "0"], ["--theta-star", "--model modal"]),
+    ("feedforward", ["--theta-star", "0", "0", "0", "--model", "full"],
+     ["--theta-star", "--model modal"]),
+])
+def test_options_of_another_kind_refused(tmp_path, capsys, kind, extra, words):
+    """An option the kind does not use is refused (exit 2) with the reason, before any
+    compiling; nothing is written."""
+    from modelgen.cli import main
+    out = tmp_path / "x.fmu"
+    assert main(["fmu", "thesis-3dof", "--kind", kind, "--out", str(out)] + extra) == 2
+    err = capsys.readouterr().err
+    for w in words:
+        assert w in err, (w, err)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_missing_out_folder_refused_before_compiling(tmp_path, capsys, monkeypatch):
+    from modelgen.cli import main
+    from modelgen.fmi import fmu as fmu_mod
+
+    def no_build(*a, **k):
+        raise AssertionError("built although --out's folder is missing")
+
+    monkeypatch.setattr(fmu_mod, "build", no_build)
+    out = tmp_path / "nonexist" / "p.fmu"
+    assert main(["fmu", "single-link", "--kind", "plant", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"--out {out}" in err and "does not exist" in err and ".part" not in err
+    assert list(tmp_path.iterdir()) == []

@@ -270,3 +270,52 @@ def test_stiffness_only_plant_needs_no_build_and_equals_the_built_one(sl):
         assert np.array_equal(fast[k], built[k]), k
     nom, _ = _sim(rt, tr, th0)
     assert np.abs(fast["q"][:, 1:] - nom["q"][:, 1:]).max() > 1e-6
+
+
+def test_plant_build_is_not_in_the_simulation_wall_time(monkeypatch):
+    """The mismatched plant's library is built before the timed simulation (reported on
+    its own, text and JSON): when the timed call starts, the plant is already built."""
+    from modelgen.studies.simulate import as_json, table as report
+    r = spec.load("single-link")
+    rt = Runtime(r)
+    events = []
+    real_plant, real_sim = rt.plant_model, rt.simulate
+    monkeypatch.setattr(rt, "plant_model",
+                        lambda p: (events.append("plant_model"), real_plant(p))[1])
+    monkeypatch.setattr(rt, "simulate", lambda *a, **k: (
+        events.append(("simulate", len(rt._plants))), real_sim(*a, **k))[1])
+    res = run(r, "single-link-slew", Settings(plant={"ei_scale": 0.8}), rt)
+    assert events[0] == "plant_model" and ("simulate", 1) in events
+    assert events.index(("simulate", 1)) > 0
+    assert res.extra["plant_build_s"] > 0.0
+    assert "the plant's library built separately" in report(res)
+    assert as_json(res)["plant_build_s"] == res.extra["plant_build_s"]
+    nominal = run(r, "single-link-slew", Settings(), rt)
+    assert "plant_build_s" not in as_json(nominal) and "separately" not in report(nominal)
+
+
+@pytest.mark.parametrize("ref", ["dd-arm", "{robots}/dd-arm.urdf", "{tmp}/arm.xml"])
+def test_plant_urdf_refused_as_not_planar(tmp_path, capsys, ref):
+    """--plant with a URDF (bundled, by path, or a URDF saved as .xml) is refused as a
+    rigid arm (the plant must be a planar TOML description), not as 'invalid TOML'."""
+    from modelgen.cli import main
+    robots = spec.ROBOTS_DIR
+    (tmp_path / "arm.xml").write_text((robots / "dd-arm.urdf").read_text())
+    ref = ref.format(robots=robots, tmp=tmp_path)
+    assert main(["simulate", "single-link", "--manoeuvre", "single-link-slew",
+                 "--plant", ref, "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert f"--plant {ref}: a rigid URDF arm" in err and "planar TOML description" in err
+    assert "invalid TOML" not in err and not (tmp_path / "out").exists()
+
+
+def test_unknown_robot_lists_every_bundled_name(capsys):
+    from modelgen.cli import main
+    from modelgen.description import urdf
+    assert main(["simulate", "no-such-robot", "--manoeuvre", "line"]) == 2
+    err = capsys.readouterr().err
+    assert "not a bundled robot" in err
+    names = spec.bundled() + urdf.bundled()
+    assert "dd-arm" in names and "thesis-3dof" in names
+    for n in names:
+        assert n in err, (n, err)

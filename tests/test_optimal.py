@@ -270,6 +270,14 @@ def test_window_plan():
         optimal.plan(500, 1e-3, window=0.1, overlap=0.1)
     with pytest.raises(ValueError, match="at most"):
         optimal.plan(10 ** 6, 1e-3, window=100.0, overlap=0.1)
+    # a window barely longer than its overlap: thousands of NLPs, refused (counted:
+    # 1 + ceil((6000 - 1002) / 2) = 2500); the automatic plan stays within the cap
+    with pytest.raises(ValueError, match="2500 NLPs .*at most 1000"):
+        optimal.plan(6000, 1e-3, window=1.002, overlap=1.0)
+    assert optimal.plan(6000, 1e-3, window=1.2, overlap=1.0) == (1200, 1000)   # 25 NLPs
+    for ts, ov in ((1e-3, 1.0), (1e-3, 0.0), (1e-4, 0.3)):
+        L, O = optimal.plan(optimal.MAX_HORIZON, ts, overlap=ov)
+        assert 1 + -(-(optimal.MAX_HORIZON - L) // (L - O)) <= optimal.MAX_WINDOWS
 
 
 def test_windowed_agrees_with_full_horizon(link, gentle):
@@ -317,6 +325,8 @@ def _csv(tmp_path):
     (["--window", "-1"], ["--window", "-1", "[0, 1000]"]),
     (["--window", "0.1"], ["--window 0.1 s", "--overlap 1 s"]),
     (["--window", "0.2", "--overlap", "0.1005"], ["--overlap", "whole number"]),
+    (["--window", "0.003", "--overlap", "0.001", "--preview", "3"],
+     ["--window 0.003 s", "1650 NLPs", "at most 1000"]),    # 1 + ceil((3300 - 3) / 2)
 ])
 def test_bad_input_refused_before_building(tmp_path, capsys, monkeypatch, extra, words):
     cache = tmp_path / "cache"
@@ -365,3 +375,73 @@ def test_command_end_to_end(tmp_path, capsys):
     # the C plant (ROS34PW2, order 3) against the model's collocation: close, not equal
     assert abs(cl - ff) < 0.05 * ff + 1e-7 and abs(ol - ff) < 0.05 * ff + 1e-7
     assert (tmp_path / "out" / "timeseries.csv").exists()
+
+
+# ------------------------------------------------------------------ Ctrl-C inside IPOPT
+
+# the CLI with the NLP solve announced on stderr, and whether the interrupt left IPOPT as
+# KeyboardInterrupt reported (the CLI must print only its own line besides these markers)
+ANNOUNCING = """
+import sys
+from modelgen.studies import optimal
+real = optimal._solve_nlp
+def announced(*a, **k):
+    sys.stderr.write("SOLVING\\n"); sys.stderr.flush()
+    try:
+        return real(*a, **k)
+    except KeyboardInterrupt:
+        sys.stderr.write("KI-FROM-SOLVE\\n"); sys.stderr.flush()
+        raise
+optimal._solve_nlp = announced
+from modelgen.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+@pytest.mark.parametrize("extra", [[], ["--window", "1", "--overlap", "0.5"]])
+def test_ctrl_c_during_ipopt_is_an_interrupt(tmp_path, extra):
+    """SIGINT while IPOPT iterates (one NLP, or the first receding-horizon window): exit
+    130 with the CLI's one line, not 'not solved' (NonIpopt_Exception_Thrown) and not
+    CasADi's KeyboardInterruptException warning; nothing written."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+    root = Path(__file__).resolve().parent.parent
+    env = dict(os.environ, PYTHONPATH=str(root) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    out = tmp_path / "out"
+    p = subprocess.Popen([sys.executable, "-c", ANNOUNCING, "simulate", "single-link",
+                          "--manoeuvre", "single-link-slew", "--ff", "optimal",
+                          "--out", str(out)] + extra, env=env, cwd=root,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    line = p.stderr.readline()
+    assert line.strip() == "SOLVING", line + p.stderr.read()
+    time.sleep(0.3)             # into IPOPT's iterations (one NLP takes about a second)
+    p.send_signal(signal.SIGINT)
+    err = p.stderr.read()
+    rc = p.wait(timeout=120)
+    lines = [ln for ln in err.splitlines() if ln not in ("SOLVING", "KI-FROM-SOLVE")]
+    assert rc == 130, err
+    assert lines == ["modelgen: interrupted"], err
+    assert "KI-FROM-SOLVE" in err, err          # it did land inside the solve
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("args", [
+    ["simulate", "single-link", "--manoeuvre", "single-link-slew", "--ff", "optimal"],
+    ["simulate", "single-link", "--manoeuvre", "single-link-slew"],
+    ["simulate", "dd-arm", "--loop", "ct"],
+    ["stability", "thesis-3dof"],
+    ["derive", "single-link"],
+])
+def test_study_out_with_a_missing_parent_refused(tmp_path, capsys, monkeypatch, args):
+    """A study's --out whose parent folder does not exist: exit 2 naming it, before any
+    work, and no folder chain created (as export and fmu do)."""
+    monkeypatch.setattr(optimal, "solve", lambda *a, **k: pytest.fail("solved"))
+    out = tmp_path / "missing" / "deeper" / ("r.md" if args[0] == "derive" else "x")
+    assert main(args + ["--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"--out {out}: the folder {out.parent} does not exist" in err, err
+    assert list(tmp_path.iterdir()) == []

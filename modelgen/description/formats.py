@@ -40,9 +40,27 @@ def _looks_like_urdf(ref: str) -> bool:
     return head.startswith(b"<") and b"<robot" in head
 
 
+def accepted_names() -> str:
+    """Every bundled name a ROBOT argument accepts, by format (for error messages)."""
+    return (f"bundled: {', '.join(spec.bundled())} (planar, TOML) and "
+            f"{', '.join(urdf.bundled())} (rigid URDF arms; ur5 and panda from the "
+            "example-robot-data package)")
+
+
+def _load_toml(ref):
+    """spec.load, with a missing file / unknown name naming every bundled robot of every
+    format (spec.load alone lists the planar ones: it also serves planar-only options)."""
+    from pathlib import Path
+    p = Path(ref)
+    if not p.exists() and not (not p.suffix and (spec.ROBOTS_DIR / f"{ref}.toml").exists()):
+        raise spec.SpecError(str(ref), "", "no such file, and not a bundled robot "
+                             f"({accepted_names()})")
+    return spec.load(ref)
+
+
 FORMATS: tuple[Format, ...] = (
     Format("urdf", "spatial", _looks_like_urdf, urdf.load, ("end", "lock", "name")),
-    Format("toml", "planar", lambda ref: True, spec.load, ()),
+    Format("toml", "planar", lambda ref: True, _load_toml, ()),
 )
 
 

@@ -30,9 +30,9 @@ def add_arguments(sp, finite, nonneg, positive, angle, int_in) -> None:
                          f"{', '.join(m.name for m in c_methods())} (default modified-tip)"
                          + (f"; {', '.join(offline)} is computed offline and refused"
                             if offline else ""))
-    sp.add_argument("--model", choices=("full", "modal"), default="full",
-                    help="start value of the model parameter: full, or modes frozen at "
-                         "--theta-star")
+    sp.add_argument("--model", choices=("full", "modal"), default=None,
+                    help="feedforward / closed-loop: start value of the model parameter: "
+                         "full (default), or modes frozen at --theta-star")
     sp.add_argument("--theta0", type=angle, nargs="+", metavar="THETA",
                     help="start joint angles [rad] (parameter theta0; default: the IK start "
                          "of --manoeuvre, else 0)")
@@ -53,9 +53,9 @@ def add_arguments(sp, finite, nonneg, positive, angle, int_in) -> None:
                     help="closed-loop: PD position gains [N m/rad] (default: the thesis')")
     sp.add_argument("--kd", type=nonneg, nargs="+", metavar="K",
                     help="closed-loop: PD velocity gains [N m s/rad]")
-    sp.add_argument("--tau-max", type=nonneg, default=0.0, metavar="NM",
+    sp.add_argument("--tau-max", type=nonneg, default=None, metavar="NM",
                     help="closed-loop: torque saturation [N m] (0: none)")
-    sp.add_argument("--quantum", type=nonneg, default=0.0, metavar="RAD",
+    sp.add_argument("--quantum", type=nonneg, default=None, metavar="RAD",
                     help="closed-loop: encoder resolution [rad] (0: exact)")
 
 
@@ -85,6 +85,22 @@ def run(args, robot, ff_given: dict, input_error, sim=None) -> int:
         if extra:
             raise input_error(f"{', '.join(extra)}: do not apply to --kind plant (its input is "
                               "the joint torque)")
+    # options of another kind: refused with the reason, not ignored
+    loop_only = [o for o, v in (("--kp", args.kp), ("--kd", args.kd),
+                                ("--tau-max", args.tau_max), ("--quantum", args.quantum))
+                 if v is not None]
+    if args.kind == "plant":
+        extra = loop_only + (["--model"] if args.model is not None else [])
+        if extra:
+            raise input_error(f"{', '.join(extra)}: do not apply to --kind plant (it is the "
+                              "plant alone: no feedforward model, no PD loop, no saturation "
+                              "or encoder; its input is the joint torque)")
+    if args.kind == "feedforward" and loop_only:
+        raise input_error(f"{', '.join(loop_only)}: apply to --kind closed-loop only (the "
+                          "feedforward FMU has no PD loop, saturation or encoder)")
+    if args.theta_star is not None and args.model != "modal":
+        raise input_error("--theta-star: applies to --model modal (the configuration the "
+                          "modes are frozen at)")
     if builtin and args.kind == "plant":
         raise input_error("--builtin-manoeuvre: applies to --kind feedforward and closed-loop "
                           "(the plant's input is the joint torque)")
@@ -103,7 +119,11 @@ def run(args, robot, ff_given: dict, input_error, sim=None) -> int:
     if args.out is None or not str(args.out).endswith(".fmu"):
         raise input_error(f"--out {args.out}: the file name must end in .fmu")
     out = check_dest(args.out, "--out", "file")
+    if not out.parent.is_dir():
+        raise input_error(f"--out {args.out}: the folder {out.parent} does not exist "
+                          "(create it first)")
     ff = args.ff or "modified-tip"
+    model = args.model or "full"
     Ts = args.Ts if args.Ts is not None else (2e-3 if spatial else 1e-3)
     if not (1e-7 <= Ts <= 1.0):
         raise input_error(f"--Ts {Ts:g}: a period must be between 1e-7 and 1 s")
@@ -111,7 +131,7 @@ def run(args, robot, ff_given: dict, input_error, sim=None) -> int:
     if args.kind != "plant":
         from modelgen.native import feedforward as ffreg
         try:
-            params = ffreg.resolve(ff, ff_given, args.model)
+            params = ffreg.resolve(ff, ff_given, model)
         except ValueError as e:
             raise input_error(str(e)) from None
     theta0, stop, man = args.theta0, None, None
@@ -132,10 +152,10 @@ def run(args, robot, ff_given: dict, input_error, sim=None) -> int:
             kpv, kdv = sim.gains(robot, sim.Settings(kp=kp, kd=kd))
             kp, kd = list(kpv), list(kdv)
     try:
-        info = fmu.build(robot, args.kind, out, args.fmi, ff=ff, model=args.model,
+        info = fmu.build(robot, args.kind, out, args.fmi, ff=ff, model=model,
                          params=params, theta0=theta0, theta_star=args.theta_star, Ts=Ts,
-                         nsub=args.nsub, kp=kp, kd=kd, tau_max=args.tau_max,
-                         quantum=args.quantum, stop=stop, manoeuvre=man)
+                         nsub=args.nsub, kp=kp, kd=kd, tau_max=args.tau_max or 0.0,
+                         quantum=args.quantum or 0.0, stop=stop, manoeuvre=man)
     except fmu.FMUError as e:
         raise input_error(str(e)) from None
     nv = len(info["variables"])

@@ -66,12 +66,17 @@ def functions(model) -> tuple[ca.Function, ca.Function]:
 
 
 def check_target(path) -> Path:
-    """The output file, validated before any work: ValueError naming --casadi."""
+    """The output file, validated before any work (both files it names: FILE and the
+    implicit form beside it): ValueError naming --casadi."""
     p = Path(path)
     if not str(path).strip():
         raise ValueError("--casadi: an empty file name")
     if p.exists() and p.is_dir():
         raise ValueError(f"--casadi {path}: is a folder; give a file name")
+    imp = implicit_path(p)
+    if imp.exists() and imp.is_dir():
+        raise ValueError(f"--casadi {path}: the implicit form's file {imp} is a folder; "
+                         "remove it or give another file name")
     parent = p.parent if str(p.parent) else Path(".")
     if not parent.is_dir():
         raise ValueError(f"--casadi {path}: the folder {parent} does not exist")
@@ -80,24 +85,42 @@ def check_target(path) -> Path:
     return p
 
 
-def _save(fn: ca.Function, dest: Path):
-    """Function.save into a temporary file beside dest, then renamed: never half written."""
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _save(fn: ca.Function, dest: Path) -> str:
+    """Function.save into a temporary file beside dest (mode as an ordinary new file's:
+    0666 less the umask); the caller renames it into place."""
     fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", dir=dest.parent)
     os.close(fd)
     try:
         fn.save(tmp)
-        os.replace(tmp, dest)
+        os.chmod(tmp, 0o666 & ~_umask())
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    return tmp
 
 
 def export(model, path) -> list[Path]:
+    """Both files saved to temporary files first, then renamed into place: a failure in
+    either leaves neither target written."""
     dest = check_target(path)
     ode, dae = functions(model)
     out = [dest, implicit_path(dest)]
-    _save(ode, out[0])
-    _save(dae, out[1])
+    tmps = []
+    try:
+        for fn, p in zip((ode, dae), out):
+            tmps.append(_save(fn, p))
+        for tmp, p in zip(tmps, out):
+            os.replace(tmp, p)
+    except BaseException:
+        for tmp in tmps:
+            Path(tmp).unlink(missing_ok=True)
+        raise
     return out
 
 

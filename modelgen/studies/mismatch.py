@@ -31,7 +31,7 @@ nominal run, bit for bit.
 from __future__ import annotations
 
 from dataclasses import replace
-from modelgen.description.spec import PLAUSIBLE, Robot, load
+from modelgen.description.spec import PLAUSIBLE, Robot, bundled, load
 
 # ranges of the factors (a slip of units is refused, not simulated)
 PAYLOAD_RANGE = PLAUSIBLE["mass"][:2]          # kg, the description's own mass range
@@ -70,6 +70,12 @@ def payload_part(robot: Robot) -> str | None:
 def _base(robot: Robot, description) -> Robot:
     if description is None:
         return robot
+    if not isinstance(description, Robot):
+        from modelgen.description import formats
+        if formats.find(description).model != "planar":
+            raise MismatchError(f"--plant {description}: a rigid URDF arm; the plant must be a "
+                                "planar TOML description of the same robot (a bundled one: "
+                                f"{', '.join(bundled())}, or a .toml file)")
     plant = description if isinstance(description, Robot) else load(description)
     if plant.n_joints != robot.n_joints:
         raise MismatchError(f"--plant {description}: the plant has {plant.n_joints} joints, "

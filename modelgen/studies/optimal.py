@@ -38,7 +38,12 @@ sets how closely the result agrees with the full-horizon optimum (docs/optimal.m
 """
 from __future__ import annotations
 
+import contextlib
+import io
 import math
+import signal
+import sys
+import threading
 import time
 from dataclasses import dataclass, field
 
@@ -47,6 +52,7 @@ import numpy as np
 E_REF = 1e-3               # scale of the tip error in J (unit of the output)
 MAX_INTERVALS = 60_000     # per NLP (~40 variables per interval and joint on thesis-3dof)
 MAX_HORIZON = 2_000_000    # intervals over the whole horizon (in receding-horizon windows)
+MAX_WINDOWS = 1000         # NLPs per horizon (the automatic plan needs at most this many)
 AUTO_FULL = 4000           # automatic: one NLP up to this many intervals, else windows
 AUTO_WINDOW = 3000         # automatic window: this many intervals (at least 3 overlaps)
 MAX_ITER = 200             # IPOPT iterations (the bundled manoeuvres need 3 to 5)
@@ -394,6 +400,39 @@ def _w0(pc: _Pieces, guess: dict, k0: int, Ni: int) -> np.ndarray:
     return w0
 
 
+@contextlib.contextmanager
+def _interruptible():
+    """Around one IPOPT call: a Ctrl-C (SIGINT) lands in CasADi's interrupt check, which
+    makes IPOPT stop with NonIpopt_Exception_Thrown and print a warning; this turns that
+    into KeyboardInterrupt (an interrupt, never a solver failure). In the main thread a
+    flag-setting handler (chained to the one installed, which still runs) records the
+    signal, and CasADi's warning is held back (written out if there was no interrupt).
+    In other threads no handler can be set; CasADi's check does not fire there either."""
+    hit = {"sigint": False, "warning": ""}
+    old = (signal.getsignal(signal.SIGINT)
+           if threading.current_thread() is threading.main_thread() else None)
+    if not callable(old):            # not the main thread, or SIGINT ignored / default
+        yield hit
+        return
+
+    def handler(signum, frame):
+        hit["sigint"] = True
+        old(signum, frame)
+        raise KeyboardInterrupt      # the installed handler did not raise: stop IPOPT
+
+    signal.signal(signal.SIGINT, handler)
+    err, sys.stderr = sys.stderr, io.StringIO()
+    try:
+        yield hit
+    finally:
+        hit["warning"], sys.stderr = sys.stderr.getvalue(), err
+        signal.signal(signal.SIGINT, old)
+        if hit["warning"] and not hit["sigint"]:
+            err.write(hit["warning"])
+    if hit["sigint"]:
+        raise KeyboardInterrupt
+
+
 def _solve_nlp(nlp: _NLP, p_d: np.ndarray, x_init: np.ndarray, u_prev: np.ndarray,
                w_rate: float, w0: np.ndarray) -> dict:
     """One IPOPT solve: desired tip p_d at the Ni + 1 samples (the first one is not
@@ -402,11 +441,14 @@ def _solve_nlp(nlp: _NLP, p_d: np.ndarray, x_init: np.ndarray, u_prev: np.ndarra
     pc, Ni = nlp.pc, nlp.Ni
     par = np.concatenate([x_init, u_prev, [w_rate], np.asarray(p_d[1:Ni + 1], float).ravel()])
     t0 = time.perf_counter()
-    r = nlp.solver(x0=w0.ravel(order="F"), p=par, lbg=0, ubg=0)
+    with _interruptible() as hit:
+        r = nlp.solver(x0=w0.ravel(order="F"), p=par, lbg=0, ubg=0)
     dt = time.perf_counter() - t0
     st = nlp.solver.stats()
     it = st.get("iterations", {})
     status = str(st.get("return_status", "unknown"))
+    if status == "NonIpopt_Exception_Thrown" and "KeyboardInterrupt" in hit.get("warning", ""):
+        raise KeyboardInterrupt
     W = np.array(r["x"]).reshape((pc.nw, Ni), order="F")
     return {"W": W, "status": status, "solve_s": dt,
             "success": bool(st.get("success", False)) and status == "Solve_Succeeded",
@@ -443,6 +485,12 @@ def plan(Ni: int, Ts: float, window: float = 0.0, overlap: float | None = None):
     if L > MAX_INTERVALS:
         raise ValueError(f"--window {L * Ts:g} s: {L} collocation intervals per NLP (at most "
                          f"{MAX_INTERVALS}); use a shorter --window")
+    count = 1 + -(-(Ni - L) // (L - O))           # windows: each one commits L - O
+    if count > MAX_WINDOWS:
+        raise ValueError(f"--window {L * Ts:g} s with --overlap {O * Ts:g} s commits "
+                         f"{(L - O) * Ts:g} s per NLP: {count} NLPs over the {Ni * Ts:g} s "
+                         f"horizon (at most {MAX_WINDOWS}); use a longer --window or a "
+                         "shorter --overlap")
     return L, O
 
 
@@ -625,6 +673,8 @@ def run(robot, traj, theta0, s, values: dict, kp, kd, rt=None, plant=None):
     window, overlap = values.get("window", 0.0), values.get("overlap", OVERLAP)
     L, O = plan(Kn - 1, Ts, window, overlap)      # refused here, before anything is built
     rt = rt or Runtime(robot)          # compiled (or a build error) before the long solve
+    from modelgen.studies.simulate import plant_build_s
+    plant_build = plant_build_s(rt, plant)         # so is the plant's; not in the wall time
     guess = rigid_guess(robot, ext.p, theta0, Ts)
     if n_pre:
         guess["theta"][:n_pre] = theta0
@@ -680,5 +730,6 @@ def run(robot, traj, theta0, s, values: dict, kp, kd, rt=None, plant=None):
     extra = {"optimal": info, "lines": lines}
     if plant is not None:
         extra["plant"] = plant
+        extra["plant_build_s"] = plant_build
     return Result(robot, s, ext, np.asarray(theta0, float), out, ffm, clm, wall, values,
                   extra)

@@ -176,6 +176,7 @@ def run(robot: Robot, manoeuvre: str, s: Settings, rt: Runtime | None = None) ->
             robot, traj.p[-1], branch=branch, guess=theta0)
         ts = np.asarray(ts, float)
     rt = rt or Runtime(robot)
+    plant_build = plant_build_s(rt, plant)     # not part of the simulation's wall time
     t0 = time.perf_counter()
     out = rt.simulate((traj.p, traj.pd, traj.pdd), ff=kind, theta0=theta0, params=values,
                       Ts=s.Ts, Kp=kp, Kd=kd, tau_max=s.tau_max, quantum=s.quantum,
@@ -184,7 +185,18 @@ def run(robot: Robot, manoeuvre: str, s: Settings, rt: Runtime | None = None) ->
     ffm = metrics(traj.t, traj.p, out["p_ff"], out["tau_ff"])
     clm = metrics(traj.t, traj.p, out["p_tip"], out["tau"])
     return Result(robot, s, traj, theta0, out, ffm, clm, wall, values,
-                  extra={} if plant is None else {"plant": plant})
+                  extra={} if plant is None else {"plant": plant,
+                                                  "plant_build_s": plant_build})
+
+
+def plant_build_s(rt, plant) -> float:
+    """Build (or find in the cache) the mismatched plant's library before the timed
+    simulation; the seconds it took (0 without a plant)."""
+    if plant is None:
+        return 0.0
+    t0 = time.perf_counter()
+    rt.plant_model(plant)
+    return time.perf_counter() - t0
 
 
 def _plant(robot: Robot, s: Settings) -> Robot | None:
@@ -313,7 +325,10 @@ def table(res: Result) -> str:
     lines.append("L2 = sqrt(integral of e^2 dt) over the manoeuvre, RMS = L2 / sqrt(T); "
                  "final = error at the last sample")
     lines.append(f"wall time of the C simulation: {res.wall_s * 1e3:.1f} ms "
-                 f"({len(res.traj.t)} controller ticks)")
+                 f"({len(res.traj.t)} controller ticks)"
+                 + (f"; the plant's library built separately in "
+                    f"{res.extra['plant_build_s'] * 1e3:.1f} ms (cached after the first run)"
+                    if "plant_build_s" in res.extra else ""))
     return "\n".join(lines)
 
 
@@ -335,6 +350,8 @@ def as_json(res: Result) -> dict:
             "theta0": res.theta0.tolist(), "feedforward": pack(res.ff_metrics),
             "closed_loop": pack(res.cl_metrics), "wall_s": res.wall_s,
             "samples": int(len(res.traj.t))} | (
+                {"plant_build_s": res.extra["plant_build_s"]}
+                if "plant_build_s" in res.extra else {}) | (
                 {"optimal": res.extra["optimal"]} if "optimal" in res.extra else {})
 
 
