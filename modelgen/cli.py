@@ -256,11 +256,10 @@ def cmd_modes(args) -> int:
 
 
 def cmd_derive(args) -> int:
-    from modelgen.emit.folder import check_dest
     from modelgen.studies import report_spatial
     from modelgen.studies.report import render
     from modelgen.studies.output import write_text
-    out = check_dest(args.out, "--out", "file") if args.out is not None else None
+    out = _check_out(args.out, "file") if args.out is not None else None
     r = _robot(args)
     text = report_spatial.render(r, args.format) if _is_arm(r) else render(r, args.format)
     if out:
@@ -317,8 +316,7 @@ def _simulate_arm(args, r) -> int:
         raise InputError(f"--mass-scale: factors must be > 0, got {ms}")
     out = None
     if args.out is not None:
-        from modelgen.emit.folder import check_dest
-        out = check_dest(args.out)
+        out = _check_out(args.out)
     loops = ("ct", "rfed", "fed") if args.loop == "all" else (args.loop,)
     try:
         res = control.compare(r, loops, trajectory_name=args.trajectory,
@@ -389,8 +387,7 @@ def cmd_simulate(args) -> int:
     st.resolved()                        # parameters checked before anything is built
     out = None
     if args.out is not None:
-        from modelgen.emit.folder import check_dest
-        out = check_dest(args.out)
+        out = _check_out(args.out)
     try:
         res = run(r, args.manoeuvre, st)
     except RuntimeError as e:        # a C runtime status
@@ -469,9 +466,15 @@ def cmd_stability(args) -> int:
     return 0
 
 
-def _check_out(path):
+def _check_out(path, kind: str = "folder", option: str = "--out"):
+    """A study's output (folder or file), checked before any work: as check_dest, and its
+    parent folder must exist (like export and fmu; only `generate` creates a chain)."""
     from modelgen.emit.folder import check_dest
-    return check_dest(path)
+    p = check_dest(path, option, kind)
+    if not p.parent.is_dir():
+        raise InputError(f"{option} {path}: the folder {p.parent} does not exist "
+                         "(create it first)")
+    return p
 
 
 def _progress(what: str):
@@ -527,7 +530,8 @@ def cmd_sweep(args) -> int:
 def cmd_tune(args) -> int:
     import os
 
-    from modelgen.studies import tune
+    from modelgen.studies import sweep, tune
+    sweep.check_workers(args.scheduler, args.workers)
     r = _robot(args, urdf_ok=False)
     N = r.n_joints
     fixed = {k: v for k, v in (("kp", _vector(args.kp, N, "--kp", "position gains")),

@@ -309,3 +309,172 @@ def test_progress_reports_points_and_rate():
     assert lines[0].startswith("  sweep [") and "4/20 points" in lines[0]
     assert "20/20 points" in lines[-1] and "/s" in lines[-1]
     assert len(lines) <= 11
+
+
+# ------------------------------------------------------------------ hostile inputs (review 2026-12-15)
+
+RIGID = BASE + "ff = 'rigid'\n[dims.kp_scale]\nvalues = [1.0, 2.0, 3.0, 4.0]\n"
+
+
+@pytest.mark.parametrize("cause", ["plain", "chained"])
+def test_an_interrupted_point_is_never_a_row_and_the_rerun_runs_it(monkeypatch, tmp_path,
+                                                                   capsys, cause):
+    """Ctrl-C inside a point (a KeyboardInterrupt, or a solver error it caused) stops the
+    sweep with exit 130; the interrupted chunk is not written, so a rerun runs it."""
+    from modelgen.studies import simulate
+    spec = _spec(tmp_path, RIGID)
+    out = tmp_path / "out"
+    real, calls = simulate.run, []
+
+    def interrupted(*a, **k):
+        calls.append(1)
+        if len(calls) == 3:                       # the first point of chunk 1
+            if cause == "plain":
+                raise KeyboardInterrupt
+            try:
+                raise KeyboardInterrupt
+            except KeyboardInterrupt:
+                raise RuntimeError("IPOPT returned NonIpopt_Exception_Thrown") from None
+        return real(*a, **k)
+    monkeypatch.setattr(simulate, "run", interrupted)
+    assert main(["sweep", str(spec), "--out", str(out), "--workers", "0", "--quiet"]) == 130
+    assert capsys.readouterr().err.strip().splitlines()[-1] == "modelgen: interrupted"
+    assert sorted(p.name for p in (out / "data").glob("*.parquet")) == ["chunk-000000.parquet"]
+    monkeypatch.setattr(simulate, "run", real)
+    o = sweep.sweep(spec, out, workers=0, progress=False, plots=False)
+    assert o.ran_points == 2 and o.counts == {"ok": 4}
+
+
+def test_interrupt_detection_follows_the_cause_chain():
+    try:
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as k:
+            raise ValueError("wrapped") from k
+    except ValueError as e:
+        assert sweep._interrupted(e)
+    assert not sweep._interrupted(RuntimeError("IPOPT returned Infeasible_Problem_Detected"))
+
+
+def _server(reply: bytes):
+    """A TCP server on a free port that answers every connection with `reply` and
+    closes it (an HTTP server, not Dask)."""
+    import socket
+    import threading
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(4)
+
+    def serve():
+        while True:
+            try:
+                c, _ = srv.accept()
+            except OSError:
+                return
+            try:
+                c.sendall(reply)
+            except OSError:
+                pass
+            c.close()
+    threading.Thread(target=serve, daemon=True).start()
+    return srv
+
+
+def _free_port():
+    import socket
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()                                    # nothing listens there now: refused
+    return port
+
+
+def test_a_bad_scheduler_address_exits_2_naming_the_option_and_writes_nothing(tmp_path,
+                                                                              capsys):
+    pytest.importorskip("distributed")
+    spec = _spec(tmp_path, RIGID)
+    out = tmp_path / "out"
+    http = _server(b"HTTP/1.0 200 OK\r\nContent-Length: 1000000000\r\n\r\n" + b"x" * 4096)
+    try:
+        cases = [("bogus", "expected a Dask scheduler address"),
+                 ("tcp://127.0.0.1", "expected a Dask scheduler address"),
+                 ("udp://127.0.0.1:8786", "expected a Dask scheduler address"),
+                 (f"tcp://127.0.0.1:{_free_port()}", "cannot connect"),
+                 (f"tcp://127.0.0.1:{http.getsockname()[1]}", "not a Dask scheduler")]
+        for address, why in cases:
+            assert main(["sweep", str(spec), "--out", str(out), "--scheduler", address]) == 2
+            err = capsys.readouterr().err
+            assert f"--scheduler {address}: " in err and why in err, err
+            assert "Traceback" not in err and "[" not in err      # no progress bar
+            assert not out.exists()
+    finally:
+        http.close()
+    assert main(["sweep", str(spec), "--out", str(out), "--scheduler", "tcp://127.0.0.1:1",
+                 "--workers", "2"]) == 2
+    assert "--workers 2: sizes the embedded cluster" in capsys.readouterr().err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("where, why", [("", "empty path"),
+                                        ("missing/x", "does not exist")])
+def test_out_needs_an_existing_parent_and_a_name(tmp_path, capsys, where, why):
+    spec = _spec(tmp_path, RIGID)
+    out = str(tmp_path / where) if where else ""
+    assert main(["sweep", str(spec), "--out", out, "--workers", "0"]) == 2
+    assert why in capsys.readouterr().err
+    assert not (tmp_path / "missing").exists() and sorted(os.listdir(tmp_path)) == ["spec.toml"]
+
+
+def test_a_window_not_longer_than_the_overlap_is_refused_from_the_spec(tmp_path, capsys):
+    spec = _spec(tmp_path, BASE + "ff = 'optimal'\n[dims.window]\nvalues = [0.5, 2.0]\n")
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec), "--out", str(out), "--workers", "0"]) == 2
+    err = capsys.readouterr().err
+    assert ": dims.window: " in err and "not longer than overlap 1 s" in err
+    assert not out.exists()
+    ok = sweep_spec.load(_spec(tmp_path, BASE + "ff = 'optimal'\nwindow = 2.0\n"
+                               "[dims.overlap]\nvalues = [0.5, 1.0]\n", "ok.toml"))
+    assert ok.n_points == 2
+
+
+def test_every_sweep_key_is_documented():
+    text = (Path(__file__).resolve().parents[1] / "docs" / "sweeps.md").read_text()
+    for k in sweep_spec._SWEEP:
+        assert f"{k} = " in text, k
+
+
+def test_a_large_design_is_made_chunk_by_chunk(tmp_path, capsys):
+    """A million random points: a chunk's points are made on their own (the same as
+    from the whole design), nothing is drawn up front; more points are refused."""
+    text = BASE.replace("design = \"grid\"", "design = \"random\"\nsamples = {n}") + \
+        "[dims.mu]\nrange = [0.5, 0.9]\n"
+    small = sweep_spec.load(_spec(tmp_path, text.format(n=9), "s.toml"))
+    whole = sweep_spec.points(small)
+    for k in range(small.n_chunks):
+        assert sweep_spec.chunk_points(small, k) == whole[2 * k:2 * k + 2]
+    big = sweep_spec.load(_spec(tmp_path, text.format(n=sweep_spec.MAX_POINTS), "b.toml"))
+    last = sweep_spec.chunk_points(big, big.n_chunks - 1)
+    i = sweep_spec.MAX_POINTS - 1
+    rng = np.random.default_rng(sweep_spec.point_seed(3, i))
+    assert [p["point"] for p in last] == [i - 1, i]
+    assert last[-1]["mu"] == 0.5 + rng.random() * (0.9 - 0.5)
+    # lhs: the same stratification chunk by chunk as whole
+    lhs = sweep_spec.load(_spec(tmp_path, text.format(n=7).replace("random", "lhs"), "l.toml"))
+    assert sweep_spec.points(lhs) == [p for k in range(4) for p in sweep_spec.chunk_points(lhs, k)]
+    over = _spec(tmp_path, text.format(n=sweep_spec.MAX_POINTS + 1), "o.toml")
+    assert main(["sweep", str(over), "--out", str(tmp_path / "o"), "--workers", "0"]) == 2
+    assert "sweep.samples" in capsys.readouterr().err
+
+
+def test_the_embedded_cluster_workers_ignore_ctrl_c():
+    """Worker processes start with SIGINT ignored, so a Ctrl-C reaches the driver alone
+    (which closes the cluster): one line, no worker tracebacks."""
+    import signal
+    import subprocess
+    import sys
+    with sweep._quiet_sigint():
+        got = subprocess.run([sys.executable, "-c", "import signal; print(signal.getsignal("
+                              "signal.SIGINT) is signal.SIG_IGN)"], capture_output=True,
+                             text=True).stdout.strip()
+    assert got == "True"
+    assert signal.getsignal(signal.SIGINT) is not signal.SIG_IGN      # restored here

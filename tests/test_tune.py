@@ -93,3 +93,40 @@ def test_bad_options_exit_2(capsys, args, why):
     rc = main(["tune", "thesis-3dof", "--manoeuvre", "line", "--workers", "0", *args])
     assert rc == 2
     assert why in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ hostile inputs (review 2026-12-15)
+
+@pytest.mark.parametrize("args, why", [
+    (["--ff", "optimal"], "no search ranges"),
+    (["--ff", "optimal", "--params", "rate_weight"], "--params rate_weight: tune has no "
+                                                     "search range"),
+    (["--ff", "optimal", "--params", "preview"], "--params preview: tune has no search"),
+    (["--params", "mu", "--bounds", "mu=0.3:0.5", "mu=0.6:0.9"], "a second range for mu"),
+    (["--scheduler", "tcp://127.0.0.1:1", "--workers", "2"], "--workers 2: sizes the "
+                                                             "embedded cluster"),
+])
+def test_hostile_options_exit_2_without_a_traceback(capsys, args, why):
+    rc = main(["tune", "thesis-3dof", "--manoeuvre", "line", *args])
+    err = capsys.readouterr().err
+    assert rc == 2 and why in err and "Traceback" not in err, err
+
+
+def test_defaults_outside_the_bounds_are_run_as_a_valid_reference(capsys):
+    """--bounds excluding the default: the defaults' own run (trial -1) is a valid run,
+    not refused for its seed."""
+    d = _run(capsys, "--params", "mu", "--bounds", "mu=0.1:0.2", "--trials", "1")
+    assert d["default"]["trial"] == -1 and d["default"]["values"] == {"mu": 0.75}
+    assert "seed" not in (d["default"]["message"] or "")
+    assert d["default"]["status"] == "ok"
+
+
+def test_an_angle_output_reports_rad_units(capsys):
+    r = dspec.load("single-link")
+    assert tune.unit(r) == "rad" and tune.unit(dspec.load("thesis-3dof")) == "m"
+    rc = main(["tune", "single-link", "--manoeuvre", "single-link-slew", "--workers", "0",
+               "--params", "lambda_", "--trials", "1"])
+    out = capsys.readouterr().out
+    assert rc == 0
+    assert "rad s^1/2" in out and "m s^1/2" not in out and "(x, y)" not in out
+    assert "closed-loop L_inf tip [rad]" in out

@@ -197,6 +197,8 @@ def run_point(p: dict, lay: Layout) -> dict:
     except KeyboardInterrupt:
         raise
     except Exception as e:          # every failure is a row, never a crashed sweep
+        if _interrupted(e):         # ... except an interrupt: never a row, never skipped
+            raise KeyboardInterrupt from e
         status = _status(e)
         message = f"{type(e).__name__}: {e}" if status == "error" else str(e)
         if status == "error":
@@ -204,6 +206,23 @@ def run_point(p: dict, lay: Layout) -> dict:
     row["status"], row["message"] = status, message
     row["wall_s"] = time.perf_counter() - t0
     return row
+
+
+def _interrupted(e: BaseException) -> bool:
+    """An error caused by a Ctrl-C (a KeyboardInterrupt anywhere in its cause/context
+    chain, or a solver that reports it was interrupted): the point did not fail, it was
+    stopped, so it must not be written as a row (a rerun runs it again)."""
+    seen = set()
+    while e is not None and id(e) not in seen:
+        seen.add(id(e))
+        if isinstance(e, KeyboardInterrupt):
+            return True
+        text = str(e)
+        if "KeyboardInterrupt" in text or "NonIpopt_Exception_Thrown" in text and \
+                "nterrupt" in text:
+            return True
+        e = e.__cause__ or e.__context__
+    return False
 
 
 def _adopt_digest(digest: str) -> None:
@@ -278,6 +297,19 @@ def read(out) -> "object":
 
 
 MANIFEST = "sweep.json"
+
+
+def check_out(out) -> Path:
+    """--out: a non-empty path whose parent folder exists (DIR itself is made, never the
+    folders above it)."""
+    if not str(out).strip():
+        raise SweepSpecError("--out", "", "an empty path: give the sweep's folder")
+    out = Path(out)
+    parent = out.absolute().parent
+    if not parent.is_dir():
+        raise SweepSpecError(out, "--out", f"the parent folder {parent} does not exist "
+                             "(create it first)")
+    return out
 
 
 def prepare_out(out: Path, spec: Spec, force: bool = False) -> list[int]:
@@ -368,20 +400,117 @@ class Progress:
 
 # ------------------------------------------------------------------ the cluster
 
+SCHEMES = ("tcp", "tls", "ws", "wss")
+CONNECT_S = 5.0             # the whole check of a --scheduler address, at most (s)
+
+
+def _scheduler_error(address, message):
+    return SweepSpecError(f"--scheduler {address}", "", message)
+
+
+def check_scheduler(address: str, timeout: float = CONNECT_S) -> str:
+    """The address of a reachable Dask scheduler, or SweepSpecError naming the option:
+    the form first (SCHEME://HOST:PORT or HOST:PORT), then a plain TCP connection (a
+    refused port fails at once), then Dask's handshake and an `identity` request that
+    must answer as a scheduler (an HTTP server or anything else on the port is refused,
+    not read as a message). Every step is bounded by `timeout` seconds in all."""
+    import asyncio
+    import socket
+    text = address.strip() if isinstance(address, str) else ""
+    scheme, sep, rest = text.rpartition("://")
+    scheme = scheme if sep else "tcp"
+    host, _, port = rest.rpartition(":")
+    host = host.strip("[]")
+    if scheme not in SCHEMES or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise _scheduler_error(address, "expected a Dask scheduler address "
+                               "SCHEME://HOST:PORT (scheme tcp, tls, ws or wss), e.g. "
+                               "tcp://10.0.0.5:8786")
+    full = f"{scheme}://{rest}"
+    t_end = time.monotonic() + timeout
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout).close()
+    except socket.gaierror as e:
+        raise _scheduler_error(address, f"unknown host {host!r} ({e.strerror})") from None
+    except OSError as e:
+        raise _scheduler_error(address, f"cannot connect: "
+                               f"{e.strerror or type(e).__name__ or e}") from None
+    if scheme != "tcp":
+        return full                 # TLS/websocket: the Client's own handshake decides
+
+    async def probe():
+        from distributed.comm import connect
+        comm = await connect(full, timeout=max(0.5, t_end - time.monotonic()))
+        try:
+            await comm.write({"op": "identity", "reply": True})
+            return await comm.read()
+        finally:
+            comm.abort()
+
+    try:
+        ident = asyncio.run(asyncio.wait_for(probe(), max(0.5, t_end - time.monotonic())))
+    except (asyncio.TimeoutError, TimeoutError):
+        raise _scheduler_error(address, f"no Dask answer within {timeout:g} s (is a Dask "
+                               "scheduler listening there?)") from None
+    except Exception as e:          # a foreign protocol: garbage frames, a closed stream
+        raise _scheduler_error(address, "not a Dask scheduler (the handshake failed: "
+                               f"{type(e).__name__})") from None
+    if not (isinstance(ident, dict) and ident.get("type") == "Scheduler"):
+        kind = ident.get("type") if isinstance(ident, dict) else type(ident).__name__
+        raise _scheduler_error(address, f"answers as {kind!r}, not as a Dask scheduler")
+    return full
+
+
+def _quiet_sigint():
+    """A context in which SIGINT is ignored (main thread only): the embedded cluster's
+    worker processes start inside it and inherit the ignore, so a Ctrl-C at the terminal
+    stops the driver alone, which closes the cluster (one line, no worker tracebacks)."""
+    import contextlib
+    import signal
+    import threading
+
+    @contextlib.contextmanager
+    def ctx():
+        if threading.current_thread() is not threading.main_thread():
+            yield
+            return
+        old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            yield
+        finally:
+            signal.signal(signal.SIGINT, old)
+    return ctx()
+
+
 def _client(scheduler: str | None, workers: int):
-    """A distributed Client: to `scheduler`, or to an embedded LocalCluster of `workers`
-    processes with one thread each. Returns (client, cluster or None)."""
+    """A distributed Client: to `scheduler` (checked first, check_scheduler), or to an
+    embedded LocalCluster of `workers` processes with one thread each. Returns (client,
+    cluster or None)."""
     import logging
 
     from distributed import Client, LocalCluster
     if scheduler:
+        address = check_scheduler(scheduler)
         try:
-            return Client(scheduler, timeout="20s"), None
-        except (OSError, TimeoutError) as e:
-            raise SweepSpecError(scheduler, "--scheduler", f"cannot connect: {e}") from None
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           dashboard_address=":0", silence_logs=logging.ERROR)
+            return Client(address, timeout=f"{CONNECT_S:g}s"), None
+        except Exception as e:      # OSError, TimeoutError, a protocol error
+            raise _scheduler_error(scheduler, f"cannot connect: {type(e).__name__}: "
+                                   f"{e}") from None
+    for name in ("distributed", "tornado", "asyncio"):
+        logging.getLogger(name).setLevel(logging.CRITICAL)
+    with _quiet_sigint():
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=":0", silence_logs=logging.CRITICAL)
     return Client(cluster), cluster
+
+
+def check_workers(scheduler, workers) -> None:
+    """--workers sizes the embedded cluster: refused beside --scheduler."""
+    if workers is not None and workers < 0:
+        raise SweepSpecError("--workers", "", f"{workers}: must be >= 0")
+    if scheduler is not None and workers is not None:
+        raise SweepSpecError(f"--workers {workers}", "", "sizes the embedded cluster; "
+                             "with --scheduler the scheduler's own workers run the tasks "
+                             "(give one of the two)")
 
 
 def prebuild(spec: Spec) -> None:
@@ -402,40 +531,52 @@ def prebuild(spec: Spec) -> None:
                     rt.plant_model(plant)
 
 
-def execute(spec: Spec, out: Path, chunks: list[int], pts: list[dict], lay: Layout,
-            scheduler=None, workers: int = 2, progress: Progress | None = None) -> int:
-    """Run the given chunks and write each as it finishes; returns the rows written."""
-    groups = {k: pts[k * spec.chunk:(k + 1) * spec.chunk] for k in chunks}
+IN_FLIGHT = 4               # tasks queued per worker at a time (the rest made later)
+
+
+def execute(spec: Spec, out: Path, chunks: list[int], lay: Layout, client=None,
+            progress: Progress | None = None) -> int:
+    """Run the given chunks (in this process when client is None) and write each as it
+    finishes; returns the rows written. A chunk's points are made when it is submitted
+    (sweep_spec.chunk_points), so a large design is never held in memory whole."""
     written = 0
-    if not scheduler and workers == 0:
+    if client is None:
         for k in chunks:
-            _, rows = run_chunk(k, groups[k], lay)
+            _, rows = run_chunk(k, sweep_spec.chunk_points(spec, k), lay)
             write_chunk(out, k, rows, lay)
             written += len(rows)
             if progress:
                 progress.add(len(rows))
         return written
     from distributed import as_completed
-    client, cluster = _client(scheduler, workers)
+    tag = spec.digest()[:12]
     try:
-        tag = spec.digest()[:12]
-        futures = [client.submit(run_chunk, k, groups[k], lay, key=f"modelgen-sweep-{tag}-{k:06d}",
-                                 pure=False, retries=2) for k in chunks]
-        for fut in as_completed(futures):
-            try:
-                k, rows = fut.result()
-            except Exception as e:     # KilledWorker, a lost scheduler, a failed task
-                raise RuntimeError(f"a chunk failed on the cluster: {type(e).__name__}: "
-                                   f"{e}") from e
-            write_chunk(out, k, rows, lay)
-            written += len(rows)
-            fut.release()
-            if progress:
-                progress.add(len(rows))
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        n_workers = max(1, len(client.scheduler_info().get("workers", {})))
+    except Exception:
+        n_workers = 1
+    todo = iter(chunks)
+
+    def submit(k):
+        return client.submit(run_chunk, k, sweep_spec.chunk_points(spec, k), lay,
+                             key=f"modelgen-sweep-{tag}-{k:06d}", pure=False, retries=2)
+
+    import itertools
+    first = [submit(k) for k in itertools.islice(todo, IN_FLIGHT * n_workers)]
+    queue = as_completed(first)
+    for fut in queue:
+        try:
+            k, rows = fut.result()
+        except Exception as e:     # KilledWorker, a lost scheduler, a failed task
+            raise RuntimeError(f"a chunk failed on the cluster: {type(e).__name__}: "
+                               f"{e}") from e
+        write_chunk(out, k, rows, lay)
+        written += len(rows)
+        fut.release()
+        nxt = next(todo, None)
+        if nxt is not None:
+            queue.add(submit(nxt))
+        if progress:
+            progress.add(len(rows))
     return written
 
 
@@ -454,29 +595,41 @@ class Outcome:
 
 
 def sweep(spec_path, out, scheduler=None, workers=None, progress=True, plots=True) -> Outcome:
-    """The whole command: check, run what is missing, plot."""
-    if workers is not None and workers < 0:
-        raise SweepSpecError("--workers", "", f"{workers}: must be >= 0")
+    """The whole command: check (the spec, DIR, the cluster), run what is missing, plot.
+    Nothing is written before every check passed and the cluster is reachable."""
+    check_workers(scheduler, workers)
     spec = sweep_spec.load(spec_path)
-    out = Path(out)
+    out = check_out(out)
     done = prepare_out(out, spec)
     if workers is None:
         workers = max(1, min(os.cpu_count() or 1, 8))
     lay = layout(spec)
-    pts = sweep_spec.points(spec)
     todo = [k for k in range(spec.n_chunks) if k not in set(done)]
-    out.mkdir(parents=True, exist_ok=True)
-    _write_manifest(out, spec, Path(spec_path).read_text())
+    text = Path(spec_path).read_text()
     t0 = time.perf_counter()
     ran = 0
     setup = 0.0
-    if todo:
-        prebuild(spec)
-        setup = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        n_done = sum(len(pts[k * spec.chunk:(k + 1) * spec.chunk]) for k in done)
-        pr = Progress(spec.n_points, n_done) if progress else None
-        ran = execute(spec, out, todo, pts, lay, scheduler, workers, pr)
+    client = cluster = None
+    start_s = 0.0                  # starting / reaching the cluster
+    try:
+        if todo and (scheduler or workers):
+            client, cluster = _client(scheduler, workers)     # refused: nothing written
+            start_s = time.perf_counter() - t0
+        out.mkdir(exist_ok=True)
+        _write_manifest(out, spec, text)
+        if todo:
+            prebuild(spec)
+            setup = time.perf_counter() - t0 - start_s
+            t0 = time.perf_counter() - start_s
+            n_done = sum(min(spec.chunk, spec.n_points - k * spec.chunk) for k in done)
+            pr = Progress(spec.n_points, n_done) if progress else None
+            ran = execute(spec, out, todo, lay, client, pr)
+    finally:
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            with _quiet_sigint():
+                cluster.close()
     seconds = time.perf_counter() - t0
     table = read(out)
     st = table.column("status").to_pylist()

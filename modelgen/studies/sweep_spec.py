@@ -34,7 +34,7 @@ except ModuleNotFoundError:         # Python 3.10
 
 DESIGNS = ("grid", "random", "lhs")
 KINDS = ("simulate",)
-MAX_POINTS = 10_000_000
+MAX_POINTS = 1_000_000     # the rows are read back whole at the end (plots)
 PLANT = ("payload_mass", "ei_scale", "armature_scale")
 MAX_PLANTS = 64
 
@@ -445,6 +445,16 @@ def _cross_check(spec: Spec) -> None:
                 why = METHODS[ffs[0]].why_not.get(name, "")
                 raise SweepSpecError(src, where(name), f"applies to none of the feedforward "
                                      f"methods of the sweep ({', '.join(ffs)}){': ' + why if why else ''}")
+    if any("window" in METHODS[f].params for f in ffs):
+        windows = [w for w in spec.values_of("window") if w > 0]
+        overlaps = spec.values_of("overlap") or [PARAMS["overlap"].default]
+        if windows and overlaps and min(windows) <= max(overlaps):
+            key = "window" if "window" in spec.varying() or "overlap" not in spec.varying() \
+                else "overlap"
+            raise SweepSpecError(src, where(key), f"window {min(windows):g} s is not longer "
+                                 f"than overlap {max(overlaps):g} s for some points (each "
+                                 "receding-horizon window commits window - overlap; "
+                                 "window = 0 picks it automatically)")
     zeta, d = spec.values_of("zeta"), spec.values_of("d")
     if ("zeta" in spec.fixed or "zeta" in spec.varying()) and (
             "d" in spec.fixed or "d" in spec.varying()):
@@ -506,6 +516,12 @@ def plant_sets(spec: Spec) -> set:
     for d in spec.dims:
         if d.name in PLANT and d.values is None and spec.design != "grid":
             return set(range(spec.n_points))        # every point its own plant
+    if spec.design != "grid" and spec.n_points > 20000:
+        # every combination of the listed values (a superset of those drawn), without
+        # drawing the whole design
+        lists = [spec.values_of(k) if any(d.name == k for d in spec.dims) else
+                 [spec.fixed.get(k)] for k in PLANT]
+        return set(itertools.product(*lists))
     return {tuple(v.get(k, spec.fixed.get(k)) for k in PLANT) for v in design_values(spec)}
 
 
@@ -515,39 +531,75 @@ def point_seed(seed: int, index: int) -> int:
     return int(np.random.SeedSequence([seed, index]).generate_state(1, np.uint64)[0] >> 1)
 
 
-def design_values(spec: Spec) -> list[dict]:
-    """The design's varying values, one dict per point (in point order)."""
+_LHS: dict = {}             # spec digest -> the Latin hypercube's unit columns
+
+
+def _lhs_units(spec: Spec) -> dict:
+    """Latin hypercube: per dimension a random permutation of the n strata and a uniform
+    position inside each stratum, from one generator seeded by the spec seed (numpy
+    arrays: n floats per dimension, made once per process)."""
+    key = spec.digest()
+    if key not in _LHS:
+        n = spec.samples
+        rng = np.random.default_rng([spec.seed, 0x4C4853])
+        cols = {}
+        for d in spec.dims:
+            perm = rng.permutation(n)
+            cols[d.name] = (perm + rng.random(n)) / n
+        _LHS.clear()
+        _LHS[key] = cols
+    return _LHS[key]
+
+
+def values_at(spec: Spec, indices) -> list[dict]:
+    """The design's varying values of the points `indices` (each made from the spec and
+    its index alone: a grid by its mixed-radix digits, a random point from its own
+    generator, an lhs point from the hypercube's columns)."""
     dims = spec.dims
     if spec.design == "grid":
         grids = [d.grid() for d in dims]
-        return [dict(zip([d.name for d in dims], combo)) for combo in itertools.product(*grids)]
-    n = spec.samples
+        out = []
+        for i in indices:
+            vals, r = {}, i
+            for d, g in zip(reversed(dims), reversed(grids)):   # the last varies fastest
+                r, j = divmod(r, len(g))
+                vals[d.name] = g[j]
+            out.append({d.name: vals[d.name] for d in dims})
+        return out
     if spec.design == "random":
         out = []
-        for i in range(n):
+        for i in indices:
             rng = np.random.default_rng(point_seed(spec.seed, i))
             out.append({d.name: d.from_unit(float(rng.random())) for d in dims})
         return out
-    # Latin hypercube: per dimension a random permutation of the n strata and a uniform
-    # position inside each stratum, from one generator seeded by the spec seed
-    rng = np.random.default_rng([spec.seed, 0x4C4853])
-    cols = {}
-    for d in dims:
-        perm = rng.permutation(n)
-        u = (perm + rng.random(n)) / n
-        cols[d.name] = [d.from_unit(float(x)) for x in u]
-    return [{d.name: cols[d.name][i] for d in dims} for i in range(n)]
+    cols = _lhs_units(spec)
+    return [{d.name: d.from_unit(float(cols[d.name][i])) for d in dims} for i in indices]
 
 
-def points(spec: Spec) -> list[dict]:
-    """Every point: the fixed inputs, the point's design values, its index and seed."""
+def design_values(spec: Spec) -> list[dict]:
+    """The design's varying values, one dict per point (in point order)."""
+    return values_at(spec, range(spec.n_points))
+
+
+def chunk_points(spec: Spec, k: int) -> list[dict]:
+    """The points of chunk k: the fixed inputs, the point's design values, its index,
+    seed and resolved file paths."""
+    idx = range(k * spec.chunk, min((k + 1) * spec.chunk, spec.n_points))
+    paths = {}
     out = []
-    for i, vals in enumerate(design_values(spec)):
+    for i, vals in zip(idx, values_at(spec, idx)):
         p = dict(spec.fixed)
         p.update(vals)
         p["point"] = i
         p["seed"] = point_seed(spec.seed, i)
-        for k in ("robot", "manoeuvre"):
-            p[k + "_path"] = _resolve_path(spec, p[k])
+        for key in ("robot", "manoeuvre"):
+            if p[key] not in paths:
+                paths[p[key]] = _resolve_path(spec, p[key])
+            p[key + "_path"] = paths[p[key]]
         out.append(p)
     return out
+
+
+def points(spec: Spec) -> list[dict]:
+    """Every point (in point order; chunk_points makes one chunk's)."""
+    return [p for k in range(spec.n_chunks) for p in chunk_points(spec, k)]

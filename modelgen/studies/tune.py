@@ -42,6 +42,20 @@ OBJECTIVE = ("closed-loop L2 tip error J = sqrt(int |p_tip - p_d|^2 dt) over the
              "position (x, y) [m s^1/2]")
 
 
+def unit(robot) -> str:
+    """The unit of the tip error: m for an output with a tip position (x, y), rad for
+    an angle output."""
+    from modelgen.description.outputs import OUTPUTS
+    return "m" if OUTPUTS[robot.output].has_path else "rad"
+
+
+def objective(robot) -> str:
+    if unit(robot) == "m":
+        return OBJECTIVE
+    return ("closed-loop L2 tip error J = sqrt(int |e|^2 dt) over the output angle "
+            "[rad s^1/2]")
+
+
 @dataclass
 class Problem:
     robot_ref: str
@@ -66,6 +80,11 @@ def problem(robot_ref: str, robot_path: str, robot, manoeuvre: str, ff: str,
     m = METHODS[ff]
     if not m.params:
         raise ValueError(f"--ff {ff}: the {ff} inverse has no parameters to tune")
+    if not params and not any(p in SEARCH for p in m.params):
+        raise ValueError(f"--ff {ff}: the {ff} feedforward is itself an optimisation (its "
+                         "parameters set up its own solver: horizon, windows, weights); "
+                         f"tune has no search ranges for them (tunable: "
+                         f"{', '.join(SEARCH)})")
     names = tuple(params) if params else tuple(p for p in DEFAULT_TUNED.get(ff, m.params)
                                                if p in m.params)
     for n in names:
@@ -75,6 +94,9 @@ def problem(robot_ref: str, robot_path: str, robot, manoeuvre: str, ff: str,
         if n not in m.params:
             why = m.why_not.get(n, f"it is not a parameter of the {ff} feedforward")
             raise ValueError(f"--params {n}: does not apply to --ff {ff}: {why}")
+        if n not in SEARCH:
+            raise ValueError(f"--params {n}: tune has no search range for it (it sets up "
+                             f"the {ff} solver; tunable: {', '.join(SEARCH)})")
     if len(set(names)) != len(names):
         raise ValueError(f"--params: {' '.join(names)} names a parameter twice")
     if "zeta" in names and "d" in names:
@@ -86,6 +108,7 @@ def problem(robot_ref: str, robot_path: str, robot, manoeuvre: str, ff: str,
             raise ValueError(f"--params {' '.join(bad)}: {robot.name} has no elastic "
                              "coordinates")
     b = {n: SEARCH[n] for n in names}
+    seen = set()
     for text in bounds or ():
         try:
             n, rng = text.split("=")
@@ -94,6 +117,9 @@ def problem(robot_ref: str, robot_path: str, robot, manoeuvre: str, ff: str,
             raise ValueError(f"--bounds {text!r}: write NAME=LO:HI, e.g. mu=0.2:0.95") from None
         if n not in b:
             raise ValueError(f"--bounds {text!r}: {n} is not tuned (tuned: {', '.join(names)})")
+        if n in seen:
+            raise ValueError(f"--bounds {text!r}: a second range for {n} (give one)")
+        seen.add(n)
         for v in (lo, hi):
             PARAMS[n].check(v)
         if not lo < hi:
@@ -125,7 +151,8 @@ def _layout(pb: Problem):
 
 def _point(pb: Problem, number: int, values: dict) -> dict:
     p = {"robot": pb.robot_ref, "robot_path": pb.robot_path, "manoeuvre": pb.manoeuvre,
-         "manoeuvre_path": pb.manoeuvre_path, "ff": pb.ff, "point": number, "seed": number}
+         "manoeuvre_path": pb.manoeuvre_path, "ff": pb.ff, "point": number,
+         "seed": max(number, 0)}           # the defaults' own run is number -1
     p.update(pb.fixed)
     p.update(values)
     return p
@@ -231,7 +258,7 @@ def report(o: Outcome) -> str:
         counts[r["status"]] = counts.get(r["status"], 0) + 1
     lines = [f"{pb.robot.name}, manoeuvre {pb.manoeuvre}, feedforward {pb.ff}: "
              f"{len(o.trials)} trials ({o.sampler}, batches of {o.batch}) in {o.seconds:.1f} s",
-             f"objective: {OBJECTIVE}",
+             f"objective: {objective(pb.robot)}",
              "constraint: " + ("A~_mu Hurwitz at the checked configurations along the path; "
                                if pb.ff == "modified-tip" else "") +
              "the run completes (no runtime status); infeasible trials are penalised "
@@ -243,11 +270,12 @@ def report(o: Outcome) -> str:
         lines.append(f"{PARAMS[n].option.lstrip('-'):<22}{rng:>22}"
                      f"{PARAMS[n].default:>16.4g}{o.best['values'][n]:>12.4g}")
     d, b = o.default, o.best
+    u = unit(pb.robot)
     lines.append(f"{'error':<44}{'thesis default':>16}{'tuned':>12}")
-    for key, name in (("cl_L2_tip", "closed-loop L2 tip [m s^1/2]  (objective)"),
-                      ("cl_Linf_tip", "closed-loop L_inf tip [m]"),
-                      ("cl_final_tip", "closed-loop final tip [m]"),
-                      ("ff_L2_tip", "feedforward-alone L2 tip [m s^1/2]"),
+    for key, name in (("cl_L2_tip", f"closed-loop L2 tip [{u} s^1/2]  (objective)"),
+                      ("cl_Linf_tip", f"closed-loop L_inf tip [{u}]"),
+                      ("cl_final_tip", f"closed-loop final tip [{u}]"),
+                      ("ff_L2_tip", f"feedforward-alone L2 tip [{u} s^1/2]"),
                       ("cl_tau_peak", "closed-loop peak torque [N m]")):
         dv = d.get(key) if d and d["status"] == "ok" else None
         lines.append(f"{name:<44}{_fmt(dv):>16}{_fmt(b[key]):>12}")
@@ -267,7 +295,7 @@ def as_json(o: Outcome) -> dict:
     row = lambda r: None if r is None else {
         **{k: clean(r.get(k)) for k in keep}, "values": {n: r[n] for n in pb.names}}
     return {"robot": pb.robot.name, "manoeuvre": pb.manoeuvre, "ff": pb.ff,
-            "objective": OBJECTIVE, "sampler": o.sampler, "batch": o.batch,
+            "objective": objective(pb.robot), "sampler": o.sampler, "batch": o.batch,
             "bounds": {n: list(v) for n, v in pb.bounds.items()},
             "defaults": {n: PARAMS[n].default for n in pb.names},
             "best": row(o.best), "default": row(o.default),
