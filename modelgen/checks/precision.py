@@ -236,44 +236,29 @@ def check_arm_float_vs_double(cm, arm, pts, seed: int = 0) -> CheckResult:
     return res
 
 
-def run_float_arm(arm, gen_dir: Path | None = None, n_samples: int = 20, seed: int = 0,
-                  on_result=None) -> list[CheckResult]:
-    """`modelgen check ARM.urdf --real float`: the float folder's functions against
-    CasADi double (check_arm_float_vs_double) and its self-test compiled in float."""
-    from modelgen.checks.spatial import samples as arm_samples
-    from modelgen.emit import spatial as emit_spatial
-    from modelgen.native.cabi import RigidCModel
-    with tempfile.TemporaryDirectory(prefix="modelgen-check-float-") as tmp:
-        if gen_dir is None:
-            gen_dir = Path(tmp) / arm.cname
-            folder.write(emit_spatial.render(arm, real="float"), gen_dir)
-        lib = build_shared(gen_dir, arm, Path(tmp) / f"lib{arm.cname}_f.so", extra=FLOAT_FLAGS)
-        cm = RigidCModel(lib, arm, real="float")
-        pts = list(arm_samples(arm, n_samples, seed))
-        out = []
-        for res in (check_arm_float_vs_double(cm, arm, pts, seed),
-                    check_float_selftest(Path(gen_dir), arm, Path(tmp))):
-            out.append(res)
-            if on_result:
-                on_result(res)
-        return out
-
-
-def run_float(robot: Robot, gen_dir: Path | None = None, n_samples: int = 20, seed: int = 0,
+def run_float(robot, gen_dir: Path | None = None, n_samples: int = 20, seed: int = 0,
               on_result=None) -> list[CheckResult]:
+    """`modelgen check ROBOT --real float`: the float folder's functions against CasADi
+    double (check_float_vs_double, or check_arm_float_vs_double for URDF arms) and its
+    self-test compiled in float."""
     from modelgen.description.urdf import RigidArm
     if isinstance(robot, RigidArm):
-        return run_float_arm(robot, gen_dir, n_samples, seed, on_result)
+        from modelgen.checks.spatial import samples as sample_points
+        from modelgen.emit import spatial as emit
+        from modelgen.native.cabi import RigidCModel as Model
+        check = check_arm_float_vs_double
+    else:
+        sample_points, emit, Model, check = samples, emit_planar, CModel, check_float_vs_double
     with tempfile.TemporaryDirectory(prefix="modelgen-check-float-") as tmp:
         if gen_dir is None:
             gen_dir = Path(tmp) / robot.cname
-            folder.write(emit_planar.render(robot, real="float"), gen_dir)
+            folder.write(emit.render(robot, real="float"), gen_dir)
         lib = build_shared(gen_dir, robot, Path(tmp) / f"lib{robot.cname}_f.so",
                            extra=FLOAT_FLAGS)
-        cm = CModel(lib, robot, real="float")
-        pts = list(samples(robot, n_samples, seed))
+        cm = Model(lib, robot, real="float")
+        pts = list(sample_points(robot, n_samples, seed))
         out = []
-        for res in (check_float_vs_double(cm, robot, pts, seed),
+        for res in (check(cm, robot, pts, seed),
                     check_float_selftest(Path(gen_dir), robot, Path(tmp))):
             out.append(res)
             if on_result:
