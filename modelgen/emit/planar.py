@@ -12,7 +12,7 @@ from pathlib import Path
 from modelgen import __version__
 from modelgen.description.spec import Robot
 from modelgen.emit.common import environment, casadi_sources
-from modelgen.emit.folder import MANIFEST, manifest, write
+from modelgen.emit.folder import write
 from modelgen.emit.precision import selftest_float
 from modelgen.emit import package
 from modelgen.planar.chain import derive
@@ -87,20 +87,10 @@ def render(robot: Robot, real: str = "double") -> dict[str, bytes]:
                armature=[b.armature for b in robot.bodies], sizes=sizes, split=split,
                wrappers={s: _wrapper(g) for s, g in split.items()},
                sz={k: max(v[k] for v in sizes.values()) for k in _SIZES}, real=real)
-    env = environment(real)
-    files.update(package.runtime_files("planar"))   # the folder builds lib<m>.a on its own
-    files[f"{m}_model.c"] = env.get_template("model.c.j2").render(**ctx).encode()
-    ctx.update(package.context(m, "planar", files, __version__, ctx.get("real", "double")))
-    for tpl, name in (("model.h.j2", f"{m}_model.h"),
-                      ("selftest.c.j2", f"{m}_selftest.c"), ("Makefile.j2", "Makefile"),
-                      ("CMakeLists.txt.j2", "CMakeLists.txt")):
-        files[name] = env.get_template(tpl).render(**ctx).encode()
-    if real == "float":
-        st = f"{m}_selftest.c"
-        files[st] = selftest_float(files[st].decode()).encode()
-    files.update(package.render(env, ctx))
-    files[MANIFEST] = manifest(files)
-    return files
+    return package.complete(files, environment(real), ctx, "planar", "model.c.j2",
+                            (("model.h.j2", f"{m}_model.h"),
+                             ("selftest.c.j2", f"{m}_selftest.c"), ("Makefile.j2", "Makefile"),
+                             ("CMakeLists.txt.j2", "CMakeLists.txt")), selftest_float)
 
 
 def generate(robot: Robot, dest: Path, force: bool = False,

@@ -7,7 +7,7 @@ from pathlib import Path
 from modelgen import __version__
 from modelgen.description.urdf import RigidArm
 from modelgen.emit.common import casadi_sources, environment
-from modelgen.emit.folder import MANIFEST, manifest, write
+from modelgen.emit.folder import write
 from modelgen.emit import package
 from modelgen.emit.precision import rigid_selftest_float
 from modelgen.spatial.model import SLOTS, chain, functions
@@ -26,21 +26,11 @@ def render(arm: RigidArm, mass: str = "crba", inverse: str = "rnea",
                masses=[b.mass for b in arm.bodies], formulation=f"M: {mass}, id: {inverse}",
                sz={k: max(int(getattr(g.fn, f"sz_{k}")()) for g in fns)
                    for k in ("arg", "res", "iw", "w")}, real=real)
-    env = environment(real)
-    files.update(package.runtime_files("spatial"))   # the folder builds lib<m>.a on its own
-    files[f"{m}_model.c"] = env.get_template("rigid_model.c.j2").render(**ctx).encode()
-    ctx.update(package.context(m, "spatial", files, __version__, ctx.get("real", "double")))
-    for tpl, name in (("rigid_model.h.j2", f"{m}_model.h"),
-                      ("rigid_selftest.c.j2", f"{m}_selftest.c"),
-                      ("rigid_Makefile.j2", "Makefile"),
-                      ("CMakeLists.txt.j2", "CMakeLists.txt")):
-        files[name] = env.get_template(tpl).render(**ctx).encode()
-    if real == "float":
-        st = f"{m}_selftest.c"
-        files[st] = rigid_selftest_float(files[st].decode()).encode()
-    files.update(package.render(env, ctx))
-    files[MANIFEST] = manifest(files)
-    return files
+    return package.complete(files, environment(real), ctx, "spatial", "rigid_model.c.j2",
+                            (("rigid_model.h.j2", f"{m}_model.h"),
+                             ("rigid_selftest.c.j2", f"{m}_selftest.c"),
+                             ("rigid_Makefile.j2", "Makefile"),
+                             ("CMakeLists.txt.j2", "CMakeLists.txt")), rigid_selftest_float)
 
 
 def generate(arm: RigidArm, dest: Path, force: bool = False, real: str = "double") -> dict:
