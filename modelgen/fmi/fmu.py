@@ -426,6 +426,17 @@ def _bounds(v: Var):
     return lo, hi
 
 
+def _log_and_experiment(stop, Ts) -> list[str]:
+    """The log categories, the default experiment and the opening of the variable list:
+    the same elements in FMI 2.0 and 3.0."""
+    return ["  <LogCategories>",
+            '    <Category name="logEvents" description="instantiation and initialisation"/>',
+            '    <Category name="logStatusError" description="error messages"/>',
+            "  </LogCategories>",
+            f"  <DefaultExperiment{_attrs(startTime='0.0', stopTime=_num(float(stop)), stepSize=_num(float(Ts)))}/>",
+            "  <ModelVariables>"]
+
+
 def _units_xml(units, ind="  ") -> list[str]:
     out = [f"{ind}<UnitDefinitions>"]
     for u in units:
@@ -468,12 +479,7 @@ def model_description(mi: ModelInfo, kind: str, b: Builder, fmi: int, ident: str
                     L.append(f"        <Item{_attrs(name=it, value=i + 1, description=d)}/>")
                 L += ["      </Enumeration>", "    </SimpleType>"]
             L.append("  </TypeDefinitions>")
-        L += ["  <LogCategories>",
-              '    <Category name="logEvents" description="instantiation and initialisation"/>',
-              '    <Category name="logStatusError" description="error messages"/>',
-              "  </LogCategories>",
-              f"  <DefaultExperiment{_attrs(startTime='0.0', stopTime=_num(float(stop)), stepSize=_num(float(Ts)))}/>",
-              "  <ModelVariables>"]
+        L += _log_and_experiment(stop, Ts)
         for v in b.vars:
             L.append(f"    <!-- {v.vr + 1} -->")
             L.append(f"    <ScalarVariable{_attrs(name=v.name, valueReference=v.vr, description=v.description, causality=v.causality, variability=v.variability, initial=_initial(v, 2))}>")
@@ -513,12 +519,7 @@ def model_description(mi: ModelInfo, kind: str, b: Builder, fmi: int, ident: str
                 L.append(f"      <Item{_attrs(name=it, value=i + 1, description=d)}/>")
             L.append("    </EnumerationType>")
         L.append("  </TypeDefinitions>")
-    L += ["  <LogCategories>",
-          '    <Category name="logEvents" description="instantiation and initialisation"/>',
-          '    <Category name="logStatusError" description="error messages"/>',
-          "  </LogCategories>",
-          f"  <DefaultExperiment{_attrs(startTime='0.0', stopTime=_num(float(stop)), stepSize=_num(float(Ts)))}/>",
-          "  <ModelVariables>"]
+    L += _log_and_experiment(stop, Ts)
     for v in b.vars:
         lo, hi = _bounds(v)
         tag = {"Real": "Float64", "Integer": "Int32", "Enumeration": "Enumeration"}[v.type]

@@ -154,47 +154,6 @@ static void scale_damping(mgf_inst *s, double c) {
 }
 #endif
 
-#if MGF_KIND == MGF_PLANT || MGF_KIND == MGF_RIGID_PLANT
-/* qdd = M^-1 (B tau - h - K q - D qd) (planar) or M_s^-1 (tau - nle_s) (rigid) at the
- * current states and inputs, into the derivative block */
-static int derivatives(mgf_inst *s) {
-    const double *q = s->v + MGF_O_Q, *qd = s->v + MGF_O_QD, *tau = s->v + MGF_O_TAU_IN;
-    double *dq = s->v + MGF_O_DQ, *dqd = s->v + MGF_O_DQD;
-    const double *arg[3];
-    double *res[1];
-    int i, st, n = MGF_NQ;
-    if (!s->dirty) return MG_OK;
-    if (!mg_all_finite(q, 2 * n)) return MG_E_NONFINITE;
-#if MGF_KIND == MGF_RIGID_PLANT
-    arg[0] = q; arg[1] = s->v + MGF_O_BSCALE; res[0] = s->M;
-    if ((st = mg_call(&s->m->mass_s, arg, res, s->miw, s->mw))) return st;
-    arg[0] = q; arg[1] = qd; arg[2] = s->v + MGF_O_BSCALE; res[0] = s->f;
-    if ((st = mg_call(&s->m->nle_s, arg, res, s->miw, s->mw))) return st;
-    if ((st = mg_chol(n, s->M))) return st;
-    for (i = 0; i < n; ++i) s->f[i] = tau[i] - s->f[i];
-#else
-    arg[0] = q; arg[1] = qd; res[0] = s->M;
-    if ((st = mg_call(&s->mod.mass, arg, res, s->miw, s->mw))) return st;
-    res[0] = s->h;
-    if ((st = mg_call(&s->mod.bias, arg, res, s->miw, s->mw))) return st;
-    if ((st = mg_chol(n, s->M))) return st;
-    for (i = 0; i < n; ++i) s->f[i] = -s->h[i];
-    mg_gemv(n, n, -1.0, s->mod.K, q, 1.0, s->f);
-    mg_gemv(n, n, -1.0, s->Dm, qd, 1.0, s->f);
-    for (i = 0; i < MGF_NJ; ++i) s->f[i] += tau[i];
-#endif
-    mg_chol_solve(n, s->M, s->f);
-    if (!mg_all_finite(s->f, n)) return MG_E_DIVERGED;
-    if ((st = tip(s, q))) return st;
-    memcpy(dq, qd, sizeof(double) * (size_t)n);
-    memcpy(dqd, s->f, sizeof(double) * (size_t)n);
-    memcpy(s->v + MGF_O_TH, q, sizeof(double) * MGF_NJ);
-    memcpy(s->v + MGF_O_THD, qd, sizeof(double) * MGF_NJ);
-    s->dirty = 0;
-    return MG_OK;
-}
-#endif
-
 #if MGF_KIND == MGF_RIGID_PLANT
 /* dz/dt of the rigid plant under the held torque: exactly mg_ctl.c's plant_rhs */
 static int rigid_rhs(mgf_inst *s, const double *z, double *f) {
@@ -214,7 +173,50 @@ static int rigid_rhs(mgf_inst *s, const double *z, double *f) {
     for (i = 0; i < n; ++i) f[i] = z[n + i];
     return MG_OK;
 }
+#endif
 
+#if MGF_KIND == MGF_PLANT || MGF_KIND == MGF_RIGID_PLANT
+/* qdd = M^-1 (B tau - h - K q - D qd) (planar) or M_s^-1 (tau - nle_s) (rigid) at the
+ * current states and inputs, into the derivative block */
+static int derivatives(mgf_inst *s) {
+    const double *q = s->v + MGF_O_Q, *qd = s->v + MGF_O_QD;
+    double *dq = s->v + MGF_O_DQ, *dqd = s->v + MGF_O_DQD;
+    int st, n = MGF_NQ;
+#if MGF_KIND == MGF_PLANT
+    const double *tau = s->v + MGF_O_TAU_IN, *arg[2];
+    double *res[1];
+    int i;
+#endif
+    if (!s->dirty) return MG_OK;
+    if (!mg_all_finite(q, 2 * n)) return MG_E_NONFINITE;
+#if MGF_KIND == MGF_RIGID_PLANT
+    /* the co-simulation plant's own right-hand side (q and qd are contiguous in v) */
+    if ((st = rigid_rhs(s, q, s->k1))) return st;
+    memcpy(s->f, s->k1 + n, sizeof(double) * (size_t)n);
+#else
+    arg[0] = q; arg[1] = qd; res[0] = s->M;
+    if ((st = mg_call(&s->mod.mass, arg, res, s->miw, s->mw))) return st;
+    res[0] = s->h;
+    if ((st = mg_call(&s->mod.bias, arg, res, s->miw, s->mw))) return st;
+    if ((st = mg_chol(n, s->M))) return st;
+    for (i = 0; i < n; ++i) s->f[i] = -s->h[i];
+    mg_gemv(n, n, -1.0, s->mod.K, q, 1.0, s->f);
+    mg_gemv(n, n, -1.0, s->Dm, qd, 1.0, s->f);
+    for (i = 0; i < MGF_NJ; ++i) s->f[i] += tau[i];
+    mg_chol_solve(n, s->M, s->f);
+#endif
+    if (!mg_all_finite(s->f, n)) return MG_E_DIVERGED;
+    if ((st = tip(s, q))) return st;
+    memcpy(dq, qd, sizeof(double) * (size_t)n);
+    memcpy(dqd, s->f, sizeof(double) * (size_t)n);
+    memcpy(s->v + MGF_O_TH, q, sizeof(double) * MGF_NJ);
+    memcpy(s->v + MGF_O_THD, qd, sizeof(double) * MGF_NJ);
+    s->dirty = 0;
+    return MG_OK;
+}
+#endif
+
+#if MGF_KIND == MGF_RIGID_PLANT
 /* one period Ts of nsub classical RK4 sub-steps (mg_ctl_step's loop), committed only when
  * every stage succeeded */
 static int rigid_period(mgf_inst *s) {
