@@ -183,6 +183,15 @@ class Run:
     stdout_tail: str = ""
 
 
+def _c_sources(robot, real: str, gen: Path) -> Path:
+    """The model's generated C sources and headers in `real`, written into `gen`."""
+    gen.mkdir(exist_ok=True)
+    for name, data in emit_planar.render(robot, real=real).items():
+        if name.endswith((".c", ".h")):
+            (gen / name).write_bytes(data)
+    return gen
+
+
 def build(case: Case, target: Target, work: Path) -> Path:
     """Generate the model in the target's real type and compile the program."""
     missing = target.missing()
@@ -191,12 +200,7 @@ def build(case: Case, target: Target, work: Path) -> Path:
                           f"apt-get install {' '.join(APT_PACKAGES)})")
     work.mkdir(parents=True, exist_ok=True)
     r = case.robot
-    files = emit_planar.render(r, real=target.real)
-    gen = work / "gen"
-    gen.mkdir(exist_ok=True)
-    for name, data in files.items():
-        if name.endswith((".c", ".h")):
-            (gen / name).write_bytes(data)
+    gen = _c_sources(r, target.real, work / "gen")
     # work sizes on the host are the target's: they count reals and ints, not bytes
     # (the C checks the target's own mg_sim_work_size against them)
     rt = Runtime(r)
@@ -232,12 +236,7 @@ def selftest(robot, target: Target, work: Path, timeout: float = 600) -> str:
     if missing:
         raise Unavailable(f"{target.name}: {', '.join(missing)} not installed")
     work.mkdir(parents=True, exist_ok=True)
-    files = emit_planar.render(robot, real=target.real)
-    gen = work / "selftest"
-    gen.mkdir(exist_ok=True)
-    for name, data in files.items():
-        if name.endswith((".c", ".h")):
-            (gen / name).write_bytes(data)
+    gen = _c_sources(robot, target.real, work / "selftest")
     m = robot.cname
     srcs = [str(gen / f"{m}_{x}.c") for x in ("casadi", "model", "selftest")]
     flags = [*STRICT, *target.flags] + (["-DMG_REAL_FLOAT"] if target.real == "float" else [])
