@@ -1,0 +1,772 @@
+"""Identification: the description's parameters from measured natural frequencies.
+
+`identify(robot, records, keys)` fits the named numeric keys of a planar description
+(dotted paths with 1-based body numbers: ``body.2.arm.EI``, ``payload.mass``,
+``body.1.armature``) to measured natural frequencies (`read_frequencies`), and returns
+the estimates with standard errors, their correlation matrix and an identifiability
+report; `fitted_toml` writes the fitted description, which loads with
+`modelgen.description.spec.load` and gives back the fitted values (docs/identification.md).
+
+The method:
+
+* The model is affine in every fittable key once the elastic coordinates are expressed
+  in the nominal description's basis. The assumed modes are normalised to unit modal
+  mass, psi = phi / sqrt(rho A int phi^2), so a description with arm mass m has
+  coordinates q_e = sqrt(m / m0) q~_e for the same deflection w = psi0 . q~_e; in q~
+  the Gram integrals (masses, first and second moments, rigid-elastic couplings,
+  armatures) enter M linearly and EI enters K linearly. `AffineModel` builds M~ and K~
+  from one derivation per key (the nominal one plus a step in that key), and checks the
+  affinity at a second point before it is used: a key that is not affine (a length: it
+  moves the kinematics) is refused.
+* Frequencies are the square roots of the generalised eigenvalues of (K~, M~) linearised
+  at each record's configuration (joints free: rigid-body modes removed exactly, as in
+  `modelgen.planar.modes`; locked: only the elastic block). Their derivatives are the
+  eigenvalue sensitivities d lambda_i / dp = v_i^T (dK/dp - lambda_i dM/dp) v_i of the
+  M-normalised modes v_i (exact for simple eigenvalues).
+* Each key is fitted in a log form z = log(p / p0) when its plausible range is positive,
+  else in a scaled form z = p / s (s the nominal value, else 1 in SI units), bounded by
+  the plausible range (`modelgen.description.spec.PLAUSIBLE`). CasADi's IPOPT minimises
+  1/2 sum r^2 of the weighted residuals r = (w_model - w_measured) / sigma, its gradient
+  J^T r from the sensitivities (a CasADi Callback), the Hessian by IPOPT's limited-memory
+  quasi-Newton update. A fit is converged only when IPOPT reports Solve_Succeeded.
+* Uncertainty: the Gauss-Newton Hessian J^T J and the residual variance
+  s^2 = sum r^2 / (m - n) give Cov = s^2 (J^T J)^-1 (m residuals, n keys); with no
+  residual degrees of freedom and every sigma given, s^2 = 1 (the stated sigmas). The
+  95 % interval is +- t_{0.975, m - n} SE (the normal quantile without degrees of
+  freedom).
+* Identifiability: the singular values of the scaled sensitivity matrix
+  S = J diag(dp/dz) (the sensitivity to relative changes of each key). A singular value
+  below `RANK_TOL` times the largest marks a combination of keys (its right singular
+  vector) the data cannot separate; such a fit is reported, never written.
+"""
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from modelgen.description.spec import PLAUSIBLE, Robot, SpecError, parse, tomllib
+from modelgen.planar.bodies import stiffness
+from modelgen.planar.chain import derive
+
+RANK_TOL = 1e-7          # singular value / largest below which a combination is inseparable
+JOINTS = ("free", "locked")
+
+
+class IdentifyError(ValueError):
+    """Bad input to an identification: names the file or key and what is wrong."""
+
+
+class FitFailed(RuntimeError):
+    """The numerical fit did not converge (or is not identifiable): nothing is written."""
+
+    def __init__(self, message: str, result: "Result | None" = None):
+        super().__init__(message)
+        self.result = result
+
+
+# ------------------------------------------------------------------ keys
+
+# part -> fittable fields (fields that move the kinematics are refused with the reason)
+_PART_FIELDS = {"hub": ("mass", "inertia", "com"), "tip": ("mass", "inertia", "com"),
+                "arm": ("mass", "EI"), "payload": ("mass", "inertia", "com")}
+_KINEMATIC = {"length": "moves the kinematics (the model is affine only in masses, "
+                        "moments, inertias, armatures, EI and damping)",
+              "modes": "is an integer model size, not a parameter",
+              "basis": "is a choice of shape functions, not a parameter",
+              "x": "is the output point, not a parameter of the dynamics"}
+_FIT_HELP = ("body.N.armature, body.N.hub|tip.mass|inertia|com, body.N.arm.mass|EI, "
+             "payload.mass|inertia|com, damping.d, damping.joint (N = 1-based body number)")
+
+
+@dataclass(frozen=True)
+class Param:
+    """One fitted key: where it lives, its nominal value and its fitted form."""
+    key: str                 # as the user spelled it, e.g. body.2.arm.EI
+    body: int | None         # 0-based body index (None for payload/damping)
+    part: str | None         # hub, tip, arm, payload, damping or None (armature)
+    field: str               # mass, inertia, com, EI, armature, d, joint
+    value: float             # nominal value
+    lo: float
+    hi: float
+    unit: str
+    log: bool                # fitted as z = log(p / value); else z = p / scale
+    scale: float
+
+    def z(self, p: float) -> float:
+        return math.log(p / self.value) if self.log else p / self.scale
+
+    def p(self, z: float) -> float:
+        return self.value * math.exp(z) if self.log else z * self.scale
+
+    def dp_dz(self, p: float) -> float:
+        return p if self.log else self.scale
+
+    @property
+    def z_bounds(self) -> tuple[float, float]:
+        if self.log:
+            return math.log(self.lo / self.value), math.log(self.hi / self.value)
+        return self.lo / self.scale, self.hi / self.scale
+
+
+def parse_key(robot: Robot, key: str) -> Param:
+    """The Param of a dotted key, or IdentifyError naming what is wrong with it."""
+    if not isinstance(key, str) or not key:
+        raise IdentifyError(f"--fit {key!r}: empty key (allowed: {_FIT_HELP})")
+    parts = key.split(".")
+    bad = lambda why: IdentifyError(f"--fit {key}: {why}")
+    body = part = None
+    if parts[0] == "body":
+        if len(parts) < 3 or not re.fullmatch(r"[0-9]+", parts[1]):
+            raise bad(f"expected body.N.<key> with a 1-based body number N (allowed: "
+                      f"{_FIT_HELP})")
+        n = int(parts[1])
+        if not 1 <= n <= robot.n_joints:
+            raise bad(f"body {n} does not exist (robot {robot.name!r} has "
+                      f"{robot.n_joints} bodies)")
+        body, rest = n - 1, parts[2:]
+        b = robot.bodies[body]
+        if rest == ["armature"]:
+            fld, value = "armature", b.armature
+        elif len(rest) == 2 and rest[0] in ("hub", "tip", "arm"):
+            part, fld = rest
+            obj = getattr(b, part)
+            if obj is None:
+                raise bad(f"body {n} has no {part}")
+            if fld in _KINEMATIC:
+                raise bad(f"{fld} {_KINEMATIC[fld]}: not fittable")
+            if fld not in _PART_FIELDS[part]:
+                raise bad(f"unknown key {fld!r} of body.{n}.{part} (fittable: "
+                          f"{', '.join(_PART_FIELDS[part])})")
+            value = getattr(obj, fld)
+        else:
+            raise bad(f"unknown key (allowed: {_FIT_HELP})")
+    elif parts[0] == "payload" and len(parts) == 2:
+        part, fld = parts
+        if robot.payload is None:
+            raise bad(f"robot {robot.name!r} has no [payload]")
+        if fld in _KINEMATIC:
+            raise bad(f"{fld} {_KINEMATIC[fld]}: not fittable")
+        if fld not in _PART_FIELDS["payload"]:
+            raise bad(f"unknown key {fld!r} of payload (fittable: "
+                      f"{', '.join(_PART_FIELDS['payload'])})")
+        value = getattr(robot.payload, fld)
+    elif parts[0] == "damping" and len(parts) == 2 and parts[1] in ("d", "joint"):
+        part, fld = parts
+        if fld == "d" and robot.damping.zeta:
+            raise bad("the description uses modal damping zeta; damping.d cannot be fitted "
+                      "alongside it")
+        value = getattr(robot.damping, fld)
+    else:
+        raise bad(f"unknown key (allowed: {_FIT_HELP})")
+    if robot.rigid and part == "arm" and fld == "EI":
+        raise bad("the robot is rigid (rigid = true): EI does not enter its model")
+    rng_key = "armature" if fld == "armature" else fld
+    lo, hi, unit = PLAUSIBLE[rng_key]
+    if fld == "mass":
+        lo = max(lo, 1e-6)
+    log = lo > 0 and value > 0
+    scale = abs(value) if value else 1.0
+    return Param(key, body, part, fld, float(value), lo, hi, unit, log, scale)
+
+
+def parse_keys(robot: Robot, keys) -> list[Param]:
+    out, seen = [], set()
+    for k in keys:
+        p = parse_key(robot, k)
+        ident = (p.body, p.part, p.field)
+        if ident in seen:
+            raise IdentifyError(f"--fit {k}: given twice")
+        seen.add(ident)
+        out.append(p)
+    if not out:
+        raise IdentifyError("--fit: at least one key is needed")
+    return out
+
+
+def with_values(robot: Robot, params: list[Param], values) -> Robot:
+    """robot with each param set to its value (not validated: a fit may probe anything)."""
+    bodies = list(robot.bodies)
+    payload, damping = robot.payload, robot.damping
+    for prm, v in zip(params, values):
+        v = float(v)
+        if prm.part == "payload":
+            payload = replace(payload, **{prm.field: v})
+        elif prm.part == "damping":
+            damping = replace(damping, **{prm.field: v})
+        elif prm.part is None:
+            bodies[prm.body] = replace(bodies[prm.body], armature=v)
+        else:
+            b = bodies[prm.body]
+            bodies[prm.body] = replace(b, **{prm.part: replace(getattr(b, prm.part),
+                                                                **{prm.field: v})})
+    return replace(robot, bodies=tuple(bodies), payload=payload, damping=damping)
+
+
+# ------------------------------------------------------------------ data
+
+@dataclass(frozen=True)
+class FrequencyRecord:
+    """Measured natural frequencies at one configuration (rad/s, lowest first)."""
+    config: np.ndarray
+    joints: str
+    frequencies: np.ndarray
+    sigma: np.ndarray | None
+    source: str = "<memory>"
+
+
+def read_frequencies(path, robot: Robot) -> list[FrequencyRecord]:
+    """The [[measurement]] tables of a TOML file, validated against the robot."""
+    src = str(path)
+    try:
+        data = tomllib.loads(Path(path).read_bytes().decode("utf-8"))
+    except OSError as e:
+        raise IdentifyError(f"{src}: cannot read: {e.strerror}") from None
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
+        raise IdentifyError(f"{src}: invalid TOML: {e}") from None
+    extra = set(data) - {"measurement"}
+    if extra:
+        raise IdentifyError(f"{src}: {sorted(extra)[0]}: unknown key (allowed: "
+                            "[[measurement]] tables)")
+    ms = data.get("measurement")
+    if not isinstance(ms, list) or not ms:
+        raise IdentifyError(f"{src}: measurement: missing: at least one [[measurement]] "
+                            "table with config, joints and frequencies")
+    return [frequency_record(m, robot, f"{src}: measurement[{i + 1}]")
+            for i, m in enumerate(ms)]
+
+
+def _numbers(v, where: str, n: int | None = None) -> np.ndarray:
+    if not isinstance(v, list) or not v or any(isinstance(x, bool) or not isinstance(
+            x, (int, float)) for x in v):
+        raise IdentifyError(f"{where}: must be a non-empty array of numbers, got {v!r}")
+    a = np.array(v, dtype=float)
+    if not np.all(np.isfinite(a)):
+        raise IdentifyError(f"{where}: must be finite, got {v!r}")
+    if n is not None and a.size != n:
+        raise IdentifyError(f"{where}: expected {n} values, got {a.size}")
+    return a
+
+
+def frequency_record(m: dict, robot: Robot, where: str = "measurement") -> FrequencyRecord:
+    """One [[measurement]] table (a dict) as a FrequencyRecord, or IdentifyError."""
+    if not isinstance(m, dict):
+        raise IdentifyError(f"{where}: must be a table")
+    extra = set(m) - {"config", "joints", "frequencies", "sigma"}
+    if extra:
+        raise IdentifyError(f"{where}.{sorted(extra)[0]}: unknown key (allowed: config, "
+                            "joints, frequencies, sigma)")
+    for k in ("config", "frequencies"):
+        if k not in m:
+            raise IdentifyError(f"{where}.{k}: missing required field")
+    config = _numbers(m["config"], f"{where}.config", robot.n_joints)
+    joints = m.get("joints", robot.joints)
+    if joints not in JOINTS:
+        raise IdentifyError(f"{where}.joints: must be one of {', '.join(JOINTS)}, "
+                            f"got {joints!r}")
+    w = _numbers(m["frequencies"], f"{where}.frequencies")
+    if np.any(w <= 0) or np.any(np.diff(w) <= 0):
+        raise IdentifyError(f"{where}.frequencies: must be positive and ascending "
+                            f"(lowest first), got {w.tolist()}")
+    if w.size > robot.n_elastic:
+        raise IdentifyError(f"{where}.frequencies: {w.size} measured but the model has "
+                            f"only {robot.n_elastic} elastic frequencies (more assumed "
+                            "modes per arm are needed)")
+    sigma = None
+    if "sigma" in m:
+        sigma = _numbers(m["sigma"], f"{where}.sigma", w.size)
+        if np.any(sigma <= 0):
+            raise IdentifyError(f"{where}.sigma: must be positive, got {sigma.tolist()}")
+    return FrequencyRecord(config, joints, w, sigma, where)
+
+
+# ------------------------------------------------------------------ the affine model
+
+def _coordinate_scale(robot: Robot, nominal: Robot) -> np.ndarray:
+    """T with q(robot) = T q~(nominal basis): sqrt(m / m0) on each arm's coordinates."""
+    t = [1.0] * robot.n_joints
+    for b, b0, k in zip(robot.bodies, nominal.bodies, robot.arm_modes):
+        if k:
+            t += [math.sqrt(b.arm.mass / b0.arm.mass)] * k
+    return np.array(t)
+
+
+class AffineModel:
+    """M~(q~; p), K~(p) of a description with the keys `params`, affine in p.
+
+    Built from the nominal derivation and one derivation per key at a step of that key;
+    `mass_stiffness(config, p)` and the constant derivatives `dM(config)`, `dK` are
+    numpy; `check_affine` compares the affine prediction with a fresh derivation at a
+    point that moves every key, and raises IdentifyError for a key that is not affine.
+    """
+
+    def __init__(self, robot: Robot, params: list[Param]):
+        self.robot, self.params = robot, params
+        self.p0 = np.array([p.value for p in params])
+        self.step = np.array([p.value if p.value else p.scale for p in params])
+        self._M = [self._mass_function(robot)]
+        self._T = [np.ones(robot.n_q)]
+        self._K = [stiffness(robot)]
+        for i in range(len(params)):
+            v = self.p0.copy()
+            v[i] += self.step[i]
+            r = with_values(robot, params, v)
+            self._M.append(self._mass_function(r))
+            T = _coordinate_scale(r, robot)
+            self._T.append(T)
+            self._K.append(T[:, None] * stiffness(r) * T[None, :])
+        self.dK = np.array([(K - self._K[0]) / s for K, s in zip(self._K[1:], self.step)])
+        self._cache: dict = {}
+
+    @staticmethod
+    def _mass_function(robot: Robot) -> ca.Function:
+        dv = derive(robot)
+        return ca.Function("M", [dv.q], [dv.M])
+
+    def _masses(self, config) -> tuple[np.ndarray, np.ndarray]:
+        key = tuple(np.asarray(config, dtype=float).tolist())
+        if key not in self._cache:
+            q = np.concatenate([np.asarray(config, float), np.zeros(self.robot.n_elastic)])
+            Ms = []
+            for f, T in zip(self._M, self._T):
+                M = np.array(f(T * q), dtype=float)   # q_e = 0: T q = q
+                Ms.append(T[:, None] * 0.5 * (M + M.T) * T[None, :])
+            dM = np.array([(M - Ms[0]) / s for M, s in zip(Ms[1:], self.step)])
+            self._cache[key] = (Ms[0], dM)
+        return self._cache[key]
+
+    def dM(self, config) -> np.ndarray:
+        return self._masses(config)[1]
+
+    def mass_stiffness(self, config, p) -> tuple[np.ndarray, np.ndarray]:
+        M0, dM = self._masses(config)
+        dp = np.asarray(p, float) - self.p0
+        return M0 + np.tensordot(dp, dM, 1), self._K[0] + np.tensordot(dp, self.dK, 1)
+
+    def check_affine(self, config) -> None:
+        """Raise IdentifyError for a key in which M or K is not affine (to rounding)."""
+        p = self.p0 + 0.5 * self.step
+        r = with_values(self.robot, self.params, p)
+        T = _coordinate_scale(r, self.robot)
+        q = np.concatenate([np.asarray(config, float), np.zeros(self.robot.n_elastic)])
+        M = np.array(self._mass_function(r)(q), dtype=float)
+        M = T[:, None] * 0.5 * (M + M.T) * T[None, :]
+        K = T[:, None] * stiffness(r) * T[None, :]
+        Mp, Kp = self.mass_stiffness(config, p)
+        err = max(np.abs(M - Mp).max() / max(np.abs(M).max(), 1e-300),
+                  np.abs(K - Kp).max() / max(np.abs(K).max(), 1e-300))
+        if err > 1e-9:
+            raise IdentifyError(f"--fit {', '.join(p.key for p in self.params)}: the model "
+                                f"is not affine in these keys (relative error {err:.1e}); "
+                                "fit them one at a time to find the offending key")
+
+
+def frequencies_and_sensitivities(model: AffineModel, rec: FrequencyRecord, p
+                                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Model frequencies (the record's count, rad/s) and d omega / dp (m x n)."""
+    M, K = model.mass_stiffness(rec.config, p)
+    dM, dK = model.dM(rec.config), model.dK
+    N = model.robot.n_joints
+    if rec.joints == "locked":
+        M, K, dM, dK = M[N:, N:], K[N:, N:], dM[:, N:, N:], dK[:, N:, N:]
+        Kr, S = K, M
+    else:
+        R = np.linalg.solve(M[:N, :N], M[:N, N:])
+        S = M[N:, N:] - M[:N, N:].T @ R
+        Kr = K[N:, N:]
+    L = np.linalg.cholesky(0.5 * (S + S.T))
+    A = np.linalg.solve(L, np.linalg.solve(L, Kr).T).T
+    lam, Y = np.linalg.eigh(0.5 * (A + A.T))
+    Ve = np.linalg.solve(L.T, Y)
+    V = Ve if rec.joints == "locked" else np.vstack([-R @ Ve, Ve])
+    m = rec.frequencies.size
+    lam, V = lam[:m], V[:, :m]
+    if np.any(lam <= 0):
+        raise FitFailed("a model frequency is not positive at the current parameters")
+    w = np.sqrt(lam)
+    # d lambda_i / dp_k = v_i^T (dK_k - lambda_i dM_k) v_i  (v_i M-normalised)
+    dlam = (np.einsum("ai,kab,bi->ik", V, dK, V)
+            - lam[:, None] * np.einsum("ai,kab,bi->ik", V, dM, V))
+    return w, dlam / (2 * w[:, None])
+
+
+# ------------------------------------------------------------------ the fit
+
+@dataclass
+class Result:
+    """What an identification found (see the module docstring for the definitions)."""
+    robot: Robot                  # the nominal description
+    fitted: Robot                 # with the estimates
+    keys: list[str]
+    nominal: np.ndarray
+    estimate: np.ndarray
+    se: np.ndarray                # standard errors (inf for an unidentifiable key)
+    correlation: np.ndarray
+    ci95: np.ndarray              # (n, 2)
+    singular_values: np.ndarray
+    inseparable: list[dict]       # {"singular_value", "combination": {key: weight}}
+    residuals: list[dict]         # per record: source, measured, model, sigma, residual
+    status: str
+    iterations: int
+    converged: bool
+    dof: int
+    s2: float
+    cost: float
+    params: list[Param] = field(default_factory=list, repr=False)
+
+    @property
+    def identifiable(self) -> bool:
+        return not self.inseparable
+
+    def summary(self) -> dict:
+        """A JSON-able summary (the report's identify.json)."""
+        return {"robot": self.robot.name, "status": self.status,
+                "converged": self.converged, "iterations": self.iterations,
+                "identifiable": self.identifiable, "dof": self.dof,
+                "residual_variance": self.s2, "cost": self.cost,
+                "parameters": [{"key": k, "unit": p.unit, "nominal": float(n),
+                                "estimate": float(e), "se": _json_float(s),
+                                "ci95": [_json_float(c) for c in ci]}
+                               for k, p, n, e, s, ci in zip(self.keys, self.params,
+                                                            self.nominal, self.estimate,
+                                                            self.se, self.ci95)],
+                "correlation": [[_json_float(x) for x in row] for row in self.correlation],
+                "singular_values": self.singular_values.tolist(),
+                "inseparable": self.inseparable,
+                "records": [{k: (v.tolist() if isinstance(v, np.ndarray) else v)
+                             for k, v in r.items()} for r in self.residuals]}
+
+
+def _json_float(x):
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+class _LeastSquares(ca.Callback):
+    """z -> 1/2 |r(z)|^2 as a CasADi Callback: its Jacobian is the gradient J^T r (J from
+    the eigenvalue sensitivities), and the gradient's Jacobian the Gauss-Newton Hessian
+    J^T J, so IPOPT runs with exact first derivatives and the Gauss-Newton second ones."""
+
+    def __init__(self, name, fn, n, level=0):
+        ca.Callback.__init__(self)
+        self.fn, self.n, self.level = fn, n, level
+        self._next = None
+        self.construct(name, {"enable_fd": False})
+
+    def get_n_in(self):
+        return 1 + self.level
+
+    def get_n_out(self):
+        return 1 if self.level < 2 else 2
+
+    def get_sparsity_in(self, i):
+        if i == 0:
+            return ca.Sparsity.dense(self.n, 1)
+        return ca.Sparsity.dense(1, 1) if i == 1 else ca.Sparsity.dense(1, self.n)
+
+    def get_sparsity_out(self, i):
+        if self.level == 0:
+            return ca.Sparsity.dense(1, 1)
+        if self.level == 1:
+            return ca.Sparsity.dense(1, self.n)
+        return ca.Sparsity.dense(self.n, self.n) if i == 0 else ca.Sparsity.dense(self.n, 1)
+
+    def eval(self, args):
+        r, J = self.fn(np.array(args[0]).ravel())
+        if self.level == 0:
+            return [ca.DM(0.5 * float(r @ r))]
+        if self.level == 1:
+            return [ca.DM((J.T @ r).reshape(1, -1))]
+        return [ca.DM(J.T @ J), ca.DM.zeros(self.n, 1)]
+
+    def has_jacobian(self):
+        return self.level < 2
+
+    def get_jacobian(self, name, inames, onames, opts):
+        self._next = _LeastSquares(name, self.fn, self.n, self.level + 1)
+        return self._next
+
+
+def identify(robot: Robot, records, keys, *, tol: float = 1e-10, max_iter: int = 200,
+             start=None) -> Result:
+    """Fit the description keys `keys` of `robot` to frequency `records`.
+
+    robot: the nominal planar description (the fit starts from its values unless `start`
+    gives other physical values). records: FrequencyRecord objects (`read_frequencies`).
+    keys: dotted keys (`parse_key`). Returns a Result (converged or not: check
+    `result.converged`; `fitted_toml` refuses a fit that did not converge or is not
+    identifiable). Raises IdentifyError for bad input: an unknown key, a key none of the
+    records depends on, a key that is not affine in the model.
+    """
+    params = parse_keys(robot, keys)
+    records = list(records)
+    if not records:
+        raise IdentifyError("--data: no records")
+    if robot.n_elastic == 0:
+        raise IdentifyError(f"robot {robot.name!r} has no elastic coordinates: it has no "
+                            "natural frequencies to fit")
+    for rec in records:
+        if not isinstance(rec, FrequencyRecord):
+            raise IdentifyError(f"{rec!r}: not a frequency record")
+        if rec.config.size != robot.n_joints:
+            raise IdentifyError(f"{rec.source}.config: expected {robot.n_joints} values")
+        if rec.frequencies.size > robot.n_elastic:
+            raise IdentifyError(f"{rec.source}.frequencies: more than the model's "
+                                f"{robot.n_elastic} elastic frequencies")
+    model = _affine_model(robot, params)
+    for rec in records:
+        model.check_affine(rec.config)
+    n = len(params)
+    m = sum(r.frequencies.size for r in records)
+    weights = [1.0 / r.sigma if r.sigma is not None else np.ones(r.frequencies.size)
+               for r in records]
+
+    def evaluate(p):
+        ws, Js = [], []
+        for rec, wt in zip(records, weights):
+            w, dw = frequencies_and_sensitivities(model, rec, p)
+            ws.append(w)
+            Js.append(wt[:, None] * dw)
+        return ws, np.vstack(Js)
+
+    def residual_fn(z):
+        p = np.array([prm.p(zi) for prm, zi in zip(params, z)])
+        try:
+            ws, J = evaluate(p)
+        except (np.linalg.LinAlgError, FitFailed):
+            return np.full(m, 1e10), np.zeros((m, n))
+        r = np.concatenate([(w - rec.frequencies) * wt
+                            for w, rec, wt in zip(ws, records, weights)])
+        return r, J * np.array([prm.dp_dz(pi) for prm, pi in zip(params, p)])[None, :]
+
+    # a key the data cannot reach: its sensitivity is zero at the start
+    z0 = np.array([prm.z(prm.value) for prm in params]) if start is None else \
+        np.array([prm.z(float(s)) for prm, s in zip(params, start)])
+    r0, J0 = residual_fn(z0)
+    col = np.linalg.norm(J0, axis=0)
+    scale = max(col.max(), 1e-300)
+    for prm, c in zip(params, col):
+        if c <= 1e-12 * scale or c == 0.0:
+            raise IdentifyError(f"--fit {prm.key}: the data cannot reach this parameter "
+                                "(no measured frequency depends on it)")
+
+    # combinations the data cannot separate: reported at the start, IPOPT not run (its
+    # Gauss-Newton Hessian would be singular along them)
+    rel = np.array([prm.dp_dz(prm.p(zi)) for prm, zi in zip(params, z0)])
+    sv0 = np.linalg.svd(J0 / rel[None, :] * np.array(
+        [prm.p(zi) if prm.p(zi) else prm.scale for prm, zi in zip(params, z0)])[None, :],
+        compute_uv=False)
+    if sv0.size < n or sv0[-1] <= RANK_TOL * sv0[0]:
+        return _result(robot, params, model, records, weights, z0, residual_fn, evaluate,
+                       "Not_Identifiable", 0, False)
+
+    memo: dict = {}
+
+    def cached(z):          # IPOPT asks for f, J^T r and J^T J at the same points
+        k = z.tobytes()
+        if k not in memo:
+            if len(memo) > 8:
+                memo.clear()
+            memo[k] = residual_fn(z)
+        return memo[k]
+
+    cb = _LeastSquares("freq_fit", cached, n)
+    zs = ca.MX.sym("z", n)
+    nlp = {"x": zs, "f": cb(zs)}
+    opts = {"ipopt.tol": tol, "ipopt.max_iter": max_iter, "ipopt.print_level": 0,
+            "print_time": False, "ipopt.sb": "yes", "ipopt.acceptable_iter": 0}
+    solver = ca.nlpsol("identify", "ipopt", nlp, opts)
+    lb = [prm.z_bounds[0] for prm in params]
+    ub = [prm.z_bounds[1] for prm in params]
+    sol = solver(x0=z0, lbx=lb, ubx=ub)
+    stats = solver.stats()
+    status = stats.get("return_status", "unknown")
+    converged = bool(stats.get("success")) and status == "Solve_Succeeded"
+    z = np.array(sol["x"]).ravel()
+    return _result(robot, params, model, records, weights, z, residual_fn, evaluate,
+                   status, int(stats.get("iter_count", -1)), converged)
+
+
+_MODELS: dict = {}
+
+
+def _affine_model(robot: Robot, params: list[Param]) -> AffineModel:
+    """AffineModel per (robot, keys), kept for repeated fits (a Monte Carlo study)."""
+    key = (robot, tuple(p.key for p in params))
+    if key not in _MODELS:
+        if len(_MODELS) > 16:
+            _MODELS.clear()
+        _MODELS[key] = AffineModel(robot, params)
+    return _MODELS[key]
+
+
+def _result(robot, params, model, records, weights, z, residual_fn, evaluate, status,
+            iterations, converged) -> Result:
+    from scipy.stats import t as student_t
+
+    n = len(params)
+    p = np.array([prm.p(zi) for prm, zi in zip(params, z)])
+    r, Jz = residual_fn(z)
+    ws, Jp = evaluate(p)
+    m = r.size
+    dof = m - n
+    cost = float(r @ r)
+    all_sigma = all(rec.sigma is not None for rec in records)
+    if dof > 0:
+        s2 = cost / dof
+        q = float(student_t.ppf(0.975, dof))
+    elif all_sigma:
+        s2, q = 1.0, 1.959963984540054
+    else:
+        s2, q = float("nan"), float("nan")
+    # identifiability: the sensitivity to relative changes (log form: dp/dz = p)
+    rel = np.array([pi if pi else prm.scale for prm, pi in zip(params, p)])
+    S = Jp * rel[None, :]
+    U, sv, Vt = np.linalg.svd(S, full_matrices=True)
+    sv_full = np.concatenate([sv, np.zeros(max(0, n - sv.size))])
+    inseparable = []
+    for i in range(n):
+        if sv_full[i] <= RANK_TOL * max(sv_full[0], 1e-300):
+            v = Vt[i]
+            v = v / v[np.argmax(np.abs(v))]
+            inseparable.append({"singular_value": float(sv_full[i]),
+                                "combination": {prm.key: round(float(c), 6)
+                                                for prm, c in zip(params, v)
+                                                if abs(c) > 1e-6}})
+    H = Jp.T @ Jp
+    if inseparable:
+        se = np.full(n, np.inf)
+        null = np.array([[1.0 if prm.key in d["combination"] else 0.0 for prm in params]
+                         for d in inseparable]).any(axis=0)
+        keep = ~null
+        if keep.any():
+            Ck = s2 * np.linalg.inv(H[np.ix_(keep, keep)])
+            se[keep] = np.sqrt(np.diag(Ck))
+        corr = np.full((n, n), np.nan)
+        np.fill_diagonal(corr, 1.0)
+    else:
+        C = s2 * np.linalg.inv(H)
+        se = np.sqrt(np.diag(C))
+        d = np.sqrt(np.diag(C))
+        corr = C / np.outer(d, d)
+    ci = np.stack([p - q * se, p + q * se], axis=1)
+    residuals = []
+    for rec, w, wt in zip(records, ws, weights):
+        residuals.append({"source": rec.source, "config": rec.config, "joints": rec.joints,
+                          "measured": rec.frequencies, "model": w,
+                          "sigma": rec.sigma if rec.sigma is not None else None,
+                          "weighted_residual": (w - rec.frequencies) * wt})
+    return Result(robot=robot, fitted=with_values(robot, params, p),
+                  keys=[prm.key for prm in params], nominal=np.array([x.value for x in params]),
+                  estimate=p, se=se, correlation=corr, ci95=ci, singular_values=sv_full,
+                  inseparable=inseparable, residuals=residuals, status=status,
+                  iterations=iterations, converged=converged, dof=dof, s2=s2, cost=cost,
+                  params=params)
+
+
+# ------------------------------------------------------------------ the fitted description
+
+def _source_data(robot: Robot) -> dict:
+    try:
+        return tomllib.loads(Path(robot.source).read_bytes().decode("utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
+        raise IdentifyError(f"{robot.source}: cannot re-read the description to write the "
+                            f"fitted one: {e}") from None
+
+
+def fitted_data(result: Result) -> dict:
+    """The nominal description's TOML data with the fitted keys replaced."""
+    data = _source_data(result.robot)
+    for prm, v in zip(result.params, result.estimate):
+        v = float(v)
+        if prm.part in ("payload", "damping"):
+            data.setdefault(prm.part, {})[prm.field] = v
+        else:
+            b = data["body"][prm.body]
+            if prm.part is None:
+                b["armature"] = v
+            else:
+                b[prm.part][prm.field] = v
+    return data
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if not math.isfinite(v):
+            raise ValueError(f"cannot write the non-finite number {v!r}")
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}"
+                                for k, x in v.items()) + " }"
+    raise TypeError(f"cannot write {type(v).__name__} to TOML")
+
+
+def _toml_key(k: str) -> str:
+    return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else _toml_value(k)
+
+
+def dumps_toml(data: dict, header: str = "") -> str:
+    """A description dict as TOML: scalars, then [table]s, then [[array]]s of tables
+    (nested tables inline). Enough for every description; `tomllib.loads` reads it back."""
+    lines = [f"# {h}" for h in header.splitlines()] if header else []
+    later = []
+    for k, v in data.items():
+        if isinstance(v, dict):
+            later += ["", f"[{_toml_key(k)}]"] + [f"{_toml_key(a)} = {_toml_value(b)}"
+                                                 for a, b in v.items()]
+        elif isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
+            for it in v:
+                later += ["", f"[[{_toml_key(k)}]]"] + [f"{_toml_key(a)} = {_toml_value(b)}"
+                                                       for a, b in it.items()]
+        else:
+            lines.append(f"{_toml_key(k)} = {_toml_value(v)}")
+    lines += later
+    return "\n".join(lines) + "\n"
+
+
+def fitted_toml(result: Result, header: str = "") -> str:
+    """The fitted description as TOML text; checked to load and give back the estimates.
+
+    Raises FitFailed for a fit that did not converge or is not identifiable, and when the
+    fitted values do not make a valid description (SpecError's message)."""
+    if not result.identifiable:
+        combos = "; ".join(", ".join(f"{w:+g} {k}" for k, w in d["combination"].items())
+                           for d in result.inseparable)
+        raise FitFailed("the data cannot separate these combinations of the fitted keys "
+                        f"(relative changes): {combos}; no fitted description written",
+                        result)
+    if not result.converged:
+        raise FitFailed(f"the fit did not converge (IPOPT: {result.status}); "
+                        "no fitted description written", result)
+    text = dumps_toml(fitted_data(result), header)
+    try:
+        back = parse(tomllib.loads(text), "<fitted>")
+    except SpecError as e:
+        raise FitFailed(f"the fitted values do not make a valid description: {e}",
+                        result) from None
+    got = [prm_value(back, prm) for prm in result.params]
+    if not np.allclose(got, result.estimate, rtol=1e-15, atol=0):
+        raise FitFailed("the fitted description does not round-trip", result)
+    return text
+
+
+def prm_value(robot: Robot, prm: Param) -> float:
+    """The value of a key in a robot (the inverse of `with_values`)."""
+    if prm.part == "payload":
+        return getattr(robot.payload, prm.field)
+    if prm.part == "damping":
+        return getattr(robot.damping, prm.field)
+    b = robot.bodies[prm.body]
+    return b.armature if prm.part is None else getattr(getattr(b, prm.part), prm.field)

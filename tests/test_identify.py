@@ -1,0 +1,206 @@
+"""Identification from natural frequencies (modelgen/studies/identify.py).
+
+References independent of the code under test: the exact clamped-mass frequency equation
+(written out below), `modelgen.planar.modes` on a re-derived perturbed description (not
+the affine model the fit uses), and the statistics of a seeded Monte Carlo study."""
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+from scipy.stats import t as student_t
+
+from modelgen.description import spec
+from modelgen.planar import modes
+from modelgen.studies import identify as idf
+
+
+def _records(robot, configs, joints, count, rel_sigma=None, rng=None):
+    out = []
+    for cfg in configs:
+        w = modes.natural_frequencies(robot, cfg, joints)[:count]
+        sigma = None if rel_sigma is None else rel_sigma * w
+        if rng is not None:
+            w = w + sigma * rng.standard_normal(w.size)
+        out.append(idf.FrequencyRecord(np.array(cfg, float), joints, w, sigma))
+    return out
+
+
+THESIS_CONFIGS = ([0.0, 0.0, 0.0], [0.0, 1.0, 0.5], [0.0, -1.2, 1.0])
+
+
+def test_noise_free_recovers_four_keys_to_solver_tolerance():
+    robot = spec.load("thesis-3dof")
+    keys = ["body.1.arm.EI", "body.2.arm.EI", "payload.mass", "body.2.armature"]
+    truth = [40.0, 33.0, 2.6, 0.055]
+    true_robot = idf.with_values(robot, idf.parse_keys(robot, keys), truth)
+    res = idf.identify(robot, _records(true_robot, THESIS_CONFIGS, "free", 4), keys)
+    assert res.converged and res.status == "Solve_Succeeded"
+    np.testing.assert_allclose(res.estimate, truth, rtol=1e-9)
+    assert res.identifiable
+    # the fitted description loads (spec.parse) and gives back the estimates
+    text = idf.fitted_toml(res)
+    back = spec.parse(spec.tomllib.loads(text), "fitted")
+    for prm, v in zip(res.params, res.estimate):
+        assert idf.prm_value(back, prm) == v
+    np.testing.assert_allclose(modes.natural_frequencies(back, THESIS_CONFIGS[1], "free"),
+                               modes.natural_frequencies(true_robot, THESIS_CONFIGS[1],
+                                                         "free"), rtol=1e-9)
+
+
+def _clamped_mass_betas(alpha, gamma, k):
+    """Roots of the clamped beam with a tip mass Mt and rotary inertia J at x = L:
+    with w(x) = A (cosh - cos)(b x/L) + B (sinh - sin)(b x/L), the end conditions
+    EI w''(L) = J w^2 w'(L), EI w'''(L) = -Mt w^2 w(L) give, divided by cosh b,
+    F(b) = 1 + cos b cosh b + a b (cos b sinh b - sin b cosh b)
+           - g b^3 (cosh b sin b + sinh b cos b) + a g b^4 (1 - cos b cosh b),
+    a = Mt / (rho A L), g = J / (rho A L^3), omega = b^2 sqrt(EI / (rho A L^4))."""
+    def F(b):
+        c, s, ch, sh = math.cos(b), math.sin(b), math.cosh(b), math.sinh(b)
+        return (1 + c * ch + alpha * b * (c * sh - s * ch) - gamma * b ** 3 * (ch * s + sh * c)
+                + alpha * gamma * b ** 4 * (1 - c * ch)) / ch
+    grid = np.arange(1e-6, 4 * k + 8, 1e-3)
+    v = np.array([F(b) for b in grid])
+    roots = [brentq(F, grid[i], grid[i + 1], xtol=1e-15)
+             for i in np.nonzero(np.sign(v[:-1]) != np.sign(v[1:]))[0]]
+    return np.array(roots[:k])
+
+
+def test_clamped_beam_fit_against_the_exact_frequency_equation():
+    robot = spec.load("clamped-beam")          # 10 polynomial modes, joint locked
+    body = robot.bodies[0]
+    L, m, J = body.arm.length, body.arm.mass, body.tip.inertia
+    EI_true, Mt_true = 41.5, 1.5
+    rhoA = m / L
+    b = _clamped_mass_betas(Mt_true / (rhoA * L), J / (rhoA * L ** 3), 3)
+    w = b ** 2 * np.sqrt(EI_true / (rhoA * L ** 4))
+    rec = idf.FrequencyRecord(np.zeros(1), "locked", w, None)
+    res = idf.identify(robot, [rec], ["body.1.arm.EI", "body.1.tip.mass"])
+    assert res.converged
+    # 10 assumed modes: the first three frequencies converge from above to ~1e-9
+    np.testing.assert_allclose(res.estimate, [EI_true, Mt_true], rtol=1e-6)
+    np.testing.assert_allclose(res.residuals[0]["model"], w, rtol=1e-7)
+
+
+def test_monte_carlo_unbiased_and_intervals_cover():
+    """100 synthetic record sets (3 configurations x 4 frequencies, sigma 0.5 %, seeded):
+    estimates unbiased within their standard errors, 95 % intervals covering the truth in
+    90-99 % of the records."""
+    robot = spec.load("thesis-3dof")
+    keys = ["body.1.arm.EI", "payload.mass"]
+    truth = np.array([34.0, 2.2])
+    true_robot = idf.with_values(robot, idf.parse_keys(robot, keys), truth)
+    clean = _records(true_robot, THESIS_CONFIGS, "free", 4)
+    rng = np.random.default_rng(20261222)
+    est, se, cover = [], [], []
+    for _ in range(100):
+        recs = [idf.FrequencyRecord(r.config, r.joints,
+                                    r.frequencies * (1 + 0.005 * rng.standard_normal(4)),
+                                    0.005 * r.frequencies) for r in clean]
+        res = idf.identify(robot, recs, keys)
+        assert res.converged
+        est.append(res.estimate)
+        se.append(res.se)
+        cover.append((res.ci95[:, 0] <= truth) & (truth <= res.ci95[:, 1]))
+    est, se, cover = map(np.array, (est, se, cover))
+    bias = est.mean(axis=0) - truth
+    # the mean of 100 estimates has standard error ~ se / 10
+    assert np.all(np.abs(bias) < 3 * se.mean(axis=0) / 10), (bias, se.mean(axis=0))
+    # the stated SE matches the spread of the estimates (within the Monte Carlo's own 20 %)
+    np.testing.assert_allclose(est.std(axis=0, ddof=1), se.mean(axis=0), rtol=0.25)
+    rate = cover.mean()
+    assert 0.90 <= rate <= 0.99, rate
+
+
+def test_inseparable_combination_reported_not_written():
+    """Locked clamped beam: scaling EI and every mass and inertia together leaves every
+    frequency unchanged, so the four keys cannot be separated."""
+    robot = spec.load("clamped-beam")
+    keys = ["body.1.arm.EI", "body.1.arm.mass", "body.1.tip.mass", "body.1.tip.inertia"]
+    rec = _records(robot, [[0.0]], "locked", 4)
+    res = idf.identify(robot, rec, keys)
+    assert not res.identifiable
+    combo = res.inseparable[0]["combination"]
+    assert set(combo) == set(keys)
+    w = np.array([combo[k] for k in keys])
+    np.testing.assert_allclose(w / w[0], [1, 1, 1, 1], atol=1e-6)   # equal relative changes
+    assert np.all(np.isinf(res.se))
+    with pytest.raises(idf.FitFailed, match="cannot separate"):
+        idf.fitted_toml(res)
+
+
+def test_a_key_the_data_cannot_reach_is_refused():
+    robot = spec.load("clamped-beam")
+    rec = _records(robot, [[0.0]], "locked", 3)
+    with pytest.raises(idf.IdentifyError, match="damping.d: the data cannot reach"):
+        idf.identify(robot, rec, ["body.1.arm.EI", "damping.d"])
+    # the hub sits on the locked joint: no locked-joint frequency depends on its mass
+    with pytest.raises(idf.IdentifyError, match="body.1.hub.mass: the data cannot reach"):
+        idf.identify(robot, rec, ["body.1.hub.mass"])
+
+
+@pytest.mark.parametrize("key, message", [
+    ("body.4.arm.EI", "body 4 does not exist"),
+    ("body.3.arm.EI", "body 3 has no arm"),
+    ("body.1.arm.length", "moves the kinematics"),
+    ("body.1.arm.stiffness", "unknown key 'stiffness'"),
+    ("payload.weight", "unknown key 'weight'"),
+    ("gravity", "unknown key"),
+    ("body.x.armature", "1-based body number"),
+])
+def test_bad_keys(key, message):
+    with pytest.raises(idf.IdentifyError, match=message):
+        idf.parse_key(spec.load("thesis-3dof"), key)
+
+
+@pytest.mark.parametrize("table, message", [
+    ({"config": [0.0], "frequencies": [5.0, 3.0]}, "ascending"),
+    ({"config": [0.0, 1.0], "frequencies": [5.0]}, "expected 1 values"),
+    ({"config": [0.0], "frequencies": [5.0], "sigma": [0.1, 0.2]}, "expected 1 values"),
+    ({"config": [0.0], "frequencies": [5.0], "sigma": [0.0]}, "positive"),
+    ({"config": [0.0], "frequencies": [5.0], "joints": "clamped"}, "free, locked"),
+    ({"config": [0.0], "frequencies": [float("nan")]}, "finite"),
+    ({"config": [0.0]}, "frequencies: missing"),
+    ({"config": [0.0], "frequencies": [1.0, 2.0, 3.0]}, "only 2 elastic"),
+    ({"config": [0.0], "frequencies": [5.0], "freq": 1}, "freq: unknown key"),
+])
+def test_bad_frequency_records(table, message):
+    with pytest.raises(idf.IdentifyError, match=message):
+        idf.frequency_record(table, spec.load("single-link"))
+
+
+def test_read_frequencies_file(tmp_path):
+    f = tmp_path / "hammer.toml"
+    f.write_text('[[measurement]]\nconfig = [0.0]\njoints = "free"\n'
+                 'frequencies = [27.9, 102.7]\nsigma = [0.1, 0.3]\n')
+    recs = idf.read_frequencies(f, spec.load("single-link"))
+    assert recs[0].joints == "free" and recs[0].frequencies.tolist() == [27.9, 102.7]
+    f.write_text("[[measurement]]\nconfig = [0.0\n")
+    with pytest.raises(idf.IdentifyError, match="invalid TOML"):
+        idf.read_frequencies(f, spec.load("single-link"))
+
+
+def test_ipopt_not_converging_is_never_written():
+    robot = spec.load("single-link")
+    true_robot = idf.with_values(robot, idf.parse_keys(robot, ["body.1.arm.EI"]), [50.0])
+    rec = _records(true_robot, [[0.0]], "free", 2)
+    res = idf.identify(robot, rec, ["body.1.arm.EI"], max_iter=1)
+    assert not res.converged and res.status == "Maximum_Iterations_Exceeded"
+    with pytest.raises(idf.FitFailed, match="did not converge"):
+        idf.fitted_toml(res)
+
+
+def test_standard_error_formula_on_a_one_key_fit():
+    """One key, single-link, free joints: ω_i ∝ sqrt(EI) for a fixed mass distribution,
+    so d ω_i / d EI = ω_i / (2 EI) exactly; the SE is s / |J| with J = that column."""
+    robot = spec.load("single-link")
+    rng = np.random.default_rng(3)
+    recs = _records(robot, [[0.0]] * 3, "free", 2, rel_sigma=0.01, rng=rng)
+    res = idf.identify(robot, recs, ["body.1.arm.EI"])
+    EI = res.estimate[0]
+    J = np.concatenate([r["model"] / (2 * EI) / r["sigma"] for r in res.residuals])
+    r = np.concatenate([r["weighted_residual"] for r in res.residuals])
+    s2 = r @ r / (r.size - 1)
+    np.testing.assert_allclose(res.se[0], math.sqrt(s2 / (J @ J)), rtol=1e-6)
+    q = student_t.ppf(0.975, r.size - 1)
+    np.testing.assert_allclose(res.ci95[0], [EI - q * res.se[0], EI + q * res.se[0]])
