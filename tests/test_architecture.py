@@ -5,8 +5,8 @@ from pathlib import Path
 
 PKG = Path(__file__).resolve().parent.parent / "modelgen"
 LAYERS = {"resources": 0, "description": 0, "symbolic": 1, "dynamics": 1, "planar": 2, "spatial": 2,
-          "emit": 3, "native": 4, "checks": 5, "fmi": 5, "studies": 6, "embedded": 6, "cli": 7, "__init__": 0,
-          "__main__": 7}
+          "emit": 3, "native": 4, "checks": 5, "fmi": 5, "studies": 6, "embedded": 6, "cli": 7, "commands": 7,
+          "__init__": 0, "__main__": 7}
 
 
 def _layer(module: str) -> int:

@@ -1,0 +1,61 @@
+"""The command line by command (modelgen/commands): one module per command, options
+declared once with the robots they apply to, help that lists only accepted options."""
+import pytest
+
+from modelgen import cli
+from modelgen.commands import COMMANDS, simulate
+
+
+def _sub(name):
+    p = cli.parser()
+    return next(a for a in p._actions if a.dest == "cmd").choices[name]
+
+
+def test_every_command_is_one_module_with_arguments_and_run():
+    p = cli.parser()
+    names = list(next(a for a in p._actions if a.dest == "cmd").choices)
+    assert names == list(COMMANDS)
+    for name, mod in COMMANDS.items():
+        assert callable(mod.add_arguments) and callable(mod.run) and mod.HELP, name
+        assert _sub(name).get_default("fn") is mod.run
+
+
+def test_stability_help_lists_only_the_parameters_it_reads():
+    """stability analyses the modified-tip zero dynamics: an option the command would
+    always refuse (--sigma-min, --delta, the optimal feedforward's) is not offered."""
+    from modelgen.native.feedforward import METHODS, PARAMS
+    text = _sub("stability").format_help()
+    for name, q in PARAMS.items():
+        assert (q.option in text) == (name in METHODS["modified-tip"].params), q.option
+
+
+def _value(action):
+    if action.choices:
+        return [str(next(c for c in action.choices if c != action.default))]
+    if action.dest == "plant":
+        return ["thesis-3dof"]
+    if action.dest == "manoeuvre":
+        return ["line"]
+    if action.dest == "trajectory":
+        return ["khosla-t1"]
+    if action.dest in ("theta_star", "theta0", "kp", "kd"):
+        return ["0.1"] * 3
+    return ["2"] if action.dest != "mu" else ["0.5"]
+
+
+@pytest.mark.parametrize("kind,robot,base", [
+    (simulate.ARM, "thesis-3dof", ["--manoeuvre", "line"]),
+    (simulate.PLANAR, "dd-arm", ["--loop", "ct"])])
+def test_simulate_refuses_every_option_of_the_other_kind_of_robot(kind, robot, base, capsys):
+    """Each simulate option is declared once for planar robots, URDF arms or both; every
+    option of the other kind is refused by name (exit 2) before anything runs."""
+    sp = _sub("simulate")
+    scopes = sp.get_default("option_scopes")
+    wrong = [a for a in sp._actions if a.dest in scopes and scopes[a.dest][1] == kind
+             and a.dest not in ("manoeuvre", "loop")]
+    assert len(wrong) >= (3 if kind == simulate.ARM else 10)
+    for a in wrong:
+        opt = a.option_strings[0]
+        assert cli.main(["simulate", robot, *base, opt, *_value(a)]) == 2, opt
+        err = capsys.readouterr().err
+        assert f"{opt}" in err and ("rigid URDF arms" in err or "planar flexible" in err), err
