@@ -74,6 +74,13 @@ ROBOTS.update({
                                                                 "output": "position"}),
     "arm-ee-angle": lambda: _custom(_ARM_EE_ANGLE),
     "thesis-3dof-rigid": lambda: spec.load("thesis-3dof").as_rigid(),
+    # gravity at an angle in the plane, and the foreshortening of every arm with an
+    # end-effector inside an arm (its shortening enters the output)
+    "arm-ee-gravity-stiffening": lambda: _custom(
+        _ARM_EE, name="arm-ee-gs", gravity={"g": 9.81, "direction": [0.6, -0.8]},
+        model={"stiffening": "foreshortening"}),
+    "eigen-2link-gravity": lambda: _custom(_EIGEN, name="eigen-2link-g",
+                                           gravity={"g": 9.81, "direction": [0, -1]}),
 })
 NAMES = sorted(ROBOTS)
 
@@ -208,7 +215,7 @@ def test_christoffel_consistency(name):
     eps = 1e-6
     for q, qd in configs(name, 5, seed=3):
         h, C = nm.bias(q, qd), nm.coriolis(q, qd)
-        assert rel(C @ qd, h) < 1e-12
+        assert rel(C @ qd + nm.gravity_force(q), h) < 1e-12     # h = C qd + g(q)
         dM = nm.dmass(q, base_invariance=False)
         fd = np.stack([(nm.mass(q + eps * e) - nm.mass(q - eps * e)) / (2 * eps)
                        for e in np.eye(len(q))], axis=-1)

@@ -433,10 +433,20 @@ def check_energy(cm: CModel, robot: Robot, seconds=3.0, max_steps=40000, tol=1e-
         M, hb = cm.call("bundle", q, qd)[:2]
         return qd, np.linalg.solve(M, -hb - K @ q)
 
+    # gravity's potential V_g from the independent model (numref), so the check also
+    # tests that the generated h holds exactly dV_g/dq; its zero is arbitrary (the base),
+    # so the drift is taken relative to T + 1/2 q^T K q + |V_g| at the start
+    Vg = (lambda q: 0.0)
+    if robot.gravity is not None:
+        from modelgen.checks.numref import NumericModel
+        ref = NumericModel(robot)
+        Vg = lambda q: ref.potential_energy(q) - 0.5 * q @ ref.K @ q
+
     def energy(q, qd):
-        return 0.5 * qd @ cm.call("mass", q) @ qd + 0.5 * q @ K @ q
+        return 0.5 * qd @ cm.call("mass", q) @ qd + 0.5 * q @ K @ q + Vg(q)
 
     E0 = energy(q, qd)
+    Escale = abs(E0) if robot.gravity is None else abs(E0 - Vg(q)) + abs(Vg(q))
     for _ in range(steps):  # classical RK4
         k1 = f(q, qd)
         k2 = f(q + h / 2 * k1[0], qd + h / 2 * k1[1])
@@ -445,7 +455,7 @@ def check_energy(cm: CModel, robot: Robot, seconds=3.0, max_steps=40000, tol=1e-
         q = q + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
         qd = qd + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
     E1 = energy(q, qd)
-    worst = abs(E1 - E0) / abs(E0)
+    worst = abs(E1 - E0) / Escale
     res = CheckResult("energy conservation, free undamped motion", worst, tol,
                       f"{steps * h:.3g} s in {steps} RK4 steps of {h:.3g} s "
                       f"(highest frequency {wmax:.4g} rad/s), E0 = {E0:.6g} J, "

@@ -25,13 +25,21 @@ Formulation (docs/theory.md section 1, written directly from the physics):
   M[theta_n, theta_n].
 
       M    = sum_p m_p J_p^T J_p + sum_rigid I_G c c^T + diag(armature)
-      h    = sum_p m_p J_p^T (d2r_p/dq2 : qd qd)        (= C qd; rotational terms vanish)
+      h    = sum_p m_p J_p^T (d2r_p/dq2 : qd qd) - sum_p m_p J_p^T g
+                                     (= C qd + g(q); rotational terms vanish)
       dM/dq_k = sum_p m_p (H_pk^T J_p + J_p^T H_pk),     H_pk = d(J_p)/dq_k
       C_ij = sum_k Gamma_ijk qd_k,  Gamma_ijk = 1/2 (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i)
 
   h comes from the particle accelerations (d'Alembert), C from the textbook Christoffel
   symbols of dM/dq (computed by quadrature of the exact Hessians); the two are
-  independent routes and the tests check C qd = h.
+  independent routes and the tests check C qd = h (without gravity).
+
+* Gravity ([gravity]): V_g = -sum_p m_p g . r_p over the arm particles and the rigid
+  centroids; its force -sum_p m_p J_p^T g is part of h.
+* Stiffening ([model] stiffening = "foreshortening"): each arm point moves back along
+  the arm axis by 1/2 q_e^T H(x) q_e, H(x) = int_0^x psi' psi'^T, built here from the
+  numpy Legendre series; the terms w(q) then carry a quadratic part 1/2 q^T Q q and the
+  closed-form Jacobians and Hessians gain its derivatives (Q q and Q).
 
 * Shape functions are built here with numpy: the polynomial basis by the Stieltjes
   recurrence on numpy Legendre series over [0, l] (well conditioned), integrals by
@@ -86,6 +94,18 @@ class PolynomialShapes:
         self.dpsi = [p.deriv() for p in self.psi]
         self.ddpsi = [p.deriv(2) for p in self.psi]
         self.degree = k + 3
+
+    def shortening(self, x) -> np.ndarray:
+        """H(x) = int_0^x psi' psi'^T (len(x), k, k): the axial shortening of the point
+        at x is 1/2 q_e^T H(x) q_e (stiffening models)."""
+        x = np.atleast_1d(np.asarray(x, float))
+        k = len(self.psi)
+        H = np.zeros((x.size, k, k))
+        for r in range(k):
+            for s in range(r, k):
+                F = (self.dpsi[r] * self.dpsi[s]).integ()
+                H[:, r, s] = H[:, s, r] = F(x) - F(0.0)
+        return H
 
     def __call__(self, x, d: int = 0) -> np.ndarray:
         """psi^(d)(x) for an array x: shape (len(x), k)."""
@@ -160,25 +180,29 @@ def make_shapes(arm: Arm, k: int):
 # ----------------------------------------------------------------- kinematics
 
 class _Pos:
-    """A set of P points r_p(q) = sum_t R(c_t.q) (w0_t[p] + W_t[p] q)."""
+    """A set of P points r_p(q) = sum_t R(c_t.q) (w0_t[p] + W_t[p] q + 1/2 q^T Q_t[p] q);
+    Q (the arm's axial shortening, stiffening models only) is None for affine terms."""
 
     def __init__(self, n: int, P: int = 1, terms=None):
         self.n, self.P = n, P
-        self.terms = list(terms or [])       # (c (n,), w0 (P,2), W (P,2,n))
+        self.terms = list(terms or [])       # (c (n,), w0 (P,2), W (P,2,n), Q (P,2,n,n))
 
-    def add(self, c, w0, W=None):
+    def add(self, c, w0, W=None, Q=None):
         w0 = np.broadcast_to(np.asarray(w0, float), (self.P, 2)).copy()
         W = np.zeros((self.P, 2, self.n)) if W is None else \
             np.broadcast_to(W, (self.P, 2, self.n)).copy()
+        if Q is not None:
+            Q = np.broadcast_to(Q, (self.P, 2, self.n, self.n)).copy()
         out = _Pos(self.n, self.P, self.terms)
-        out.terms.append((np.asarray(c, float).copy(), w0, W))
+        out.terms.append((np.asarray(c, float).copy(), w0, W, Q))
         return out
 
     def spread(self, P: int) -> "_Pos":
         """The same single point repeated P times (to add per-point terms to it)."""
         assert self.P == 1
-        return _Pos(self.n, P, [(c, np.repeat(w0, P, 0), np.repeat(W, P, 0))
-                                for c, w0, W in self.terms])
+        return _Pos(self.n, P, [(c, np.repeat(w0, P, 0), np.repeat(W, P, 0),
+                                 None if Q is None else np.repeat(Q, P, 0))
+                                for c, w0, W, Q in self.terms])
 
     def eval(self, q, qd=None, hessian=False):
         """r (P,2), J (P,2,n); with qd: Jd = dJ/dt (P,2,n), a = Jd qd (P,2); H (P,2,n,n)."""
@@ -186,10 +210,14 @@ class _Pos:
         r, J = np.zeros((P, 2)), np.zeros((P, 2, n))
         Jd = np.zeros((P, 2, n)) if qd is not None else None
         H = np.zeros((P, 2, n, n)) if hessian else None
-        for c, w0, W in self.terms:
+        for c, w0, W, Q in self.terms:
             R = _rot(c @ q)
             RS = R @ _S
             w = w0 + W @ q
+            if Q is not None:            # w += 1/2 q^T Q q, dw/dq = W + Q q (Q symmetric)
+                Qq = Q @ q
+                w = w + 0.5 * (Qq @ q)
+                W = W + Qq
             Rw, RSw = w @ R.T, w @ RS.T
             RW = np.einsum("ij,pjk->pik", R, W)
             RSW = np.einsum("ij,pjk->pik", RS, W)
@@ -198,10 +226,14 @@ class _Pos:
             if qd is not None:
                 om, wd = c @ qd, W @ qd
                 Jd += (-om * Rw + wd @ RS.T)[:, :, None] * c + om * RSW
+                if Q is not None:        # d/dt (dw/dq) = Q qd
+                    Jd += np.einsum("ij,pjk->pik", R, Q @ qd)
             if hessian:
                 H += (-Rw[:, :, None, None] * np.outer(c, c)
                       + RSW[:, :, :, None] * c[None, None, None, :]
                       + RSW[:, :, None, :] * c[None, None, :, None])
+                if Q is not None:
+                    H += np.einsum("ij,pjkl->pikl", R, Q)
         a = None if qd is None else np.einsum("pdi,i->pd", Jd, qd)
         return r, J, Jd, a, H
 
@@ -222,6 +254,10 @@ class NumericModel:
         self.rotors = []      # (c (n,), I_G)          rigid rotational inertia
         self.shapes = []
         self.armature = np.array([b.armature for b in robot.bodies])
+        self.stiff = robot.stiffening == "foreshortening" and not robot.rigid
+        # gravity acceleration vector in the base frame (zero: no gravity)
+        self.g = np.zeros(2) if robot.gravity is None else \
+            robot.gravity.g * np.asarray(robot.gravity.direction, float)
         self._build()
         self.K, self.D = self._stiffness_damping()
         self._rigid = None
@@ -252,16 +288,24 @@ class NumericModel:
                 arm, l = body.arm, body.arm.length
                 sh = make_shapes(arm, k)
                 self.shapes.append(sh)
-                ng = self.n_quad or (k + 6 if arm.basis == "polynomial" or k == 0
+                # the shortening's H has degree 2k + 5: M's integrand then 4k + 10
+                ng = self.n_quad or ((2 * k + 8 if self.stiff else k + 6)
+                                     if arm.basis == "polynomial" or k == 0
                                      else 60 + 8 * k)
                 xg, wg = gauss(ng, 0.0, l)
                 W = np.zeros((ng, 2, n))
                 W[:, 1, sel] = sh(xg)
-                pts = o.spread(ng).add(c, np.column_stack([a + xg, np.zeros(ng)]), W)
+                Qg = Qe = None
+                if self.stiff and k:           # axial shortening -1/2 q^T H(x) q
+                    Qg = np.zeros((ng, 2, n, n))
+                    Qg[:, 0, sel, sel] = -sh.shortening(xg)
+                    Qe = np.zeros((1, 2, n, n))
+                    Qe[0, 0, sel, sel] = -sh.shortening(l)[0]
+                pts = o.spread(ng).add(c, np.column_stack([a + xg, np.zeros(ng)]), W, Qg)
                 self.particles.append((pts, wg * arm.mass / l))
                 We = np.zeros((1, 2, n))
                 We[0, 1, sel] = sh(l)[0]
-                e = o.add(c, [a + l, 0.0], We)              # arm end
+                e = o.add(c, [a + l, 0.0], We, Qe)          # arm end
                 ce = c.copy()
                 ce[sel] += sh(l, 1)[0]                      # alpha^end = alpha + psi'(l).q_e
                 info.update(l=l, shapes=sh, e=e, ce=ce)
@@ -289,7 +333,11 @@ class NumericModel:
             W[0, 1, b["sel"]] = b["shapes"](s)[0]
             ang = b["c"].copy()
             ang[b["sel"]] += b["shapes"](s, 1)[0]
-            return b["o"].add(b["c"], [x, 0.0], W), ang
+            Q = None
+            if self.stiff and b["k"]:
+                Q = np.zeros((1, 2, n, n))
+                Q[0, 0, b["sel"], b["sel"]] = -b["shapes"].shortening(s)[0]
+            return b["o"].add(b["c"], [x, 0.0], W, Q), ang
         return b["e"].add(b["ce"], [x - b["a"] - b["l"], 0.0]), b["ce"]
 
     def _stiffness_damping(self):
@@ -379,7 +427,28 @@ class NumericModel:
         for pts, w in self.particles:
             _, J, _, a, _ = pts.eval(q, qd)
             h += np.einsum("p,pdi,pd->i", w, J, a)
-        return h   # rigid rotation: omega = c.qd with constant c, so no rotational term
+        # rigid rotation: omega = c.qd with constant c, so no rotational term
+        return h + self.gravity_force(q)
+
+    def gravity_force(self, q) -> np.ndarray:
+        """dV_g/dq = -sum_p m_p J_p^T g over every particle and rigid centroid."""
+        q = self._q(q)
+        f = np.zeros(self.n)
+        if not self.g.any():
+            return f
+        for pts, w in self.particles:
+            _, J, *_ = pts.eval(q)
+            f -= np.einsum("p,pdi,d->i", w, J, self.g)
+        return f
+
+    def potential_energy(self, q) -> float:
+        """V = 1/2 q^T K q - sum_p m_p g . r_p (elastic plus gravity, zero at the base)."""
+        q = self._q(q)
+        V = 0.5 * float(q @ self.K @ q)
+        for pts, w in self.particles:
+            r, *_ = pts.eval(q)
+            V -= float(w @ (r @ self.g))
+        return V
 
     def dmass(self, q, base_invariance: bool = True) -> np.ndarray:
         """dM/dq as an (n, n, n) array [i, j, k] = dM_ij/dq_k (quadrature of exact Hessians).
@@ -418,7 +487,7 @@ class NumericModel:
         return T + 0.5 * float(self.armature @ qd[:self.N] ** 2)
 
     def forward_dynamics(self, q, qd, tau) -> np.ndarray:
-        """qdd from M qdd + C qd + D qd + K q = B tau, B = [I_N; 0]."""
+        """qdd from M qdd + C qd + g + D qd + K q = B tau, B = [I_N; 0] (bias = C qd + g)."""
         q, qd = self._q(q), self._q(qd)
         f = np.zeros(self.n)
         f[:self.N] = np.asarray(tau, float).ravel()

@@ -20,6 +20,12 @@ except ModuleNotFoundError:  # Python 3.10
 
 ROBOTS_DIR = Path(__file__).parent / "robots"
 BASES = ("polynomial", "eigen")
+# [model] stiffening: "none" (today's model) or "foreshortening" (the second-order axial
+# shortening of every flexible arm, docs/theory.md section 1.8); bases that carry it
+STIFFENING = ("none", "foreshortening")
+STIFFENING_BASES = ("polynomial",)
+# [gravity] direction must be a unit vector to this relative tolerance
+UNIT_TOL = 1e-6
 # assumed modes per arm: beyond ~30 the polynomial basis is numerically singular in double
 # precision and the generated C would take hours to compile; real models use 1 to 10
 MAX_MODES = 30
@@ -46,6 +52,7 @@ PLAUSIBLE = {
     "d": (0.0, 10.0, "s"),               # D = d K: zeta_i = d omega_i / 2
     "zeta": (0.0, 10.0, ""),             # ten times critical
     "joint": (0.0, 1e6, "N m s/rad"),
+    "g": (1e-6, 1e3, "m/s^2"),           # [gravity] magnitude (the Sun's surface: 274)
 }
 
 
@@ -99,6 +106,18 @@ class Damping:
 
 
 @dataclass(frozen=True)
+class Gravity:
+    """Uniform gravity in the plane of motion: acceleration g * direction (base frame,
+    x along theta = 0), direction a unit vector."""
+    g: float
+    direction: tuple[float, float]
+
+    @property
+    def vector(self) -> tuple[float, float]:
+        return (self.g * self.direction[0], self.g * self.direction[1])
+
+
+@dataclass(frozen=True)
 class Robot:
     name: str
     bodies: tuple[Body, ...]
@@ -111,6 +130,8 @@ class Robot:
     description: str = ""
     rigid: bool = False
     source: str = "<memory>"
+    gravity: Gravity | None = None       # None: no gravity (a horizontal arm)
+    stiffening: str = "none"             # "foreshortening": docs/theory.md section 1.8
 
     @property
     def cname(self) -> str:
@@ -243,7 +264,7 @@ class _Reader:
 def parse(data: dict, source: str = "<memory>") -> Robot:
     r = _Reader(source)
     r.table(data, "", {"name", "description", "rigid", "body", "payload", "end_effector",
-                       "damping", "analysis"})
+                       "damping", "analysis", "gravity", "model"})
     name = data.get("name")
     try:
         c_prefix(name)
@@ -316,9 +337,44 @@ def parse(data: dict, source: str = "<memory>") -> Robot:
     ana = r.table(data.get("analysis", {}), "analysis", {"joints"})
     joints = r.choice(ana, "joints", "analysis", ("free", "locked"), "free")
 
+    gravity = _gravity(r, data["gravity"]) if "gravity" in data else None
+    mdl = r.table(data.get("model", {}), "model", {"stiffening"})
+    stiffening = r.choice(mdl, "stiffening", "model", STIFFENING, "none")
+    if stiffening != "none" and not rigid:
+        for i, b in enumerate(bodies):
+            if b.arm is not None and b.arm.basis not in STIFFENING_BASES:
+                r.fail(f"body[{i + 1}].arm.basis", f"{b.arm.basis!r} cannot carry "
+                       f"model.stiffening = {stiffening!r}: its foreshortening integrals "
+                       f"are exact only for the basis {', '.join(STIFFENING_BASES)}")
+
     return Robot(name=name, bodies=tuple(bodies), payload=payload, ee_body=ee_body - 1,
                  ee_x=ee_x, output=output, damping=damping, joints=joints,
-                 description=desc, rigid=rigid, source=source)
+                 description=desc, rigid=rigid, source=source, gravity=gravity,
+                 stiffening=stiffening)
+
+
+def _gravity(r: _Reader, raw) -> Gravity:
+    """[gravity] g (m/s^2, positive) and direction (a unit 2-vector in the plane)."""
+    grav = r.table(raw, "gravity", {"g", "direction"})
+    g = r.number(grav, "g", "gravity", positive=True)
+    if "direction" not in grav:
+        r.fail("gravity.direction", "missing required field (a unit vector [x, y] in the "
+               "plane of motion, e.g. [0, -1])")
+    d = grav["direction"]
+    if (not isinstance(d, list) or len(d) != 2
+            or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in d)):
+        r.fail("gravity.direction", f"must be two numbers [x, y], got {d!r}")
+    d = [float(v) for v in d]
+    if not all(math.isfinite(v) for v in d):
+        r.fail("gravity.direction", f"must be finite, got {d!r}")
+    norm = math.hypot(*d)
+    if norm == 0.0:
+        r.fail("gravity.direction", "is the zero vector: give the unit vector along "
+               "which gravity acts, e.g. [0, -1]")
+    if abs(norm - 1.0) > UNIT_TOL:
+        r.fail("gravity.direction", f"{d!r} is not a unit vector (|d| = {norm!r}); "
+               "give it normalised to 1 within 1e-6 (g holds the magnitude)")
+    return Gravity(g, (d[0] / norm, d[1] / norm))
 
 
 def bundled() -> list[str]:

@@ -26,7 +26,7 @@ import numpy as np
 
 from modelgen.description.outputs import OUTPUTS
 from modelgen.planar.bodies import body_integrals, damping, stiffness
-from modelgen.planar.shapes import shape_at
+from modelgen.planar.shapes import foreshortening, foreshortening_at, shape_at
 from modelgen.description.spec import Robot, Rigid
 
 
@@ -80,6 +80,10 @@ class Derivation:
     # the same M, C, h in composite form (`_composite`): what the C code is generated
     # from; M, C, h above are the Gram sums of the theory, kept as its reference
     composite: Composite | None = None
+    # gravity (robot.gravity): its potential V_g(q) = -g . int r dm and the generalised
+    # force g(q) = dV_g/dq, which h includes (h = C qd + g); None without gravity
+    potential: ca.SX | None = None
+    gravity: ca.SX | None = None
 
     @property
     def n(self):
@@ -89,9 +93,27 @@ class Derivation:
         return 0.5 * ca.dot(self.qd, self.M @ self.qd)
 
 
+def _add_foreshortening(A: Segment, fs, ah: float, qe, k: int):
+    """The axial shortening -1/2 q_e^T H(x) q_e e1 of every arm point as more bases:
+    f_p = H_p(x) with c_p = -gamma_p q_r q_s e1 (gamma 1/2 on the diagonal, 1 off it)."""
+    e1 = A.bases[1]
+    P = len(fs.pairs)
+    n0 = len(A.bases)
+    A.bases += [-(0.5 if r == s else 1.0) * qe[r] * qe[s] * e1 for r, s in fs.pairs]
+    G = np.pad(A.G, ((0, P), (0, P)))
+    f = slice(n0, n0 + P)
+    G[0, f] = G[f, 0] = fs.SH
+    G[1, f] = G[f, 1] = ah * fs.SH + fs.SxH
+    G[2:2 + k, f] = fs.PsiH
+    G[f, 2:2 + k] = fs.PsiH.T
+    G[f, f] = fs.HH
+    A.G = G
+
+
 def _segments(robot: Robot, q: ca.SX):
     """Build every segment of the chain; also return the end-effector point and angle."""
     N = robot.n_joints
+    stiff = robot.stiffening == "foreshortening" and not robot.rigid
     o, a = ca.SX.zeros(2), ca.SX(0)
     segs, ee = [], None
     i = N
@@ -107,6 +129,7 @@ def _segments(robot: Robot, q: ca.SX):
             ai, k = bi.arm, bi.n_modes
             e2 = ca.vertcat(-ca.sin(a), ca.cos(a))
             A.bases += [qe[r] * e2 for r in range(k)]
+            fs = foreshortening(robot.bodies[j].arm) if stiff and k else None
             G = np.zeros((2 + k, 2 + k))
             G[:2, :2] = [[ai.mass, ai.mass * ah + ai.Sx],
                          [ai.mass * ah + ai.Sx, ai.mass * ah * ah + 2 * ah * ai.Sx + ai.Jx]]
@@ -116,9 +139,13 @@ def _segments(robot: Robot, q: ca.SX):
                 G[2:, 2:] = ai.Mee
             A.G = np.pad(A.G, ((0, k), (0, k))) + G
             l = bi.arm_length
+            if fs is not None:
+                _add_foreshortening(A, fs, ah, qe, k)
             if k:
                 A.modes, A.link = (i - k, k), (ah + l, ai.psi_l)
                 e = A.point(ah + l) + ca.dot(_dm(ai.psi_l), qe) * e2
+                if fs is not None:
+                    e = e - 0.5 * ca.dot(qe, _dm(fs.H_l) @ qe) * A.bases[1]
                 B = Segment.rigid(e, a + ca.dot(_dm(ai.dpsi_l), qe))
                 segs.append(B)
                 end, off = B, 0.0
@@ -148,7 +175,11 @@ def _point(robot, bi, A: Segment, end: Segment, end_off: float, qe, x: float):
         if bi.n_modes == 0:
             return A.point(x), A.beta
         e2 = ca.vertcat(-ca.sin(A.beta), ca.cos(A.beta))
-        return A.point(x) + ca.dot(_dm(ps), qe) * e2, A.beta + ca.dot(_dm(dps), qe)
+        r = A.point(x) + ca.dot(_dm(ps), qe) * e2
+        if robot.stiffening == "foreshortening":
+            Hs = foreshortening_at(robot.bodies[robot.ee_body].arm, x - ah)
+            r = r - 0.5 * ca.dot(qe, _dm(Hs) @ qe) * A.bases[1]
+        return r, A.beta + ca.dot(_dm(dps), qe)
     return end.point(end_off + x - ah - bi.arm_length), end.beta
 
 
@@ -527,8 +558,32 @@ def derive(robot: Robot) -> Derivation:
     p = OUTPUTS[robot.output].expression(pos, phi, ca.vertcat, ca.atan2)
     J = ca.jacobian(p, q)
     Jdqd = ca.jtimes(J @ qd, q, qd)
+    if robot.stiffening == "foreshortening" and not robot.rigid and robot.n_elastic:
+        # the composite recursion assumes arm ends that move linearly with q_e; with the
+        # quadratic shortening the code is generated from the Gram sums themselves
+        comp = Composite(M, C, h, {})
+    else:
+        comp = _composite(robot, q, qd, segs)
+    Vg = grav = None
+    if robot.gravity is not None:
+        Vg, grav = gravity_terms(robot, q, segs)
+        h = h + grav
+        comp = Composite(comp.M, comp.C, comp.h + grav, comp.cut)
     return Derivation(robot, q, qd, p, J, Jdqd, M, C, h, stiffness(robot), damping(robot),
-                      segs, _composite(robot, q, qd, segs))
+                      segs, comp, Vg, grav)
+
+
+def gravity_terms(robot: Robot, q: ca.SX, segs: list):
+    """V_g(q) = -g . int r dm = -g . sum_seg sum_j G_0j c_j (f_0 = 1, so the first Gram
+    row holds each basis' mass moment), and g(q) = dV_g/dq by reverse differentiation."""
+    gx, gy = robot.gravity.vector
+    gv = ca.DM([gx, gy])
+    V = ca.SX(0)
+    for s in segs:
+        for j, c in enumerate(s.bases):
+            if s.G[0, j]:
+                V = V - float(s.G[0, j]) * ca.dot(gv, c)
+    return V, ca.gradient(V, q)
 
 
 def rigid_expressions(dv: Derivation):

@@ -242,6 +242,8 @@ def functions(robot: Robot, cse: bool = True) -> tuple[GenFunction, ...]:
         if not cse or g.fn.n_instructions() <= SPLIT or g.slot not in (
                 "mass", "coriolis", "bundle"):
             return g
+        if not dv.composite.cut:     # Gram-form models (stiffening): no staged cut
+            return chunked(g)
         n = dv.n
         if g.slot == "coriolis":
             calls, nz = _stages(g.fn.name(), dv.composite.cut["C"], [q, qd], n)

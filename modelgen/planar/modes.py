@@ -78,6 +78,8 @@ def mode_shapes(robot: Robot, config=None, joints: str | None = None
     rows = robot.n_q if joints == "free" else ne
     if ne == 0:
         return np.zeros(0), np.zeros((rows, 0))
+    if robot.gravity is not None:
+        return _gravity_modes(robot, config, joints)
     Kee = stiffness(robot)[N:, N:]
     Mrr, Mre, Mee = M0[:N, :N], M0[:N, N:], M0[N:, N:]
     if joints == "free":
@@ -98,3 +100,25 @@ def natural_frequencies(robot: Robot, config=None, joints: str | None = None) ->
     modes dropped) or "locked"; default the description's [analysis] joints.
     """
     return mode_shapes(robot, config, joints)[0]
+
+
+def _gravity_modes(robot: Robot, config, joints: str) -> tuple[np.ndarray, np.ndarray]:
+    """Modes of the linearisation about the static equilibrium under gravity
+    (docs/theory.md section 1.9): M(q*) v'' + (K + dg/dq(q*)) v = 0 with the joint torques
+    held at the values that hold q*. Locked joints: the elastic block only. Free joints:
+    all n_q coordinates; gravity gives the joints a (pendulum) stiffness of their own,
+    so the N lowest eigenvalues, the joints' pendulum modes (negative for an arm held
+    above its joint), are dropped instead of N exact zeros."""
+    from modelgen.planar.equilibrium import equilibrium, stiffness_at
+    N = robot.n_joints
+    theta = np.zeros(N) if config is None else np.asarray(config, float).reshape(-1)
+    eq = equilibrium(robot, theta)
+    M0 = np.array(_mass_function(robot)(eq.q), dtype=float)
+    M0 = 0.5 * (M0 + M0.T)
+    Kq = stiffness_at(robot, eq.q)
+    if joints == "locked":
+        lam, V = _gen_eigh(Kq[N:, N:], M0[N:, N:])
+    else:
+        lam, V = _gen_eigh(Kq, M0)
+        lam, V = lam[N:], V[:, N:]
+    return np.sqrt(np.maximum(lam, 0.0)), V

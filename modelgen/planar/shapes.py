@@ -153,3 +153,65 @@ def shape_at(arm: Arm, s: float) -> tuple[np.ndarray, np.ndarray]:
     with mpmath.workdps(_DPS):
         S = mpmath.mpf(repr(float(s)))
         return (np.array([float(f(S)) for f in fns]), np.array([float(f(S, 1)) for f in fns]))
+
+
+@dataclass(frozen=True)
+class Foreshortening:
+    """Integrals of the second-order axial shortening w(x) = 1/2 q_e^T H(x) q_e of one
+    arm, H(x) = int_0^x psi' psi'^T dxi (docs/theory.md section 1.8). Pairs (r, s), r <= s,
+    in `pairs` order index the symmetric H; x runs from the arm root, dm = rho A dx."""
+    pairs: tuple            # ((r, s), ...) r <= s
+    H_l: np.ndarray         # H(l)                   (k, k)
+    SH: np.ndarray          # int H_p dm             (P,)
+    SxH: np.ndarray         # int x H_p dm           (P,)
+    PsiH: np.ndarray        # int psi_t H_p dm       (k, P)
+    HH: np.ndarray          # int H_p H_p' dm        (P, P)
+
+
+def _fs_polys(arm: Arm):
+    phis, scales = _stieltjes(arm.length, arm.mass, arm.modes)
+    k = arm.modes
+    d1 = [p.diff(X) for p in phis]
+    pairs = tuple((r, s) for r in range(k) for s in range(r, k))
+    # antiderivatives vanishing at x = 0 (Poly.integrate has no constant term)
+    Hs = [(d1[r] * d1[s]).integrate() for r, s in pairs]
+    return phis, scales, pairs, Hs
+
+
+@lru_cache(maxsize=64)
+def foreshortening(arm: Arm) -> Foreshortening:
+    """Exact foreshortening integrals of the polynomial basis (sympy, rational)."""
+    if arm.basis != "polynomial":
+        raise ValueError(f"foreshortening integrals need the polynomial basis, got "
+                         f"{arm.basis!r}")
+    phis, scales, pairs, Hs = _fs_polys(arm)
+    k = arm.modes
+    lr, rhoA = _rat(arm.length), _rat(arm.mass) / _rat(arm.length)
+    sc = scales
+    ev = lambda r: float(sp.N(r, _DPS))
+    x = sp.Poly(X, X)
+    # scale of pair p: sc_r sc_s (exact, one square root each)
+    psc = [sc[r] * sc[s] for r, s in pairs]
+    P = len(pairs)
+    H_l = np.zeros((k, k))
+    for p, (r, s) in enumerate(pairs):
+        H_l[r, s] = H_l[s, r] = ev(psc[p] * Hs[p].eval(lr))
+    SH = np.array([ev(psc[p] * rhoA * _pint(Hs[p], lr)) for p in range(P)])
+    SxH = np.array([ev(psc[p] * rhoA * _pint(x * Hs[p], lr)) for p in range(P)])
+    PsiH = np.array([[ev(sc[t] * psc[p] * rhoA * _pint(phis[t] * Hs[p], lr))
+                      for p in range(P)] for t in range(k)]).reshape(k, P)
+    HH = np.zeros((P, P))
+    for p in range(P):
+        for p2 in range(p, P):
+            HH[p, p2] = HH[p2, p] = ev(psc[p] * psc[p2] * rhoA * _pint(Hs[p] * Hs[p2], lr))
+    return Foreshortening(pairs, H_l, SH, SxH, PsiH, HH)
+
+
+def foreshortening_at(arm: Arm, s: float) -> np.ndarray:
+    """H(s) (k, k) at a point s of the arm (an end-effector on a stiffened arm)."""
+    phis, scales, pairs, Hs = _fs_polys(arm)
+    k, sr = arm.modes, _rat(s)
+    H = np.zeros((k, k))
+    for p, (r, t) in enumerate(pairs):
+        H[r, t] = H[t, r] = float(sp.N(scales[r] * scales[t] * Hs[p].eval(sr), _DPS))
+    return H

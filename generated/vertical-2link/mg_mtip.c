@@ -1,0 +1,723 @@
+/* mg_mtip.c - modified-tip inverse, full model. The algorithm is docs/runtime.md. */
+#include <math.h>
+#include <string.h>
+#include "mg_linalg.h"
+#include "mg_mtip.h"
+#include "mg_sdre.h"
+#include "mg_svd.h"
+
+#define GAMMA MG_R(1.7071067811865475) /* 1 + 1/sqrt(2) */
+/* redundant robots: the null-space term is critically damped at omega_n = this * lambda
+   (docs/runtime.md; modelgen.planar.kinematics.null_space_gains says the same) */
+#define NULL_SPACE_RATIO MG_R(0.1)
+
+static void layout(mg_mtip *s, const mg_model *m, mg_arena *a) {
+    size_t n = (size_t)m->n_q, N = (size_t)m->n_joints, no = (size_t)m->n_out;
+    size_t ne = (size_t)m->n_elastic;
+    s->D = mg_take(a, n * n); s->z = mg_take(a, 2 * n); s->F = mg_take(a, 2 * n);
+    s->u = mg_take(a, N); s->p = mg_take(a, no); s->Wq = mg_take(a, n * n);
+    s->Wv = mg_take(a, n * n); s->y_prev = mg_take(a, no);
+    s->M = mg_take(a, n * n); s->L = mg_take(a, n * n); s->Minv = mg_take(a, n * n);
+    s->h = mg_take(a, n); s->J = mg_take(a, no * n); s->Jd = mg_take(a, no * n);
+    s->C = mg_take(a, n * n); s->G = mg_take(a, n * N); s->dm = mg_take(a, N * N);
+    s->a0 = mg_take(a, n); s->t1 = mg_take(a, n); s->t2 = mg_take(a, n);
+    s->X1 = mg_take(a, n * n); s->X2 = mg_take(a, n * n); s->X3 = mg_take(a, n * n); s->T = mg_take(a, no * n);
+    s->S = mg_take(a, n * n); s->k1 = mg_take(a, 2 * n); s->k2 = mg_take(a, 2 * n);
+    s->z2 = mg_take(a, 2 * n); s->F2 = mg_take(a, 2 * n); s->zn = mg_take(a, 2 * n);
+    s->Fn = mg_take(a, 2 * n); s->un = mg_take(a, N); s->pn = mg_take(a, no);
+    s->Wqn = mg_take(a, n * n); s->Wvn = mg_take(a, n * n);
+    s->mw = mg_take(a, (size_t)m->sz_w + 1); s->jdq = mg_take(a, no);
+    s->qf = mg_take(a, n); s->vf = mg_take(a, n); s->Mr = mg_take(a, N * N);
+    s->Cr = mg_take(a, N * N); s->ev = mg_take(a, 3 * n * n + n);
+    s->Phi = mg_take(a, N * ne); s->Qe = mg_take(a, ne * ne); s->Om2 = mg_take(a, ne);
+    s->B = mg_take(a, n * N); s->Km = mg_take(a, n * n);
+    {   /* inner-outer */
+        size_t nx = n + ne;
+        s->Ax = mg_take(a, nx * nx); s->bx = mg_take(a, nx * N); s->Cx = mg_take(a, N * nx);
+        s->dinv = mg_take(a, N * N); s->Atl = mg_take(a, nx * nx); s->Alu = mg_take(a, nx * nx);
+        s->Bt = mg_take(a, nx * N); s->P = mg_take(a, nx * nx); s->Pn = mg_take(a, nx * nx);
+        s->xv = mg_take(a, nx); s->xb = mg_take(a, nx); s->px = mg_take(a, nx);
+        s->cw = mg_take(a, mg_care0_work_size((int)nx, (int)N));
+        s->sw = mg_take(a, 3 * N * N + N); s->piv_x = mg_take_int(a, nx);
+    }
+    s->piv_d = mg_take_int(a, N); s->piv_S = mg_take_int(a, n);
+    s->miw = mg_take_int(a, (size_t)m->sz_iw + 1);
+    if (no < N) { /* redundant: only then (a square robot's workspace is as before) */
+        s->th_ref = mg_take(a, N); s->Tm = mg_take(a, N * n); s->Gt = mg_take(a, N * N);
+        s->Gi = mg_take(a, N * N); s->Jh = mg_take(a, no * N); s->Aa = mg_take(a, no * no);
+        s->Y = mg_take(a, no * N); s->R = mg_take(a, N * no); s->Np = mg_take(a, N * N);
+        s->U = mg_take(a, N * n); s->V1 = mg_take(a, N * n); s->ss = mg_take(a, N);
+    }
+}
+
+mg_worksize mg_mtip_work_size(const mg_model *m) {
+    mg_mtip s;
+    mg_arena a = {0, 0, 0, 0, 0, 0};
+    mg_worksize ws = {0, 0};
+    if (!m) return ws;
+    layout(&s, m, &a);
+    ws.n_real = a.used_r; ws.n_int = a.used_i;
+    return ws;
+}
+
+/* P X = X - G d^-1 (J_mu X) in place, X n x n (d already LU-factored in s->dm) */
+static void project(mg_mtip *s, mg_real *X) {
+    int n = s->n, N = s->N, no = s->no, j;
+    mg_gemm(no, n, n, MG_R(1.0), s->J, X, MG_R(0.0), s->T);
+    for (j = 0; j < n; ++j) mg_lu_solve(N, s->dm, s->piv_d, s->T + no * j);
+    mg_gemm(n, n, N, -MG_R(1.0), s->G, s->T, MG_R(1.0), X);
+}
+
+/* The model terms at z, in the coordinates of the inverse: M, h = C v (without damping),
+ * C (when want_C), J_mu and Jdot_mu (in s->J, s->Jd), the tip p. The damping s->D, the
+ * stiffness (model K or s->Km) and the input matrix s->B are constant.
+ * Full model: q itself, J_mu = J S_mu. Modal model (docs/theory.md section 3.5): q = eta = (eta_r, eta_e),
+ * M = diag(M_rr(eta_r), I), C = diag(C_rr, 0), J_mu = [J_r, J_r Phi + mu J_e Q_e]. */
+static int terms(mg_mtip *s, const mg_real *z, mg_real *p, int want_C) {
+    const mg_model *m = s->m;
+    int n = s->n, N = s->N, no = s->no, ne = s->ne, i, j, st;
+    const mg_real *q = z, *v = z + n;
+    const mg_real *arg[2];
+    mg_real *res[5];
+    if (!s->modal) {
+        arg[0] = q; arg[1] = v;
+        res[0] = s->M; res[1] = s->h; res[2] = p; res[3] = s->J; res[4] = s->jdq;
+        if ((st = mg_call(&m->bundle, arg, res, s->miw, s->mw))) return st;
+        res[0] = s->Jd;
+        if ((st = mg_call(&m->jdot, arg, res, s->miw, s->mw))) return st;
+        if (want_C) {
+            res[0] = s->C;
+            if ((st = mg_call(&m->coriolis, arg, res, s->miw, s->mw))) return st;
+        }
+        for (j = N; j < n; ++j)
+            for (i = 0; i < no; ++i) { s->J[i + no * j] *= s->mu; s->Jd[i + no * j] *= s->mu; }
+        return mg_all_finite(p, no) ? MG_OK : MG_E_DIVERGED; /* p_ff is an output too */
+    }
+    /* modal: rigid terms at eta_r, J and Jdot of the full model at (eta_r, 0) */
+    for (i = 0; i < n; ++i) { s->qf[i] = i < N ? q[i] : MG_R(0.0); s->vf[i] = i < N ? v[i] : MG_R(0.0); }
+    arg[0] = q; arg[1] = v;
+    res[0] = s->Mr;
+    if ((st = mg_call(&m->rigid_mass, arg, res, s->miw, s->mw))) return st;
+    res[0] = s->Cr;
+    if ((st = mg_call(&m->rigid_coriolis, arg, res, s->miw, s->mw))) return st;
+    arg[0] = s->qf; arg[1] = s->vf;
+    res[0] = s->T;   /* full J at (eta_r, 0) */
+    if ((st = mg_call(&m->jac, arg, res, s->miw, s->mw))) return st;
+    res[0] = s->X2;  /* full Jdot there, no x n */
+    if ((st = mg_call(&m->jdot, arg, res, s->miw, s->mw))) return st;
+    for (i = 0; i < n * n; ++i) { s->M[i] = MG_R(0.0); s->C[i] = MG_R(0.0); }
+    for (j = 0; j < N; ++j)
+        for (i = 0; i < N; ++i) { s->M[i + n * j] = s->Mr[i + N * j]; s->C[i + n * j] = s->Cr[i + N * j]; }
+    for (i = N; i < n; ++i) s->M[i + n * i] = MG_R(1.0);
+    mg_gemv(N, N, MG_R(1.0), s->Cr, v, MG_R(0.0), s->h);
+    for (i = N; i < n; ++i) s->h[i] = MG_R(0.0);
+    /* J_mu = [J_r, J_r Phi + mu J_e Qe], Jdot_mu likewise */
+    memcpy(s->J, s->T, sizeof(mg_real) * no * N);
+    memcpy(s->Jd, s->X2, sizeof(mg_real) * no * N);
+    if (ne) {
+        mg_gemm(no, ne, N, MG_R(1.0), s->T, s->Phi, MG_R(0.0), s->J + no * N);
+        mg_gemm(no, ne, ne, s->mu, s->T + no * N, s->Qe, MG_R(1.0), s->J + no * N);
+        mg_gemm(no, ne, N, MG_R(1.0), s->X2, s->Phi, MG_R(0.0), s->Jd + no * N);
+        mg_gemm(no, ne, ne, s->mu, s->X2 + no * N, s->Qe, MG_R(1.0), s->Jd + no * N);
+    }
+    /* the tip of the full model at q = E eta = (eta_r + Phi eta_e, Qe eta_e) */
+    for (i = 0; i < N; ++i) s->qf[i] = q[i];
+    mg_gemv(N, ne, MG_R(1.0), s->Phi, q + N, MG_R(1.0), s->qf);
+    mg_gemv(ne, ne, MG_R(1.0), s->Qe, q + N, MG_R(0.0), s->qf + N);
+    arg[0] = s->qf; res[0] = p;
+    if ((st = mg_call(&m->fk, arg, res, s->miw, s->mw))) return st;
+    return mg_all_finite(p, no) ? MG_OK : MG_E_DIVERGED;
+}
+
+/* M^-1 (s->Minv, via Cholesky: MG_E_SINGULAR if M is not positive definite) and
+ * G = M^-1 B, from s->M as left by terms() */
+static int invert_mass(mg_mtip *s) {
+    int n = s->n, i, j, st;
+    memcpy(s->L, s->M, sizeof(mg_real) * n * n);
+    if ((st = mg_chol(n, s->L))) return st;
+    for (j = 0; j < n; ++j) {
+        mg_real *c = s->Minv + n * j;
+        for (i = 0; i < n; ++i) c[i] = i == j;
+        mg_chol_solve(n, s->L, c);
+    }
+    mg_gemm(n, s->N, n, MG_R(1.0), s->Minv, s->B, MG_R(0.0), s->G);
+    return MG_OK;
+}
+
+/* Redundant robots (docs/runtime.md "Redundant robots"), after invert_mass: with
+ * d = J_mu G (no x N, in s->dm) and G_theta = T G (the joint-acceleration response to
+ * u, SPD), J^ = d G_theta^-1 maps joint accelerations to output accelerations.
+ * Sets R = G_theta^-1 J^T (J^ J^T)^-1 (N x no) and Np = G_theta^-1 (I - J^+ J^) (N x N),
+ * so that u = R r + Np s gives d u = r with the joint accelerations nearest s + T a0.
+ * MG_E_SINGULAR when G_theta is not positive definite or J^ J^T is (numerically)
+ * singular: a Cholesky pivot^2 below 1e-14 of the largest diagonal entry, i.e. a
+ * condition number of J^ above about 1e7. */
+static int resolve(mg_mtip *s) {
+    int n = s->n, N = s->N, no = s->no, i, j, k, st;
+    mg_real dmax = 0;
+    mg_gemm(no, N, n, MG_R(1.0), s->J, s->G, MG_R(0.0), s->dm);
+    mg_gemm(N, N, n, MG_R(1.0), s->Tm, s->G, MG_R(0.0), s->Gt);
+    if ((st = mg_chol(N, s->Gt))) return st;
+    for (j = 0; j < N; ++j) {
+        mg_real *c = s->Gi + N * j;
+        for (i = 0; i < N; ++i) c[i] = i == j;
+        mg_chol_solve(N, s->Gt, c);
+    }
+    mg_gemm(no, N, N, MG_R(1.0), s->dm, s->Gi, MG_R(0.0), s->Jh);
+    for (j = 0; j < no; ++j)
+        for (i = 0; i < no; ++i) {
+            mg_real acc = 0;
+            for (k = 0; k < N; ++k) acc += s->Jh[i + no * k] * s->Jh[j + no * k];
+            s->Aa[i + no * j] = acc;
+        }
+    for (i = 0; i < no; ++i) if (s->Aa[i * (no + 1)] > dmax) dmax = s->Aa[i * (no + 1)];
+    if ((st = mg_chol(no, s->Aa))) return st;
+    for (i = 0; i < no; ++i) {
+        mg_real l = s->Aa[i * (no + 1)];
+        if (!(l * l >= MG_RDF(1e-14, 1e-6) * dmax)) return MG_E_SINGULAR;
+    }
+    memcpy(s->Y, s->Jh, sizeof(mg_real) * no * N);        /* Y = (J^ J^T)^-1 J^ */
+    for (j = 0; j < N; ++j) mg_chol_solve(no, s->Aa, s->Y + no * j);
+    for (k = 0; k < no; ++k)                             /* R = G_theta^-1 Y^T */
+        for (i = 0; i < N; ++i) {
+            mg_real acc = 0;
+            for (j = 0; j < N; ++j) acc += s->Gi[i + N * j] * s->Y[k + no * j];
+            s->R[i + N * k] = acc;
+        }
+    memcpy(s->Np, s->Gi, sizeof(mg_real) * N * N);        /* Np = G_theta^-1 - R J^ */
+    mg_gemm(N, N, no, -MG_R(1.0), s->R, s->Jh, MG_R(1.0), s->Np);
+    return MG_OK;
+}
+
+/* rhs_mtip for a redundant robot, from the terms, M^-1, G and a0 at z:
+ *   r = y - Jdot_mu v - lambda J_mu v - J_mu a0,   s = z_ns - T a0,
+ *   z_ns = -kd T v - kp (T q - th_ref),   u = R r + Np s,   qdd = a0 + G u;
+ *   Wq = -P M^-1 K - kp G Np T,
+ *   Wv = -P M^-1 (C + D) - G R (Jdot_mu + lambda J_mu) - kd G Np T,
+ * with P X = X - G U X, U = R J_mu + Np T (P = I - G d^-1 J_mu of the square case). */
+static int rhs_red(mg_mtip *s, const mg_real *z, const mg_real *y, mg_real *F, mg_real *u,
+                   mg_real *Wq, mg_real *Wv) {
+    int n = s->n, N = s->N, no = s->no, i, st;
+    const mg_real *q = z, *v = z + n;
+    const mg_real *K = s->modal ? s->Km : s->m->K;
+    mg_real *r = s->jdq;  /* no entries, free after terms() */
+    if ((st = resolve(s))) return st;
+    for (i = 0; i < no; ++i) r[i] = y[i];
+    mg_gemv(no, n, -MG_R(1.0), s->Jd, v, MG_R(1.0), r);
+    mg_gemv(no, n, -s->lambda, s->J, v, MG_R(1.0), r);
+    mg_gemv(no, n, -MG_R(1.0), s->J, s->a0, MG_R(1.0), r);
+    for (i = 0; i < N; ++i) s->ss[i] = s->kp_ns * s->th_ref[i];
+    mg_gemv(N, n, -s->kd_ns, s->Tm, v, MG_R(1.0), s->ss);
+    mg_gemv(N, n, -s->kp_ns, s->Tm, q, MG_R(1.0), s->ss);
+    mg_gemv(N, n, -MG_R(1.0), s->Tm, s->a0, MG_R(1.0), s->ss);
+    mg_gemv(N, no, MG_R(1.0), s->R, r, MG_R(0.0), u);
+    mg_gemv(N, N, MG_R(1.0), s->Np, s->ss, MG_R(1.0), u);
+    for (i = 0; i < n; ++i) F[i] = v[i];
+    for (i = 0; i < n; ++i) F[n + i] = s->a0[i];
+    mg_gemv(n, N, MG_R(1.0), s->G, u, MG_R(1.0), F + n);
+    if (Wq) {
+        mg_gemm(n, n, n, MG_R(1.0), s->Minv, K, MG_R(0.0), s->X1);
+        for (i = 0; i < n * n; ++i) s->X2[i] = s->C[i] + s->D[i];
+        mg_gemm(n, n, n, MG_R(1.0), s->Minv, s->X2, MG_R(0.0), s->X3);
+        mg_gemm(N, n, no, MG_R(1.0), s->R, s->J, MG_R(0.0), s->U);
+        mg_gemm(N, n, N, MG_R(1.0), s->Np, s->Tm, MG_R(1.0), s->U);
+        mg_gemm(N, n, n, MG_R(1.0), s->U, s->X1, MG_R(0.0), s->V1);
+        mg_gemm(n, n, N, -MG_R(1.0), s->G, s->V1, MG_R(1.0), s->X1);     /* P M^-1 K */
+        mg_gemm(N, n, n, MG_R(1.0), s->U, s->X3, MG_R(0.0), s->V1);
+        mg_gemm(n, n, N, -MG_R(1.0), s->G, s->V1, MG_R(1.0), s->X3);     /* P M^-1 (C + D) */
+        mg_gemm(N, n, N, MG_R(1.0), s->Np, s->Tm, MG_R(0.0), s->V1);
+        mg_gemm(n, n, N, MG_R(1.0), s->G, s->V1, MG_R(0.0), s->X2);      /* G Np T */
+        for (i = 0; i < n * n; ++i) {
+            Wq[i] = -s->X1[i] - s->kp_ns * s->X2[i];
+            Wv[i] = -s->X3[i] - s->kd_ns * s->X2[i];
+        }
+        for (i = 0; i < no * n; ++i) s->T[i] = s->Jd[i] + s->lambda * s->J[i];
+        mg_gemm(N, n, no, MG_R(1.0), s->R, s->T, MG_R(0.0), s->V1);
+        mg_gemm(n, n, N, -MG_R(1.0), s->G, s->V1, MG_R(1.0), Wv);
+        if (!mg_all_finite(Wq, n * n) || !mg_all_finite(Wv, n * n)) return MG_E_DIVERGED;
+    }
+    if (!mg_all_finite(F, 2 * n) || !mg_all_finite(u, N)) return MG_E_DIVERGED;
+    return MG_OK;
+}
+
+/* F(z, y), the output u and tip p; W (Wq, Wv) too when Wq != NULL. */
+static int rhs_mtip(mg_mtip *s, const mg_real *z, const mg_real *y, mg_real *F, mg_real *u,
+               mg_real *p, mg_real *Wq, mg_real *Wv) {
+    int n = s->n, N = s->N, no = s->no, i, j, st;
+    const mg_real *q = z, *v = z + n;
+    const mg_real *K = s->modal ? s->Km : s->m->K;
+    if ((st = terms(s, z, p, Wq != NULL))) return st;
+    if ((st = invert_mass(s))) return st;
+    /* a0 = -M^-1 (h + D v + K q) */
+    for (i = 0; i < n; ++i) s->t1[i] = s->h[i];
+    mg_gemv(n, n, MG_R(1.0), s->D, v, MG_R(1.0), s->t1);
+    mg_gemv(n, n, MG_R(1.0), K, q, MG_R(1.0), s->t1);
+    mg_gemv(n, n, -MG_R(1.0), s->Minv, s->t1, MG_R(0.0), s->a0);
+    if (s->red) return rhs_red(s, z, y, F, u, Wq, Wv);
+    mg_gemm(no, N, n, MG_R(1.0), s->J, s->G, MG_R(0.0), s->dm);
+    if ((st = mg_lu(N, s->dm, s->piv_d))) return st;
+    /* u = d^-1 (y - Jd S v - lambda J_mu v - J_mu a0) */
+    for (i = 0; i < no; ++i) u[i] = y[i];
+    mg_gemv(no, n, -MG_R(1.0), s->Jd, v, MG_R(1.0), u);
+    mg_gemv(no, n, -s->lambda, s->J, v, MG_R(1.0), u);
+    mg_gemv(no, n, -MG_R(1.0), s->J, s->a0, MG_R(1.0), u);
+    mg_lu_solve(N, s->dm, s->piv_d, u);
+    for (i = 0; i < n; ++i) F[i] = v[i];
+    for (i = 0; i < n; ++i) F[n + i] = s->a0[i];
+    mg_gemv(n, N, MG_R(1.0), s->G, u, MG_R(1.0), F + n);
+    if (Wq) {
+        /* Wq = -P M^-1 K, Wv = -P M^-1 (C + D) - G d^-1 (Jd S + lambda J_mu) */
+        mg_gemm(n, n, n, MG_R(1.0), s->Minv, K, MG_R(0.0), s->X1);
+        for (i = 0; i < n * n; ++i) s->X2[i] = s->C[i] + s->D[i];
+        mg_gemm(n, n, n, MG_R(1.0), s->Minv, s->X2, MG_R(0.0), s->X3);
+        project(s, s->X1);
+        project(s, s->X3);
+        for (i = 0; i < n * n; ++i) { Wq[i] = -s->X1[i]; Wv[i] = -s->X3[i]; }
+        for (i = 0; i < no * n; ++i) s->T[i] = s->Jd[i] + s->lambda * s->J[i];
+        for (j = 0; j < n; ++j) mg_lu_solve(N, s->dm, s->piv_d, s->T + no * j);
+        mg_gemm(n, n, N, -MG_R(1.0), s->G, s->T, MG_R(1.0), Wv);
+        if (!mg_all_finite(Wq, n * n) || !mg_all_finite(Wv, n * n)) return MG_E_DIVERGED;
+    }
+    if (!mg_all_finite(F, 2 * n) || !mg_all_finite(u, N)) return MG_E_DIVERGED;
+    return MG_OK;
+}
+
+/* The inner-outer right-hand side. With Wq != NULL (the output evaluation at a new
+ * state) the SDRE is solved there into s->Pn (the previous P kept if the solve fails);
+ * otherwise (stage 2 of the step) the step's P, s->P, is used. */
+static int rhs_io(mg_mtip *s, const mg_real *z, const mg_real *y, mg_real *F, mg_real *u,
+                  mg_real *p, mg_real *Wq, mg_real *Wv) {
+    int n = s->n, N = s->N, no = s->no, ne = s->ne, nx = s->nx, i, j, st, rank = 0;
+    const mg_real *q = z, *v = z + n;
+    const mg_real *K = s->modal ? s->Km : s->m->K;
+    mg_real *Pu;
+    if ((st = terms(s, z, p, 1))) return st;
+    if ((st = invert_mass(s))) return st;
+    for (i = 0; i < n * n; ++i) s->X2[i] = s->C[i] + s->D[i];
+    mg_gemm(n, n, n, MG_R(1.0), s->Minv, s->X2, MG_R(0.0), s->X3);   /* M^-1 (C + D) */
+    mg_gemm(n, n, n, MG_R(1.0), s->Minv, K, MG_R(0.0), s->X1);       /* M^-1 K */
+    /* A, b, C(x) on x = (v, q_e) (docs/theory.md section 3.3) */
+    for (i = 0; i < nx * nx; ++i) s->Ax[i] = MG_R(0.0);
+    for (i = 0; i < nx * N; ++i) s->bx[i] = MG_R(0.0);
+    for (j = 0; j < n; ++j)
+        for (i = 0; i < n; ++i) s->Ax[i + nx * j] = -s->X3[i + n * j];
+    for (j = 0; j < ne; ++j) {
+        for (i = 0; i < n; ++i) s->Ax[i + nx * (n + j)] = -s->X1[i + n * (N + j)];
+        s->Ax[(n + j) + nx * (N + j)] = MG_R(1.0);
+    }
+    for (j = 0; j < N; ++j)
+        for (i = 0; i < n; ++i) s->bx[i + nx * j] = s->G[i + n * j];
+    mg_gemm(no, n, n, -MG_R(1.0), s->J, s->X3, MG_R(0.0), s->T);     /* -J M^-1 (C + D) */
+    for (i = 0; i < no * n; ++i) s->T[i] += s->Jd[i] + s->lambda * s->J[i];
+    for (j = 0; j < n; ++j)
+        for (i = 0; i < no; ++i) s->Cx[i + no * j] = s->T[i + no * j];
+    mg_gemm(no, n, n, -MG_R(1.0), s->J, s->X1, MG_R(0.0), s->T);     /* -J M^-1 K */
+    for (j = 0; j < ne; ++j)
+        for (i = 0; i < no; ++i) s->Cx[i + no * (n + j)] = s->T[i + no * (N + j)];
+    /* d = J M^-1 B with singular values clamped; Bt = b d^-1; A~ = A - Bt C */
+    mg_gemm(no, N, n, MG_R(1.0), s->J, s->G, MG_R(0.0), s->dm);
+    {
+        int c = 0;
+        if ((st = mg_clamped_inverse(N, s->dm, s->sigma_min, s->dinv, &c, s->sw)))
+            return st == MG_E_NONFINITE ? MG_E_DIVERGED : st; /* d of a blown-up state */
+        if (Wq && c) s->clamped_samples++;
+    }
+    mg_gemm(nx, N, N, MG_R(1.0), s->bx, s->dinv, MG_R(0.0), s->Bt);
+    memcpy(s->Atl, s->Ax, sizeof(mg_real) * nx * nx);
+    mg_gemm(nx, nx, N, -MG_R(1.0), s->Bt, s->Cx, MG_R(1.0), s->Atl);
+    if (Wq) {
+        st = mg_care0(nx, N, s->Atl, s->Bt, s->delta, s->Pn, &rank,
+                      s->cw, mg_care0_work_size(nx, N));
+        if (st) { memcpy(s->Pn, s->P, sizeof(mg_real) * nx * nx); s->sdre_failures++; }
+        else s->sdre_rank = rank;
+        Pu = s->Pn;
+    } else {
+        Pu = s->P;
+    }
+    /* c^ = C x + Bt^T P x;  static inner inverse A~ xb = -Bt y, y^ = Bt^T P xb + y */
+    for (i = 0; i < n; ++i) s->xv[i] = v[i];
+    for (i = 0; i < ne; ++i) s->xv[n + i] = q[N + i];
+    memcpy(s->Alu, s->Atl, sizeof(mg_real) * nx * nx);
+    if ((st = mg_lu(nx, s->Alu, s->piv_x))) return st;
+    mg_gemv(nx, N, -MG_R(1.0), s->Bt, y, MG_R(0.0), s->xb);
+    mg_lu_solve(nx, s->Alu, s->piv_x, s->xb);
+    /* c^ = C x + Bt^T P x  (in jdq, free after terms) */
+    mg_gemv(nx, nx, MG_R(1.0), Pu, s->xv, MG_R(0.0), s->px);
+    mg_gemv(no, nx, MG_R(1.0), s->Cx, s->xv, MG_R(0.0), s->jdq);
+    for (i = 0; i < no; ++i)
+        for (j = 0; j < nx; ++j) s->jdq[i] += s->Bt[j + nx * i] * s->px[j];
+    /* y^ - c^ = y + Bt^T P xb - c^  (in a0), u = d^-1 (y^ - c^) */
+    mg_gemv(nx, nx, MG_R(1.0), Pu, s->xb, MG_R(0.0), s->px);
+    for (i = 0; i < no; ++i) {
+        mg_real acc = y[i] - s->jdq[i];
+        for (j = 0; j < nx; ++j) acc += s->Bt[j + nx * i] * s->px[j];
+        s->a0[i] = acc;
+    }
+    mg_gemv(N, N, MG_R(1.0), s->dinv, s->a0, MG_R(0.0), u);
+    /* vdot = -M^-1 (h + D v + K q) + M^-1 B u */
+    for (i = 0; i < n; ++i) s->t1[i] = s->h[i];
+    mg_gemv(n, n, MG_R(1.0), s->D, v, MG_R(1.0), s->t1);
+    mg_gemv(n, n, MG_R(1.0), K, q, MG_R(1.0), s->t1);
+    for (i = 0; i < n; ++i) F[i] = v[i];
+    mg_gemv(n, n, -MG_R(1.0), s->Minv, s->t1, MG_R(0.0), F + n);
+    mg_gemv(n, N, MG_R(1.0), s->G, u, MG_R(1.0), F + n);
+    if (Wq) { /* W from the closed loop A~ - Bt Bt^T P, in z = (q, v) coordinates */
+        for (j = 0; j < nx; ++j)
+            for (i = 0; i < N; ++i) {
+                mg_real acc = 0;
+                int k;
+                for (k = 0; k < nx; ++k) acc += s->Bt[k + nx * i] * Pu[k + nx * j];
+                s->Cx[i + N * j] = acc;
+            }
+        memcpy(s->Alu, s->Atl, sizeof(mg_real) * nx * nx);
+        mg_gemm(nx, nx, N, -MG_R(1.0), s->Bt, s->Cx, MG_R(1.0), s->Alu);
+        for (j = 0; j < n; ++j)
+            for (i = 0; i < n; ++i) {
+                Wv[i + n * j] = s->Alu[i + nx * j];
+                Wq[i + n * j] = j < N ? MG_R(0.0) : s->Alu[i + nx * (n + j - N)];
+            }
+        if (!mg_all_finite(Wq, n * n) || !mg_all_finite(Wv, n * n)) return MG_E_DIVERGED;
+    }
+    if (!mg_all_finite(F, 2 * n) || !mg_all_finite(u, N)) return MG_E_DIVERGED;
+    return MG_OK;
+}
+
+static int rhs(mg_mtip *s, const mg_real *z, const mg_real *y, mg_real *F, mg_real *u,
+               mg_real *p, mg_real *Wq, mg_real *Wv) {
+    return s->io ? rhs_io(s, z, y, F, u, p, Wq, Wv) : rhs_mtip(s, z, y, F, u, p, Wq, Wv);
+}
+
+int mg_damping(const mg_model *m, mg_real d, mg_real zeta, mg_real joint_damping, mg_real *D,
+               mg_real *work, size_t n_work) {
+    int n, N, i, j, b, off;
+    mg_real kmax = 0, big;
+    if (!m || !D || !work) return MG_E_ARG;
+    n = m->n_q; N = m->n_joints;
+    if (n_work < (size_t)(2 * n * n + n)) return MG_E_WORKSPACE;
+    if (!mg_all_finite(&d, 1) || !mg_all_finite(&zeta, 1) || !mg_all_finite(&joint_damping, 1))
+        return MG_E_NONFINITE;
+    if (!(d >= 0 && zeta >= 0 && joint_damping >= 0)) return MG_E_ARG;
+    /* D must come out finite (D is left unchanged on error): every entry of d K_ee is at
+       most d max|K_ee|, of 2 zeta sqrt(K_ee) at most 2 zeta n sqrt(n max|K_ee|) */
+    for (j = N; j < n; ++j)
+        for (i = N; i < n; ++i) {
+            mg_real a = mg_fabs(m->K[i + n * j]);
+            if (!(a <= MG_RDF(1e300, 1e30))) return MG_E_ARG;
+            if (a > kmax) kmax = a;
+        }
+    big = zeta > 0 ? 2 * zeta * n * mg_sqrt(n * kmax) : d * kmax;
+    if (!mg_all_finite(&big, 1)) return MG_E_ARG;
+    for (i = 0; i < n * n; ++i) D[i] = MG_R(0.0);
+    for (i = 0; i < N; ++i) D[i + n * i] = joint_damping;
+    off = N;
+    for (b = 0; b < N; ++b) {
+        int k = m->arm_modes[b];
+        mg_real *A = work, *V = work + k * k, *w = work + 2 * k * k;
+        if (k == 0) continue;
+        for (j = 0; j < k; ++j)
+            for (i = 0; i < k; ++i) A[i + k * j] = m->K[(off + i) + n * (off + j)];
+        if (zeta > 0) {
+            int r, st = mg_sym_eig(k, A, w, V);
+            if (st) return st;
+            for (j = 0; j < k; ++j)
+                for (i = 0; i < k; ++i) {
+                    mg_real acc = 0;
+                    for (r = 0; r < k; ++r)
+                        acc += V[i + k * r] * mg_sqrt(w[r] > 0 ? w[r] : 0) * V[j + k * r];
+                    D[(off + i) + n * (off + j)] = 2 * zeta * acc;
+                }
+        } else {
+            for (j = 0; j < k; ++j)
+                for (i = 0; i < k; ++i) D[(off + i) + n * (off + j)] = d * A[i + k * j];
+        }
+        off += k;
+    }
+    return MG_OK;
+}
+
+static int check_model(const mg_model *m) {
+    if (m->n_out < 1 || m->n_out > m->n_joints || !m->bundle.eval || !m->jdot.eval ||
+        !m->coriolis.eval || !m->jac.eval || !m->fk.eval || !m->rigid_mass.eval ||
+        !m->rigid_coriolis.eval)
+        return MG_E_ARG;
+    if (m->bundle.sz_arg > 2 || m->bundle.sz_res > 5) return MG_E_ARG;
+    return MG_OK;
+}
+
+/* everything but the model coordinates: parameters, workspace, initial state */
+static int init_common(mg_mtip *t, const mg_model *m, mg_real mu, mg_real lambda, mg_real Ts,
+                       const mg_real *theta0, mg_real *rwork, size_t n_real, mg_int *iwork,
+                       size_t n_int) {
+    mg_arena a;
+    int i, st;
+    if ((st = check_model(m))) return st;
+    if (!mg_all_finite(&mu, 1) || !mg_all_finite(&lambda, 1) || !mg_all_finite(&Ts, 1) ||
+        !mg_all_finite(theta0, m->n_joints))
+        return MG_E_NONFINITE;
+    if (!(mu > 0 && mu <= 1) || !(lambda > 0) || !(Ts > 0)) return MG_E_ARG;
+    if (m->n_out < m->n_joints) { /* the null-space gain (lambda/10)^2 must not overflow */
+        mg_real w = NULL_SPACE_RATIO * lambda;
+        w *= w;
+        if (!mg_all_finite(&w, 1)) return MG_E_ARG;
+    }
+    a.r = rwork; a.i = iwork; a.cap_r = n_real; a.cap_i = n_int; a.used_r = a.used_i = 0;
+    memset(t, 0, sizeof *t);
+    layout(t, m, &a);
+    if (!mg_arena_ok(&a)) return MG_E_WORKSPACE;
+    t->m = m; t->n = m->n_q; t->N = m->n_joints; t->no = m->n_out; t->ne = m->n_elastic;
+    t->mu = mu; t->lambda = lambda; t->Ts = Ts; t->k = 0;
+    for (i = 0; i < 2 * t->n; ++i) t->z[i] = MG_R(0.0);
+    memcpy(t->z, theta0, sizeof(mg_real) * t->N);
+    for (i = 0; i < t->n * t->N; ++i) t->B[i] = MG_R(0.0);
+    for (i = 0; i < t->N; ++i) t->B[i + t->n * i] = MG_R(1.0);
+    t->red = t->no < t->N;
+    if (t->red) { /* T = [I 0] (the modal init adds Phi), posture theta0, default gains */
+        mg_real w = NULL_SPACE_RATIO * lambda;
+        t->kp_ns = w * w; t->kd_ns = MG_R(2.0) * w;   /* finite: checked above */
+        memcpy(t->th_ref, theta0, sizeof(mg_real) * t->N);
+        for (i = 0; i < t->N * t->n; ++i) t->Tm[i] = MG_R(0.0);
+        for (i = 0; i < t->N; ++i) t->Tm[i + t->N * i] = MG_R(1.0);
+    }
+    return MG_OK;
+}
+
+int mg_mtip_init(mg_mtip *s, const mg_model *m, const mg_mtip_params *p,
+                 const mg_real *theta0, mg_real *rwork, size_t n_real, mg_int *iwork,
+                 size_t n_int) {
+    mg_mtip t;
+    int st;
+    if (!s || !m || !p || !p->D || !theta0 || !rwork || !iwork) return MG_E_ARG;
+    if (!mg_all_finite(p->D, m->n_q * m->n_q)) return MG_E_NONFINITE;
+    if ((st = init_common(&t, m, p->mu, p->lambda, p->Ts, theta0, rwork, n_real, iwork,
+                          n_int)))
+        return st;
+    memcpy(t.D, p->D, sizeof(mg_real) * t.n * t.n);
+    *s = t;
+    return MG_OK;
+}
+
+/* Joints-free modes of M(q*) at q* = (theta_star, 0): K v = w^2 M v via L^-1 K L^-T. The
+ * n_e largest are the elastic modes [Phi; Qe], M-orthonormal. */
+static int modes(mg_mtip *t, const mg_real *theta_star) {
+    const mg_model *m = t->m;
+    int n = t->n, N = t->N, ne = t->ne, i, j, r, st;
+    mg_real *L = t->ev, *A = t->ev + n * n, *V = t->ev + 2 * n * n, *w = t->ev + 3 * n * n;
+    const mg_real *arg[1];
+    mg_real *res[1];
+    for (i = 0; i < n; ++i) t->qf[i] = i < N ? theta_star[i] : MG_R(0.0);
+    arg[0] = t->qf; res[0] = L;
+    if ((st = mg_call(&m->mass, arg, res, t->miw, t->mw))) return st;
+    if ((st = mg_chol(n, L))) return st;
+    for (j = 0; j < n; ++j) { /* A = L^-1 K */
+        mg_real *c = A + n * j;
+        for (i = 0; i < n; ++i) c[i] = m->K[i + n * j];
+        for (i = 0; i < n; ++i) {
+            for (r = 0; r < i; ++r) c[i] -= L[i + n * r] * c[r];
+            c[i] /= L[i + n * i];
+        }
+    }
+    for (i = 0; i < n; ++i) { /* A <- A L^-T, row by row */
+        for (j = 0; j < n; ++j) t->t1[j] = A[i + n * j];
+        for (j = 0; j < n; ++j) {
+            for (r = 0; r < j; ++r) t->t1[j] -= L[j + n * r] * t->t1[r];
+            t->t1[j] /= L[j + n * j];
+        }
+        for (j = 0; j < n; ++j) A[i + n * j] = t->t1[j];
+    }
+    for (j = 0; j < n; ++j)
+        for (i = j + 1; i < n; ++i) A[i + n * j] = A[j + n * i] = MG_R(0.5) * (A[i + n * j] + A[j + n * i]);
+    if ((st = mg_sym_eig(n, A, w, V))) return st;
+    if (ne && !(w[N] > 0)) return MG_E_SINGULAR;
+    for (j = 0; j < ne; ++j) { /* v = L^-T V[:, N + j] */
+        mg_real *c = V + n * (N + j);
+        for (i = n - 1; i >= 0; --i) {
+            for (r = i + 1; r < n; ++r) c[i] -= L[r + n * i] * c[r];
+            c[i] /= L[i + n * i];
+        }
+        for (i = 0; i < N; ++i) t->Phi[i + N * j] = c[i];
+        for (i = 0; i < ne; ++i) t->Qe[i + ne * j] = c[N + i];
+        t->Om2[j] = w[N + j];
+    }
+    return MG_OK;
+}
+
+int mg_mtip_init_modal(mg_mtip *s, const mg_model *m, const mg_mtip_modal_params *p,
+                       const mg_real *theta0, mg_real *rwork, size_t n_real, mg_int *iwork,
+                       size_t n_int) {
+    mg_mtip t;
+    int st, i, j, n, N;
+    if (!s || !m || !p || !p->theta_star || !theta0 || !rwork || !iwork) return MG_E_ARG;
+    if (!mg_all_finite(&p->d, 1) || !mg_all_finite(&p->zeta, 1) ||
+        !mg_all_finite(&p->joint_damping, 1) || !mg_all_finite(p->theta_star, m->n_joints))
+        return MG_E_NONFINITE;
+    if (p->d < 0 || p->zeta < 0 || p->joint_damping < 0) return MG_E_ARG;
+    if ((st = init_common(&t, m, p->mu, p->lambda, p->Ts, theta0, rwork, n_real, iwork,
+                          n_int)))
+        return st;
+    if ((st = modes(&t, p->theta_star))) return st;
+    n = t.n; N = t.N;
+    t.modal = 1;
+    for (i = 0; i < n * n; ++i) { t.D[i] = MG_R(0.0); t.Km[i] = MG_R(0.0); }
+    for (i = 0; i < N; ++i) t.D[i + n * i] = p->joint_damping;
+    for (j = 0; j < t.ne; ++j) {
+        mg_real om2 = t.Om2[j];
+        t.Km[(N + j) * (n + 1)] = om2;
+        t.D[(N + j) * (n + 1)] = p->zeta > 0 ? 2 * p->zeta * mg_sqrt(om2) : p->d * om2;
+        for (i = 0; i < N; ++i) t.B[(N + j) + n * i] = t.Phi[i + N * j]; /* B = [I; Phi^T] */
+        if (t.red)                                   /* theta = eta_r + Phi eta_e */
+            for (i = 0; i < N; ++i) t.Tm[i + N * (N + j)] = t.Phi[i + N * j];
+    }
+    if (!mg_all_finite(t.D, n * n)) return MG_E_ARG; /* d or zeta so large D_ee overflows */
+    *s = t;
+    return MG_OK;
+}
+
+/* io_square: the inner-outer inverse is defined for n_out = N only. Its Riccati problem
+ * and the factorisation's static inner inverse use d^-1 and the N-dimensional input; for
+ * n_out < N the SDRE would have to be posed on the output with a null-space input of its
+ * own (docs/runtime.md, "Redundant robots"): refused at init with MG_E_ARG. */
+
+/* checked before the caller's struct is written, which an error must leave unchanged */
+static int io_check(const mg_io_params *p) {
+    if (!mg_all_finite(&p->sigma_min, 1) || !mg_all_finite(&p->delta, 1)) return MG_E_NONFINITE;
+    if (!(p->sigma_min > 0) || p->delta < 0) return MG_E_ARG;
+    return MG_OK;
+}
+
+static int io_setup(mg_mtip *t, const mg_io_params *p) {
+    int i, st = io_check(p);
+    if (st) return st;
+    t->io = 1; t->mu = MG_R(1.0); t->nx = t->n + t->ne;
+    t->sigma_min = p->sigma_min; t->delta = p->delta;
+    for (i = 0; i < t->nx * t->nx; ++i) { t->P[i] = MG_R(0.0); t->Pn[i] = MG_R(0.0); }
+    return MG_OK;
+}
+
+int mg_io_init(mg_mtip *s, const mg_model *m, const mg_io_params *p, const mg_real *theta0,
+               mg_real *rwork, size_t n_real, mg_int *iwork, size_t n_int) {
+    mg_mtip_params mp;
+    int st;
+    if (!p || !m) return MG_E_ARG;
+    if (m->n_out != m->n_joints) return MG_E_ARG; /* see io_square */
+    if ((st = io_check(p))) return st;
+#ifdef MG_REAL_FLOAT
+    return MG_E_PRECISION; /* no reliable digit in float: mg_mtip.h, docs/embedded.md */
+#endif
+    mp.mu = MG_R(1.0); mp.lambda = p->lambda; mp.D = p->D; mp.Ts = p->Ts;
+    if ((st = mg_mtip_init(s, m, &mp, theta0, rwork, n_real, iwork, n_int))) return st;
+    if ((st = io_setup(s, p))) { s->m = 0; return st; }
+    return MG_OK;
+}
+
+int mg_io_init_modal(mg_mtip *s, const mg_model *m, const mg_io_params *p,
+                     const mg_mtip_modal_params *mp, const mg_real *theta0, mg_real *rwork,
+                     size_t n_real, mg_int *iwork, size_t n_int) {
+    mg_mtip_modal_params q;
+    int st;
+    if (!p || !mp || !m) return MG_E_ARG;
+    if (m->n_out != m->n_joints) return MG_E_ARG; /* see io_square */
+    if ((st = io_check(p))) return st;
+#ifdef MG_REAL_FLOAT
+    return MG_E_PRECISION; /* as mg_io_init */
+#endif
+    q = *mp;
+    q.mu = MG_R(1.0); q.lambda = p->lambda; q.Ts = p->Ts;
+    if ((st = mg_mtip_init_modal(s, m, &q, theta0, rwork, n_real, iwork, n_int))) return st;
+    if ((st = io_setup(s, p))) { s->m = 0; return st; }
+    return MG_OK;
+}
+
+void mg_mtip_modal_frequencies(const mg_mtip *s, mg_real *omega) {
+    int j;
+    if (!s || !omega || !s->modal) return;
+    for (j = 0; j < s->ne; ++j) omega[j] = mg_sqrt(s->Om2[j]);
+}
+
+/* (I - g W) (a, b) = (r1, r2) with W = [[0 I],[Wq Wv]]: reduced to the n x n matrix S */
+static void wsolve(mg_mtip *s, mg_real g, const mg_real *r, mg_real *out) {
+    int n = s->n, i;
+    mg_real *b = out + n;
+    for (i = 0; i < n; ++i) b[i] = r[n + i];
+    mg_gemv(n, n, g, s->Wq, r, MG_R(1.0), b);
+    mg_lu_solve(n, s->S, s->piv_S, b);
+    for (i = 0; i < n; ++i) out[i] = r[i] + g * b[i];
+}
+
+static int step(mg_mtip *s, const mg_real *p_d, const mg_real *pd_d, const mg_real *pdd_d,
+                mg_real *tau, mg_real *theta_d, mg_real *thetad_d, mg_real *p_ff) {
+    int n, N, no, i, st;
+    mg_real *y, h, g;
+    mg_real *sw;
+    if (!s || !s->m || !pd_d || !pdd_d || !tau || !theta_d || !thetad_d || !p_ff)
+        return MG_E_ARG;
+    n = s->n; N = s->N; no = s->no;
+    if ((p_d && !mg_all_finite(p_d, no)) || !mg_all_finite(pd_d, no) ||
+        !mg_all_finite(pdd_d, no))
+        return MG_E_NONFINITE;
+    y = s->t2; /* y_k = pdd + lambda pd */
+    for (i = 0; i < no; ++i) y[i] = pdd_d[i] + s->lambda * pd_d[i];
+    if (s->k == 0) {
+        if ((st = rhs(s, s->z, y, s->Fn, s->un, s->pn, s->Wqn, s->Wvn))) return st;
+        memcpy(s->zn, s->z, sizeof(mg_real) * 2 * n);
+    } else {
+        h = s->Ts; g = GAMMA * h;
+        for (i = 0; i < n * n; ++i) s->S[i] = -g * s->Wv[i] - g * g * s->Wq[i];
+        for (i = 0; i < n; ++i) s->S[i + n * i] += MG_R(1.0);
+        if ((st = mg_lu(n, s->S, s->piv_S))) return st;
+        wsolve(s, g, s->F, s->k1);
+        for (i = 0; i < 2 * n; ++i) s->z2[i] = s->z[i] + h * s->k1[i];
+        if ((st = rhs(s, s->z2, y, s->F2, s->un, s->pn, NULL, NULL))) return st;
+        for (i = 0; i < 2 * n; ++i) s->F2[i] -= MG_R(2.0) * s->k1[i];
+        wsolve(s, g, s->F2, s->k2);
+        for (i = 0; i < 2 * n; ++i) s->zn[i] = s->z[i] + MG_R(1.5) * h * s->k1[i] + MG_R(0.5) * h * s->k2[i];
+        if (!mg_all_finite(s->zn, 2 * n)) return MG_E_DIVERGED;
+        if ((st = rhs(s, s->zn, y, s->Fn, s->un, s->pn, s->Wqn, s->Wvn))) return st;
+    }
+    /* commit */
+    sw = s->z; s->z = s->zn; s->zn = sw;
+    sw = s->F; s->F = s->Fn; s->Fn = sw;
+    sw = s->Wq; s->Wq = s->Wqn; s->Wqn = sw;
+    sw = s->Wv; s->Wv = s->Wvn; s->Wvn = sw;
+    sw = s->u; s->u = s->un; s->un = sw;
+    sw = s->p; s->p = s->pn; s->pn = sw;
+    if (s->io) { sw = s->P; s->P = s->Pn; s->Pn = sw; }
+    memcpy(s->y_prev, y, sizeof(mg_real) * no);
+    s->k += 1;
+    memcpy(tau, s->u, sizeof(mg_real) * N);
+    memcpy(theta_d, s->z, sizeof(mg_real) * N);
+    memcpy(thetad_d, s->z + n, sizeof(mg_real) * N);
+    if (s->modal) { /* theta = eta_r + Phi eta_e */
+        mg_gemv(N, s->ne, MG_R(1.0), s->Phi, s->z + N, MG_R(1.0), theta_d);
+        mg_gemv(N, s->ne, MG_R(1.0), s->Phi, s->z + n + N, MG_R(1.0), thetad_d);
+    }
+    memcpy(p_ff, s->p, sizeof(mg_real) * no);
+    return MG_OK;
+}
+
+int mg_mtip_step(mg_mtip *s, const mg_real *p_d, const mg_real *pd_d, const mg_real *pdd_d,
+                 mg_real *tau, mg_real *theta_d, mg_real *thetad_d, mg_real *p_ff) {
+    /* the inner-outer counters are state too: a failed sample leaves them as they were */
+    long fails = s ? s->sdre_failures : 0, clamped = s ? s->clamped_samples : 0;
+    int rank = s ? s->sdre_rank : 0;
+    int st = step(s, p_d, pd_d, pdd_d, tau, theta_d, thetad_d, p_ff);
+    if (st && s) { s->sdre_failures = fails; s->clamped_samples = clamped; s->sdre_rank = rank; }
+    return st;
+}
+
+int mg_mtip_set_null_space(mg_mtip *s, mg_real kp, mg_real kd, const mg_real *theta_ref) {
+    if (!s || !s->m) return MG_E_ARG;
+    if (!mg_all_finite(&kp, 1) || !mg_all_finite(&kd, 1) ||
+        (theta_ref && !mg_all_finite(theta_ref, s->N)))
+        return MG_E_NONFINITE;
+    if (kp < 0 || kd < 0) return MG_E_ARG;
+    if (!s->red) return MG_OK;
+    s->kp_ns = kp; s->kd_ns = kd;
+    if (theta_ref) memcpy(s->th_ref, theta_ref, sizeof(mg_real) * s->N);
+    return MG_OK;
+}
+
+void mg_mtip_state(const mg_mtip *s, mg_real *q, mg_real *v) {
+    if (!s || !s->z) return;
+    if (q) memcpy(q, s->z, sizeof(mg_real) * s->n);
+    if (v) memcpy(v, s->z + s->n, sizeof(mg_real) * s->n);
+}
