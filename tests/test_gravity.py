@@ -247,3 +247,51 @@ def test_spin_up_bounded_with_stiffening_diverges_without():
     plain = _spin_up(None)
     assert stiff < 0.5           # the nonlinear beam stays below 0.4 m
     assert plain > 10 * stiff    # the linear-kinematics model runs away
+
+
+# ------------------------------------------------------------------ the command
+
+def _cli(*args):
+    import subprocess
+    import sys
+    return subprocess.run([sys.executable, "-m", "modelgen.cli", *args],
+                          capture_output=True, text=True)
+
+
+def test_equilibrium_command_json():
+    import json
+    r = _cli("equilibrium", "vertical-2link", "--config", "0.3", "-0.2", "--json")
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)
+    assert {"q", "tau", "output", "tip_deflection"} <= set(d)
+    e = equilibrium(spec.load("vertical-2link"), [0.3, -0.2])
+    assert np.allclose(d["q"], e.q, rtol=0, atol=1e-15)
+    assert np.allclose(d["tau"], e.tau, rtol=1e-14)
+    # the arm sags: both links deflect down by millimetres, the holding torques carry
+    # the weight (independent: the numpy model's gravity force at that q)
+    assert all(-0.01 < t < -1e-4 for t in d["tip_deflection"])
+    ref = NumericModel(spec.load("vertical-2link"))
+    g = ref.gravity_force(np.array(d["q"]))
+    assert np.allclose(d["tau"], g[:2], rtol=1e-12)
+    assert np.abs(g[2:] + ref.K[2:, 2:] @ np.array(d["q"][2:])).max() < 1e-10 * np.abs(g).max()
+
+
+def test_equilibrium_command_buckling_and_bad_input(tmp_path):
+    EIc = 2.0 * G / 7.837347
+    f = tmp_path / "column.toml"
+    f.write_text(f'''name = "column"
+[[body]]
+hub = {{ length = 0.0, mass = 0.1, inertia = 0.0 }}
+arm = {{ length = 1.0, mass = 2.0, EI = {EIc / 1.05!r}, modes = 4 }}
+[gravity]
+g = 9.81
+direction = [0, -1]
+[model]
+stiffening = "foreshortening"
+''')
+    r = _cli("equilibrium", str(f), "--config", "1.5707963267948966")
+    assert r.returncode == 2 and "buckles" in r.stderr and "column" in r.stderr
+    r = _cli("equilibrium", str(f), "--config", "0", "0")
+    assert r.returncode == 2 and "--config" in r.stderr
+    r = _cli("equilibrium", "dd-arm")
+    assert r.returncode == 2

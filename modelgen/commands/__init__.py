@@ -7,13 +7,15 @@ InputError / SpecError / ValueError for bad input (the CLI prints it, exit 2) an
 row in COMMANDS (the order is the order of `modelgen --help`)."""
 from __future__ import annotations
 
-from modelgen.commands import (check, derive, export, fmu, generate, list_robots, modes,
-                               simulate, stability, stream, sweep, tune)
+from modelgen.commands import (check, derive, equilibrium, export, fmu, generate,
+                               list_robots, modes, simulate, stability, stream, sweep,
+                               tune)
 
 COMMANDS = {
     "generate": generate,
     "check": check,
     "modes": modes,
+    "equilibrium": equilibrium,
     "derive": derive,
     "simulate": simulate,
     "stability": stability,
