@@ -25,3 +25,12 @@ def pytest_sessionstart(session):
     import tempfile
     if "MODELGEN_CACHE" not in os.environ:
         os.environ["MODELGEN_CACHE"] = tempfile.mkdtemp(prefix="modelgen-test-cache-")
+
+
+def sigint_default():
+    """preexec_fn of a child whose Ctrl-C behaviour is under test: SIGINT at its default
+    disposition, so the child's Python installs its KeyboardInterrupt handler even when
+    this test run was started with SIGINT ignored (a background job, nohup, some CI
+    runners), which every child would otherwise inherit."""
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_DFL)

@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import sigint_default
 
 from modelgen.cli import main
 
@@ -166,7 +167,8 @@ def test_help_mentions_urdf_and_describes_options(capsys):
 def _sigint_during(argv, out: Path, when_exists: Path | None = None, delay=1.5):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     p = subprocess.Popen([sys.executable, "-m", "modelgen.cli", *argv], env=env,
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=sigint_default)
     time.sleep(delay)
     p.send_signal(signal.SIGINT)
     outp, err = p.communicate(timeout=120)

@@ -23,6 +23,7 @@ Problems are small (single link, 0.3 s quintic, Ts = 2 ms) so the file runs in s
 """
 import numpy as np
 import pytest
+from conftest import sigint_default
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
@@ -415,7 +416,8 @@ def test_ctrl_c_during_ipopt_is_an_interrupt(tmp_path, extra):
     p = subprocess.Popen([sys.executable, "-c", ANNOUNCING, "simulate", "single-link",
                           "--manoeuvre", "single-link-slew", "--ff", "optimal",
                           "--out", str(out)] + extra, env=env, cwd=root,
-                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=sigint_default)
     line = p.stderr.readline()
     assert line.strip() == "SOLVING", line + p.stderr.read()
     time.sleep(0.3)             # into IPOPT's iterations (one NLP takes about a second)

@@ -4,6 +4,7 @@ stratification), determinism, resume after an interruption, failed points as row
 row's metrics against an independent computation, and the embedded Dask cluster."""
 import math
 import os
+import sys
 import time
 from pathlib import Path
 
@@ -466,15 +467,107 @@ def test_a_large_design_is_made_chunk_by_chunk(tmp_path, capsys):
     assert "sweep.samples" in capsys.readouterr().err
 
 
+def _spawned_child_survives_sigint(q):
+    import os
+    import signal
+    import time
+    os.kill(os.getpid(), signal.SIGINT)
+    time.sleep(0.2)
+    q.put(signal.getsignal(signal.SIGINT) is signal.SIG_IGN)
+
+
 def test_the_embedded_cluster_workers_ignore_ctrl_c():
-    """Worker processes start with SIGINT ignored, so a Ctrl-C reaches the driver alone
-    (which closes the cluster): one line, no worker tracebacks."""
+    """Processes spawned as Dask spawns its workers (multiprocessing, "spawn"), inside
+    _workers_ignore_sigint, start with SIGINT ignored and survive one, so a Ctrl-C reaches
+    the driver alone (which closes the cluster): one line, no worker tracebacks. The
+    driver's own handler is what it was (compared with the one found at the start)."""
+    import multiprocessing
+    import signal
+    before = signal.getsignal(signal.SIGINT)    # whatever this run was started with
+    ctx = multiprocessing.get_context("spawn")
+    q = ctx.Queue()
+    with sweep._workers_ignore_sigint():
+        assert signal.getsignal(signal.SIGINT) is before
+        p = ctx.Process(target=_spawned_child_survives_sigint, args=(q,))
+        p.start()
+        ignored = q.get(timeout=60)
+        p.join(timeout=60)
+    assert ignored is True and p.exitcode == 0
+    assert signal.getsignal(signal.SIGINT) is before
+    from multiprocessing import spawn
+    assert os.path.samefile(os.fsdecode(spawn.get_executable()), sys.executable)
+
+
+def test_a_ctrl_c_while_the_cluster_starts_or_closes_is_deferred_not_lost():
+    """A SIGINT inside _quiet_sigint (where the embedded cluster starts and closes) is
+    held and reaches the handler found on entry when the context ends: KeyboardInterrupt
+    there, after the body finished. (Before, it was ignored: the run went on to exit 0.)"""
+    import signal
+    before = signal.getsignal(signal.SIGINT)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    finished = False
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            with sweep._quiet_sigint():
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(0.05)                   # nothing is raised in here
+                finished = True
+        assert finished
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        assert signal.SIGINT not in signal.pthread_sigmask(signal.SIG_BLOCK, set())
+    finally:
+        signal.signal(signal.SIGINT, before)
+
+
+FAKE_CLUSTER = """
+import sys, time
+import distributed
+class Slow:
+    def __init__(self, *a, **k):
+        sys.stderr.write("STARTING\\n"); sys.stderr.flush()
+        time.sleep(1.0)
+        sys.stderr.write("STARTED\\n"); sys.stderr.flush()
+    def close(self):
+        sys.stderr.write("CLOSED\\n"); sys.stderr.flush()
+distributed.LocalCluster = Slow
+from modelgen.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_ctrl_c_while_the_embedded_cluster_starts_exits_130(tmp_path):
+    """Through the CLI: a Ctrl-C while the workers start (a stand-in cluster that takes a
+    second) lets the start finish, closes the cluster, exits 130 with one line; nothing
+    is written."""
     import signal
     import subprocess
     import sys
-    with sweep._quiet_sigint():
-        got = subprocess.run([sys.executable, "-c", "import signal; print(signal.getsignal("
-                              "signal.SIGINT) is signal.SIG_IGN)"], capture_output=True,
-                             text=True).stdout.strip()
-    assert got == "True"
-    assert signal.getsignal(signal.SIGINT) is not signal.SIG_IGN      # restored here
+    from conftest import ROOT, sigint_default
+    spec = _spec(tmp_path, BASE + "[dims.mu]\nvalues = [0.5, 0.6]\n")
+    out = tmp_path / "out"
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    p = subprocess.Popen([sys.executable, "-c", FAKE_CLUSTER, "sweep", str(spec), "--out",
+                          str(out), "--workers", "1"], env=env, cwd=ROOT,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=sigint_default)
+    line = p.stderr.readline()
+    assert line.strip() == "STARTING", line + p.stderr.read()
+    p.send_signal(signal.SIGINT)
+    outp, err = p.communicate(timeout=120)
+    lines = [ln for ln in err.splitlines() if ln not in ("STARTED", "CLOSED")]
+    assert p.returncode == 130, err
+    assert lines == ["modelgen: interrupted"], err
+    assert "STARTED" in err and "CLOSED" in err
+    assert not out.exists() and outp == ""
+
+
+def test_workers_far_above_the_cores_are_refused_at_once(tmp_path, capsys):
+    spec = _spec(tmp_path, BASE + "[dims.mu]\nvalues = [0.5]\n")
+    n = sweep.max_workers() + 1
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--workers", str(n)]) == 2
+    err = capsys.readouterr().err
+    assert f"--workers {n}" in err and f"at most {sweep.max_workers()}" in err
+    assert not (tmp_path / "o").exists()
+    assert main(["tune", "single-link", "--manoeuvre", "single-link-slew", "--workers",
+                 str(n)]) == 2
+    assert f"--workers {n}" in capsys.readouterr().err

@@ -381,3 +381,118 @@ def test_missing_file_and_directory_named(tmp_path):
             urdf.load(p)
         assert e.value.source == str(p) and "cannot read" in e.value.message
         assert words in e.value.message
+
+
+# ------------------------------------------------------------------ files written by others
+
+def _same_arm(a, b):
+    return a.bodies == b.bodies and a.end == b.end and a.joint_names == b.joint_names
+
+
+@pytest.mark.parametrize("head,attr", [
+    ('<robot name="t" xmlns="http://www.ros.org">', ""),                 # a default xmlns
+    ('<robot name="t" xmlns:drake="http://drake.mit.edu">', ' drake:ignore="true"'),
+    ('<robot name="t">', ' drake:ignore="true"'),                        # prefix not declared
+    ('<robot name="t" xmlns:xacro="http://ros.org/wiki/xacro">', ' xacro:x="1"'),
+])
+def test_namespaced_urdf_read_like_urdfdom(head, attr):
+    """Names are read as written (urdfdom/TinyXML do no namespace processing): a default
+    xmlns changes nothing, foreign prefixed attributes and elements are ignored."""
+    plain = chain3()
+    text = plain.replace('<robot name="t">', head, 1).replace(
+        '<joint name="j2"', f'<joint name="j2"{attr}', 1).replace(
+        "</robot>", '<drake:joint name="x" type="prismatic"/><drake:collision_filter_group '
+        'name="g"/></robot>')
+    assert _same_arm(urdf.loads(text, "test.urdf"), urdf.loads(plain, "test.urdf"))
+
+
+def test_prefixed_root_is_not_a_robot():
+    e = err('<urdf:robot xmlns:urdf="http://x" name="t"><link name="a"/></urdf:robot>')
+    assert e.key == "urdf:robot" and "root element must be <robot>" in e.message
+
+
+def test_massless_link_with_inertia_on_the_fixed_base_is_noted():
+    """pybullet_data's kuka_iiwa: the base link has mass 0 and an inertia. On the base (and
+    on links fixed to it) nothing of it enters M: accepted with a note."""
+    base = link("base", m="0.0", c="0 0 0")
+    plate = link("plate", m="0", c="0 0 0", ixx="0.5", iyy="0.5", izz="0.5")
+    text = chain3(links=[base, plate, link("l1"), link("l2"), link("l3"),
+                         link("tool", m="0", c="0 0 0", ixx="0", iyy="0", izz="0")],
+                  joints=[joint("jp", "base", "plate", kind="fixed", axis=None),
+                          joint("j1", "plate", "l1"), joint("j2", "l1", "l2", axis="0 1 0"),
+                          joint("j3", "l2", "l3", axis="1 0 0", rpy="0.1 0.2 0.3")])
+    a = urdf.loads(text, "test.urdf")
+    notes = [n for n in a.notes if "mass 0 with inertia" in n]
+    assert len(notes) == 2 and "link base:" in notes[0] and "link plate:" in notes[1]
+    assert all("fixed base: ignored" in n for n in notes)
+    ref = urdf.loads(chain3(), "test.urdf")
+    assert a.bodies[1:] == ref.bodies[1:] and a.bodies[0].mass == ref.bodies[0].mass
+
+
+def test_massless_link_with_inertia_that_moves_is_refused_naming_the_joint():
+    text = chain3(links=[link("base"), link("l1"), link("l2", m="0", c="0 0 0"), link("l3"),
+                         link("tool", m="0", c="0 0 0", ixx="0", iyy="0", izz="0")])
+    e = err(text)
+    assert e.key == "link[name=l2]/inertial/inertia"
+    assert "zero inertia where it moves" in e.message and "joint 'j2'" in e.message
+
+
+TROSSEN = robot(
+    link("base_link"), link("shoulder_link"), link("upper_arm_link"), link("gripper_link"),
+    '<link name="ee_arm_link"/>', link("gripper_prop_link", m="0.01"),
+    link("gripper_bar_link", m="0.03"), '<link name="fingers_link"/>',
+    link("left_finger_link", m="0.01"), link("right_finger_link", m="0.01"),
+    joint("waist", "base_link", "shoulder_link"),
+    joint("shoulder", "shoulder_link", "upper_arm_link", axis="0 1 0"),
+    joint("wrist_angle", "upper_arm_link", "gripper_link", axis="0 1 0"),
+    joint("ee_arm", "gripper_link", "ee_arm_link", kind="fixed", axis=None),
+    joint("gripper", "ee_arm_link", "gripper_prop_link", kind="continuous", axis="1 0 0"),
+    joint("gripper_bar", "ee_arm_link", "gripper_bar_link", kind="fixed", axis=None),
+    joint("ee_bar", "gripper_bar_link", "fingers_link", kind="fixed", axis=None),
+    joint("left_finger", "fingers_link", "left_finger_link", kind="prismatic", axis="0 1 0"),
+    joint("right_finger", "fingers_link", "right_finger_link", kind="prismatic",
+          axis="0 -1 0"), name="px100")
+
+
+def test_prismatic_fingers_on_a_side_branch_suggest_the_end_that_works():
+    """The Trossen arms: the gripper servo (continuous) ends the default chain, the
+    prismatic fingers hang from a fixed side branch of the wrist's body. The message names
+    the branch and the --end/--lock with which the file loads, and those do."""
+    e = err(TROSSEN)
+    assert e.key == "joint[name=left_finger]"
+    assert "side branch (from link 'fingers_link', moved by joint 'wrist_angle')" in e.message
+    assert "`--end fingers_link --lock gripper`" in e.message
+    a = urdf.loads(TROSSEN, "test.urdf", end="fingers_link", lock=["gripper"])
+    assert a.joint_names == ("waist", "shoulder", "wrist_angle")
+    assert a.locked == ("gripper", "left_finger", "right_finger")
+
+
+def test_balance_inertia_is_the_smallest_change_and_never_silent():
+    """An inertia that breaks the triangle inequality (principal moments 1, 2, 4) is refused
+    and the refusal names --balance-inertia; with it, the principal moments become the
+    nearest (Euclidean) ones satisfying it, found here independently by SLSQP, with the
+    same principal axes, and the change is reported."""
+    from scipy.optimize import minimize
+    bad = link("l2", ixx="0.01", iyy="0.02", izz="0.04")
+    text = chain3(links=[link("base"), link("l1"), bad, link("l3"),
+                         link("tool", m="0", c="0 0 0", ixx="0", iyy="0", izz="0")])
+    e = err(text)
+    assert "triangle inequality" in e.message and "--balance-inertia" in e.message
+    a = urdf.loads(text, "test.urdf", balance_inertia=True)
+    note = [n for n in a.notes if n.startswith("link l2: --balance-inertia")]
+    assert len(note) == 1 and "relative change" in note[0]
+    ev = np.array([0.01, 0.02, 0.04])
+    r = minimize(lambda x: np.sum((x - ev) ** 2), ev, method="SLSQP", tol=1e-16,
+                 constraints=[{"type": "ineq", "fun": lambda x: x[0] + x[1] - x[2]}])
+    ref = urdf.loads(chain3(), "test.urdf")
+    # the body of l2 is l2 alone (com 0.1 0 0): its inertia about the com is the new one
+    got = np.linalg.eigvalsh(np.array(a.bodies[1].inertia))
+    assert np.allclose(np.sort(got), np.sort(r.x), rtol=0, atol=1e-9)
+    assert got[2] <= got[0] + got[1] + 1e-15
+    assert np.allclose(np.diag(a.bodies[1].inertia), np.sort(r.x)[[0, 1, 2]], atol=1e-9)
+    assert a.bodies[0] == ref.bodies[0] and a.bodies[2] == ref.bodies[2]
+    assert urdf.loads(chain3(), "test.urdf", balance_inertia=True).notes == ref.notes
+    # a negative moment is not balanced: it stays refused
+    neg = chain3(links=[link("base"), link("l1"), link("l2", ixx="-0.01"), link("l3"),
+                        link("tool", m="0", c="0 0 0", ixx="0", iyy="0", izz="0")])
+    assert "not positive semi-definite" in err(neg, balance_inertia=True).message

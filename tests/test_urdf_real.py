@@ -99,8 +99,12 @@ REFUSED = [
      "triangle inequality"),
     ("tiago_description/robots/tiago.urdf", {},
      "link[name=base_antenna_left_link]/inertial/inertia", "not positive semi-definite"),
-    ("bolt_description/robots/bolt.urdf", {}, "link[name=FL_FOOT]/inertial/inertia",
-     "massless link (mass 0) must have zero inertia"),
+    # a massless foot with inertia: refused on the moving leg (the other leg, locked, is
+    # part of the fixed base there, where its foot's inertia would only be noted)
+    ("bolt_description/robots/bolt.urdf",
+     {"end": "FL_FOOT", "lock": ("FR_HAA", "FR_HFE", "FR_KFE")},
+     "link[name=FL_FOOT]/inertial/inertia",
+     "massless link (mass 0) must have zero inertia where it moves"),
 ]
 
 

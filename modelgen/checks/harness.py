@@ -95,6 +95,17 @@ class CheckResult:
     detail: str = ""
     mismatches: list = field(default_factory=list)   # the first MAX_KEPT
     failed: int = 0                                  # every failing comparison
+    skipped: bool = False    # the comparison did not happen (detail says why): no pass
+
+    @classmethod
+    def skip(cls, name: str, reason: str) -> "CheckResult":
+        """A reference that could not be run: neither passed nor failed."""
+        return cls(name, 0.0, 0.0, f"skipped: {reason}", skipped=True)
+
+    @property
+    def status(self) -> str:
+        """"skipped", "passed" or "failed" (a skipped check is never a pass)."""
+        return "skipped" if self.skipped else "passed" if self.ok else "failed"
 
     def add(self, m: Mismatch):
         self.failed += 1
@@ -114,7 +125,35 @@ class CheckResult:
 
     @property
     def ok(self):
+        """Nothing failed (True for a skipped check: it does not fail a run; count passes
+        with `status`, `summary`)."""
         return not self.n_failed and self.worst <= self.tol
+
+    def line(self) -> str:
+        """The one-line report of `modelgen check`: "ok" always means worst <= the
+        tolerance printed next to it; a skipped check says so and why."""
+        if self.skipped:
+            return f"skip {self.name}: {self.detail}"
+        return (f"{'ok  ' if self.ok else 'FAIL'} {self.name}: worst {self.worst:.3g} "
+                f"(tolerance {self.tol:.3g}, error/tolerance {self.ratio:.2g})"
+                f"{'; ' + self.detail if self.detail else ''}")
+
+
+def summary(name: str, results) -> str:
+    """"NAME: P passed, F failed[, S skipped]": skipped checks are counted apart."""
+    st = [r.status for r in results]
+    sk = st.count("skipped")
+    return (f"{name}: {st.count('passed')} passed, {st.count('failed')} failed"
+            + (f", {sk} skipped" if sk else ""))
+
+
+def as_json(name: str, results) -> dict:
+    """The results machine-readable: every check with its status, and the counts."""
+    st = [r.status for r in results]
+    return {"robot": name, "passed": st.count("passed"), "failed": st.count("failed"),
+            "skipped": st.count("skipped"),
+            "checks": [{"name": r.name, "status": r.status, "worst": r.worst, "tol": r.tol,
+                        "detail": r.detail, "mismatches": r.n_failed} for r in results]}
 
 
 def _rel(a, b, scale=None) -> np.ndarray:

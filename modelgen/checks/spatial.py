@@ -16,24 +16,68 @@ from modelgen.native.cabi import RigidCModel
 from modelgen.spatial.model import functions
 
 
+class PinocchioUnavailable(Exception):
+    """Pinocchio cannot give a reference for this arm (the message says why)."""
+
+
+def _build_from_urdf(pin, path: str):
+    """pin.buildModelFromUrdf, with urdfdom's own messages (printed by the C++ library on
+    file descriptor 2) captured to say why a file did not load."""
+    import os
+    import sys
+    sys.stderr.flush()
+    with tempfile.TemporaryFile() as err:
+        saved = os.dup(2)
+        try:
+            os.dup2(err.fileno(), 2)
+            try:
+                return pin.buildModelFromUrdf(path)
+            except (ValueError, RuntimeError) as e:
+                os.dup2(saved, 2)
+                err.seek(0)
+                said = [ln.strip() for ln in err.read().decode("utf-8", "replace").splitlines()
+                        if ln.strip().startswith("Error:")]
+                why = said[0][len("Error:"):].strip() if said else str(e).strip()
+                raise PinocchioUnavailable(f"Pinocchio could not load this file "
+                                           f"({' '.join(why.split())})") from None
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+
+
 def pinocchio_model(arm: RigidArm):
     """Pinocchio's model of the same URDF (buildModelFromUrdf, the arm's locked joints
     locked at zero by buildReducedModel), gravity set to the arm's; None without pinocchio.
-    Raises ValueError when the Pinocchio model's joints are not the arm's."""
+    Inertias changed by --balance-inertia (`RigidArm.balanced`) are changed the same way in
+    Pinocchio's bodies (the change about the link's centre of mass, placed by Pinocchio's
+    own frame of the link). Raises PinocchioUnavailable when Pinocchio cannot load the file
+    or its model's joints are not the arm's."""
     try:
         import pinocchio as pin
     except ImportError:
         return None
-    model = pin.buildModelFromUrdf(str(arm.source))
+    model = _build_from_urdf(pin, str(arm.source))
+    for link, dI, _com in arm.balanced:
+        f = model.frames[model.getFrameId(link)]
+        jid = f.parentJoint if hasattr(f, "parentJoint") else f.parent
+        # a change of rotational inertia without mass is the same about every point: only
+        # the frame's rotation acts on it; dynamic parameters are linear in the inertia
+        R = np.array(f.placement.rotation)
+        d = R @ np.asarray(dI, float) @ R.T
+        v = np.array(model.inertias[jid].toDynamicParameters())
+        v[4:] += (d[0, 0], d[0, 1], d[1, 1], d[0, 2], d[1, 2], d[2, 2])
+        model.inertias[jid] = pin.Inertia.FromDynamicParameters(v)
     if arm.locked:
         model = pin.buildReducedModel(model, [model.getJointId(j) for j in arm.locked],
                                       pin.neutral(model))
     names = [model.names[i] for i in range(1, model.njoints)]
     if names != list(arm.joint_names):
-        raise ValueError(f"Pinocchio's joints {names} are not the arm's {list(arm.joint_names)}"
-                         " (joints before the end frame's chain, or a different end frame)")
+        raise PinocchioUnavailable(
+            f"Pinocchio's joints {names} are not the arm's {list(arm.joint_names)} (joints "
+            "before the end frame's chain, or a different end frame)")
     if model.nv != arm.n:
-        raise ValueError(f"Pinocchio's model has {model.nv} velocities, the arm {arm.n}")
+        raise PinocchioUnavailable(f"Pinocchio's model has {model.nv} velocities, the arm "
+                                   f"{arm.n}")
     model.gravity.linear = np.asarray(arm.gravity, float)
     return model
 
@@ -154,6 +198,21 @@ FD_NAMES = ("fd", "fd_derivs[qdd]", "fd_derivs[dqdd_dq]", "fd_derivs[dqdd_dqd]",
             "fd_derivs[dqdd_dtau]")
 
 
+def _fd_sizes(cm, q, qd, tau) -> tuple:
+    """The size of the terms each output of FD_NAMES is made of at one state, so that an
+    output that cancels to (nearly) zero is compared relative to what cancelled (a joint
+    whose gravity torque does not depend on q has dqdd/dq = 0 exactly, and Pinocchio
+    returns 3e-18 there): |M^-1| (|tau| + |h + g|) for qdd, |M^-1| (|M| |qdd| + |h + g| +
+    |M| |qd|^2) for d/dq, |M^-1| |M| |qd| for d/dqd, |M^-1| for d/dtau (|.| the largest
+    entry)."""
+    got = cm.call("fd_derivs", q, qd, tau)
+    Mx, Mi = float(np.abs(cm.call("mass", q)).max()), float(np.abs(got[3]).max())
+    a, v = float(np.abs(got[0]).max()), float(np.abs(qd).max())
+    nle = float(np.abs(cm.call("nle", q, qd)).max())
+    f = Mi * (float(np.abs(tau).max()) + nle)
+    return (f, f, Mi * (Mx * a + nle + Mx * v * v), Mi * Mx * v, Mi)
+
+
 def check_forward(cm, arm: RigidArm, pts, pm, tol: float) -> list:
     """fd and fd_derivs of the C: against CasADi evaluation (1e-12), Pinocchio's aba and
     computeABADerivatives (`tol`, relative to max|reference| of each output) and central
@@ -171,7 +230,8 @@ def check_forward(cm, arm: RigidArm, pts, pm, tol: float) -> list:
         import pinocchio as pin
         data = pm.createData()
         col = _Collector("fd, fd_derivs: C vs Pinocchio (aba, computeABADerivatives)", tol,
-                         "relative to max|reference| of each output")
+                         "relative to max|reference| of each output, or to the size of its "
+                         "terms where larger (_fd_sizes)")
         for q, qd, qdd in pts:
             tau = sample_torque(arm, q, qdd)
             pq = pinocchio_q(pm, q)
@@ -179,8 +239,10 @@ def check_forward(cm, arm: RigidArm, pts, pm, tol: float) -> list:
             pin.computeABADerivatives(pm, data, pq, qd, tau)
             Minv = np.triu(data.Minv) + np.triu(data.Minv, 1).T
             r = [a, np.array(data.ddq), np.array(data.ddq_dq), np.array(data.ddq_dv), Minv]
-            for name, x, y in zip(FD_NAMES, r, _fd_refs(cm, q, qd, tau)):
-                col.compare(name, {"q": q, "qd": qd, "tau": tau}, x, y)
+            sizes = _fd_sizes(cm, q, qd, tau)
+            for name, x, y, sz in zip(FD_NAMES, r, _fd_refs(cm, q, qd, tau), sizes):
+                col.compare(name, {"q": q, "qd": qd, "tau": tau}, x, y,
+                            scale=max(float(np.abs(x).max()), sz))
         out.append(col.res)
     col = _Collector("fd_derivs vs central differences of the C's fd", 1e-6,
                      "step 1e-6; relative to the size of the terms: |M^-1| (|M| |qdd| + "
@@ -190,10 +252,7 @@ def check_forward(cm, arm: RigidArm, pts, pm, tol: float) -> list:
     for q, qd, qdd in pts:
         tau = sample_torque(arm, q, qdd)
         got = cm.call("fd_derivs", q, qd, tau)
-        Mx, Mi = float(np.abs(cm.call("mass", q)).max()), float(np.abs(got[3]).max())
-        a, v = float(np.abs(got[0]).max()), float(np.abs(qd).max())
-        sizes = (Mi * (Mx * a + float(np.abs(cm.call("nle", q, qd)).max()) + Mx * v * v),
-                 Mi * Mx * v, Mi)
+        sizes = _fd_sizes(cm, q, qd, tau)[2:]
         for k, name in enumerate(("dqdd_dq", "dqdd_dqd", "dqdd_dtau")):
             D = np.zeros((arm.n, arm.n))
             for j, e in enumerate(np.eye(arm.n)):
@@ -243,13 +302,13 @@ def check(arm: RigidArm, gen_dir: Path | None = None, n_samples: int = 20, seed:
         results.append(col.res)
         try:
             pm = pinocchio_model(arm)
-        except ValueError as e:
+            if pm is None:
+                results.append(CheckResult.skip("C vs Pinocchio", "pinocchio is not "
+                                                "installed (pip install pin)"))
+        except PinocchioUnavailable as e:
             pm = None
-            results.append(CheckResult("C vs Pinocchio", 0.0, tol, f"not comparable: {e}"))
-        if pm is None and not results[-1].name == "C vs Pinocchio":
-            results.append(CheckResult("C vs Pinocchio", 0.0, tol,
-                                       "skipped: pinocchio is not installed (pip install pin)"))
-        elif pm is not None:
+            results.append(CheckResult.skip("C vs Pinocchio", str(e)))
+        if pm is not None:
             col = _Collector("C vs Pinocchio (crba, rnea, frames)", tol)
             for q, qd, qdd in pts:
                 _compare_all(col, arm, q, qd, qdd, pinocchio_reference(pm, arm, q, qd, qdd),

@@ -59,7 +59,8 @@ def _load_toml(ref):
 
 
 FORMATS: tuple[Format, ...] = (
-    Format("urdf", "spatial", _looks_like_urdf, urdf.load, ("end", "lock", "name")),
+    Format("urdf", "spatial", _looks_like_urdf, urdf.load,
+           ("end", "lock", "name", "balance_inertia")),
     Format("toml", "planar", lambda ref: True, _load_toml, ()),
 )
 

@@ -21,8 +21,18 @@ element such as ``joint[name=foo]`` and the problem):
   specification and Pinocchio; masses must be finite and >= 0; an inertia must be one a
   rigid body can have (`inertia_problem`: positive semi-definite principal moments that
   satisfy the triangle inequality, so point masses, rods and laminae pass), and zero for
-  a massless link; every number must parse. Massless links and point masses (sensor,
-  tool and gripper frames) are lumped like any other link and stay usable as end frames.
+  a massless link where it moves (on the fixed base, where it does not enter the
+  dynamics, a massless link's inertia is ignored with a note); every number must parse.
+  Massless links and point masses (sensor, tool and gripper frames) are lumped like any
+  other link and stay usable as end frames. `balance_inertia=True` (`--balance-inertia`)
+  replaces principal moments that break the triangle inequality by the nearest ones
+  that satisfy it (`balance_moments`), reported per link in `RigidArm.notes`.
+- XML: names are read as written, as urdfdom does (no namespace processing): a default
+  xmlns is harmless, prefixed elements and attributes of other vocabularies (drake:...)
+  are ignored.
+- messages name the way forward where there is one: a prismatic joint on a side branch
+  before the end frame (gripper fingers next to a gripper servo) names the --end and
+  --lock with which the file loads.
 - M(q) must not be singular by construction (`_check_regular`): a moving joint whose
   whole subtree is massless, or a last body without inertia about its axis, is refused
   naming the joint.
@@ -41,7 +51,9 @@ from Pinocchio's reading of the same file by up to 6e-10 relative, measured.)
 from __future__ import annotations
 
 import math
+import re
 import xml.etree.ElementTree as ET
+from xml.parsers import expat
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -107,6 +119,8 @@ class RigidArm:
     description: str = ""
     base_mass: float = 0.0     # links fixed to the world (ignored by the dynamics)
     notes: tuple = field(default=(), compare=False)
+    # --balance-inertia: (link, inertia added about its com in link axes, com in link axes)
+    balanced: tuple = ()
 
     @property
     def cname(self) -> str:
@@ -225,6 +239,8 @@ class _Link:
     mass: float | None = None           # None: no <inertial>
     com: tuple = (0.0, 0.0, 0.0)        # in the link frame
     inertia: np.ndarray | None = None   # about com, link axes
+    stray: str = ""                     # mass 0 but this inertia written (see parse)
+    balanced: tuple | None = None       # (old, new principal moments, dI link axes)
 
 
 @dataclass
@@ -243,7 +259,17 @@ class _Joint:
     order: int
 
 
-def _parse_link(c: _Ctx, el) -> _Link:
+def balance_moments(ev) -> np.ndarray:
+    """The principal moments nearest to `ev` (ascending, >= 0) that satisfy the triangle
+    inequality: the Euclidean projection onto the half-space c <= a + b (the only violated
+    constraint when c is the largest), a and b raised and c lowered by d = (c - a - b) / 3,
+    which makes c = a + b (a lamina). Moments that satisfy it are returned unchanged."""
+    a, b, cc = (float(v) for v in ev)
+    d = (cc - a - b) / 3.0
+    return np.array([a, b, cc]) if d <= 0 else np.array([a + d, b + d, cc - d])
+
+
+def _parse_link(c: _Ctx, el, balance: bool = False) -> _Link:
     name = el.get("name")
     key = f"link[name={name}]"
     lk = _Link(name, key)
@@ -273,12 +299,24 @@ def _parse_link(c: _Ctx, el) -> _Link:
          for a in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
     I = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]],
                   [v["ixz"], v["iyz"], v["izz"]]])
-    problem = inertia_problem(mass, I)
-    if problem:
-        written = " ".join(f"{a}={i.get(a)}" for a in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
-                           if i.get(a) is not None)
-        c.fail(ik, f"{written} (mass {s}): {problem}")
+    written = " ".join(f"{a}={i.get(a)}" for a in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+                       if i.get(a) is not None)
     Ri = rpy_matrix(rpy)
+    if mass == 0 and np.any(I):
+        # harmless on the fixed base, refused where it moves: decided in parse
+        lk.stray = f"{written} (mass {s})"
+    else:
+        problem = inertia_problem(mass, I)
+        if problem and balance and "triangle inequality" in problem:
+            ev, V = np.linalg.eigh(I)
+            new = balance_moments(ev)
+            I2 = V @ np.diag(new) @ V.T
+            lk.balanced = (tuple(ev), tuple(new), Ri @ (I2 - I) @ Ri.T)
+            I = 0.5 * (I2 + I2.T)
+        elif problem:
+            c.fail(ik, f"{written} (mass {s}): {problem}"
+                   + ("; --balance-inertia replaces the principal moments by the nearest ones "
+                      "that satisfy it" if "triangle inequality" in problem else ""))
     lk.mass, lk.com, lk.inertia = mass, tuple(xyz), Ri @ I @ Ri.T
     return lk
 
@@ -331,13 +369,29 @@ def _read(ref) -> tuple[str, ET.Element]:
 
 
 def _xml(text, source) -> ET.Element:
-    """Parse keeping comments (a `modelgen:` comment is the arm's description)."""
+    """Parse keeping comments (a `modelgen:` comment is the arm's description).
+
+    Names are read as written, without namespace processing, as urdfdom (TinyXML) reads
+    them: a default ``xmlns="..."`` is an ordinary attribute and leaves <robot>, <link> and
+    <joint> as they are; prefixed names of other vocabularies (Drake's ``drake:...``
+    elements and attributes), declared or not, are names no URDF element has, so they are
+    ignored like any unknown element or attribute."""
     if not text.strip():
         raise SpecError(source, "", "empty file (expected a URDF <robot> document)")
+    tb = ET.TreeBuilder(insert_comments=True)
+    px = expat.ParserCreate()          # no namespace_separator: no namespace processing
+    px.buffer_text = True
+    px.StartElementHandler = tb.start
+    px.EndElementHandler = tb.end
+    px.CharacterDataHandler = tb.data
+    px.CommentHandler = tb.comment
     try:
-        parser = ET.XMLParser(target=ET.TreeBuilder(insert_comments=True))
-        root = ET.fromstring(text, parser=parser)
-    except ET.ParseError as e:
+        px.Parse(text, True)
+        root = tb.close()
+    except expat.ExpatError as e:
+        raise SpecError(source, "", f"invalid XML: {expat.ErrorString(e.code)}: line "
+                        f"{e.lineno}, column {e.offset}") from None
+    except (ValueError, AssertionError) as e:   # e.g. text outside the root element
         raise SpecError(source, "", f"invalid XML: {e}") from None
     if root.tag != "robot":
         raise SpecError(source, str(root.tag), "the root element must be <robot>")
@@ -345,9 +399,13 @@ def _xml(text, source) -> ET.Element:
 
 
 def parse(root: ET.Element, source: str, end: str | None = None, lock=(),
-          gravity=(0.0, 0.0, -9.81), name: str | None = None) -> RigidArm:
+          gravity=(0.0, 0.0, -9.81), name: str | None = None,
+          balance_inertia: bool = False, _hint: bool = True) -> RigidArm:
     """Validate a parsed <robot> element into a RigidArm (see the module doc); `name`
-    replaces the robot's name (<robot name=...>, else the file's stem)."""
+    replaces the robot's name (<robot name=...>, else the file's stem). `balance_inertia`:
+    an inertia whose principal moments break the triangle inequality is replaced by the
+    nearest one that satisfies it (`balance_moments`, same principal axes), each such link
+    reported in `RigidArm.notes` with its relative change, instead of being refused."""
     c = _Ctx(source)
     # the name first: every C symbol carries its prefix (description.names.c_prefix)
     robot_name, name_key = name, "name"
@@ -364,7 +422,7 @@ def parse(root: ET.Element, source: str, end: str | None = None, lock=(),
             c.fail("link", "a <link> without a name")
         if name in links:
             c.fail(f"link[name={name}]", "defined twice")
-        links[name] = _parse_link(c, el)
+        links[name] = _parse_link(c, el, balance_inertia)
     if not links:
         c.fail("robot", "no <link> elements")
     joints: dict[str, _Joint] = {}
@@ -491,8 +549,11 @@ def parse(root: ET.Element, source: str, end: str | None = None, lock=(),
                            "of revolute, continuous and fixed joints only)")
                 if j.kind == "prismatic":
                     if b != last:
-                        c.fail(j.key, "prismatic joints are not supported before the end "
-                               "frame (only revolute, continuous and fixed joints)")
+                        c.fail(j.key, f"prismatic joint on a side branch (from link {link!r}, "
+                               f"moved by joint {moving_path[b].name!r}) before the end "
+                               f"frame {endname!r}: prismatic joints are not supported "
+                               "before the end frame (only revolute, continuous and fixed "
+                               "joints move the chain)" + _end_hint(j.parent))
                     for x in [j] + moving_below(j, ("prismatic",)):
                         if x.name not in auto_locked:
                             auto_locked.append(x.name)
@@ -503,6 +564,30 @@ def parse(root: ET.Element, source: str, end: str | None = None, lock=(),
         x = st.pop()
         after_end.add(x)
         st.extend(j.child for j in children[x])
+
+    def _end_hint(at: str) -> str:
+        """The --end (and --lock) with which this file loads: the chain ended at the link
+        the side branch hangs from, which locks the branch at zero after the end frame."""
+        if not _hint:
+            return ""
+        extra = []
+        for _ in range(len(joints) + 1):
+            try:
+                parse(root, source, end=at, lock=lock + tuple(extra), gravity=gravity,
+                      name=robot_name, balance_inertia=balance_inertia, _hint=False)
+            except SpecError as e:
+                jn = e.key[len("joint[name="):-1] if e.key.startswith("joint[name=") else None
+                second = re.search(r"joint '(.+?)' moves a second chain", e.message)
+                if second:
+                    jn = second.group(1)
+                if (second or "after the end frame" in e.message) and jn and jn not in extra:
+                    extra.append(jn)
+                    continue
+                return ""
+            return (f"; `--end {at}" + "".join(f" --lock {x}" for x in extra)
+                    + "` ends the chain there and locks the branch at zero")
+        return ""
+
     # walk the path, assigning bodies
     b = -1
     assign(rootname, -1)
@@ -510,6 +595,32 @@ def parse(root: ET.Element, source: str, end: str | None = None, lock=(),
         if moves(j):
             b += 1
         assign(j.child, b)
+
+    notes = []
+    # a massless link written with an inertia: no mass distribution has one, but on the
+    # fixed base (and links rigidly fixed to it) nothing of it enters the dynamics
+    for ln, lk in links.items():
+        if not lk.stray:
+            continue
+        if body_of.get(ln, -1) == -1:
+            lk.inertia = np.zeros((3, 3))
+            notes.append(f"link {ln}: mass 0 with inertia {lk.stray.split(' (mass')[0]} on "
+                         "the fixed base: ignored (it does not move)")
+        else:
+            c.fail(f"{lk.key}/inertial/inertia", f"{lk.stray}: a massless link (mass 0) must "
+                   "have zero inertia where it moves: no mass distribution of zero mass has a "
+                   "moment of inertia, and this link moves with joint "
+                   f"{moving_path[body_of[ln]].name!r}. Give it its mass or zero inertia")
+    for ln, lk in links.items():
+        if lk.balanced is not None:
+            old, new, _ = lk.balanced
+            d = float(np.linalg.norm(np.subtract(new, old)) / np.linalg.norm(old))
+            small = (new[0] - old[0]) / old[0] if old[0] > 0 else float("inf")
+            notes.append(f"link {ln}: --balance-inertia changed the principal moments "
+                         f"{', '.join(f'{v:.6g}' for v in old)} to "
+                         f"{', '.join(f'{v:.6g}' for v in new)} kg m^2 to satisfy the "
+                         f"triangle inequality (relative change {d:.2g}; smallest moment "
+                         f"{small:+.2%})")
 
     # transforms of every link relative to its body frame (q = 0 for locked joints)
     T: dict[str, tuple[np.ndarray, np.ndarray]] = {rootname: (np.eye(3), np.zeros(3))}
@@ -564,12 +675,13 @@ def parse(root: ET.Element, source: str, end: str | None = None, lock=(),
         if node.tag is ET.Comment and "modelgen:" in (node.text or ""):
             desc = " ".join(node.text.split("modelgen:", 1)[1].split())
             break
-    notes = []
     if auto_locked:
         notes.append(f"locked at zero after the end frame: {', '.join(auto_locked)}")
+    balanced = tuple((ln, _t(lk.balanced[2]), tuple(lk.com)) for ln, lk in links.items()
+                     if lk.balanced is not None)
     return RigidArm(robot_name, source, rootname, tuple(bodies), endname, _t(Re), _t(pe),
                     tuple(list(lock) + auto_locked), tuple(float(v) for v in gravity), desc,
-                    base_mass, tuple(notes))
+                    base_mass, tuple(notes), balanced)
 
 
 def _check_regular(c: _Ctx, moving_path, bodies, body_of, links):
@@ -637,7 +749,7 @@ def is_urdf(ref) -> bool:
 
 
 def load(ref, end: str | None = None, lock=(), gravity=(0.0, 0.0, -9.81),
-         name: str | None = None) -> RigidArm:
+         name: str | None = None, balance_inertia: bool = False) -> RigidArm:
     """A bundled rigid arm by name (with its default end frame) or a URDF file by path;
     `name` overrides the robot's name (and so the C prefix of the generated code)."""
     if str(ref) in BUNDLED:
@@ -646,7 +758,8 @@ def load(ref, end: str | None = None, lock=(), gravity=(0.0, 0.0, -9.81),
     else:
         path = Path(ref)
     source, root = _read(path)
-    return parse(root, source, end=end, lock=lock, gravity=gravity, name=name)
+    return parse(root, source, end=end, lock=lock, gravity=gravity, name=name,
+                 balance_inertia=balance_inertia)
 
 
 def loads(text: str, source: str = "<string>", **kw) -> RigidArm:

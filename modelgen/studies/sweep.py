@@ -461,9 +461,10 @@ def check_scheduler(address: str, timeout: float = CONNECT_S) -> str:
 
 
 def _quiet_sigint():
-    """A context in which SIGINT is ignored (main thread only): the embedded cluster's
-    worker processes start inside it and inherit the ignore, so a Ctrl-C at the terminal
-    stops the driver alone, which closes the cluster (one line, no worker tracebacks)."""
+    """A context in which a Ctrl-C is deferred (main thread only), for starting and
+    closing the embedded cluster: a SIGINT that arrives meanwhile is recorded and handed
+    to the handler found on entry when the context ends (a KeyboardInterrupt there, so
+    exit 130 once the cluster is up or closed; nothing if SIGINT was ignored on entry)."""
     import contextlib
     import signal
     import threading
@@ -473,12 +474,56 @@ def _quiet_sigint():
         if threading.current_thread() is not threading.main_thread():
             yield
             return
-        old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        got = []
+        old = signal.signal(signal.SIGINT, lambda signum, frame: got.append(signum))
         try:
             yield
         finally:
             signal.signal(signal.SIGINT, old)
+            if got and callable(old):
+                old(signal.SIGINT, None)
     return ctx()
+
+
+def _workers_ignore_sigint():
+    """A context in which the processes that multiprocessing spawns (Dask's worker
+    processes) start with SIGINT ignored from their first instruction, so a Ctrl-C at the
+    terminal, which reaches the whole process group, stops the driver alone; the driver
+    closes the cluster (one line, no worker tracebacks). A spawned process is started by
+    exec of `multiprocessing.spawn.get_executable()`; inside, that is a two-line shell
+    script that ignores SIGINT and execs the same Python (an ignored signal stays ignored
+    across exec, a handled one does not: so the driver itself keeps its handler). Without
+    /bin/sh the workers start as before."""
+    import contextlib
+    import shlex
+    from multiprocessing import spawn
+
+    @contextlib.contextmanager
+    def ctx():
+        if not os.path.exists("/bin/sh"):
+            yield
+            return
+        exe = spawn.get_executable()        # str or bytes
+        with tempfile.TemporaryDirectory(prefix="modelgen-workers-") as tmp:
+            wrapper = Path(tmp) / "python"
+            wrapper.write_text(f"#!/bin/sh\ntrap '' INT\nexec {shlex.quote(os.fsdecode(exe))} "
+                               '"$@"\n')
+            wrapper.chmod(0o700)
+            spawn.set_executable(str(wrapper))
+            try:
+                yield
+            finally:
+                spawn.set_executable(exe)
+    return ctx()
+
+
+def close(client, cluster) -> None:
+    """Close a Client and its embedded cluster (Ctrl-C deferred while the workers stop)."""
+    if client is not None:
+        client.close()
+    if cluster is not None:
+        with _quiet_sigint():
+            cluster.close()
 
 
 def _client(scheduler: str | None, workers: int):
@@ -497,16 +542,38 @@ def _client(scheduler: str | None, workers: int):
                                    f"{e}") from None
     for name in ("distributed", "tornado", "asyncio"):
         logging.getLogger(name).setLevel(logging.CRITICAL)
-    with _quiet_sigint():
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=":0", silence_logs=logging.CRITICAL)
+    cluster = None
+    try:
+        # a Ctrl-C while the workers start: after, exit 130; the workers ignore it
+        with _quiet_sigint(), _workers_ignore_sigint():
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=":0", silence_logs=logging.CRITICAL)
+    except BaseException:
+        close(None, cluster)
+        raise
     return Client(cluster), cluster
 
 
+WORKERS_PER_CORE = 4        # --workers above this many per core is refused
+
+
+def max_workers() -> int:
+    """The most worker processes an embedded cluster may have here: WORKERS_PER_CORE per
+    core (each worker is a process with one thread; beyond a few per core they only
+    compete for the cores, and hundreds take minutes to start)."""
+    return WORKERS_PER_CORE * (os.cpu_count() or 1)
+
+
 def check_workers(scheduler, workers) -> None:
-    """--workers sizes the embedded cluster: refused beside --scheduler."""
+    """--workers sizes the embedded cluster: refused beside --scheduler, and above
+    max_workers()."""
     if workers is not None and workers < 0:
         raise SweepSpecError("--workers", "", f"{workers}: must be >= 0")
+    if workers is not None and workers > max_workers():
+        raise SweepSpecError(f"--workers {workers}", "", f"at most {max_workers()} on this "
+                             f"machine ({WORKERS_PER_CORE} per core, {os.cpu_count() or 1} "
+                             "cores): more worker processes only compete for the cores; "
+                             "use --scheduler for a larger cluster")
     if scheduler is not None and workers is not None:
         raise SweepSpecError(f"--workers {workers}", "", "sizes the embedded cluster; "
                              "with --scheduler the scheduler's own workers run the tasks "
@@ -625,11 +692,7 @@ def sweep(spec_path, out, scheduler=None, workers=None, progress=True, plots=Tru
             pr = Progress(spec.n_points, n_done) if progress else None
             ran = execute(spec, out, todo, lay, client, pr)
     finally:
-        if client is not None:
-            client.close()
-        if cluster is not None:
-            with _quiet_sigint():
-                cluster.close()
+        close(client, cluster)
     seconds = time.perf_counter() - t0
     table = read(out)
     st = table.column("status").to_pylist()

@@ -225,10 +225,7 @@ def tune(pb: Problem, trials: int = 40, batch: int = 4, seed: int = 0, scheduler
             if progress:
                 progress.add(n)
     finally:
-        if client is not None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
+        sweep.close(client, cluster)
     feasible = [r for r in rows if r["status"] == "ok"]
     if not feasible:
         raise RuntimeError(f"no feasible trial in {trials} (every one had unstable zero "
