@@ -8,6 +8,7 @@ no file that Pinocchio loads is refused without a physical reason (the REASONS o
 script), and every accepted arm's M(q) and inverse dynamics (CasADi evaluation, no C
 build: the C is compared in the table and in test_urdf_real.py) agree with Pinocchio's."""
 import importlib.util
+import json
 import sys
 from pathlib import Path
 
@@ -129,3 +130,41 @@ def test_an_output_that_cancels_is_compared_relative_to_its_terms():
     res = {r.name: r for r in checks.check(arm, n_samples=10, cflags=("-O0",))}
     fd = res["fd, fd_derivs: C vs Pinocchio (aba, computeABADerivatives)"]
     assert fd.ok and fd.worst < 1e-14, fd.line()
+
+
+def test_check_cli_reports_the_skip_notes_and_json(tmp_path, capsys):
+    """`modelgen check` on pybullet_data's two-joint demo arm with --balance-inertia: the
+    changed links are reported (never silent) and every check passes against a Pinocchio
+    model changed the same way; without the option the file is refused naming it. On the
+    tab file the Pinocchio line says `skip` and the JSON counts it apart."""
+    from modelgen import cli
+    xarm = str(corpus.data_path() / "TwoJointRobot_w_fixedJoints.urdf")
+    assert cli.main(["check", xarm, "--samples", "2"]) == 2
+    assert "--balance-inertia" in capsys.readouterr().err
+    assert cli.main(["check", xarm, "--samples", "2", "--balance-inertia"]) == 0
+    out = capsys.readouterr().out
+    notes = [ln for ln in out.splitlines() if ln.startswith("note: link ")]
+    assert len(notes) == 2 and all("relative change" in n for n in notes), out
+    assert out.splitlines()[-1] == "TwoJointRobot: 7 passed, 0 failed"
+    f = tmp_path / "tab.urdf"
+    f.write_text(ONE.format(xyz="0\t0 0.1"))
+    assert cli.main(["check", str(f), "--samples", "2", "--json"]) == 0
+    cap = capsys.readouterr()
+    js = json.loads(cap.out)
+    assert js["skipped"] == 1 and js["failed"] == 0
+    assert [c["name"] for c in js["checks"] if c["status"] == "skipped"] == ["C vs Pinocchio"]
+    assert any(ln.startswith("skip C vs Pinocchio: skipped: Pinocchio could not load")
+               for ln in cap.err.splitlines()), cap.err
+    assert cap.err.splitlines()[-1].endswith("failed, 1 skipped")
+    # --balance-inertia is a URDF option
+    assert cli.main(["check", "single-link", "--balance-inertia"]) == 2
+    assert "--balance-inertia" in capsys.readouterr().err
+
+
+def test_end_help_says_what_the_default_is(capsys):
+    from modelgen import cli
+    with pytest.raises(SystemExit):
+        cli.main(["check", "--help"])
+    h = " ".join(capsys.readouterr().out.split())
+    assert "the child link of the last revolute or continuous joint" in h
+    assert "--balance-inertia" in h

@@ -2,7 +2,9 @@
 references."""
 from __future__ import annotations
 
+import json
 import re
+import sys
 from pathlib import Path
 
 from modelgen.commands.common import EXIT_FAIL, is_arm, robot, robot_args
@@ -25,6 +27,9 @@ def add_arguments(p) -> None:
                    help="check the single-precision build against double references "
                         "(float; tolerances from u = 2^-24, docs/embedded.md) or the double "
                         "build (default)")
+    p.add_argument("--json", action="store_true",
+                   help="machine-readable results (every check with its status: passed, "
+                        "failed or skipped) after the lines")
 
 
 def run(args) -> int:
@@ -39,17 +44,17 @@ def run(args) -> int:
             raise InputError(f"--dir {args.dir}: generated with --real {real}; check it "
                              f"with --real {real}")
 
+    out = sys.stderr if args.json else sys.stdout
+
     def show(res):
         # worst and tolerance of the same comparison (the largest error/tolerance ratio):
-        # "ok" always means worst <= the tolerance printed next to it
-        print(f"{'ok  ' if res.ok else 'FAIL'} {res.name}: worst {res.worst:.3g} "
-              f"(tolerance {res.tol:.3g}, error/tolerance {res.ratio:.2g})"
-              f"{'; ' + res.detail if res.detail else ''}", flush=True)
+        # "ok" always means worst <= the tolerance printed next to it; "skip" never passes
+        print(res.line(), flush=True, file=out)
         shown = res.mismatches[:harness.MAX_KEPT]
         for m in shown:
-            print(m)
+            print(m, file=out)
         if res.n_failed > len(shown):
-            print(f"  ... and {res.n_failed - len(shown)} more mismatches")
+            print(f"  ... and {res.n_failed - len(shown)} more mismatches", file=out)
 
     where = Path(args.dir) if args.dir else None
     if args.real == "float":
@@ -64,7 +69,11 @@ def run(args) -> int:
         results = harness.run(r, where, n_samples=args.samples, seed=args.seed,
                               on_result=show)
     bad = sum(not res.ok for res in results)
-    print(f"{r.name}: {len(results) - bad} passed, {bad} failed")
+    for note in getattr(r, "notes", ()):
+        print(f"note: {note}", file=out)
+    print(harness.summary(r.name, results), file=out)
+    if args.json:
+        print(json.dumps(harness.as_json(r.name, results), indent=2))
     return EXIT_FAIL if bad else 0
 
 

@@ -29,9 +29,16 @@ def robot_args(sp, modes: bool = True) -> None:
                     help="the equivalent rigid robot (every elastic coordinate = 0)")
     sp.add_argument("--name", help="the model's name (its C prefix is derived from it; "
                                    "default: the description's)")
-    sp.add_argument("--end", metavar="LINK", help="URDF: the end frame (default: last link)")
+    sp.add_argument("--end", metavar="LINK",
+                    help="URDF: the end frame (default: the child link of the last revolute "
+                         "or continuous joint on the chain from the root; a bundled arm's "
+                         "tool frame)")
     sp.add_argument("--lock", metavar="JOINT", nargs="+",
                     help="URDF: joints locked at 0")
+    sp.add_argument("--balance-inertia", action="store_true",
+                    help="URDF: replace principal moments of inertia that break the "
+                         "triangle inequality by the nearest ones that satisfy it (each "
+                         "change reported with its relative size; default: refuse them)")
 
 
 def is_arm(r) -> bool:
@@ -67,11 +74,15 @@ def robot(args, urdf_ok: bool = True):
                                      f"{fmt.name.upper()} arm (it has no elastic coordinates)")
         kw = {"end": getattr(args, "end", None),
               "lock": tuple(getattr(args, "lock", None) or ())}
+        if getattr(args, "balance_inertia", False):
+            kw["balance_inertia"] = True
         if name is not None:
             kw["name"] = name
         return fmt.load(args.robot, **{k: v for k, v in kw.items() if k in fmt.options})
     if getattr(args, "end", None) or getattr(args, "lock", None):
         raise spec.SpecError(args.robot, "--end/--lock", "apply to URDF arms only")
+    if getattr(args, "balance_inertia", False):
+        raise spec.SpecError(args.robot, "--balance-inertia", "applies to URDF arms only")
     r = fmt.load(args.robot)
     if name is not None:
         r = replace(r, name=name)
