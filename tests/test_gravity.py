@@ -295,3 +295,51 @@ stiffening = "foreshortening"
     assert r.returncode == 2 and "--config" in r.stderr
     r = _cli("equilibrium", "dd-arm")
     assert r.returncode == 2
+
+
+# ------------------------------------------------------------------ the C equilibrium
+
+def _with_gravity(r, direction=(0.0, -1.0)):
+    return dataclasses.replace(r, gravity=spec.Gravity(G, direction), name=r.name + "-g")
+
+
+def test_c_equilibrium_matches_python():
+    """mg_equilibrium (finite-difference Jacobian, Cholesky) against the Python solve
+    (CasADi's exact Jacobian, line search on V): the same q and tau to rounding."""
+    from modelgen.native.runtime import Runtime
+    for r, th in ((spec.load("vertical-2link"), [0.3, -0.2]),
+                  (_with_gravity(spec.load("thesis-3dof")), [0.1, 0.2, 0.3])):
+        rt = Runtime(r)
+        q, tau, it = rt.equilibrium(th)
+        e = equilibrium(r, th)
+        N = r.n_joints
+        assert 1 <= it <= 10
+        assert np.abs(q - e.q).max() <= 1e-12 * np.abs(e.q[N:]).max()
+        assert np.abs(tau - e.tau).max() <= 1e-12 * np.abs(e.tau).max()
+    # without gravity: q = [theta; 0] exactly, no torque, no step
+    rt = Runtime(spec.load("thesis-3dof"))
+    q, tau, it = rt.equilibrium([0.1, 0.2, 0.3])
+    assert it == 0 and list(q) == [0.1, 0.2, 0.3, 0, 0, 0, 0] and not tau.any()
+
+
+def test_c_equilibrium_buckling_is_a_status():
+    from modelgen.native.runtime import Runtime, RuntimeError_
+    EIc = 2.0 * G / 7.837347
+    r = beam(3, EI=EIc / 1.05, stiffening="foreshortening")
+    rt = Runtime(r)
+    with pytest.raises(RuntimeError_, match="MG_E_SINGULAR|singular"):
+        rt.equilibrium([np.pi / 2])
+    q, tau, it = rt.equilibrium([0.0])      # the same column held horizontal: stable
+    assert np.allclose(q, equilibrium(r, [0.0]).q, rtol=1e-10, atol=1e-16)
+
+
+@pytest.mark.parametrize("name", ["thesis-3dof", "single-link", "vertical-2link"])
+def test_gravity_bundle_instructions_within_target(name):
+    """The bundle with gravity costs at most 1.3x the gravity-free bundle (CasADi's
+    instruction count after CSE, deterministic; benchmarks/gravity.py times both)."""
+    r = spec.load(name)
+    g = r.gravity or spec.Gravity(G, (0.0, -1.0))
+    count = lambda x: next(f.fn for f in functions(x) if f.slot == "bundle").n_instructions()
+    plain = count(dataclasses.replace(r, gravity=None, name=r.name + "-p"))
+    grav = count(dataclasses.replace(r, gravity=g, name=r.name + "-g"))
+    assert plain < grav <= 1.3 * plain

@@ -18,7 +18,8 @@ from modelgen.native.build import build_with_runtime
 from modelgen.native.cabi import (FFArgs, LoopParams, StatusError, WorkSize, _Model, ptr,
                                   status_names)
 
-SOURCES = ffreg.SOURCES + ("mg_loop.c", "mg_sim.c", "mg_replay.c", "mg_eigbatch.c")
+SOURCES = ffreg.SOURCES + ("mg_loop.c", "mg_sim.c", "mg_replay.c", "mg_eigbatch.c",
+                           "mg_equil.c")
 
 _P = ctypes.POINTER(ctypes.c_double)
 
@@ -67,6 +68,30 @@ class Runtime:
         L.mg_eigenvalues_batch.argtypes = [ctypes.c_long, ctypes.c_int, _P, _P, _P,
                                            ctypes.POINTER(ctypes.c_int), _P, ctypes.c_size_t]
         self._plants = {}
+
+    def equilibrium(self, theta) -> tuple[np.ndarray, np.ndarray, int]:
+        """The C runtime's static equilibrium (mg_equil.h): (q, tau, Newton steps);
+        a non-zero status raises RuntimeError_ with its name."""
+        L, r = self.lib, self.robot
+        if not hasattr(self, "_eq_ws"):
+            L.mg_equilibrium_work_size.restype = WorkSize
+            L.mg_equilibrium_work_size.argtypes = [ctypes.c_void_p]
+            L.mg_equilibrium.argtypes = [ctypes.c_void_p, _P, _P, _P,
+                                         ctypes.POINTER(ctypes.c_int), _P, ctypes.c_size_t,
+                                         ctypes.POINTER(ctypes.c_longlong), ctypes.c_size_t]
+            self._eq_ws = L.mg_equilibrium_work_size(ctypes.byref(self.model))
+        ws = self._eq_ws
+        th = np.ascontiguousarray(theta, dtype=float)
+        q, tau = np.zeros(r.n_q), np.zeros(r.n_joints)
+        rw, iw = np.zeros(max(ws.n_real, 1)), np.zeros(max(ws.n_int, 1), dtype=np.int64)
+        it = ctypes.c_int(0)
+        st = L.mg_equilibrium(ctypes.byref(self.model), ptr(th), ptr(q), ptr(tau),
+                              ctypes.byref(it), ptr(rw), ws.n_real,
+                              iw.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)),
+                              ws.n_int)
+        if st:
+            raise RuntimeError_(L, "mg_equilibrium", st)
+        return q, tau, it.value
 
     def eigenvalues_batch(self, A: np.ndarray):
         """Eigenvalues of a stack of real square matrices A (B x n x n) by the C
