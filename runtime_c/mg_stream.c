@@ -8,8 +8,10 @@
  * Each input line: p_d, pd_d, pdd_d (n_out numbers each; spaces or commas; '#' comments).
  * Each output line: tau_ff[N] theta_d[N] thetad_d[N] p_ff[n_out], or on a bad sample
  * a message on stderr naming the line (the controller would hold its last torque).
- * Exit status: 0, 1 if any sample failed, 2 on bad arguments. */
+ * Exit status: 0, 1 if any sample failed, 2 on bad arguments or when the output cannot
+ * be written (a full disk, a closed file: reported on stderr, nothing further read). */
 #include <ctype.h>
+#include <errno.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -62,6 +64,15 @@ static int parse_arg(const char *kv, mg_ff_args *a, mg_real *th0, int *have_th0,
             return (end == eq + 1 || *end) ? -1 : 0;
         }
     return -1;
+}
+
+/* The output could not be written (errno from the failed write): say so, exit 2. */
+static int write_failed(long ln)
+{
+    int e = errno;
+    fprintf(stderr, "modelgen: error: the output (stdout), at input line %ld: %s\n", ln,
+            e ? strerror(e) : "write error");
+    return 2;
 }
 
 /* The numbers of one input line into x (at most want of them are stored); returns how
@@ -148,7 +159,8 @@ int main(int argc, char **argv) {
         for (i = 0; i < N; ++i) printf("%.17g ", (double)th[i]);
         for (i = 0; i < N; ++i) printf("%.17g ", (double)thd[i]);
         for (i = 0; i < no; ++i) printf(i + 1 < no ? "%.17g " : "%.17g\n", (double)pff[i]);
-        fflush(stdout);
+        if (fflush(stdout) != 0 || ferror(stdout)) return write_failed(ln);
     }
+    if (fflush(stdout) != 0 || ferror(stdout)) return write_failed(ln);
     return bad;
 }

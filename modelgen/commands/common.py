@@ -33,7 +33,7 @@ def robot_args(sp, modes: bool = True) -> None:
                     help="URDF: the end frame (default: the child link of the last revolute "
                          "or continuous joint on the chain from the root; a bundled arm's "
                          "tool frame)")
-    sp.add_argument("--lock", metavar="JOINT", nargs="+",
+    sp.add_argument("--lock", metavar="JOINT", nargs="+", action="extend",
                     help="URDF: joints locked at 0")
     sp.add_argument("--balance-inertia", action="store_true",
                     help="URDF: replace principal moments of inertia that break the "

@@ -52,10 +52,13 @@ def int_in(lo: int, hi: int):
     return f
 
 
+ANGLE_MAX = 1e3    # rad: the largest angle any input takes (about 160 turns)
+
+
 def angle(text: str) -> float:
-    """A joint angle [rad]: finite and within +-1000 rad (about 160 turns)."""
+    """A joint angle [rad]: finite and within +-ANGLE_MAX (1000 rad, about 160 turns)."""
     v = finite(text)
-    if abs(v) > 1e3:
+    if abs(v) > ANGLE_MAX:
         raise argparse.ArgumentTypeError(f"{text!r} rad is not a joint angle (|theta| <= 1000)")
     return v
 

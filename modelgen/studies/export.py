@@ -82,6 +82,13 @@ def check_target(path) -> Path:
         raise ValueError(f"--casadi {path}: the folder {parent} does not exist")
     if not os.access(parent, os.W_OK):
         raise ValueError(f"--casadi {path}: the folder {parent} is not writable")
+    try:                # root passes os.access everywhere: try what _save will do
+        fd, probe = tempfile.mkstemp(prefix=f".{p.name}.", dir=parent)
+    except OSError as e:
+        raise ValueError(f"--casadi {path}: cannot write in the folder {parent} "
+                         f"({e.strerror or e})") from None
+    os.close(fd)
+    os.unlink(probe)
     return p
 
 

@@ -43,6 +43,8 @@ from typing import Callable
 
 import numpy as np
 
+from modelgen.description.inputs import ANGLE_MAX
+
 # ---------------------------------------------------------------- the container
 
 
@@ -66,7 +68,8 @@ class Trajectory:
 
     @property
     def T(self) -> float:
-        return float(self.t[-1])
+        """The duration t_end - t_0 (a CSV's time stamps may start anywhere)."""
+        return float(self.t[-1] - self.t[0])
 
     def at(self, t):
         """Exact (p, pd, pdd) at arbitrary times t (bundled manoeuvres only)."""
@@ -248,7 +251,8 @@ def check_reachable(robot, traj: Trajectory) -> None:
 
 # ---------------------------------------------------------------- CSV
 
-def from_csv(path, Ts: float, n_out: int | None = None, rtol: float = 1e-6) -> Trajectory:
+def from_csv(path, Ts: float, n_out: int | None = None, rtol: float = 1e-6,
+             angles=()) -> Trajectory:
     """A user trajectory from a CSV file of tip samples.
 
     Format: a header line, then one sample per line, comma separated. The header is
@@ -259,7 +263,9 @@ def from_csv(path, Ts: float, n_out: int | None = None, rtol: float = 1e-6) -> T
 
     Validation (every error is a ValueError naming the file, the line and, where it
     applies, the column number and name): the header's names and count; every row has as
-    many fields as the header; every value is a finite number; t is strictly increasing
+    many fields as the header; every value is a finite number; the positions that are
+    angles (`angles`: 0-based output rows, the robot's output type) are within
+    +-ANGLE_MAX (1000 rad, the range of every angle input); t is strictly increasing
     and sampled uniformly at Ts: every t_k must be within rtol * Ts of t_0 + k Ts. There
     is **no resampling**: data at another rate is rejected with the line where it
     deviates, so the runtime always sees the user's own samples. The returned t is the
@@ -311,6 +317,7 @@ def from_csv(path, Ts: float, n_out: int | None = None, rtol: float = 1e-6) -> T
     if n_out is not None and n != n_out:
         bad_header(f"{n} output coordinate(s), the robot has n_out = {n_out}")
 
+    angle_cols = {int(a) for a in angles if 0 <= int(a) < n}
     data = np.empty((len(rows) - 1, ncol))
     for i, (lineno, fields) in enumerate(rows[1:]):
         if len(fields) != ncol:
@@ -325,6 +332,10 @@ def from_csv(path, Ts: float, n_out: int | None = None, rtol: float = 1e-6) -> T
             if not math.isfinite(v):
                 raise ValueError(f"{src}: line {lineno}, column {j + 1} ({header[j]}): "
                                  f"not finite: {f.strip()!r}")
+            if j - 1 in angle_cols and abs(v) > ANGLE_MAX:
+                raise ValueError(f"{src}: line {lineno}, column {j + 1} ({header[j]}): "
+                                 f"{f.strip()} rad is not an angle a manoeuvre can have "
+                                 f"(|angle| <= {ANGLE_MAX:g} rad)")
             data[i, j] = v
     K = data.shape[0]
     need = 2 if full else 4

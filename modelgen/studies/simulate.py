@@ -110,7 +110,8 @@ def trajectory(robot: Robot, name: str, Ts: float):
         if Ts > T / 10:
             raise ValueError(f"--Ts {Ts:g}: longer than a tenth of the {T:g} s manoeuvre")
     if Path(name).suffix.lower() == ".csv" or Path(name).is_file():
-        return manoeuvres.from_csv(name, Ts, n_out=robot.n_out)
+        return manoeuvres.from_csv(name, Ts, n_out=robot.n_out,
+                                   angles=OUTPUTS[robot.output].angles)
     return manoeuvres.get(name, robot, Ts)
 
 

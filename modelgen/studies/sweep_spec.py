@@ -432,6 +432,15 @@ def _cross_check(spec: Spec) -> None:
         elif not Path(_resolve_path(spec, m)).is_file():
             raise SweepSpecError(src, where("manoeuvre"), f"{m!r}: not a bundled manoeuvre "
                                  f"({', '.join(MANOEUVRES)}) nor a CSV file")
+        else:       # a CSV: read and checked here, as `simulate` does, before any run
+            from modelgen.studies.simulate import _trajectory
+            for ref, r in robots.items():
+                for Ts in spec.values_of("Ts"):
+                    try:
+                        _trajectory(r, _resolve_path(spec, m), float(Ts))
+                    except ValueError as e:
+                        raise SweepSpecError(src, where("manoeuvre"), f"{m!r} (robot "
+                                             f"{ref!r}, Ts = {float(Ts):g} s): {e}") from None
     ffs = spec.values_of("ff")
     models = spec.values_of("model")
     for f in ffs:

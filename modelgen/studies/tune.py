@@ -133,7 +133,12 @@ def problem(robot_ref: str, robot_path: str, robot, manoeuvre: str, ff: str,
         raise ValueError(f"--manoeuvre {manoeuvre}: has "
                          f"{manoeuvres.MANOEUVRES[manoeuvre].n_out} output coordinate(s), "
                          f"{robot.name} has {robot.n_out}")
-    from modelgen.studies.simulate import Settings, gains
+    from modelgen.studies.simulate import Settings, _trajectory, gains
+    if manoeuvre not in manoeuvres.MANOEUVRES:     # a CSV: checked as `simulate` does
+        try:
+            _trajectory(robot, manoeuvre, Settings().Ts)
+        except ValueError as e:
+            raise ValueError(f"--manoeuvre {manoeuvre}: {e}") from None
     fixed = dict(fixed or {})
     gains(robot, Settings(kp=fixed.get("kp"), kd=fixed.get("kd")))   # refused early
     return Problem(robot_ref, robot_path, robot, manoeuvre, manoeuvre, ff, names, b, fixed)
