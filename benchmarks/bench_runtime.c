@@ -2,7 +2,14 @@
  * (a quintic between the first and last sample given on the command line).
  * Build: cc -O2 -DMODEL_HEADER='"<m>_model.h"' -DMODEL=<m>_model -I gen -I runtime_c ...
  * argv: theta0[N] p_start[n_out] p_end[n_out] theta_star[N]
- * Prints, per kind, the median over REPEATS runs of the mean time per step (ns). */
+ * Prints, per kind, the median over REPEATS runs of the mean time per step (ns).
+ *
+ * With -DMG_COUNT_INSTRUCTIONS (benchmarks/instructions.py, run under valgrind
+ * --tool=callgrind --collect-atstart=no): one run of COUNT_STEPS steps per kind, each
+ * bracketed by callgrind's client requests, so that callgrind counts the instructions of
+ * the steps alone (not the init, nor the I/O) and dumps them under the kind's name; also
+ * COUNT_CALLS calls of the model bundle and of mg_care0. Instruction counts are
+ * deterministic: the same binary on the same input gives the same count on any load. */
 #define _POSIX_C_SOURCE 199309L
 #include <stdio.h>
 #include <stdlib.h>
@@ -13,11 +20,22 @@
 #include "mg_rigid.h"
 #include "mg_sdre.h"
 
-#define MAXN 32
-#define RW 65536
-#define IW 1024
+#define MAXN 72
+#define RW (1 << 20)
+#define IW (1 << 16)
+#ifdef MG_COUNT_INSTRUCTIONS
+#include <valgrind/callgrind.h>
+#define STEPS 500
+#define REPEATS 1
+#define COUNT_CALLS 100
+#define COUNT_ON() CALLGRIND_TOGGLE_COLLECT
+#define COUNT_OFF(name) do { CALLGRIND_TOGGLE_COLLECT; CALLGRIND_DUMP_STATS_AT(name); } while (0)
+#else
 #define STEPS 2500
 #define REPEATS 7
+#define COUNT_ON() ((void)0)
+#define COUNT_OFF(name) ((void)0)
+#endif
 
 static double now(void) {
   struct timespec t;
@@ -93,12 +111,14 @@ int main(int argc, char **argv) {
       }
       if (st) { fprintf(stderr, "%s init: %s\n", names[kind], mg_status_str(st)); return 1; }
       t0 = now();
+      COUNT_ON();
       for (k = 0; k < STEPS; ++k) {
         if (kind <= 1 || kind >= 4) st = mg_mtip_step(&ff, P[k], PD[k], PDD[k], tau, th, thd, pff);
         else if (kind == 2) st = mg_rigid_step(&rg, P[k], PD[k], PDD[k], tau, th, thd, pff);
         else st = mg_loop_step(&lo, tau, th, thd, pff, NULL, NULL);
         if (st) { fprintf(stderr, "%s step %ld: %s\n", names[kind], k, mg_status_str(st)); return 1; }
       }
+      COUNT_OFF(names[kind]);
       t[r] = (now() - t0) / STEPS * 1e9;
     }
     qsort(t, REPEATS, sizeof t[0], cmp);
@@ -106,7 +126,7 @@ int main(int argc, char **argv) {
            t[REPEATS - 1]);
   }
   { /* one SDRE solve on the full-model A~, b d^-1 at the start (at rest: unstable zeros) */
-    static double A[MAXN * MAXN], Bt[MAXN * MAXN], P[MAXN * MAXN], cw[40000];
+    static double A[MAXN * MAXN], Bt[MAXN * MAXN], P[MAXN * MAXN], cw[16 * MAXN * MAXN + 16 * MAXN];
     mg_mtip ff; mg_io_params p; int nx, rank;
     p.lambda = 30; p.Ts = 1e-3; p.D = D; p.sigma_min = 0.05; p.delta = 1e-6;
     st = mg_io_init(&ff, m, &p, th0, rw, RW, iw, IW);
@@ -115,6 +135,23 @@ int main(int argc, char **argv) {
     nx = ff.nx;
     for (i = 0; i < nx * nx; ++i) A[i] = ff.Atl[i];
     for (i = 0; i < nx * N; ++i) Bt[i] = ff.Bt[i];
+#ifdef MG_COUNT_INSTRUCTIONS
+    COUNT_ON();
+    for (k = 0; k < COUNT_CALLS; ++k) st |= mg_care0(nx, N, A, Bt, 1e-6, P, &rank, cw, sizeof cw / sizeof cw[0]);
+    COUNT_OFF("SDRE solve");
+    printf("SDRE rank %d, n %d\n", rank, nx);
+    { /* the bundle (M, h, p, J, Jdot qd) at the states of the inner-outer run */
+      const mg_real *arg[2];
+      mg_real *res[5];
+      arg[0] = ff.z; arg[1] = ff.z + ff.n;
+      res[0] = ff.M; res[1] = ff.h; res[2] = ff.pn; res[3] = ff.J; res[4] = ff.jdq;
+      COUNT_ON();
+      for (k = 0; k < COUNT_CALLS; ++k) st |= mg_call(&m->bundle, arg, res, ff.miw, ff.mw);
+      COUNT_OFF("model bundle");
+    }
+    if (st) return 1;
+    return 0;
+#endif
     for (r = 0; r < REPEATS; ++r) {
       double t0 = now();
       for (k = 0; k < 2000; ++k) st |= mg_care0(nx, N, A, Bt, 1e-6, P, &rank, cw, sizeof cw / sizeof cw[0]);

@@ -31,26 +31,29 @@
 long prof_hqr_sweeps;
 #include "mg_sdre.c"
 
-void prof_hessenberg(int n, double *H, double *v) { hessenberg(n, H, NULL, v); }
+void prof_hessenberg(int n, double *H, double *v, double *w, double *R) { hessenberg(n, H, NULL, v, w, R); }
 int prof_hqr(int n, double *H, double *wr, double *wi) { return hqr(n, H, wr, wi); }
-int prof_kron_max(void) { return KRON_MAX; }
-int prof_left_subspace(int n, int m, const double *A, const double *B, const double *lr,
-                       const double *li, int r, double *Qr, double *Qi, double *Yr,
-                       double *Yi, double *w) {
-    return left_subspace(n, m, A, B, lr, li, r, Qr, Qi, Yr, Yi, w);
+int prof_fast_max(void) { return FAST_MAX; }
+int prof_left_subspace(int n, int m, const double *A, const double *B, const double *Hh,
+                       const double *Rf, const double *lr, const double *li, int r,
+                       double *Qr, double *Qi, double *Yr, double *Yi, double *Fr,
+                       double *Fi, double *Tr, double *Ti, double *w) {
+    return left_subspace(n, m, A, B, Hh, Rf, lr, li, r, Qr, Qi, Yr, Yi, Fr, Fi, Tr, Ti, w);
 }
-void prof_clu(int n, double *Ar, double *Ai, double *piv, double tiny) {
-    clu(n, Ar, Ai, piv, tiny);
+/* inverse iteration's LU of H - conj(lambda) I (U in w, multipliers and swaps after it) */
+void prof_hlu(int n, const double *H, double lr, double li, double *w, double tiny) {
+    cx mu;
+    mu.r = lr; mu.i = -li;
+    hlu(n, H, mu, w, w + n * n, w + 2 * n * n, w + 2 * n * n + n, w + 2 * n * n + 2 * n, tiny);
 }
-void prof_clu_solve(int n, const double *Ar, const double *Ai, const double *piv,
-                    double *br, double *bi) {
-    clu_solve(n, Ar, Ai, piv, br, bi);
+void prof_hlu_solve(int n, const double *w, double *xr, double *xi) {
+    hlu_solve_t(n, w, w + n * n, w + 2 * n * n, w + 2 * n * n + n, w + 2 * n * n + 2 * n, xr, xi);
 }
 int prof_schur(int n, const double *A, double *Tr, double *Ti, double *Zr, double *Zi,
-               double *v) {
+               double *v, double *w) {
     cm T, Z;
     T.n = Z.n = n; T.re = Tr; T.im = Ti; Z.re = Zr; Z.im = Zi;
-    return schur(n, A, &T, &Z, v);
+    return schur(n, A, &T, &Z, v, w);
 }
 /* mg_care0's reordering loop (stable first by adjacent swaps); returns the swaps made */
 int prof_reorder(int n, double delta, double *Tr, double *Ti, double *Zr, double *Zi) {
@@ -105,17 +108,17 @@ int prof_ros2(mg_mtip *s) {
 #include "mg_svd.h"
 
 extern long prof_hqr_sweeps;
-void prof_hessenberg(int n, double *H, double *v);
+void prof_hessenberg(int n, double *H, double *v, double *w, double *R);
 int prof_hqr(int n, double *H, double *wr, double *wi);
-int prof_kron_max(void);
-int prof_left_subspace(int n, int m, const double *A, const double *B, const double *lr,
-                       const double *li, int r, double *Qr, double *Qi, double *Yr,
-                       double *Yi, double *w);
-void prof_clu(int n, double *Ar, double *Ai, double *piv, double tiny);
-void prof_clu_solve(int n, const double *Ar, const double *Ai, const double *piv,
-                    double *br, double *bi);
+int prof_fast_max(void);
+int prof_left_subspace(int n, int m, const double *A, const double *B, const double *Hh,
+                       const double *Rf, const double *lr, const double *li, int r,
+                       double *Qr, double *Qi, double *Yr, double *Yi, double *Fr,
+                       double *Fi, double *Tr, double *Ti, double *w);
+void prof_hlu(int n, const double *H, double lr, double li, double *w, double tiny);
+void prof_hlu_solve(int n, const double *w, double *xr, double *xi);
 int prof_schur(int n, const double *A, double *Tr, double *Ti, double *Zr, double *Zi,
-               double *v);
+               double *v, double *w);
 int prof_reorder(int n, double delta, double *Tr, double *Ti, double *Zr, double *Zi);
 int prof_invert_mass(mg_mtip *s);
 int prof_rhs_io(mg_mtip *s, const double *z, const double *y, int with_W);
@@ -187,12 +190,12 @@ static int init(mg_mtip *s, const mg_io_params *p, const double *th0, double *rw
 int main(int argc, char **argv) {
     const mg_model *m = &MODEL;
     int N = m->n_joints, no = m->n_out, n = m->n_q, ne = m->n_elastic, nx = n + ne;
-    int K, i, k, rep, R, st, kmax = prof_kron_max();
+    int K, i, k, rep, R, st, kmax = prof_fast_max();
     size_t nn = (size_t)nx * nx;
     double lambda, d, zeta, jd, Ts, *D, *dw, *th0, *Pd, *PDd, *PDDd, tau[64], th[64], thd[64],
         pff[64];
     double *Z2, *ZN, *AT, *BT, *DM, *WQ, *WV, *FF, **tab, *ratio[T_N], *wr, *wi, *H, *v,
-        *lr, *li, *Qr, *Qi, *Yr, *Yi, *lw, *Lr, *Li, *piv, *qr, *qi, *Tr, *Ti, *Zr, *Zi,
+        *lr, *li, *Qr, *Qi, *Yr, *Yi, *lw, *Lr, *Li, *qr, *qi, *Tr, *Ti, *Zr, *Zi,
         *cw, *P, *Ainv, *sw, *ylist, *ts;
     long rank_hist[65], fallbacks = 0, refused = 0, swaps = 0, sweeps = 0, fails = 0,
          clamped = 0;
@@ -238,7 +241,7 @@ int main(int argc, char **argv) {
     Yr = must(sizeof(double) * nn); Yi = must(sizeof(double) * nn);
     lw = must(sizeof(double) * cwn); cw = must(sizeof(double) * cwn);
     Lr = must(sizeof(double) * nn); Li = must(sizeof(double) * nn);
-    piv = must(sizeof(double) * nx); qr = must(sizeof(double) * nx); qi = must(sizeof(double) * nx);
+    qr = must(sizeof(double) * nx); qi = must(sizeof(double) * nx);
     Tr = must(sizeof(double) * nn); Ti = must(sizeof(double) * nn);
     Zr = must(sizeof(double) * nn); Zi = must(sizeof(double) * nn);
     P = must(sizeof(double) * nn); Ainv = must(sizeof(double) * N * N);
@@ -308,7 +311,8 @@ int main(int argc, char **argv) {
             TIME(T_CARE0, st = mg_care0(nx, N, A, B, ip.delta, P, &r, cw, cwn));
             if (st) { fprintf(stderr, "care0 %d: %s\n", k, mg_status_str(st)); return 1; }
             memcpy(H, A, sizeof(double) * nn);
-            TIME(T_HESS, prof_hessenberg(nx, H, v));
+            TIME(T_HESS, prof_hessenberg(nx, H, v, lw, Zr)); /* as mg_care0: reflectors kept */
+            memcpy(Ti, H, sizeof(double) * nn);              /* the copy inverse iteration uses */
             if (rep == 0) prof_hqr_sweeps = 0;
             TIME(T_HQR, st = prof_hqr(nx, H, wr, wi));
             if (rep == 0) sweeps += prof_hqr_sweeps;
@@ -319,24 +323,24 @@ int main(int argc, char **argv) {
             if (r == 0) continue;
             c = 1; /* fallback needed */
             if (r <= kmax) {
-                TIME(T_FAST, c = prof_left_subspace(nx, N, A, B, lr, li, r, Qr, Qi, Yr, Yi, lw));
+                TIME(T_FAST, c = prof_left_subspace(nx, N, A, B, Ti, Zr, lr, li, r, Qr, Qi, Yr,
+                                                    Yi, Tr, Tr + nn / 2, Lr, Li, lw));
                 if (rep == 0 && c) ++refused;
-                /* its inverse iteration alone: the shifted LU and 3 solves per eigenvalue */
+                /* its inverse iteration alone: the shifted Hessenberg LU and 3 solves per
+                   eigenvalue (every eigenvalue here; left_subspace conjugates the second of
+                   a pair instead) */
                 for (e = 0; e < r; ++e) {
                     double anorm = 0;
-                    int a, b;
+                    int a;
                     for (i = 0; i < (int)nn; ++i) anorm = anorm > fabs(A[i]) ? anorm : fabs(A[i]);
-                    for (b = 0; b < nx; ++b)
-                        for (a = 0; a < nx; ++a) { Lr[a + nx * b] = A[b + nx * a]; Li[a + nx * b] = 0; }
-                    for (a = 0; a < nx; ++a) { Lr[a + nx * a] -= lr[e]; Li[a + nx * a] += li[e]; }
-                    TIME(T_INVIT_LU, prof_clu(nx, Lr, Li, piv, 2.220446049250313e-16 * anorm * nx + 1e-300));
+                    TIME(T_INVIT_LU, prof_hlu(nx, Ti, lr[e], li[e], lw, 2.220446049250313e-16 * anorm * nx + 1e-300));
                     for (a = 0; a < nx; ++a) { qr[a] = 1.0 / (1 + a); qi[a] = 0; }
-                    TIME(T_INVIT_SOLVE, for (a = 0; a < 3; ++a) prof_clu_solve(nx, Lr, Li, piv, qr, qi));
+                    TIME(T_INVIT_SOLVE, for (a = 0; a < 3; ++a) prof_hlu_solve(nx, lw, qr, qi));
                 }
             }
             if (c) {
                 if (rep == 0) ++fallbacks;
-                TIME(T_SCHUR, st = prof_schur(nx, A, Tr, Ti, Zr, Zi, v));
+                TIME(T_SCHUR, st = prof_schur(nx, A, Tr, Ti, Zr, Zi, v, lw));
                 if (st) { fprintf(stderr, "schur %d: %s\n", k, mg_status_str(st)); return 1; }
                 TIME(T_REORDER, c = prof_reorder(nx, ip.delta, Tr, Ti, Zr, Zi));
                 if (rep == 0) swaps += c;

@@ -83,6 +83,48 @@ def test_random_matrices_against_schur_reference_and_scipy(rt):
     assert checked_scipy > 50
 
 
+def test_five_to_eight_unstable_eigenvalues(rt):
+    """r = 5..8 (the main path's range since it reaches 8; before, r > 4 always took the
+    ordered-Schur fallback): A = Q T Q^T with known unstable eigenvalues, real and in
+    conjugate pairs, 3 inputs as the planar robots have; against the Schur reference
+    (refsim.care0, scipy) with the conditioning of Y in the tolerance."""
+    rng = np.random.default_rng(25)
+    seen = set()
+    for t in range(80):
+        n, r = int(rng.integers(10, 22)), 5 + t % 4
+        lam = []
+        while len(lam) < r:
+            re = rng.uniform(0.2, 2.0)
+            if len(lam) + 2 <= r and rng.random() < 0.4:
+                im = rng.uniform(0.5, 3.0)
+                lam += [re + 1j * im, re - 1j * im]
+            else:
+                lam.append(re)
+        T = np.triu(0.3 * rng.normal(size=(n, n)), 1)
+        i = 0
+        blocks = lam + list(-rng.uniform(0.2, 2.0, n - r))
+        while i < n:
+            x = blocks[i]
+            if np.iscomplex(x):
+                T[i, i] = T[i + 1, i + 1] = x.real
+                T[i, i + 1], T[i + 1, i] = abs(x.imag), -abs(x.imag)
+                i += 2
+            else:
+                T[i, i] = x.real
+                i += 1
+        Q, _ = np.linalg.qr(rng.normal(size=(n, n)))
+        A, B = Q @ T @ Q.T, rng.normal(size=(n, 3))
+        st, P, rank = care0_c(rt, A, B)
+        assert st == 0 and rank == r
+        kappa = _cond_Y(A, B, 1e-6)
+        check_solution(A, B, P, rank, 1e-6, 1e-13 * kappa + 1e-11)
+        Pr, rr = refsim.care0(A, B)
+        assert rr == r
+        assert np.abs(P - Pr).max() <= (1e-12 * kappa + 1e-11) * max(1, np.abs(Pr).max())
+        seen.add(r)
+    assert seen == {5, 6, 7, 8}
+
+
 def test_hurwitz_gives_zero_and_uncontrollable_unstable_mode_fails(rt):
     A = np.diag([-1.0, -2.0, -3.0])
     st, P, r = care0_c(rt, A, np.ones((3, 1)))

@@ -6,5 +6,5 @@
 #   clamped_beam_REAL              double or float (the real type of mg_model.h)
 include("${CMAKE_CURRENT_LIST_DIR}/clamped_beamTargets.cmake")
 set(clamped_beam_MODELGEN_VERSION "0.1.0")
-set(clamped_beam_MODEL_DIGEST "1da4484c1942c465f26a22574dcfc4c6aa4502ea72c3b4a50461935cb39686e8")
+set(clamped_beam_MODEL_DIGEST "a3d5511b5f30b49ec7467310059de95c797a6513f8fd3417f5e1348cd233a9f1")
 set(clamped_beam_REAL "double")

@@ -6,5 +6,5 @@
 #   dd_arm_REAL              double or float (the real type of mg_model.h)
 include("${CMAKE_CURRENT_LIST_DIR}/dd_armTargets.cmake")
 set(dd_arm_MODELGEN_VERSION "0.1.0")
-set(dd_arm_MODEL_DIGEST "9b3b37cd72a7b0c45f36b2c1f131c03bfd937f2137b58ffef2fd679b96e9fcf3")
+set(dd_arm_MODEL_DIGEST "b8f5f10b5e138556d78b2a156110c0388734f198f95ccc1e479a9b2380693870")
 set(dd_arm_REAL "double")

@@ -31,7 +31,7 @@ extern "C" {
 #define DD_ARM_MODELGEN_VERSION_MINOR 1
 #define DD_ARM_MODELGEN_VERSION_PATCH 0
 #define DD_ARM_MODEL_NAME "dd-arm"
-#define DD_ARM_MODEL_DIGEST "9b3b37cd72a7b0c45f36b2c1f131c03bfd937f2137b58ffef2fd679b96e9fcf3"
+#define DD_ARM_MODEL_DIGEST "b8f5f10b5e138556d78b2a156110c0388734f198f95ccc1e479a9b2380693870"
 
 extern const mg_real dd_arm_gravity[3];
 extern const mg_real dd_arm_body_mass[DD_ARM_N];

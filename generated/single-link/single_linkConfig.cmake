@@ -6,5 +6,5 @@
 #   single_link_REAL              double or float (the real type of mg_model.h)
 include("${CMAKE_CURRENT_LIST_DIR}/single_linkTargets.cmake")
 set(single_link_MODELGEN_VERSION "0.1.0")
-set(single_link_MODEL_DIGEST "d0f79fbb62d3daf54de352d267df677db540de08ca6443a4769cf2ba610ccec7")
+set(single_link_MODEL_DIGEST "43acea29445af32b177e8a45314f5a412c2a3f7fe08386e765a1b5f4f051dc75")
 set(single_link_REAL "double")

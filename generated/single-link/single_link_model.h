@@ -33,7 +33,7 @@ extern "C" {
 #define SINGLE_LINK_MODELGEN_VERSION_MINOR 1
 #define SINGLE_LINK_MODELGEN_VERSION_PATCH 0
 #define SINGLE_LINK_MODEL_NAME "single-link"
-#define SINGLE_LINK_MODEL_DIGEST "d0f79fbb62d3daf54de352d267df677db540de08ca6443a4769cf2ba610ccec7"
+#define SINGLE_LINK_MODEL_DIGEST "43acea29445af32b177e8a45314f5a412c2a3f7fe08386e765a1b5f4f051dc75"
 
 extern const int single_link_arm_modes[SINGLE_LINK_N_JOINTS];
 extern const mg_real single_link_armature[SINGLE_LINK_N_JOINTS];

@@ -6,5 +6,5 @@
 #   thesis_3dof_REAL              double or float (the real type of mg_model.h)
 include("${CMAKE_CURRENT_LIST_DIR}/thesis_3dofTargets.cmake")
 set(thesis_3dof_MODELGEN_VERSION "0.1.0")
-set(thesis_3dof_MODEL_DIGEST "246d42d5a999dc5aa533f8377ed1aa3f8c5bd2d255ec8c8e7c58d82ad0dbc2f9")
+set(thesis_3dof_MODEL_DIGEST "aba6ff1423782330e9e3a0a843f7009f853cf6098c448efe10473c5a759923f1")
 set(thesis_3dof_REAL "double")

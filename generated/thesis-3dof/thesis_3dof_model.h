@@ -33,7 +33,7 @@ extern "C" {
 #define THESIS_3DOF_MODELGEN_VERSION_MINOR 1
 #define THESIS_3DOF_MODELGEN_VERSION_PATCH 0
 #define THESIS_3DOF_MODEL_NAME "thesis-3dof"
-#define THESIS_3DOF_MODEL_DIGEST "246d42d5a999dc5aa533f8377ed1aa3f8c5bd2d255ec8c8e7c58d82ad0dbc2f9"
+#define THESIS_3DOF_MODEL_DIGEST "aba6ff1423782330e9e3a0a843f7009f853cf6098c448efe10473c5a759923f1"
 
 extern const int thesis_3dof_arm_modes[THESIS_3DOF_N_JOINTS];
 extern const mg_real thesis_3dof_armature[THESIS_3DOF_N_JOINTS];

@@ -68,14 +68,14 @@ static void ik_case(const char *name, const mg_model *m) {
     printf("%s %d %d\n", name, st, ok);
 }
 
-/* mg_care0 with 5 unstable eigenvalues (more than the main path's 4: the ordered Schur
+/* mg_care0 with 9 unstable eigenvalues (more than the main path's 8: the ordered Schur
    fallback runs, and with it the reordering) */
 static void schur_case(void) {
-    enum { n = 6, m = 1 };
+    enum { n = 10, m = 1 };
     mg_real A[n * n], B[n * m], P[n * n];
     static mg_real work[4096];
     int i, j, rank = -7, st, ok = 1;
-    const mg_real lam[n] = {-1, 1, 2, 3, 4, 5};
+    const mg_real lam[n] = {-1, 1, 2, 3, 4, 5, 6, 7, 8, 9};
     for (j = 0; j < n; ++j)
         for (i = 0; i < n; ++i) A[i + n * j] = i == j ? lam[i] : (i < j ? MG_R(0.3) : 0);
     for (i = 0; i < n; ++i) B[i] = 1;
@@ -86,7 +86,7 @@ static void schur_case(void) {
     }
     st = mg_care0(n, m, A, B, MG_R(1e-6), P, &rank, work, sizeof work / sizeof work[0]);
     if (st == MG_OK) {
-        ok = rank == 5;
+        ok = rank == 9;
         for (i = 0; i < n * n; ++i) ok &= isfinite((double)P[i]) && P[i] == P[(i / n) + n * (i % n)];
     } else {
         ok = rank == -7;

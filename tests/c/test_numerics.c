@@ -45,8 +45,8 @@ static int all_equal(const double *x, int n, double v) {
 }
 static void fill(double *x, int n, double v) { int i; for (i = 0; i < n; ++i) x[i] = v; }
 
-#define CW_N 10
-static double cw[14 * CW_N * CW_N + 6 * CW_N + 2 * CW_N * CW_N + 528];
+#define CW_N 20
+static double cw[14 * CW_N * CW_N + 9 * CW_N + 2 * CW_N * CW_N];
 
 static int care0(int n, int m, const double *A, const double *B, double delta, double *P,
                  int *rank) {
@@ -460,9 +460,9 @@ static void test_care0(void) {
         ok = care0(1, 1, a, b, 1e-6, P, &rank) == MG_E_DIVERGED && P[0] == SENT && rank == -1;
         check(ok, "mg_care0: P overflowing: MG_E_DIVERGED, P, rank untouched");
     }
-    /* the fallback's recount finding r = 0: five copies of the 2 x 2 block
+    /* the fallback's recount finding r = 0: ten copies of the 2 x 2 block
        Q [[0, b], [0, -1]] Q^T (eigenvalues exactly 0 and -1), delta = 0. Where the
-       double-shift QR puts the zero eigenvalue at +rounding (5 > KRON_MAX counted
+       double-shift QR puts the zero eigenvalue at +rounding (more than FAST_MAX counted
        unstable: the Schur fallback) and the complex Schur form at <= 0, the answer is
        P = 0 of rank 0; where both say > 0, a valid P. Either way MG_OK. */
     for (ok = 1, t = 0; t < 300; ++t) {
@@ -481,7 +481,7 @@ static void test_care0(void) {
                 for (i = 0; i < 2; ++i) A[(2 * k + i) + n * (2 * k + j)] = blk[i + 2 * j];
         if (mg_eigenvalues(n, A, wr, wi, ew, sizeof ew / sizeof ew[0]) != MG_OK) { ok = 0; break; }
         for (i = 0; i < n; ++i) pos += wr[i] > 0;
-        if (pos <= KRON_MAX) continue; /* the main path: not this test */
+        if (pos <= FAST_MAX) continue; /* the main path: not this test */
         ++trials;
         fill(P, n * n, SENT); rank = -1;
         st = care0(n, n, A, B, 0.0, P, &rank);
@@ -492,6 +492,108 @@ static void test_care0(void) {
     printf("  recount: %d trials on the fallback, %d with r = 0 there\n", trials, hits);
     check(ok && hits > 0 && trials > hits,
           "mg_care0: fallback recount r = 0 gives P = 0, rank 0, MG_OK");
+}
+
+/* the main path up to FAST_MAX = 8 unstable eigenvalues (earlier versions sent r > 4 to the
+   ordered-Schur fallback): A = Q T Q^T with r = 1..8 unstable eigenvalues (real ones and
+   conjugate pairs, Re in [0.2, 2]) among n = 9..20, B random n x n (well-conditioned Y,
+   so that care0_solution_ok's 1e-12 holds; tests/test_sdre.py covers 3 inputs against an
+   independent Schur reference with a conditioning-aware tolerance). The white-box part
+   repeats mg_care0's first steps and asserts that left_subspace accepts the vectors
+   (returns 0: no fallback) and that its Y gives the same P as mg_care0 returned */
+static void test_fast_path(void) {
+    static double A[CW_N * CW_N], T[CW_N * CW_N], Q[CW_N * CW_N], B[CW_N * CW_N], P[CW_N * CW_N];
+    static double H[CW_N * CW_N], Hc[CW_N * CW_N], Rf[CW_N * CW_N], wr[CW_N], wi[CW_N];
+    static double lr[CW_N], li[CW_N], Qr[CW_N * CW_N], Qi[CW_N * CW_N], Yr[64], Yi[64];
+    static double Fr[CW_N * CW_N], Fi[CW_N * CW_N], Tr[64], Ti[64], v[CW_N], w[2 * CW_N * CW_N + 6 * CW_N];
+    int t, ok = 1, accepted = 0, per_r[FAST_MAX + 1] = {0}, m;
+    for (t = 0; t < 240; ++t) {
+        int n = 9 + t % 12, want = 1 + t % FAST_MAX, i, j, k, l, r, rank = -1, st, e;
+        for (j = 0; j < n; ++j) for (i = 0; i < n; ++i) T[i + n * j] = i < j ? 0.3 * srand1() : 0;
+        for (i = 0, e = 0; i < n;) {
+            int unstable = e < want;
+            double re = unstable ? 0.2 + 1.8 * urand() : -0.2 - 1.8 * urand();
+            if (i + 1 < n && (!unstable || e + 2 <= want) && urand() < 0.4) {
+                double b = 0.5 + urand(), c = 0.5 + urand();
+                T[i + n * i] = T[i + 1 + n * (i + 1)] = re;
+                T[i + n * (i + 1)] = b; T[i + 1 + n * i] = -c;
+                i += 2; e += unstable ? 2 : 0;
+            } else {
+                T[i + n * i] = re; i += 1; e += unstable;
+            }
+        }
+        rand_orth(n, Q);
+        for (j = 0; j < n; ++j)
+            for (i = 0; i < n; ++i) {
+                double acc = 0;
+                for (k = 0; k < n; ++k)
+                    for (l = 0; l < n; ++l) acc += Q[i + n * k] * T[k + n * l] * Q[j + n * l];
+                A[i + n * j] = acc;
+            }
+        m = n;
+        for (i = 0; i < n * m; ++i) B[i] = srand1();
+        st = care0(n, m, A, B, 1e-6, P, &rank);
+        if (st != MG_OK || rank != want || !care0_solution_ok(n, A, B, m, P)) {
+            printf("  fast path n=%d r=%d: status %d rank %d\n", n, want, st, rank); ok = 0; continue;
+        }
+        /* mg_care0's steps 1-2 by hand */
+        memcpy(H, A, sizeof(double) * n * n);
+        hessenberg(n, H, NULL, v, w, Rf);
+        memcpy(Hc, H, sizeof(double) * n * n);
+        if (hqr(n, H, wr, wi) != MG_OK) { ok = 0; continue; }
+        for (r = 0, i = 0; i < n; ++i) if (wr[i] > 1e-6) { lr[r] = wr[i]; li[r] = wi[i]; ++r; }
+        if (r != want) { ok = 0; continue; }
+        if (left_subspace(n, m, A, B, Hc, Rf, lr, li, r, Qr, Qi, Yr, Yi, Fr, Fi, Tr, Ti, w)) {
+            printf("  fast path refused n=%d r=%d\n", n, r); ok = 0; continue;
+        }
+        ++accepted; ++per_r[r];
+        { /* P = Re(Q2 Y^-1 Q2^H) from the fast path's own Q2, Y, by a dense complex solve
+             (Gauss-Jordan on [Y | Q2^H], r <= 8), against mg_care0's P */
+            double Mr[64], Mi[64], err = 0, pmax = maxabs(P, n * n);
+            static double Xr[8 * CW_N], Xi[8 * CW_N];
+            int c, rr = r;
+            for (i = 0; i < rr; ++i) {
+                for (j = 0; j < rr; ++j) { Mr[i + 8 * j] = Yr[i + rr * j]; Mi[i + 8 * j] = Yi[i + rr * j]; }
+            }
+            for (i = 0; i < rr; ++i) for (j = 0; j < n; ++j) { Xr[i + 8 * j] = Qr[j + n * i]; Xi[i + 8 * j] = -Qi[j + n * i]; }
+            for (c = 0; c < rr; ++c) { /* no pivoting: Y is Hermitian positive definite */
+                double dr = Mr[c + 8 * c], di = Mi[c + 8 * c], d2 = dr * dr + di * di;
+                for (i = 0; i < rr; ++i) {
+                    double fr, fi;
+                    if (i == c) continue;
+                    fr = (Mr[i + 8 * c] * dr + Mi[i + 8 * c] * di) / d2;
+                    fi = (Mi[i + 8 * c] * dr - Mr[i + 8 * c] * di) / d2;
+                    for (j = 0; j < rr; ++j) {
+                        double ar = Mr[c + 8 * j], ai = Mi[c + 8 * j];
+                        Mr[i + 8 * j] -= fr * ar - fi * ai; Mi[i + 8 * j] -= fr * ai + fi * ar;
+                    }
+                    for (j = 0; j < n; ++j) {
+                        double ar = Xr[c + 8 * j], ai = Xi[c + 8 * j];
+                        Xr[i + 8 * j] -= fr * ar - fi * ai; Xi[i + 8 * j] -= fr * ai + fi * ar;
+                    }
+                }
+            }
+            for (c = 0; c < rr; ++c) { /* M is diagonal now: X row c / M_cc */
+                double dr = Mr[c + 8 * c], di = Mi[c + 8 * c], d2 = dr * dr + di * di;
+                for (j = 0; j < n; ++j) {
+                    double ar = Xr[c + 8 * j], ai = Xi[c + 8 * j];
+                    Xr[c + 8 * j] = (ar * dr + ai * di) / d2; Xi[c + 8 * j] = (ai * dr - ar * di) / d2;
+                }
+            }
+            for (j = 0; j < n; ++j) /* P_ij = Re sum_k Q2[i, k] X[k, j] */
+                for (i = 0; i < n; ++i) {
+                    double acc = 0;
+                    for (k = 0; k < rr; ++k) acc += Qr[i + n * k] * Xr[k + 8 * j] - Qi[i + n * k] * Xi[k + 8 * j];
+                    err = fmax(err, fabs(acc - P[i + n * j]));
+                }
+            if (!(err <= 1e-9 * (1 + pmax))) { printf("  fast path P differs by %g (|P| %g)\n", err, pmax); ok = 0; }
+        }
+    }
+    printf("  fast path accepted %d of 240, by r:", accepted);
+    for (t = 1; t <= FAST_MAX; ++t) printf(" %d", per_r[t]);
+    printf("\n");
+    for (t = 5; t <= FAST_MAX; ++t) ok &= per_r[t] >= 20;
+    check(ok && accepted == 240, "mg_care0: main path for r = 1..8, residual-checked, same P");
 }
 
 /* eigenvalues of Q T Q^T, T block upper triangular with known 1x1 and 2x2 blocks */
@@ -605,6 +707,7 @@ int main(void) {
     test_clamped_inverse();
     test_givens();
     test_care0();
+    test_fast_path();
     test_eigenvalues();
 #endif
     printf("%d passed, %d failed\n", npass, nfail);
