@@ -19,6 +19,10 @@
  *            on any input; each eigenvalue is then within n eps |A| of the true one.
  *            Bound: MG_SYM_EIG_SWEEPS = 100 sweeps, then MG_E_ITERATION.
  * mg_gemm/gemv  plain loops in axpy order (the innermost loop runs down a column).
+ * mg_lu's update, mg_chol's columns and the forward substitutions of mg_lu_solve and
+ * mg_chol_solve also run down columns (contiguous, vectorisable); every entry receives the
+ * same operations in the same order as the textbook row-oriented loops, so the results are
+ * bit for bit those of the row-oriented versions.
  * No routine here allocates or keeps state; only mg_sym_eig iterates.
  * Contracts (sizes, status codes, what is overwritten on error): mg_linalg.h. */
 #include <math.h>
@@ -70,10 +74,14 @@ int mg_lu(int n, mg_real *A, mg_int *piv) {
             for (j = 0; j < n; ++j) {
                 mg_real t = A[k + n * j]; A[k + n * j] = A[p + n * j]; A[p + n * j] = t;
             }
-        for (i = k + 1; i < n; ++i) { /* multiplier stored where the zero would go */
-            mg_real l = A[i + n * k] / A[k + n * k];
-            A[i + n * k] = l;
-            for (j = k + 1; j < n; ++j) A[i + n * j] -= l * A[k + n * j];
+        for (i = k + 1; i < n; ++i) A[i + n * k] /= A[k + n * k]; /* multipliers l_ik */
+        /* the update column by column (contiguous, vectorisable): every entry gets the
+           same single operation a_ij -= l_ik a_kj per k as row by row, so the factors are
+           bit for bit those of the row-oriented loop */
+        for (j = k + 1; j < n; ++j) {
+            mg_real akj = A[k + n * j], *aj = A + n * j;
+            const mg_real *l = A + n * k;
+            for (i = k + 1; i < n; ++i) aj[i] -= l[i] * akj;
         }
     }
     return MG_OK;
@@ -85,8 +93,12 @@ void mg_lu_solve(int n, const mg_real *LU, const mg_int *piv, mg_real *b) {
         int p = (int)piv[i];
         if (p != i) { mg_real t = b[i]; b[i] = b[p]; b[p] = t; }
     }
-    for (i = 0; i < n; ++i) /* L y = P b, unit diagonal */
-        for (j = 0; j < i; ++j) b[i] -= LU[i + n * j] * b[j];
+    /* L y = P b, unit diagonal, column by column: b_i receives the same subtractions
+       l_ij b_j in the same order (j ascending) as the row-oriented loop */
+    for (j = 0; j < n; ++j) {
+        mg_real bj = b[j];
+        for (i = j + 1; i < n; ++i) b[i] -= LU[i + n * j] * bj;
+    }
     for (i = n - 1; i >= 0; --i) { /* U x = y */
         for (j = i + 1; j < n; ++j) b[i] -= LU[i + n * j] * b[j];
         b[i] /= LU[i + n * i];
@@ -96,25 +108,28 @@ void mg_lu_solve(int n, const mg_real *LU, const mg_int *piv, mg_real *b) {
 int mg_chol(int n, mg_real *A) {
     int i, j, k;
     for (j = 0; j < n; ++j) {
-        mg_real d = A[j + n * j];
+        mg_real d = A[j + n * j], *aj = A + n * j;
         for (k = 0; k < j; ++k) d -= A[j + n * k] * A[j + n * k]; /* row j of L so far */
         if (!(d > MG_R(0.0)) || !(d < MG_RDF(1e300, 1e30))) return MG_E_SINGULAR; /* also catches NaN, inf */
         d = mg_sqrt(d);
         A[j + n * j] = d;
-        for (i = j + 1; i < n; ++i) {
-            mg_real v = A[i + n * j];
-            for (k = 0; k < j; ++k) v -= A[i + n * k] * A[j + n * k];
-            A[i + n * j] = v / d;
+        /* column j below the diagonal, k by k (contiguous in i): each entry receives the
+           subtractions l_ik l_jk in the same order (k ascending) as an inner loop over k */
+        for (k = 0; k < j; ++k) {
+            mg_real ljk = A[j + n * k];
+            const mg_real *ak = A + n * k;
+            for (i = j + 1; i < n; ++i) aj[i] -= ak[i] * ljk;
         }
+        for (i = j + 1; i < n; ++i) aj[i] /= d;
     }
     return MG_OK;
 }
 
 void mg_chol_solve(int n, const mg_real *L, mg_real *b) {
     int i, j;
-    for (i = 0; i < n; ++i) { /* L y = b */
-        for (j = 0; j < i; ++j) b[i] -= L[i + n * j] * b[j];
-        b[i] /= L[i + n * i];
+    for (j = 0; j < n; ++j) { /* L y = b by columns: b_i gets the l_ij y_j in j order, then / l_ii */
+        mg_real yj = b[j] /= L[j + n * j];
+        for (i = j + 1; i < n; ++i) b[i] -= L[i + n * j] * yj;
     }
     for (i = n - 1; i >= 0; --i) { /* L^T x = y, L^T[i, j] = L[j, i] read below the diagonal */
         for (j = i + 1; j < n; ++j) b[i] -= L[j + n * i] * b[j];

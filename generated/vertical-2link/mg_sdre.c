@@ -3,21 +3,25 @@
  * eigenvalues of A with Re > delta, T22 Y + Y T22^H = Z2^H B B^T Z2, T22 = Z2^H A Z2.
  *
  * 1. Eigenvalues, always (hessenberg + hqr): Householder reduction to Hessenberg form
- *    (about 4 n^3 flops), then EISPACK's Francis double-shift QR in real arithmetic,
+ *    (about 10/3 n^3 flops, column-oriented loops), then EISPACK's Francis double-shift QR in real arithmetic,
  *    eigenvalues only (O(n^2) per sweep, typically a few sweeps per eigenvalue).
  *    Exceptional shifts at sweeps 10 and 20; at most 60 sweeps per eigenvalue (or
  *    2 x 2 block), beyond that MG_E_ITERATION. r = 0: P = 0, done.
- * 2. Main path, r <= KRON_MAX = 4 (left_subspace): for each unstable lambda, a complex LU
- *    of A^T - conj(lambda) I (O(n^3)) and exactly 3 inverse-iteration solves from a
- *    fixed start, no convergence test: the shift is an eigenvalue accurate to rounding,
- *    so each solve multiplies the wanted component by about gap / (eps |A|) against the
- *    others (gap: distance to the nearest other eigenvalue). A zero pivot (the shifted
- *    matrix is singular by design) is replaced by eps n max|A|.
- *    Gram-Schmidt, each projection done twice, gives Z2; a vector keeping <= 1e-6 of its
- *    norm (nearly dependent eigenvectors: a defective or tightly clustered unstable
- *    eigenvalue) sends the call to the fallback. Then the Lyapunov equation in Kronecker
- *    form, complex LU of order r^2 <= 16; a non-finite Y also falls back.
- * 3. Fallback, r > 4 or refused (schur, swap_diag): complex Schur form A = Z T Z^H by the
+ * 2. Main path, r <= FAST_MAX = 8 (left_subspace): the reflectors of the Hessenberg
+ *    reduction are kept, so for each unstable lambda inverse iteration runs on the
+ *    Hessenberg form: an O(n^2) LU of H - conj(lambda) I (pivoting between rows k, k+1)
+ *    and exactly 3 transposed solves from a fixed start, no convergence test: the shift
+ *    is an eigenvalue accurate to rounding, so each solve multiplies the wanted component
+ *    by about gap / (eps |A|) against the others (gap: distance to the nearest other
+ *    eigenvalue). A zero pivot (the shifted matrix is singular by design) is replaced by
+ *    eps n max|A|. The vector is mapped back by the reflectors (O(n^2)); the second of a
+ *    conjugate pair is the conjugate of the first. Checks, each sending the call to the
+ *    fallback: the residual |A^T y - conj(lambda) y| <= 1e-9 n max|A| (with A itself);
+ *    Gram-Schmidt (each projection done twice) keeping > 1e-6 of a vector's norm (else
+ *    nearly dependent eigenvectors: a defective or tightly clustered unstable eigenvalue);
+ *    T22 = Z2^H A Z2 lower triangular to 1e-8 (exact for this basis); Y finite. Y by
+ *    forward substitution on the lower triangular T22, O(r^3).
+ * 3. Fallback, r > 8 or refused (schur, swap_diag): complex Schur form A = Z T Z^H by the
  *    implicit single-shift complex QR on the Hessenberg matrix (Wilkinson shift,
  *    exceptional shift every 11th iteration, at most 60 n iterations per deflated
  *    eigenvalue, beyond that MG_E_ITERATION), Schur vectors accumulated, O(n^3) complex.
@@ -162,9 +166,18 @@ static void rot_cols(cm *M, int k, int i0, int i1, mg_real c, cx s) {
 
 /* Householder reduction of the real n x n H (in place) to upper Hessenberg form; the
  * orthogonal transformation is accumulated into Z (if not NULL, initialised by the caller).
- * v: n doubles of scratch. About 4 n^3 flops (6 n^3 with Z); no iteration. */
-static void hessenberg(int n, mg_real *H, mg_real *Z, mg_real *v) {
+ * v: n doubles of scratch. w: NULL, or n (2 n with Z) doubles of scratch for the
+ * column-oriented right update below. R: NULL, or an n x n array receiving the
+ * reflectors (column k: v_k in rows k+1..n-1, beta_k on the diagonal, 0 for a skipped
+ * one), so that A = Q H Q^T with Q = Q_0 Q_1 ... Q_{n-3}, Q_k = I - beta_k v_k v_k^T
+ * (apply_q, apply_qt). About 10/3 n^3 flops (+ 4/3 n^3 with Z); no iteration.
+ * The right update H <- H (I - beta v v^T) needs, per row i, s_i = sum_j H_ij v_j
+ * (j ascending). With w the sums are accumulated column by column into w (contiguous,
+ * vectorisable loops); each s_i receives exactly the same products in the same order as
+ * the row-by-row loop used without w, so the result is bit for bit the same either way. */
+static void hessenberg(int n, mg_real *H, mg_real *Z, mg_real *v, mg_real *w, mg_real *R) {
     int i, j, k;
+    if (R) for (i = 0; i < n * n; ++i) R[i] = 0;
     for (k = 0; k + 2 < n; ++k) { /* reflector k zeroes column k below row k + 1 */
         mg_real alpha = 0, vv, beta;
         for (i = k + 1; i < n; ++i) alpha += H[i + n * k] * H[i + n * k];
@@ -178,6 +191,7 @@ static void hessenberg(int n, mg_real *H, mg_real *Z, mg_real *v) {
         for (i = k + 1; i < n; ++i) vv += v[i] * v[i];
         if (vv == 0) continue; /* guard only: |v[k+1]| >= |alpha| > 0 barring underflow */
         beta = 2 / vv;
+        if (R) { for (i = k + 1; i < n; ++i) R[i + n * k] = v[i]; R[k + n * k] = beta; }
         /* H <- (I - beta v v^T) H; columns j < k have zeros in rows > k and are unchanged */
         for (j = 0; j < n; ++j) {
             mg_real s = 0;
@@ -185,15 +199,34 @@ static void hessenberg(int n, mg_real *H, mg_real *Z, mg_real *v) {
             s *= beta;
             for (i = k + 1; i < n; ++i) H[i + n * j] -= s * v[i];
         }
-        for (i = 0; i < n; ++i) { /* H <- H (I - beta v v^T), Z likewise */
-            mg_real s = 0, t = 0;
-            for (j = k + 1; j < n; ++j) s += H[i + n * j] * v[j];
-            s *= beta;
-            for (j = k + 1; j < n; ++j) H[i + n * j] -= s * v[j];
-            if (!Z) continue;
-            for (j = k + 1; j < n; ++j) t += Z[i + n * j] * v[j];
-            t *= beta;
-            for (j = k + 1; j < n; ++j) Z[i + n * j] -= t * v[j];
+        if (w) { /* H <- H (I - beta v v^T), Z likewise: column-oriented */
+            mg_real *t = w + n;
+            for (i = 0; i < n; ++i) w[i] = 0;
+            if (Z) for (i = 0; i < n; ++i) t[i] = 0;
+            for (j = k + 1; j < n; ++j) {
+                mg_real vj = v[j];
+                const mg_real *hj = H + n * j;
+                for (i = 0; i < n; ++i) w[i] += hj[i] * vj;
+                if (Z) { const mg_real *zj = Z + n * j; for (i = 0; i < n; ++i) t[i] += zj[i] * vj; }
+            }
+            for (i = 0; i < n; ++i) w[i] *= beta;
+            if (Z) for (i = 0; i < n; ++i) t[i] *= beta;
+            for (j = k + 1; j < n; ++j) {
+                mg_real vj = v[j], *hj = H + n * j;
+                for (i = 0; i < n; ++i) hj[i] -= w[i] * vj;
+                if (Z) { mg_real *zj = Z + n * j; for (i = 0; i < n; ++i) zj[i] -= t[i] * vj; }
+            }
+        } else {
+            for (i = 0; i < n; ++i) { /* the same, row by row (no scratch) */
+                mg_real s = 0, t = 0;
+                for (j = k + 1; j < n; ++j) s += H[i + n * j] * v[j];
+                s *= beta;
+                for (j = k + 1; j < n; ++j) H[i + n * j] -= s * v[j];
+                if (!Z) continue;
+                for (j = k + 1; j < n; ++j) t += Z[i + n * j] * v[j];
+                t *= beta;
+                for (j = k + 1; j < n; ++j) Z[i + n * j] -= t * v[j];
+            }
         }
         for (i = k + 2; i < n; ++i) H[i + n * k] = 0; /* exact zeros, not rounding residue */
     }
@@ -343,7 +376,7 @@ static int hqr(int n, mg_real *a, mg_real *wr, mg_real *wi) {
  * the window l..hi, the next ones chase the bulge at (k + 1, k - 1) to the bottom.
  * Bound: `it` counts the iterations since the last deflation at hi; more than 60 n
  * gives MG_E_ITERATION. */
-static int schur(int n, const mg_real *A, cm *T, cm *Z, mg_real *v) {
+static int schur(int n, const mg_real *A, cm *T, cm *Z, mg_real *v, mg_real *w) {
     int want = Z != NULL;
     int i, j, k, hi, it = 0;
     mg_real anorm = 0;
@@ -352,7 +385,7 @@ static int schur(int n, const mg_real *A, cm *T, cm *Z, mg_real *v) {
         for (i = 0; i < n * n; ++i) { Z->re[i] = 0; Z->im[i] = 0; }
         for (i = 0; i < n; ++i) Z->re[i + n * i] = 1;
     }
-    hessenberg(n, T->re, want ? Z->re : NULL, v); /* A is real: so are H and Q */
+    hessenberg(n, T->re, want ? Z->re : NULL, v, w, NULL); /* A is real: so are H and Q */
     for (i = 0; i < n * n; ++i) anorm = mg_fmax(anorm, mg_fabs(T->re[i]));
     if (!(anorm < MG_RDF(1e300, 1e30))) return MG_E_NONFINITE; /* overflowed in the reduction */
     hi = n - 1;
@@ -418,116 +451,173 @@ static void swap_diag(cm *T, cm *Z, int k) {
     rot_cols(Z, k, 0, n - 1, cs, sn);
 }
 
-/* complex LU with partial pivoting in split storage, pivots kept as doubles (they live in
- * the double workspace); a zero pivot (an exactly singular shifted matrix in inverse
- * iteration) is replaced by tiny. The pivot search uses |re| + |im|, as LAPACK does. */
-static void clu(int n, mg_real *Ar, mg_real *Ai, mg_real *piv, mg_real tiny) {
+/* y <- Q y and y <- Q^T y for the reflectors R of hessenberg (A = Q H Q^T,
+ * Q = Q_0 Q_1 ... Q_{n-3}): Q y applies Q_{n-3} first, Q^T y applies Q_0 first. y is
+ * complex (split), the reflectors real: each is applied to both parts. */
+static void apply_refl(int n, const mg_real *R, int k, mg_real *yr, mg_real *yi) {
+    const mg_real *vk = R + n * k;
+    mg_real beta = vk[k], sr = 0, si = 0;
+    int i;
+    if (beta == 0) return; /* skipped reflector: identity */
+    for (i = k + 1; i < n; ++i) { sr += vk[i] * yr[i]; si += vk[i] * yi[i]; }
+    sr *= beta; si *= beta;
+    for (i = k + 1; i < n; ++i) { yr[i] -= sr * vk[i]; yi[i] -= si * vk[i]; }
+}
+static void apply_q(int n, const mg_real *R, mg_real *yr, mg_real *yi) {
+    int k;
+    for (k = n - 3; k >= 0; --k) apply_refl(n, R, k, yr, yi);
+}
+
+/* LU of the complex upper Hessenberg matrix H - mu I (H real, n x n, not modified), with
+ * partial pivoting between the two candidate rows k, k+1 of each step: O(n^2). Out: U
+ * (upper triangle of Ur/Ui, n x n), the multipliers lr_/li_ (n - 1) and sw (n - 1, 1 where
+ * rows k and k+1 were swapped). A zero pivot (H - mu I exactly singular: mu is an
+ * eigenvalue to rounding, which is what inverse iteration wants) becomes tiny.
+ * Then H - mu I = P_0 L_0^-1 P_1 L_1^-1 ... P_{n-2} L_{n-2}^-1 U, L_k = I - l_k e_{k+1} e_k^T. */
+static void hlu(int n, const mg_real *H, cx mu, mg_real *Ur, mg_real *Ui, mg_real *mr,
+                mg_real *mi, mg_real *sw, mg_real tiny) {
     int i, j, k;
-    for (k = 0; k < n; ++k) {
-        int p = k;
-        mg_real best = mg_fabs(Ar[k + n * k]) + mg_fabs(Ai[k + n * k]);
-        cx d;
-        for (i = k + 1; i < n; ++i) {
-            mg_real a = mg_fabs(Ar[i + n * k]) + mg_fabs(Ai[i + n * k]);
-            if (a > best) { best = a; p = i; }
+    for (j = 0; j < n; ++j) { /* rows 0..j+1 of column j: the Hessenberg part */
+        int top = j + 1 < n ? j + 1 : n - 1;
+        for (i = 0; i <= top; ++i) { Ur[i + n * j] = H[i + n * j]; Ui[i + n * j] = 0; }
+        Ur[j + n * j] -= mu.r; Ui[j + n * j] -= mu.i;
+    }
+    for (k = 0; k + 1 < n; ++k) {
+        cx a, b, l;
+        a.r = Ur[k + n * k]; a.i = Ui[k + n * k];
+        b.r = Ur[k + 1 + n * k]; b.i = Ui[k + 1 + n * k];
+        sw[k] = cabs1(b) > cabs1(a);
+        if (sw[k] != 0) { /* swap rows k, k+1 from column k on */
+            for (j = k; j < n; ++j) {
+                mg_real t = Ur[k + n * j]; Ur[k + n * j] = Ur[k + 1 + n * j]; Ur[k + 1 + n * j] = t;
+                t = Ui[k + n * j]; Ui[k + n * j] = Ui[k + 1 + n * j]; Ui[k + 1 + n * j] = t;
+            }
+            a = b;
         }
-        piv[k] = p;
-        if (p != k)
-            for (j = 0; j < n; ++j) {
-                mg_real t = Ar[k + n * j]; Ar[k + n * j] = Ar[p + n * j]; Ar[p + n * j] = t;
-                t = Ai[k + n * j]; Ai[k + n * j] = Ai[p + n * j]; Ai[p + n * j] = t;
-            }
-        if (best == 0) { Ar[k + n * k] = tiny; Ai[k + n * k] = 0; }
-        d.r = Ar[k + n * k]; d.i = Ai[k + n * k];
-        for (i = k + 1; i < n; ++i) {
-            cx a, l;
-            a.r = Ar[i + n * k]; a.i = Ai[i + n * k];
-            l = cdiv(a, d);
-            Ar[i + n * k] = l.r; Ai[i + n * k] = l.i;
-            for (j = k + 1; j < n; ++j) {
-                cx u, t;
-                u.r = Ar[k + n * j]; u.i = Ai[k + n * j];
-                t = cmul(l, u);
-                Ar[i + n * j] -= t.r; Ai[i + n * j] -= t.i;
-            }
+        if (a.r == 0 && a.i == 0) { a.r = tiny; Ur[k + n * k] = tiny; Ui[k + n * k] = 0; }
+        b.r = Ur[k + 1 + n * k]; b.i = Ui[k + 1 + n * k];
+        l = cdiv(b, a);
+        mr[k] = l.r; mi[k] = l.i;
+        Ur[k + 1 + n * k] = 0; Ui[k + 1 + n * k] = 0;
+        for (j = k + 1; j < n; ++j) { /* row k+1 -= l row k */
+            cx u, t;
+            u.r = Ur[k + n * j]; u.i = Ui[k + n * j];
+            t = cmul(l, u);
+            Ur[k + 1 + n * j] -= t.r; Ui[k + 1 + n * j] -= t.i;
         }
     }
+    if (Ur[(n - 1) * (n + 1)] == 0 && Ui[(n - 1) * (n + 1)] == 0) Ur[(n - 1) * (n + 1)] = tiny;
 }
 
-/* b <- A^-1 b from clu's factors: row swaps, unit lower solve, upper solve */
-static void clu_solve(int n, const mg_real *Ar, const mg_real *Ai, const mg_real *piv,
-                      mg_real *br, mg_real *bi) {
-    int i, j;
+/* x <- (H - mu I)^-T x (plain transpose) from hlu's factors: U^T w = x (forward, U's
+ * columns contiguous), then x = P_0 L_0^T P_1 L_1^T ... P_{n-2} L_{n-2}^T w */
+static void hlu_solve_t(int n, const mg_real *Ur, const mg_real *Ui, const mg_real *mr,
+                        const mg_real *mi, const mg_real *sw, mg_real *xr, mg_real *xi) {
+    int i, k;
     for (i = 0; i < n; ++i) {
-        int p = (int)piv[i];
-        if (p != i) {
-            mg_real t = br[i]; br[i] = br[p]; br[p] = t;
-            t = bi[i]; bi[i] = bi[p]; bi[p] = t;
-        }
-    }
-    for (i = 0; i < n; ++i)
-        for (j = 0; j < i; ++j) {
-            cx l, b, t;
-            l.r = Ar[i + n * j]; l.i = Ai[i + n * j]; b.r = br[j]; b.i = bi[j];
-            t = cmul(l, b); br[i] -= t.r; bi[i] -= t.i;
-        }
-    for (i = n - 1; i >= 0; --i) {
         cx acc, d;
-        acc.r = br[i]; acc.i = bi[i];
-        for (j = i + 1; j < n; ++j) {
-            cx u, b;
-            u.r = Ar[i + n * j]; u.i = Ai[i + n * j]; b.r = br[j]; b.i = bi[j];
-            acc = csub(acc, cmul(u, b));
+        acc.r = xr[i]; acc.i = xi[i];
+        for (k = 0; k < i; ++k) {
+            cx u, w;
+            u.r = Ur[k + n * i]; u.i = Ui[k + n * i]; w.r = xr[k]; w.i = xi[k];
+            acc = csub(acc, cmul(u, w));
         }
-        d.r = Ar[i + n * i]; d.i = Ai[i + n * i];
+        d.r = Ur[i + n * i]; d.i = Ui[i + n * i];
         acc = cdiv(acc, d);
-        br[i] = acc.r; bi[i] = acc.i;
+        xr[i] = acc.r; xi[i] = acc.i;
+    }
+    for (k = n - 2; k >= 0; --k) {
+        cx l, w;
+        mg_real t;
+        l.r = mr[k]; l.i = mi[k]; w.r = xr[k + 1]; w.i = xi[k + 1];
+        w = cmul(l, w);
+        xr[k] -= w.r; xi[k] -= w.i;                 /* L_k^T: x_k -= l_k x_{k+1} */
+        if (sw[k] != 0) {                            /* P_k */
+            t = xr[k]; xr[k] = xr[k + 1]; xr[k + 1] = t;
+            t = xi[k]; xi[k] = xi[k + 1]; xi[k + 1] = t;
+        }
     }
 }
 
-/* the fast path solves the r^2 x r^2 Kronecker Lyapunov system: r <= 4 keeps it at most
-   16 x 16 (an LU of ~2700 complex multiply-adds) and its workspace fixed; more unstable
-   modes take the Schur path */
-#define KRON_MAX 4
+/* the fast path handles up to this many unstable eigenvalues (the rest take the ordered
+   Schur fallback) */
+#ifndef FAST_MAX
+#define FAST_MAX 8
+#endif
 
 /* Fast path: Q2 = orthonormal basis of the left eigenvectors of the r unstable
- * eigenvalues (inverse iteration on A^T - conj(lambda) I), Y from the dense Lyapunov
- * equation T22 Y + Y T22^H = Q2^H S Q2 with T22 = Q2^H A Q2. Returns non-zero when the
- * eigenvectors are (nearly) dependent, and the caller takes the ordered-Schur path.
+ * eigenvalues, T22 = Q2^H A Q2 and Y from T22 Y + Y T22^H = F F^H, F = Q2^H B.
+ * Returns non-zero when a check fails, and the caller takes the ordered-Schur path.
  * Why left eigenvectors: y^H A = lambda y^H for each unstable lambda, so span(Q2) is
  * A^H-invariant, Q2^H A = T22 Q2^H, and it is the orthogonal complement of the stable
  * invariant subspace - the Z2 of mg_sdre.h without a Schur form. A real, so y is an
  * eigenvector of A^T for conj(lambda).
- * Out: Qr/Qi (n x r), Yr/Yi (r x r, leading dimension r). w: 2 n^2 + 3 n + K2 + 2 K2^2
- * (K2 = KRON_MAX^2), laid out below. A conjugate pair contributes two columns. */
-static int left_subspace(int n, int m, const mg_real *A, const mg_real *B, const mg_real *lr,
-                         const mg_real *li, int r, mg_real *Qr, mg_real *Qi, mg_real *Yr,
-                         mg_real *Yi, mg_real *w) {
-    /* w = L (2 n^2: the shifted LU, later T22) | piv (n + K2: holds the n pivots, then the
-       r^2 <= K2 ones) | t (2 n: A q_j) | K (2 K2^2: the Kronecker matrix) */
-    mg_real *Lr = w, *Li = w + n * n, *piv = w + 2 * n * n, anorm = 0;
-    mg_real *tr = piv + n + KRON_MAX * KRON_MAX, *ti = tr + n, *Kr = ti + n;
-    mg_real *Ki = Kr + KRON_MAX * KRON_MAX * KRON_MAX * KRON_MAX;
-    int i, j, k, e, it, R = r * r;
+ * The eigenvectors by inverse iteration on the Hessenberg form: with A = Q H Q^T (Hh, the
+ * reflectors Rf of hessenberg), A^T y = conj(lambda) y is H^T x = conj(lambda) x,
+ * y = Q x, so each unstable eigenvalue costs an O(n^2) LU of H - conj(lambda) I and
+ * exactly 3 O(n^2) transposed solves from a fixed start (no convergence test: the shift
+ * is an eigenvalue accurate to rounding, so each solve multiplies the wanted component by
+ * about gap / (eps |A|) against the others), then O(n^2) to apply Q. The second of a
+ * conjugate pair is the conjugate of the first's vector.
+ * Checks, each sending the call to the fallback:
+ *   residual: |A^T y - conj(lambda) y|_2 <= 1e-9 n max|A| for the unit y (computed with
+ *     A itself, not with the Hessenberg form);
+ *   independence: Gram-Schmidt (each projection twice) keeping > 1e-6 of a vector's norm;
+ *   triangularity: T22 is lower triangular in exact arithmetic (T22 = R^-H Lambda R^H
+ *     for the Gram-Schmidt factor R); a strict upper part above 1e-8 max|T22| means the
+ *     basis is not invariant to working accuracy;
+ *   Y finite.
+ * Y then by forward substitution on the lower triangular T22, O(r^3) (the dense r^2 x r^2
+ * Kronecker form of earlier versions limited r to 4).
+ * Out: Qr/Qi (n x r), Yr/Yi (r x r, leading dimension r), F in Fr/Fi (r x m, leading
+ * dimension r). w: 2 n^2 + 6 n doubles, laid out below. */
+static int left_subspace(int n, int m, const mg_real *A, const mg_real *B, const mg_real *Hh,
+                         const mg_real *Rf, const mg_real *lr, const mg_real *li, int r,
+                         mg_real *Qr, mg_real *Qi, mg_real *Yr, mg_real *Yi, mg_real *Fr,
+                         mg_real *Fi, mg_real *Tr, mg_real *Ti, mg_real *w) {
+    /* w = U (2 n^2: the Hessenberg LU) | multipliers (2n) | swaps (n) | t (2n: A q) |
+       Tr/Ti: T22 (r x r each, caller's) */
+    mg_real *Ur = w, *Ui = w + n * n, *mr = Ui + n * n, *mi = mr + n, *sw = mi + n;
+    mg_real *tr = sw + n, *ti = tr + n, anorm = 0, tmax = 0;
+    int i, j, k, e, it;
     for (i = 0; i < n * n; ++i) anorm = mg_fmax(anorm, mg_fabs(A[i]));
     for (e = 0; e < r; ++e) {
-        mg_real *qr = Qr + n * e, *qi = Qi + n * e, nrm;
-        for (j = 0; j < n; ++j) /* A^T - conj(lambda) I */
-            for (i = 0; i < n; ++i) { Lr[i + n * j] = A[j + n * i]; Li[i + n * j] = 0; }
-        for (i = 0; i < n; ++i) { Lr[i + n * i] -= lr[e]; Li[i + n * i] += li[e]; }
-        /* an exact zero pivot becomes eps n max|A|, the size of the rounding in lambda
-           (1e-300 keeps it non-zero for A = 0) */
-        clu(n, Lr, Li, piv, EPS * anorm * n + MG_RDF(1e-300, 1e-30));
-        /* fixed start with distinct entries, unlikely to miss the wanted eigenvector */
-        for (i = 0; i < n; ++i) { qr[i] = MG_R(1.0) / (1 + i); qi[i] = 0; }
-        for (it = 0; it < 3; ++it) { /* exactly 3 solves, normalised after each */
-            clu_solve(n, Lr, Li, piv, qr, qi);
-            nrm = 0;
-            for (i = 0; i < n; ++i) nrm += qr[i] * qr[i] + qi[i] * qi[i];
-            nrm = mg_sqrt(nrm);
-            if (!(nrm > 0 && nrm < MG_RDF(1e300, 1e30))) return 1; /* overflow or NaN: let Schur try */
-            for (i = 0; i < n; ++i) { qr[i] /= nrm; qi[i] /= nrm; }
+        mg_real *qr = Qr + n * e, *qi = Qi + n * e, nrm, res;
+        cx mu;
+        mu.r = lr[e]; mu.i = -li[e]; /* conj(lambda) */
+        if (e > 0 && li[e] != 0 && lr[e] == lr[e - 1] && li[e] == -li[e - 1]) {
+            /* the conjugate of the previous eigenvalue: the conjugate vector (before its
+               Gram-Schmidt, which is redone below against all earlier columns) */
+            for (i = 0; i < n; ++i) { qr[i] = tr[i]; qi[i] = -ti[i]; }
+        } else {
+            /* an exact zero pivot becomes eps n max|A|, the size of the rounding in
+               lambda (1e-300 keeps it non-zero for A = 0) */
+            hlu(n, Hh, mu, Ur, Ui, mr, mi, sw, EPS * anorm * n + MG_RDF(1e-300, 1e-30));
+            /* fixed start with distinct entries, unlikely to miss the wanted eigenvector */
+            for (i = 0; i < n; ++i) { qr[i] = MG_R(1.0) / (1 + i); qi[i] = 0; }
+            for (it = 0; it < 3; ++it) { /* exactly 3 solves, normalised after each */
+                hlu_solve_t(n, Ur, Ui, mr, mi, sw, qr, qi);
+                nrm = 0;
+                for (i = 0; i < n; ++i) nrm += qr[i] * qr[i] + qi[i] * qi[i];
+                nrm = mg_sqrt(nrm);
+                if (!(nrm > 0 && nrm < MG_RDF(1e300, 1e30))) return 1; /* overflow or NaN: let Schur try */
+                for (i = 0; i < n; ++i) { qr[i] /= nrm; qi[i] /= nrm; }
+            }
+            apply_q(n, Rf, qr, qi); /* y = Q x, still unit (Q orthogonal) */
+            /* kept for a conjugate partner, before Gram-Schmidt changes q */
+            for (i = 0; i < n; ++i) { tr[i] = qr[i]; ti[i] = qi[i]; }
         }
+        /* residual of the eigenvector with A itself: |A^T q - conj(lambda) q|_2 */
+        res = 0;
+        for (i = 0; i < n; ++i) {
+            mg_real ar = -(mu.r * qr[i] - mu.i * qi[i]), ai = -(mu.r * qi[i] + mu.i * qr[i]);
+            const mg_real *ac = A + n * i; /* column i of A = row i of A^T */
+            for (k = 0; k < n; ++k) { ar += ac[k] * qr[k]; ai += ac[k] * qi[k]; }
+            res += ar * ar + ai * ai;
+        }
+        nrm = 0;
+        for (i = 0; i < n; ++i) nrm += qr[i] * qr[i] + qi[i] * qi[i];
+        if (!(mg_sqrt(res) <= MG_RDF(1e-9, 1e-4) * n * anorm * mg_sqrt(nrm))) return 1;
         /* Gram-Schmidt against q_0..q_e-1, each projection applied twice (one pass can
            leave a non-orthogonal residue when q is nearly in their span) */
         for (k = 0; k < e; ++k) {
@@ -554,12 +644,13 @@ static int left_subspace(int n, int m, const mg_real *A, const mg_real *B, const
         if (!(nrm > MG_RDF(1e-6, 1e-3))) return 1;
         for (i = 0; i < n; ++i) { qr[i] /= nrm; qi[i] /= nrm; }
     }
-    /* T22 = Q2^H A Q2 into Lr/Li (r x r, leading dimension r; the LU there is done with) */
+    /* T22 = Q2^H A Q2 (r x r, leading dimension r) */
     for (j = 0; j < r; ++j) {
-        for (i = 0; i < n; ++i) { /* t = A q_j */
-            mg_real ar = 0, ai = 0;
-            for (k = 0; k < n; ++k) { ar += A[i + n * k] * Qr[k + n * j]; ai += A[i + n * k] * Qi[k + n * j]; }
-            tr[i] = ar; ti[i] = ai;
+        for (i = 0; i < n; ++i) { tr[i] = 0; ti[i] = 0; }
+        for (k = 0; k < n; ++k) { /* t = A q_j, column by column */
+            mg_real br = Qr[k + n * j], bi = Qi[k + n * j];
+            const mg_real *ac = A + n * k;
+            for (i = 0; i < n; ++i) { tr[i] += ac[i] * br; ti[i] += ac[i] * bi; }
         }
         for (i = 0; i < r; ++i) {
             cx acc;
@@ -569,51 +660,67 @@ static int left_subspace(int n, int m, const mg_real *A, const mg_real *B, const
                 a.r = Qr[k + n * i]; a.i = -Qi[k + n * i]; b.r = tr[k]; b.i = ti[k];
                 acc = cadd(acc, cmul(a, b));
             }
-            Lr[i + r * j] = acc.r; Li[i + r * j] = acc.i;
+            Tr[i + r * j] = acc.r; Ti[i + r * j] = acc.i;
+            tmax = mg_fmax(tmax, cabs1(acc));
         }
     }
-    /* Kronecker system (I (x) T22 + conj(T22) (x) I) vec Y = vec(F F^H), R x R, R = r^2,
-       column-major with leading dimension R; vec stacks columns: Y[i, j] is entry i + r j.
-       Its eigenvalues lambda_i + conj(lambda_j) have real part > 2 delta, so it is
-       non-singular for delta >= 0 */
-    for (i = 0; i < R * R; ++i) { Kr[i] = 0; Ki[i] = 0; }
-    for (j = 0; j < r; ++j)
-        for (i = 0; i < r; ++i)
-            for (k = 0; k < r; ++k) {
-                /* row (i, j) = i + r j; column (k, j) gets T22[i, k]; column (i, k) conj(T22[j, k]) */
-                Kr[(i + r * j) + R * (k + r * j)] += Lr[i + r * k];
-                Ki[(i + r * j) + R * (k + r * j)] += Li[i + r * k];
-                Kr[(i + r * j) + R * (i + r * k)] += Lr[j + r * k];
-                Ki[(i + r * j) + R * (i + r * k)] -= Li[j + r * k];
-            }
-    for (j = 0; j < r; ++j) /* right side (F F^H)[i, j] = sum_k F[i, k] conj(F[j, k]) */
-        for (i = 0; i < r; ++i) {
-            cx acc;
-            acc.r = acc.i = 0;
-            for (k = 0; k < m; ++k) {
-                cx fi, fj; /* F = Q2^H B formed on the fly, entries (i, k) and (j, k) */
-                int l;
-                fi.r = fi.i = fj.r = fj.i = 0;
-                for (l = 0; l < n; ++l) {
-                    mg_real b = B[l + n * k];
-                    fi.r += Qr[l + n * i] * b; fi.i -= Qi[l + n * i] * b;
-                    fj.r += Qr[l + n * j] * b; fj.i -= Qi[l + n * j] * b;
-                }
-                acc = cadd(acc, cmul(fi, cconj(fj)));
-            }
-            Yr[i + r * j] = acc.r; Yi[i + r * j] = acc.i;
+    for (j = 1; j < r; ++j) /* strict upper part: zero in exact arithmetic */
+        for (i = 0; i < j; ++i) {
+            cx t;
+            t.r = Tr[i + r * j]; t.i = Ti[i + r * j];
+            if (!(cabs1(t) <= MG_RDF(1e-8, 1e-3) * tmax)) return 1;
         }
-    clu(R, Kr, Ki, piv, MG_RDF(1e-300, 1e-30)); /* non-singular (above): tiny only keeps cdiv defined */
-    clu_solve(R, Kr, Ki, piv, Yr, Yi); /* vec Y in place of vec(F F^H) */
-    return mg_all_finite(Yr, R) && mg_all_finite(Yi, R) ? 0 : 1;
+    /* F = Q2^H B (r x m) */
+    for (j = 0; j < m; ++j)
+        for (i = 0; i < r; ++i) {
+            mg_real fr = 0, fi = 0;
+            for (k = 0; k < n; ++k) {
+                mg_real b = B[k + n * j];
+                fr += Qr[k + n * i] * b;
+                fi -= Qi[k + n * i] * b;
+            }
+            Fr[i + r * j] = fr; Fi[i + r * j] = fi;
+        }
+    /* T Y + Y T^H = F F^H, T lower triangular: entry (i, j) is
+       (T_ii + conj(T_jj)) Y_ij = (F F^H)_ij - sum_{k<i} T_ik Y_kj - sum_{k<j} Y_ik conj(T_jk),
+       so j and i both run upwards: the Y_kj (k < i) of this column and the columns k < j
+       are known. T_ii + conj(T_jj) has real part > 2 delta (T_ii are the unstable
+       eigenvalues to rounding): no zero division for delta >= 0 */
+    for (j = 0; j < r; ++j)
+        for (i = 0; i < r; ++i) {
+            cx rhs, den, y;
+            rhs.r = rhs.i = 0;
+            for (k = 0; k < m; ++k) {
+                cx a, b;
+                a.r = Fr[i + r * k]; a.i = Fi[i + r * k];
+                b.r = Fr[j + r * k]; b.i = -Fi[j + r * k];
+                rhs = cadd(rhs, cmul(a, b));
+            }
+            for (k = 0; k < i; ++k) {
+                cx t, yk;
+                t.r = Tr[i + r * k]; t.i = Ti[i + r * k];
+                yk.r = Yr[k + r * j]; yk.i = Yi[k + r * j];
+                rhs = csub(rhs, cmul(t, yk));
+            }
+            for (k = 0; k < j; ++k) {
+                cx t, yk;
+                t.r = Tr[j + r * k]; t.i = -Ti[j + r * k];
+                yk.r = Yr[i + r * k]; yk.i = Yi[i + r * k];
+                rhs = csub(rhs, cmul(yk, t));
+            }
+            den.r = Tr[i + r * i] + Tr[j + r * j]; den.i = Ti[i + r * i] - Ti[j + r * j];
+            if (!(den.r > 0)) return 1; /* only if T22's diagonal lost the unstable eigenvalues */
+            y = cdiv(rhs, den);
+            Yr[i + r * j] = y.r; Yi[i + r * j] = y.i;
+        }
+    return mg_all_finite(Yr, r * r) && mg_all_finite(Yi, r * r) ? 0 : 1;
 }
 
 size_t mg_care0_work_size(int n, int m) {
     size_t N = (size_t)n, M = (size_t)m;
-    size_t K2 = KRON_MAX * KRON_MAX;
     /* T, Z, Q2, Y, L, W: 2 n^2 each; v, lambda: 3n; F: 2nm;
-       left_subspace: 2n^2 + 3n + K2 + 2 K2^2 (the layout of mg_care0 below) */
-    return 14 * N * N + 6 * N + 2 * N * M + K2 + 2 * K2 * K2;
+       scratch: 2n^2 + 6n (left_subspace; hessenberg and schur use 2n of it) */
+    return 14 * N * N + 9 * N + 2 * N * M;
 }
 
 int mg_eigenvalues(int n, const mg_real *A, mg_real *wr, mg_real *wi, mg_real *work,
@@ -621,10 +728,11 @@ int mg_eigenvalues(int n, const mg_real *A, mg_real *wr, mg_real *wi, mg_real *w
     mg_real *H = work, *v = work + (size_t)n * n;
     int st;
     if (n <= 0 || !A || !wr || !wi || !work) return MG_E_ARG;
-    if (n_work < (size_t)n * n + n) return MG_E_WORKSPACE; /* H (n^2) | v (n) */
+    if (n_work < (size_t)n * n + n) return MG_E_WORKSPACE; /* H (n^2) | v (n) | (n) */
     if (!mg_all_finite(A, n * n)) return MG_E_NONFINITE;
     memcpy(H, A, sizeof(mg_real) * n * n);
-    hessenberg(n, H, NULL, v);
+    /* with n more doubles the column-oriented loop (the same result, bit for bit) */
+    hessenberg(n, H, NULL, v, n_work >= (size_t)n * n + 2 * (size_t)n ? v + n : NULL, NULL);
     /* computed into the workspace, copied out only on success: the real parts into v
        (free after the reduction), the imaginary parts into the last column of H, which
        hqr no longer reads by the time it writes there (see hqr) */
@@ -654,19 +762,22 @@ int mg_care0(int n, int m, const mg_real *A, const mg_real *B, mg_real delta, mg
     Lr = Yi + n * n; Li = Lr + n * n; Wr = Li + n * n; Wi = Wr + n * n;
     v = Wi + n * n; lr = v + n; li = lr + n; Fr = li + n; Fi = Fr + n * m; lw = Fi + n * m;
     /* eigenvalues first, cheaply: real Hessenberg + Francis double-shift QR (T.re holds
-       the Hessenberg matrix, Z.re and Z.im receive wr and wi; both are free until the
-       fallback needs them) */
+       the Hessenberg matrix, T.im a copy of it and Wr the reflectors for the fast path,
+       Z.re and Z.im receive wr and wi; all are free until the fallback or the end needs
+       them) */
     memcpy(T.re, A, sizeof(mg_real) * n * n);
-    hessenberg(n, T.re, NULL, v);
+    hessenberg(n, T.re, NULL, v, lw, Wr);
+    memcpy(T.im, T.re, sizeof(mg_real) * n * n);
     if ((st = hqr(n, T.re, Z.re, Z.im))) return st;
     for (r = 0, i = 0; i < n; ++i) /* the unstable ones, Re > delta strictly */
         if (Z.re[i] > delta) { lr[r] = Z.re[i]; li[r] = Z.im[i]; ++r; }
     if (r == 0) { for (i = 0; i < n * n; ++i) P[i] = 0; if (rank) *rank = 0; return MG_OK; }
-    if (r <= KRON_MAX) /* main path; if it refuses, the fallback overwrites its Q2, Y */
-        fast = !left_subspace(n, m, A, B, lr, li, r, Qr, Qi, Yr, Yi, lw);
+    if (r <= FAST_MAX) /* main path; if it refuses, the fallback overwrites its Q2, Y */
+        fast = !left_subspace(n, m, A, B, T.im, Wr, lr, li, r, Qr, Qi, Yr, Yi, Fr, Fi,
+                              Lr, Li, lw);
     if (!fast) {
         /* ordered complex Schur form: stable (Re <= delta) first, by adjacent swaps */
-        if ((st = schur(n, A, &T, &Z, v))) return st;
+        if ((st = schur(n, A, &T, &Z, v, lw))) return st;
         /* bubble sort on the key "unstable": each swap moves one unstable entry past one
            stable one and permutes the diagonal exactly (swap_diag), so the loop ends after
            at most r (n - r) swaps in at most r + 1 <= n + 1 passes; the pass count is

@@ -12,11 +12,11 @@
  * with Q = 0 it has non-stabilising fixed points.
  *
  * How Z2 and Y are found (details and bounds: the opening comment of mg_sdre.c):
- *   main path (r <= 4): the eigenvalues by real Hessenberg reduction + Francis
- *     double-shift QR, a left eigenvector of each unstable one by inverse iteration,
- *     orthonormalised into Z2; Y from the dense r^2 x r^2 Kronecker form of the Lyapunov
- *     equation;
- *   fallback (r > 4, or nearly dependent eigenvectors): an ordered complex Schur form
+ *   main path (r <= 8): the eigenvalues by real Hessenberg reduction + Francis
+ *     double-shift QR, a left eigenvector of each unstable one by inverse iteration on the
+ *     Hessenberg form (O(n^2) each), checked by its residual with A, orthonormalised into
+ *     Z2; Y by substitution on T22 = Z2^H A Z2, lower triangular for this basis;
+ *   fallback (r > 8, or a check refusing the vectors): an ordered complex Schur form
  *     A = Z T Z^H, stable eigenvalues first by adjacent swaps, Z2 its last r columns,
  *     Y by back substitution on the triangular T22.
  *
@@ -39,7 +39,7 @@ extern "C" {
 #endif
 
 /* doubles of workspace mg_care0 needs for state dimension n >= 1 and m >= 1 inputs:
- * 14 n^2 + 6 n + 2 n m + 528 */
+ * 14 n^2 + 9 n + 2 n m */
 size_t mg_care0_work_size(int n, int m);
 
 /* A: n x n, B: n x m (column-major, not modified). P: n x n output (symmetric, positive
