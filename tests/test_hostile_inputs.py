@@ -135,3 +135,28 @@ def test_stream_into_a_full_device_reports_it():
     assert r.returncode == 2, r.stderr
     assert r.stderr.strip().splitlines() == [
         "modelgen: error: the output (stdout), at input line 1: No space left on device"]
+
+
+def test_check_dir_verifies_the_manifest_and_builds_the_folder(tmp_path, capsys):
+    """Before: `check --dir G` passed (exit 0) a folder whose runtime copy was missing or
+    did not compile, while `make -C G` failed. A file of the manifest missing: exit 2
+    naming it, before compiling; a copy that does not compile: the folder's own build
+    fails (exit 1), the changed file noted; the folder itself is not written."""
+    g = tmp_path / "G"
+    assert main(["generate", "single-link", "--out", str(g)]) == 0
+    capsys.readouterr()
+    text = (g / "mg_linalg.c").read_text()
+    (g / "mg_linalg.c").unlink()
+    assert main(["check", "single-link", "--dir", str(g), "--samples", "2"]) == 2
+    err = capsys.readouterr().err
+    assert err.strip() == (f"modelgen: error: --dir {g}: mg_linalg.c is missing (listed in "
+                           "its manifest .modelgen-manifest); generate the folder again")
+    (g / "mg_linalg.c").write_text(text + "static int broken = ;\n")
+    before = sorted(p.name for p in g.iterdir())
+    assert main(["check", "single-link", "--dir", str(g), "--samples", "2"]) == 1
+    out = capsys.readouterr().out
+    assert "note: mg_linalg.c differs from what modelgen wrote" in out
+    assert "FAIL the folder's own build (make check: library, self-test run)" in out
+    assert "mg_linalg.c:" in out and "error" in out
+    assert out.strip().splitlines()[-1].endswith(" passed, 1 failed")
+    assert sorted(p.name for p in g.iterdir()) == before

@@ -35,9 +35,16 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     from modelgen.checks import harness
     from modelgen.checks import spatial as spatial_checks
+    from modelgen.checks import folder as folder_checks
     r = robot(args)
+    changed = []
     if args.dir is not None:
         _check_generated_dir(Path(args.dir), r)
+        missing, changed = folder_checks.verify(Path(args.dir))
+        if missing:
+            raise InputError(f"--dir {args.dir}: {', '.join(missing)} "
+                             f"{'is' if len(missing) == 1 else 'are'} missing (listed in its "
+                             f"manifest {folder_checks.MANIFEST}); generate the folder again")
         hdr = Path(args.dir) / f"{r.cname}_casadi.h"
         real = "float" if "--real float" in hdr.read_text(errors="replace") else "double"
         if real != args.real:
@@ -57,6 +64,9 @@ def run(args) -> int:
             print(f"  ... and {res.n_failed - len(shown)} more mismatches", file=out)
 
     where = Path(args.dir) if args.dir else None
+    if changed:
+        print(f"note: {', '.join(changed)} differ{'s' if len(changed) == 1 else ''} from what "
+              "modelgen wrote (SHA-256 in the manifest): checked as they are", file=out)
     if args.real == "float":
         from modelgen.checks import precision
         results = precision.run_float(r, where, n_samples=args.samples, seed=args.seed,
@@ -68,6 +78,9 @@ def run(args) -> int:
     else:                           # each check printed as it finishes
         results = harness.run(r, where, n_samples=args.samples, seed=args.seed,
                               on_result=show)
+    if where is not None:
+        results.append(folder_checks.build(where))
+        show(results[-1])
     bad = sum(not res.ok for res in results)
     for note in getattr(r, "notes", ()):
         print(f"note: {note}", file=out)
