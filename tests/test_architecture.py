@@ -5,7 +5,7 @@ from pathlib import Path
 
 PKG = Path(__file__).resolve().parent.parent / "modelgen"
 LAYERS = {"resources": 0, "description": 0, "symbolic": 1, "dynamics": 1, "planar": 2, "spatial": 2,
-          "emit": 3, "native": 4, "checks": 5, "fmi": 5, "studies": 6, "embedded": 6, "cli": 7, "commands": 7,
+          "emit": 3, "native": 4, "checks": 5, "fmi": 5, "studies": 6, "embedded": 6, "cli": 7, "commands": 7, "api": 7,
           "__init__": 0, "__main__": 7}
 
 
@@ -40,6 +40,10 @@ def test_imports_point_down():
     assert len(files) > 30
     for f in files:
         for importer, imported in _imports(f):
+            # the package's __init__ re-exports the public API (layer 7) lazily, on first
+            # use of one of its names (PEP 562 __getattr__), and for type checkers
+            if importer == "modelgen.__init__" and imported == "modelgen.api":
+                continue
             if _layer(imported) > _layer(importer):
                 bad.append(f"{importer} imports {imported}")
     assert not bad, "\n".join(bad)
@@ -60,3 +64,20 @@ def test_every_subpackage_ships_in_the_wheel():
     found = {"modelgen." + ".".join(d.relative_to(PKG).parts)
              for d in PKG.rglob("*") if d.is_dir() and (d / "__init__.py").exists()}
     assert found - listed == set(), f"add to [tool.setuptools] packages: {sorted(found - listed)}"
+
+
+def test_package_init_imports_the_api_lazily_only():
+    """`import modelgen.description` must not import the studies: modelgen/__init__.py
+    imports modelgen.api only inside __getattr__ or under TYPE_CHECKING."""
+    tree = ast.parse((PKG / "__init__.py").read_text())
+    for node in tree.body:
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            mods = [node.module] if isinstance(node, ast.ImportFrom) else [a.name for a in node.names]
+            assert not any(m and m.startswith("modelgen") for m in mods), ast.dump(node)
+    import subprocess
+    import sys
+    code = ("import sys, modelgen, modelgen.description.spec; "
+            "print('modelgen.api' in sys.modules, 'modelgen.studies' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out == ["False", "False"]

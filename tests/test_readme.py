@@ -12,11 +12,14 @@ def test_readme_python_example_runs(tmp_path, monkeypatch):
     blocks = re.findall(r"```python\n(.*?)```", text, re.S)
     assert blocks
     monkeypatch.chdir(tmp_path)
-    rng = np.random.default_rng(0)
-    ns = {"q": rng.uniform(-1, 1, 7), "qd": rng.uniform(-1, 1, 7),
-          "Q": rng.uniform(-1, 1, (20, 7))}  # thesis-3dof: n_q = 7
+    ns = {}
     for b in blocks:
         exec(compile(b, "README.md", "exec"), ns)
-    assert ns["Ms"].shape == (20, 7, 7)
-    assert np.allclose(ns["Ms"][0], ns["cm"].call("mass", ns["Q"][0]))
-    assert ns["res"].cl_metrics["L2"].shape == (3,)
+    from modelgen.checks.numref import NumericModel
+    ref = NumericModel(ns["robot"])
+    assert ns["M"].shape == (7, 7)                    # thesis-3dof: n_q = 7
+    assert np.abs(ns["M"] - ref.mass(ns["q"])).max() <= 1e-12 * np.abs(ns["M"]).max()
+    assert np.allclose(ns["qdd"], ref.forward_dynamics(ns["q"], ns["qd"], np.ones(3)),
+                       rtol=1e-10, atol=1e-10)
+    assert ns["res"].metrics["closed_loop"]["L2"].shape == (3,)
+    assert len(ns["df"]) == len(ns["res"].t) and ns["w"].shape == (4,)

@@ -36,6 +36,7 @@ def wheel(tmp_path_factory):
 
 def test_wheel_and_sdist_carry_templates_runtime_and_robots(wheel, tmp_path):
     names = set(zipfile.ZipFile(wheel).namelist())
+    assert {"modelgen/py.typed", "modelgen/api.py"} <= names     # PEP 561: typed package
     for f in sorted((ROOT / "templates").glob("*.j2")):
         assert f"modelgen/templates/{f.name}" in names
     for f in sorted((ROOT / "runtime_c").glob("*.[ch]")):

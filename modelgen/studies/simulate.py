@@ -374,6 +374,24 @@ def deflections(robot: Robot, q: np.ndarray) -> np.ndarray:
     return np.column_stack(cols) if cols else np.zeros((q.shape[0], 0))
 
 
+def timeseries(res: Result) -> tuple[list[str], list[str], np.ndarray]:
+    """The columns of timeseries.csv: names, units and the data (one row per controller
+    tick): t, desired/feedforward-model/closed-loop tip, tau_ff, tau, theta_d, theta and
+    the plant's arm-end deflections."""
+    r, o, tr = res.robot, res.out, res.traj
+    lab, un = _labels(r), _units(r)
+    N = r.n_joints
+    defl = deflections(res.extra.get("plant", r), o["q"])
+    cols = (["t"] + [f"{l}_d" for l in lab] + [f"{l}_ff" for l in lab] + [f"{l}_tip" for l in lab]
+            + [f"tau_ff_{j + 1}" for j in range(N)] + [f"tau_{j + 1}" for j in range(N)]
+            + [f"theta_d_{j + 1}" for j in range(N)] + [f"theta_{j + 1}" for j in range(N)]
+            + [f"deflection_{a + 1}" for a in range(defl.shape[1])])
+    units = (["s"] + 3 * un + 2 * N * ["N m"] + 2 * N * ["rad"] + defl.shape[1] * ["m"])
+    data = np.column_stack([tr.t, tr.p, o["p_ff"], o["p_tip"], o["tau_ff"], o["tau"],
+                            o["theta_d"], o["q"][:, :N], defl])
+    return cols, units, data
+
+
 def write(res: Result, out_dir: Path) -> list[Path]:
     """CSV time series and PNG plots (tip path, tip error, joint torques, deflections)."""
     out_dir = Path(out_dir)
@@ -382,12 +400,7 @@ def write(res: Result, out_dir: Path) -> list[Path]:
     lab = _labels(r)
     N = r.n_joints
     defl = deflections(res.extra.get("plant", r), o["q"])
-    cols = (["t"] + [f"{l}_d" for l in lab] + [f"{l}_ff" for l in lab] + [f"{l}_tip" for l in lab]
-            + [f"tau_ff_{j + 1}" for j in range(N)] + [f"tau_{j + 1}" for j in range(N)]
-            + [f"theta_d_{j + 1}" for j in range(N)] + [f"theta_{j + 1}" for j in range(N)]
-            + [f"deflection_{a + 1}" for a in range(defl.shape[1])])
-    data = np.column_stack([tr.t, tr.p, o["p_ff"], o["p_tip"], o["tau_ff"], o["tau"],
-                            o["theta_d"], o["q"][:, :N], defl])
+    cols, _, data = timeseries(res)
     files = [out_dir / "timeseries.csv", out_dir / "summary.json"]
     with open(files[0], "w", newline="") as f:
         w = csv.writer(f)
