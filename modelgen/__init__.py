@@ -12,11 +12,12 @@ __version__ = "0.1.0"
 
 # the names of modelgen.api that `modelgen` itself offers
 API = ("load", "build", "Model", "simulate", "modes", "stability", "identify",
-       "SimulationResult", "ControlResult", "ModesResult", "StabilityResult",
+       "IdentificationResult", "SimulationResult", "ControlResult", "ModesResult", "StabilityResult",
        "StabilityMapResult", "InputError", "SpecError", "BuildError")
 
 if TYPE_CHECKING:            # for type checkers: the same names, statically
-    from modelgen.api import (BuildError, ControlResult, InputError, Model, ModesResult,
+    from modelgen.api import (BuildError, ControlResult, IdentificationResult, InputError,
+                              Model, ModesResult,
                               SimulationResult, SpecError, StabilityMapResult,
                               StabilityResult, build, identify, load, modes, simulate,
                               stability)

@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Any, Sequence, Union
 
 import numpy as np
 
-from modelgen.description import spec
+from modelgen.description import inputs, spec
 from modelgen.description.spec import Robot, SpecError
 from modelgen.description.urdf import RigidArm
 from modelgen.native.build import BuildError
@@ -35,16 +35,17 @@ if TYPE_CHECKING:                      # optional: pandas and matplotlib are imp
     from matplotlib.figure import Figure
 
 __all__ = ["load", "build", "Model", "simulate", "modes", "stability", "identify",
-           "SimulationResult", "ControlResult", "ModesResult", "StabilityResult",
+           "IdentificationResult", "SimulationResult", "ControlResult", "ModesResult", "StabilityResult",
            "StabilityMapResult", "InputError", "SpecError", "BuildError"]
 
 Description = Union[Robot, RigidArm]
 RobotRef = Union[str, Path, Robot, RigidArm]
 
 
-class InputError(ValueError):
+class InputError(inputs.InputError, ValueError):
     """A value given to the API (or an option of the CLI) is wrong; str() names the
-    argument (by its CLI option) and the value. The CLI prints it and exits with 2."""
+    argument (by its CLI option) and the value. The CLI prints it and exits with 2 (it is
+    the CLI's description.inputs.InputError, and a ValueError)."""
 
 
 # ------------------------------------------------------------------ descriptions
@@ -671,29 +672,71 @@ class StabilityMapResult(_Result):
 
 # ------------------------------------------------------------------ studies
 
-def simulate(robot: RobotRef, manoeuvre: str | Path | None = None, ff: str | None = None, *,
-             model: str = "full", Ts: float | None = None, kp=None, kd=None,
-             tau_max: float = 0.0, quantum: float = 0.0, noise: float = 0.0,
-             seed: int | None = None, theta_star=None, theta0=None, plant=None,
-             plant_payload: float | None = None, plant_ei_scale: float | None = None,
-             plant_armature_scale: float | None = None, loop: str | None = None,
-             trajectory: str | None = None, mass_scale=None, nsub: int | None = None,
-             **params) -> "SimulationResult | ControlResult":
+PLANAR, ARM, BOTH = "planar", "arm", "both"
+
+
+def simulate_inputs() -> tuple:
+    """(keyword, option, robots it applies to: "planar" | "arm" | "both", default) of
+    every input of `simulate`, in the order of `modelgen simulate --help` (the command
+    declares the same; tests/test_api.py compares the two)."""
+    from modelgen.native.feedforward import PARAMS
+    return ((("manoeuvre", "--manoeuvre", PLANAR, None), ("ff", "--ff", PLANAR, None),
+             ("model", "--model", PLANAR, "full"))
+            + tuple((k, p.option, PLANAR, None) for k, p in PARAMS.items())
+            + (("theta_star", "--theta-star", PLANAR, None), ("theta0", "--theta0", PLANAR, None),
+               ("Ts", "--Ts", BOTH, None), ("kp", "--kp", BOTH, None), ("kd", "--kd", BOTH, None),
+               ("loop", "--loop", ARM, None), ("trajectory", "--trajectory", ARM, None),
+               ("mass_scale", "--mass-scale", ARM, None), ("nsub", "--nsub", ARM, None),
+               ("plant", "--plant", PLANAR, None), ("plant_payload", "--plant-payload", PLANAR, None),
+               ("plant_ei_scale", "--plant-ei-scale", PLANAR, None),
+               ("plant_armature_scale", "--plant-armature-scale", PLANAR, None),
+               ("tau_max", "--tau-max", BOTH, 0.0), ("quantum", "--quantum", PLANAR, 0.0),
+               ("noise", "--noise", PLANAR, 0.0), ("seed", "--seed", PLANAR, None)))
+
+
+def _is_default(v, d) -> bool:
+    if d is None or v is None:
+        return v is d
+    try:
+        return bool(v == d)
+    except (TypeError, ValueError):
+        return False
+
+
+def _inputs(kw: dict) -> dict:
+    table = simulate_inputs()
+    known = [k for k, *_ in table]
+    for k in kw:
+        if k not in known:
+            raise InputError(f"simulate: unknown keyword {k!r} (it takes "
+                             f"{', '.join(known)})")
+    return {k: kw.get(k, d) for k, _, _, d in table}
+
+
+def _other_kind(v: dict, kind: str) -> list[str]:
+    """The inputs given (not at their default) that do not apply to `kind` of robot."""
+    return [opt for k, opt, scope, d in simulate_inputs()
+            if scope not in (BOTH, kind) and not _is_default(v[k], d)]
+
+
+def simulate(robot: RobotRef, manoeuvre: str | Path | None = None, ff: str | None = None,
+             **inputs) -> "SimulationResult | ControlResult":
     """A manoeuvre through the C runtimes, as `modelgen simulate` runs it.
 
     Planar robots: `manoeuvre` (a bundled name of studies/manoeuvres.py or a CSV of
     tip samples), the feedforward `ff` (default "modified-tip"; any method of
     native/feedforward.py), its parameters as keywords (mu, lambda_, d, zeta,
-    joint_damping, sigma_min, delta, ...), `model` ("full" | "modal" with theta_star
+    joint_damping, sigma_min, delta, ...), model ("full" | "modal" with theta_star
     [rad]), controller period Ts [s] (default 1e-3), PD gains kp [N m/rad], kd
     [N m s/rad] (one per joint; default the thesis' for the bundled robots), tau_max
     [N m], quantum [rad], noise [rad] and seed, theta0 [rad], and plant/model mismatch
-    (plant: a description path or Robot; plant_payload [kg], plant_ei_scale,
+    (plant: a description file; plant_payload [kg], plant_ei_scale,
     plant_armature_scale). Returns a SimulationResult.
 
-    URDF arms: `loop` ("ct" | "fed" | "rfed" | "all"), trajectory (default
+    URDF arms: loop ("ct" | "fed" | "rfed" | "all"), trajectory (default
     "khosla-t1"), mass_scale, kp, kd, Ts (default 2e-3), nsub, tau_max. Returns a
-    ControlResult.
+    ControlResult. The keywords are `simulate_inputs()`; one that does not apply to the
+    robot is refused, as the command refuses its option.
 
         >>> res = mg.simulate("single-link", "single-link-slew", mu=0.8)
         >>> res.params["mu"]
@@ -704,87 +747,72 @@ def simulate(robot: RobotRef, manoeuvre: str | Path | None = None, ff: str | Non
         modelgen.api.InputError: --mu: 1.5 is outside (0, 1] (fraction of the elastic tip motion kept in the modified output (1 = the true tip))
     """
     r = _described(robot)
+    v = _inputs(dict(inputs, manoeuvre=manoeuvre, ff=ff))
     if isinstance(r, RigidArm):
-        return _simulate_arm(r, manoeuvre=manoeuvre, ff=ff, model=model, Ts=Ts, kp=kp, kd=kd,
-                             tau_max=tau_max, quantum=quantum, noise=noise, seed=seed,
-                             theta_star=theta_star, theta0=theta0,
-                             plant=_plant(plant, plant_payload, plant_ei_scale,
-                                          plant_armature_scale),
-                             loop=loop, trajectory=trajectory, mass_scale=mass_scale,
-                             nsub=nsub, params=params)
-    return _simulate_planar(r, manoeuvre, ff, model=model, Ts=Ts, kp=kp, kd=kd,
-                            tau_max=tau_max, quantum=quantum, noise=noise, seed=seed,
-                            theta_star=theta_star, theta0=theta0,
-                            plant=_plant(plant, plant_payload, plant_ei_scale,
-                                         plant_armature_scale),
-                            loop=loop, trajectory=trajectory, mass_scale=mass_scale,
-                            nsub=nsub, params=params)
-
-
-def _plant(description, payload, ei_scale, armature_scale) -> dict | None:
-    """The plant/model mismatch as keyword arguments of studies.mismatch.perturb."""
-    p = {k: v for k, v in (("description", description), ("payload_mass", payload),
-                           ("ei_scale", ei_scale), ("armature_scale", armature_scale))
-         if v is not None}
-    return p or None
+        from modelgen.studies import control
+        a = arm_simulation(r, **v)
+        loops = a.pop("loops")
+        return ControlResult(control.compare(r, loops, **a))
+    from modelgen.studies.simulate import run
+    st = planar_simulation(r, **v)
+    return SimulationResult(_value_errors(run, r, str(v["manoeuvre"]), st))
 
 
 def _value_errors(fn, *a, **kw):
-    """fn(...) with ValueErrors of argument checking re-raised as InputError (the CLI
-    prints both the same way; SpecError and its subclasses pass unchanged)."""
+    """fn(...) with plain ValueErrors of argument checking re-raised as InputError (the
+    CLI prints both the same way; SpecError and other subclasses pass unchanged)."""
     try:
         return fn(*a, **kw)
-    except SpecError:
-        raise
-    except InputError:
-        raise
     except ValueError as e:
         if type(e) is not ValueError:
             raise
         raise InputError(str(e)) from None
 
 
-def check_simulation(r: Robot, manoeuvre, ff: str | None, *, model: str, Ts, kp, kd,
-                     tau_max, quantum, noise, seed, theta_star, theta0, plant, loop,
-                     trajectory, mass_scale, nsub, params: dict):
-    """The checks of `modelgen simulate` for a planar robot, before anything is built:
-    the studies.simulate.Settings of the run."""
+def planar_simulation(r: Robot, **inputs):
+    """Every check of `modelgen simulate` for a planar robot, before anything is built;
+    returns the run's studies.simulate.Settings. `inputs`: keywords of simulate_inputs()."""
     from modelgen.native.feedforward import METHODS, PARAMS
     from modelgen.studies.simulate import Settings
-    given = _ff_params(params)
-    for opt, v in (("--loop", loop), ("--mass-scale", mass_scale), ("--nsub", nsub),
-                   ("--trajectory", trajectory)):
-        if v is not None:
-            raise InputError(f"{opt}: applies to rigid URDF arms (the planar robot {r.name} "
-                             "runs a feedforward inside the PD loop)")
-    if not manoeuvre:
+    v = _inputs(inputs)
+    other = _other_kind(v, PLANAR)
+    if other:
+        raise InputError(f"{', '.join(other)}: appl{'ies' if len(other) == 1 else 'y'} to "
+                         f"rigid URDF arms (the planar robot {r.name} runs a feedforward "
+                         "inside the PD loop)")
+    if not v["manoeuvre"]:
         from modelgen.studies.manoeuvres import MANOEUVRES
         raise InputError(f"--manoeuvre: required ({', '.join(MANOEUVRES)} or a CSV file of "
                          "tip samples)")
-    ff = ff or "modified-tip"
+    ff, model = v["ff"] or "modified-tip", v["model"]
     if ff not in METHODS:
         raise InputError(f"--ff: unknown feedforward {ff!r} (choose from {', '.join(METHODS)})")
     if model not in ("full", "modal"):
         raise InputError(f"--model {model}: choose from full, modal")
+    given = {k: v[k] for k in PARAMS}
     N = r.n_joints
     if r.n_elastic == 0:
-        bad = [PARAMS[k].option for k, v in given.items()
-               if v is not None and k in ("mu", "d", "zeta")]
+        bad = [PARAMS[k].option for k, x in given.items()
+               if x is not None and k in ("mu", "d", "zeta")]
         if model != "full":
             bad.append("--model modal")
         if bad:
             raise InputError(f"{', '.join(bad)}: {r.name} has no elastic coordinates, so "
                              "there is no elastic motion to keep (mu), damp or freeze")
+    plant = {k: x for k, x in (("description", v["plant"]), ("payload_mass", v["plant_payload"]),
+                               ("ei_scale", v["plant_ei_scale"]),
+                               ("armature_scale", v["plant_armature_scale"])) if x is not None}
     st = Settings(ff=ff, model=model, params=given,
-                  Ts=number(Ts, "--Ts", positive=True) if Ts is not None else 1e-3,
-                  kp=_gains(kp, N, "--kp", "position gains [N m/rad]"),
-                  kd=_gains(kd, N, "--kd", "velocity gains [N m s/rad]"),
-                  tau_max=number(tau_max, "--tau-max", lo=0.0),
-                  quantum=number(quantum, "--quantum", lo=0.0), **noise_settings(noise, seed),
-                  theta_star=vector(theta_star, N, "--theta-star", "joint angles [rad]"),
-                  theta0=vector(theta0, N, "--theta0", "joint angles [rad]"),
-                  plant=plant)
-    if theta_star is not None and model != "modal":
+                  Ts=number(v["Ts"], "--Ts", positive=True) if v["Ts"] is not None else 1e-3,
+                  kp=_gains(v["kp"], N, "--kp", "position gains [N m/rad]"),
+                  kd=_gains(v["kd"], N, "--kd", "velocity gains [N m s/rad]"),
+                  tau_max=number(v["tau_max"], "--tau-max", lo=0.0),
+                  quantum=number(v["quantum"], "--quantum", lo=0.0),
+                  **noise_settings(v["noise"], v["seed"]),
+                  theta_star=vector(v["theta_star"], N, "--theta-star", "joint angles [rad]"),
+                  theta0=vector(v["theta0"], N, "--theta0", "joint angles [rad]"),
+                  plant=plant or None)
+    if v["theta_star"] is not None and model != "modal":
         raise InputError("--theta-star: applies to --model modal (the configuration the "
                          "modes are frozen at)")
     if model not in METHODS[ff].models:
@@ -801,67 +829,46 @@ def _gains(values, n, option, what):
     return v
 
 
-def _simulate_planar(r: Robot, manoeuvre, ff, **kw) -> SimulationResult:
-    from modelgen.studies.simulate import run
-    st = check_simulation(r, manoeuvre, ff, **kw)
-    return SimulationResult(_value_errors(run, r, str(manoeuvre), st))
-
-
-def check_arm_simulation(r: RigidArm, *, manoeuvre, ff, model, Ts, kp, kd, tau_max, quantum,
-                         noise, seed, theta_star, theta0, plant, loop, trajectory, mass_scale,
-                         nsub, params: dict) -> dict:
-    """The checks of `modelgen simulate` for a URDF arm: control.compare's arguments."""
-    from modelgen.native.feedforward import PARAMS
+def arm_simulation(r: RigidArm, **inputs) -> dict:
+    """Every check of `modelgen simulate` for a URDF arm; returns the loops to run and
+    studies.control.compare's keyword arguments. `inputs`: keywords of simulate_inputs()."""
     from modelgen.studies import control
-    given = _ff_params(params)
+    v = _inputs(inputs)
+    loop = v["loop"]
     if not loop:
         raise InputError("--loop: a rigid URDF arm needs --loop ct|fed|rfed|all")
+    other = _other_kind(v, ARM)
+    if other:
+        taken = [opt for _, opt, scope, _ in simulate_inputs() if scope in (BOTH, ARM)]
+        raise InputError(f"{', '.join(other)}: apply to planar flexible robots, not to "
+                         f"the rigid URDF arm {r.name} (its loops take {', '.join(taken)})")
     if loop not in ("ct", "fed", "rfed", "all"):
         raise InputError(f"--loop {loop}: choose from ct, fed, rfed, all")
-    planar_only = [o for o, v in (("--manoeuvre", manoeuvre), ("--theta-star", theta_star),
-                                  ("--theta0", theta0), ("--quantum", quantum or None),
-                                  ("--noise", noise or None), ("--seed", seed),
-                                  ("--model", None if model == "full" else model),
-                                  ("--plant ...", plant))
-                   if v is not None]
-    trajectory = trajectory or "khosla-t1"
-    Ts = number(Ts, "--Ts", positive=True) if Ts is not None else 2e-3
+    trajectory = v["trajectory"] or "khosla-t1"
+    Ts = number(v["Ts"], "--Ts", positive=True) if v["Ts"] is not None else 2e-3
     if not (1e-6 <= Ts <= 0.1):
         raise InputError(f"--Ts {Ts:g}: the control loops need a period between 1e-6 and 0.1 s")
-    planar_only += [PARAMS[k].option for k, v in given.items() if v is not None]
-    if ff is not None:
-        planar_only.append("--ff")
-    if planar_only:
-        raise InputError(f"{', '.join(planar_only)}: apply to planar flexible robots, not to "
-                         f"the rigid URDF arm {r.name} (its loops take --loop, --trajectory, "
-                         "--mass-scale, --kp, --kd, --Ts, --nsub, --tau-max)")
     if trajectory not in control.TRAJECTORIES:
         raise InputError(f"--trajectory {trajectory}: choose from "
                          f"{', '.join(control.TRAJECTORIES)}")
     n = r.n
-    kp = _gains(kp, n, "--kp", "position gains")
-    kd = _gains(kd, n, "--kd", "velocity gains")
-    ms = mass_scale
+    kp = _gains(v["kp"], n, "--kp", "position gains")
+    kd = _gains(v["kd"], n, "--kd", "velocity gains")
+    ms = v["mass_scale"]
     if ms is not None:
-        ms = list(np.atleast_1d(np.asarray(ms, dtype=float)))
+        ms = [float(x) for x in np.atleast_1d(np.asarray(ms, dtype=float))]
         if len(ms) not in (1, n):
             raise InputError(f"--mass-scale: one factor or {n} (one per body), got {len(ms)}")
-        if not all(v > 0 for v in ms):
+        if not all(x > 0 for x in ms):
             raise InputError(f"--mass-scale: factors must be > 0, got {ms}")
+    nsub = v["nsub"]
     if nsub is not None and (isinstance(nsub, bool) or not isinstance(nsub, (int, np.integer))
                              or not 1 <= nsub <= 1000):
         raise InputError(f"--nsub: must be between 1 and 1000, got {nsub!r}")
     loops = ("ct", "rfed", "fed") if loop == "all" else (loop,)
     return {"loops": loops, "trajectory_name": trajectory, "mass_scale": ms or 1.0, "Ts": Ts,
             "kp": kp, "kd": kd, "nsub": nsub or 4,
-            "tau_max": number(tau_max, "--tau-max", lo=0.0)}
-
-
-def _simulate_arm(r: RigidArm, **kw) -> ControlResult:
-    from modelgen.studies import control
-    a = check_arm_simulation(r, **kw)
-    loops = a.pop("loops")
-    return ControlResult(control.compare(r, loops, **a))
+            "tau_max": number(v["tau_max"], "--tau-max", lo=0.0)}
 
 
 def modes(robot: RobotRef, config=None, joints: str | None = None) -> ModesResult:
@@ -947,16 +954,70 @@ def stability(robot: RobotRef, config=None, *, grid: int | None = None,
     return StabilityMapResult(stab.stability_map(r, lambda_, D, g2, g3, progress=progress))
 
 
-def identify(*args, **kwargs):
-    """Parameter identification from measured data (`modelgen identify`): provided by
-    modelgen.studies.identify when that module is present in this installation."""
-    try:
-        from modelgen.studies import identify as ident   # type: ignore[attr-defined]
-    except ImportError:
-        raise NotImplementedError("mg.identify: this modelgen has no identification "
-                                  "module (modelgen.studies.identify)") from None
-    fn = getattr(ident, "identify", None)
-    if fn is None:
-        raise NotImplementedError("mg.identify: modelgen.studies.identify has no "
-                                  "identify() function")
-    return fn(*args, **kwargs)
+def identify(robot: RobotRef, data, keys: Sequence[str], **options) -> "IdentificationResult":
+    """The description's keys fitted to measured natural frequencies
+    (modelgen.studies.identify, the library of `modelgen identify`).
+
+    data: a TOML file of [[measurement]] tables (config [rad], joints, frequencies
+    [rad/s], optional sigma), or a list of studies.identify.FrequencyRecord. keys: dotted
+    description keys with 1-based body numbers ("body.2.arm.EI", "payload.mass").
+    options: the fit's tol, max_iter, start. Returns an IdentificationResult
+    (`.fitted` the fitted Robot, `.to_pandas()` one row per key, `.fitted_toml()`).
+
+        >>> mg.identify("clamped-beam", [], ["body.1.arm.EI"])
+        Traceback (most recent call last):
+        ...
+        modelgen.studies.identify.IdentifyError: --data: no records
+    """
+    from modelgen.studies import identify as ident
+    r = _planar(robot, "identify")
+    if isinstance(data, (str, Path)):
+        records = ident.read_frequencies(data, r)
+    else:
+        records = list(data)
+    if isinstance(keys, str):
+        keys = [keys]
+    return IdentificationResult(ident.identify(r, records, list(keys), **options))
+
+
+@dataclass
+class IdentificationResult(_Result):
+    """What `identify` found; raw: the studies.identify.Result (estimate, se,
+    correlation, ci95, singular_values, inseparable, residuals, converged, ...)."""
+    raw: Any
+
+    @property
+    def fitted(self) -> Robot:
+        return self.raw.fitted
+
+    def as_json(self) -> dict:
+        return self.raw.summary()
+
+    def fitted_toml(self, header: str = "") -> str:
+        """The fitted description as TOML (refused for a fit that did not converge or
+        is not identifiable)."""
+        from modelgen.studies.identify import fitted_toml
+        return fitted_toml(self.raw, header)
+
+    def to_pandas(self) -> "pandas.DataFrame":
+        """One row per fitted key: key, unit, nominal, estimate, se, ci95_lo, ci95_hi."""
+        r = self.raw
+        ci = np.asarray(r.ci95, dtype=float).reshape(-1, 2)
+        return self._frame({"key": list(r.keys), "unit": [p.unit for p in r.params],
+                            "nominal": np.asarray(r.nominal, float),
+                            "estimate": np.asarray(r.estimate, float),
+                            "se": np.asarray(r.se, float), "ci95_lo": ci[:, 0],
+                            "ci95_hi": ci[:, 1]}, {})
+
+    def plot(self) -> "Figure":
+        """Measured against fitted frequencies, one marker per mode and record."""
+        plt = _pyplot()
+        fig, ax = plt.subplots(figsize=(5, 4))
+        for rec in self.raw.residuals:
+            ax.plot(rec["measured"], rec["model"], "o", label=str(rec.get("source", "")))
+        lo, hi = ax.get_xlim()
+        ax.plot([lo, hi], [lo, hi], "k--", lw=0.8)
+        ax.set_xlabel("measured [rad/s]"); ax.set_ylabel("fitted model [rad/s]")
+        ax.grid(True, alpha=0.3)
+        fig.tight_layout()
+        return fig

@@ -301,3 +301,15 @@ def test_modes_and_stability_match_the_cli():
     # the map at a grid point equals the single-configuration scan there
     one = mg.stability("thesis-3dof", config=[0, 1.5, 1.0])
     assert np.isclose(df["mu_max"].iloc[-1], one.mu_max, rtol=0, atol=1e-4)
+
+
+def test_simulate_inputs_are_the_commands_options():
+    """The API's keywords of simulate are the command's option dests, with the same
+    option, the same robots they apply to and the same defaults (so the CLI, a layer over
+    api.planar_simulation / api.arm_simulation, refuses and defaults exactly as the API)."""
+    from modelgen import cli
+    p = cli.parser()
+    sp = next(a for a in p._actions if a.dest == "cmd").choices["simulate"]
+    scopes = sp.get_default("option_scopes")
+    assert {k: (opt, scope, d) for k, opt, scope, d in api.simulate_inputs()} == scopes
+    assert [k for k, *_ in api.simulate_inputs()] == list(scopes)

@@ -9,10 +9,8 @@ import json
 import sys
 from pathlib import Path
 
-from modelgen.commands.common import (EXIT_FAIL, check_out, ff_args, ff_given, is_arm,
-                                      robot, robot_args)
-from modelgen.description.inputs import (InputError, angle, finite, int_in, nonneg,
-                                         positive, vector)
+from modelgen.commands.common import EXIT_FAIL, check_out, ff_args, is_arm, robot, robot_args
+from modelgen.description.inputs import angle, finite, int_in, nonneg, positive
 
 HELP = "run a manoeuvre through the C runtimes"
 DESCRIPTION = ("Planar robots: a tip manoeuvre through a feedforward method, alone and inside "
@@ -88,82 +86,26 @@ def add_arguments(p) -> None:
     p.set_defaults(option_scopes=scopes)
 
 
-def _other_kind(args, kind: str) -> list[str]:
-    """The options given (not at their default) that do not apply to `kind`."""
-    return [opt for dest, (opt, scope, default) in args.option_scopes.items()
-            if scope not in (BOTH, kind) and getattr(args, dest) != default]
-
-
-def _taken(args, kind: str) -> list[str]:
-    return [opt for opt, scope, _ in args.option_scopes.values() if scope in (BOTH, kind)]
+def _inputs(args) -> dict:
+    """The command's options as the keywords of modelgen.api.simulate_inputs() (the
+    option dests are those keywords)."""
+    return {dest: getattr(args, dest) for dest in args.option_scopes}
 
 
 def run(args) -> int:
+    """A layer over the Python API: modelgen.api checks every input (the same messages
+    as exceptions) and the studies run it."""
+    from modelgen import api
     r = robot(args)
     if is_arm(r):
-        return _simulate_arm(args, r)
-    other = _other_kind(args, PLANAR)
-    if other:
-        raise InputError(f"{', '.join(other)}: appl{'ies' if len(other) == 1 else 'y'} to "
-                         f"rigid URDF arms (the planar robot {r.name} runs a feedforward "
-                         "inside the PD loop)")
-    return _simulate_planar(args, r)
+        return _simulate_arm(args, r, api.arm_simulation(r, **_inputs(args)))
+    return _simulate_planar(args, r, api.planar_simulation(r, **_inputs(args)))
 
 
-def _noise_args(args) -> dict:
-    """--noise and --seed, checked: --noise at most 1 rad, --seed only with --noise > 0
-    (without noise a seed would change nothing, so it is refused rather than ignored)."""
-    if args.noise > 1.0:
-        raise InputError(f"--noise {args.noise:g}: the encoder noise is a standard deviation "
-                         "of at most 1 rad")
-    if args.seed is not None and not args.noise > 0:
-        raise InputError(f"--seed {args.seed}: applies with --noise > 0 (the noise it seeds)")
-    return {"noise": args.noise, "seed": 0 if args.seed is None else args.seed}
-
-
-def _plant_args(args) -> dict | None:
-    """--plant FILE and --plant-payload/-ei-scale/-armature-scale as the keyword arguments
-    of studies.mismatch.perturb (checked there, before anything is built)."""
-    p = {k: v for k, v in (("description", args.plant), ("payload_mass", args.plant_payload),
-                           ("ei_scale", args.plant_ei_scale),
-                           ("armature_scale", args.plant_armature_scale)) if v is not None}
-    return p or None
-
-
-def _simulate_planar(args, r) -> int:
-    from modelgen.native.feedforward import METHODS, PARAMS
+def _simulate_planar(args, r, st) -> int:
     from modelgen.studies.output import staged
-    from modelgen.studies.simulate import Settings, as_json, table, write
+    from modelgen.studies.simulate import as_json, table, write
     from modelgen.studies.simulate import run as run_simulation
-    if not args.manoeuvre:
-        from modelgen.studies.manoeuvres import MANOEUVRES
-        raise InputError(f"--manoeuvre: required ({', '.join(MANOEUVRES)} or a CSV file of "
-                         "tip samples)")
-    ff = args.ff or "modified-tip"
-    N = r.n_joints
-    if r.n_elastic == 0:
-        given = [PARAMS[k].option for k, v in ff_given(args).items()
-                 if v is not None and k in ("mu", "d", "zeta")]
-        if args.model != "full":
-            given.append("--model modal")
-        if given:
-            raise InputError(f"{', '.join(given)}: {r.name} has no elastic coordinates, so "
-                             "there is no elastic motion to keep (mu), damp or freeze")
-    st = Settings(ff=ff, model=args.model, params=ff_given(args),
-                  Ts=args.Ts if args.Ts is not None else 1e-3,
-                  kp=vector(args.kp, N, "--kp", "position gains [N m/rad]"),
-                  kd=vector(args.kd, N, "--kd", "velocity gains [N m s/rad]"),
-                  tau_max=args.tau_max, quantum=args.quantum, **_noise_args(args),
-                  theta_star=vector(args.theta_star, N, "--theta-star", "joint angles [rad]"),
-                  theta0=vector(args.theta0, N, "--theta0", "joint angles [rad]"),
-                  plant=_plant_args(args))
-    if args.theta_star is not None and args.model != "modal":
-        raise InputError("--theta-star: applies to --model modal (the configuration the "
-                         "modes are frozen at)")
-    if args.model not in METHODS[ff].models:
-        raise InputError(f"--model {args.model}: the {ff} feedforward has only "
-                         f"{' and '.join(METHODS[ff].models)}")
-    st.resolved()                        # parameters checked before anything is built
     out = None
     if args.out is not None:
         out = check_out(args.out)
@@ -181,40 +123,15 @@ def _simulate_planar(args, r) -> int:
     return 0
 
 
-def _simulate_arm(args, r) -> int:
+def _simulate_arm(args, r, a: dict) -> int:
     from modelgen.studies import control
     from modelgen.studies.output import staged
-    if not args.loop:
-        raise InputError("--loop: a rigid URDF arm needs --loop ct|fed|rfed|all")
-    other = _other_kind(args, ARM)
-    if other:
-        raise InputError(f"{', '.join(other)}: apply to planar flexible robots, not to "
-                         f"the rigid URDF arm {r.name} (its loops take "
-                         f"{', '.join(_taken(args, ARM))})")
-    args.trajectory = args.trajectory or "khosla-t1"
-    Ts = args.Ts if args.Ts is not None else 2e-3
-    if not (1e-6 <= Ts <= 0.1):
-        raise InputError(f"--Ts {Ts:g}: the control loops need a period between 1e-6 and 0.1 s")
-    if args.trajectory not in control.TRAJECTORIES:
-        raise InputError(f"--trajectory {args.trajectory}: choose from "
-                         f"{', '.join(control.TRAJECTORIES)}")
-    n = r.n
-    kp = vector(args.kp, n, "--kp", "position gains")
-    kd = vector(args.kd, n, "--kd", "velocity gains")
-    ms = args.mass_scale
-    if ms is not None and len(ms) not in (1, n):
-        raise InputError(f"--mass-scale: one factor or {n} (one per body), got {len(ms)}")
-    if ms is not None and not all(v > 0 for v in ms):
-        raise InputError(f"--mass-scale: factors must be > 0, got {ms}")
     out = None
     if args.out is not None:
         out = check_out(args.out)
-    loops = ("ct", "rfed", "fed") if args.loop == "all" else (args.loop,)
+    loops = a.pop("loops")
     try:
-        res = control.compare(r, loops, trajectory_name=args.trajectory,
-                              mass_scale=ms or 1.0,
-                              Ts=Ts, kp=kp,
-                              kd=kd, nsub=args.nsub or 4, tau_max=args.tau_max)
+        res = control.compare(r, loops, **a)
     except control.ControlError as e:
         print(f"modelgen: {e}", file=sys.stderr)
         return EXIT_FAIL
