@@ -52,14 +52,17 @@ class InputError(inputs.InputError, ValueError):
 
 def load(robot: str | Path, *, modes: int | None = None, rigid: bool = False,
          name: str | None = None, end: str | None = None,
-         lock: Sequence[str] | None = None) -> Description:
+         lock: Sequence[str] | None = None, balance_inertia: bool = False) -> Description:
     """A robot description, read as the CLI reads its ROBOT argument.
 
     robot: a bundled name (`modelgen list`: "thesis-3dof", "single-link", "clamped-beam",
     "dd-arm", "ur5", "panda"), a TOML description or a URDF file. Planar TOML robots take
     `modes` (assumed modes per flexible arm, 1 ... spec.MAX_MODES), `rigid` (the
     equivalent rigid robot, q_e = 0) and `name`; URDF arms take `end` (the end link),
-    `lock` (joints locked at 0) and `name`. Returns a planar `Robot` or a `RigidArm`.
+    `lock` (joints locked at 0), `balance_inertia` (principal moments that break the
+    triangle inequality replaced by the nearest valid ones) and `name`. Returns a planar
+    `Robot` or a `RigidArm`. (The CLI's ROBOT argument and its options are read by this
+    function.)
 
         >>> mg.load("thesis-3dof", modes=1).n_elastic
         2
@@ -91,11 +94,15 @@ def load(robot: str | Path, *, modes: int | None = None, rigid: bool = False,
                 raise SpecError(robot, flag, "does not apply to a rigid "
                                 f"{fmt.name.upper()} arm (it has no elastic coordinates)")
         kw = {"end": end, "lock": tuple(lock or ())}
+        if balance_inertia:
+            kw["balance_inertia"] = True
         if name is not None:
             kw["name"] = name
         return fmt.load(robot, **{k: v for k, v in kw.items() if k in fmt.options})
     if end or lock:
         raise SpecError(robot, "--end/--lock", "apply to URDF arms only")
+    if balance_inertia:
+        raise SpecError(robot, "--balance-inertia", "applies to URDF arms only")
     r = fmt.load(robot)
     if name is not None:
         r = replace(r, name=name)

@@ -47,55 +47,20 @@ def is_arm(r) -> bool:
 
 
 def robot(args, urdf_ok: bool = True):
-    """The description named by args.robot, read by the format that claims it
-    (modelgen.description.formats): a planar flexible Robot or a spatial RigidArm."""
-    from dataclasses import replace
-
+    """The description named by args.robot and its options, read by modelgen.api.load
+    (the format that claims it, modelgen.description.formats): a planar flexible Robot
+    or a spatial RigidArm. urdf_ok=False: the command is for planar robots only."""
+    from modelgen import api
     from modelgen.description import formats
-    from modelgen.description.names import c_prefix
-    name = getattr(args, "name", None)
-    if name is not None:
-        try:
-            c_prefix(name)
-        except ValueError as e:
-            raise InputError(f"--name: {e}") from None
-    if not str(args.robot).strip():
-        raise InputError("ROBOT: an empty name; give a bundled robot (modelgen list), a TOML "
-                         "description or a URDF file")
-    fmt = formats.find(args.robot)
-    if fmt.model == "spatial":
-        if not urdf_ok:
+    if not urdf_ok and str(args.robot).strip():
+        fmt = formats.find(args.robot)
+        if fmt.model == "spatial":
             raise spec.SpecError(args.robot, args.cmd, "applies to planar flexible robots "
                                  f"(TOML descriptions), not to rigid {fmt.name.upper()} arms")
-        for flag, val in (("--modes", getattr(args, "modes", None)),
-                          ("--rigid", getattr(args, "rigid", False) or None)):
-            if val is not None:
-                raise spec.SpecError(args.robot, flag, "does not apply to a rigid "
-                                     f"{fmt.name.upper()} arm (it has no elastic coordinates)")
-        kw = {"end": getattr(args, "end", None),
-              "lock": tuple(getattr(args, "lock", None) or ())}
-        if getattr(args, "balance_inertia", False):
-            kw["balance_inertia"] = True
-        if name is not None:
-            kw["name"] = name
-        return fmt.load(args.robot, **{k: v for k, v in kw.items() if k in fmt.options})
-    if getattr(args, "end", None) or getattr(args, "lock", None):
-        raise spec.SpecError(args.robot, "--end/--lock", "apply to URDF arms only")
-    if getattr(args, "balance_inertia", False):
-        raise spec.SpecError(args.robot, "--balance-inertia", "applies to URDF arms only")
-    r = fmt.load(args.robot)
-    if name is not None:
-        r = replace(r, name=name)
-    if getattr(args, "modes", None) is not None:
-        if getattr(args, "rigid", False) or r.rigid:
-            raise InputError(f"--modes: {'--rigid asks for' if args.rigid else r.name + ' is'} "
-                             "the equivalent rigid robot, which has no elastic coordinates")
-        if all(b.arm is None for b in r.bodies):
-            raise InputError(f"--modes: {r.name} has no flexible arm to give modes to")
-        r = r.with_modes(args.modes)
-    if getattr(args, "rigid", False):
-        r = r.as_rigid()
-    return r
+    return api.load(args.robot, modes=getattr(args, "modes", None),
+                    rigid=getattr(args, "rigid", False), name=getattr(args, "name", None),
+                    end=getattr(args, "end", None), lock=getattr(args, "lock", None),
+                    balance_inertia=getattr(args, "balance_inertia", False))
 
 
 # ------------------------------------------------------------------ feedforward parameters
