@@ -98,7 +98,7 @@ def simulate_link(link, gravity=(0.0, 0.0), theta0: float = 0.0, t_end: float = 
     def post(mbs, t):     # after each step: the state at t
         count[0] += 1
         if count[0] % every == 0:
-            record(t)
+            record(mbs.systemData.GetTime())
         return True
 
     record(0.0)
