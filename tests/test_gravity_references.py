@@ -149,7 +149,7 @@ def test_fe_spin_up_bounded_and_mesh_converged():
 def test_exudyn_spin_up_matches_fe():
     """Exudyn's geometrically exact beam against the FE on the spin-up: the peak tip
     deflection and its time, and the deflection every second."""
-    pytest.importorskip("exudyn")
+    pytest.importorskip("exudyn", reason="the comparison needs Exudyn (pip install exudyn)")
     from references.exudyn_ref import simulate_link
     law = spin_law()
     fe = spin_beam(6)
@@ -168,7 +168,7 @@ def test_exudyn_spin_up_matches_fe():
 def test_exudyn_gravity_swing_matches_fe():
     """The bundled single-link released horizontal in gravity: joint angle and tip
     deflection of Exudyn (32 elements) and the FE over 0.4 s of the swing."""
-    pytest.importorskip("exudyn")
+    pytest.importorskip("exudyn", reason="the comparison needs Exudyn (pip install exudyn)")
     from references.exudyn_ref import simulate_link
     fe = FEChain.from_toml(ROBOTS / "single-link.toml", n_el=4, gravity=(0.0, -9.81))
     ex = simulate_link(fe.links[0], gravity=(0.0, -9.81), t_end=0.4, dt=5e-4, n_el=32)
