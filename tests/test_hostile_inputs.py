@@ -160,3 +160,39 @@ def test_check_dir_verifies_the_manifest_and_builds_the_folder(tmp_path, capsys)
     assert "mg_linalg.c:" in out and "error" in out
     assert out.strip().splitlines()[-1].endswith(" passed, 1 failed")
     assert sorted(p.name for p in g.iterdir()) == before
+
+
+TINY = """name = "tiny"
+[[body]]
+hub = { length = 0.037, mass = 0.5, inertia = 0.13144, com = 0.0 }
+arm = { length = 1e-4, mass = 1e-6, EI = 1e12, modes = 14 }
+tip = { length = 0.150, mass = 1.637, inertia = 0.018, com = 0.075 }
+[end_effector]
+body = 1
+x = 0.1
+output = "angle"
+[damping]
+d = 10.0
+joint = 0.01
+"""
+
+
+def test_generate_float_refuses_a_model_beyond_the_float_range(tmp_path, capsys):
+    """Every key inside its plausible range (arm 0.1 mm, EI 1e12, 1 mg, d = 10 s), but
+    D = d K reaches 1.2e39 > FLT_MAX = 3.4e38: float C would hold inf (and -Werror=overflow
+    refuses it). Before: exit 0 and a folder that does not compile. The bound is checked
+    here against numpy's float32 limit and float32 arithmetic, not modelgen's constant."""
+    from modelgen.planar.chain import derive
+    f = tmp_path / "tiny.toml"
+    f.write_text(TINY)
+    out = tmp_path / "out"
+    assert main(["generate", str(f), "--real", "float", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"{f}: --real float:" in err and "exceed the float range" in err
+    assert "body[0].arm (EI = 1e+12 N m^2, length = 0.0001 m, mass = 1e-06 kg, modes = 14)" in err
+    assert not out.exists()
+    dv = derive(spec.load(f))
+    D = np.asarray(dv.D, float)
+    with np.errstate(over="ignore"):
+        assert not np.all(np.isfinite(D.astype(np.float32)))     # it does not fit
+    assert np.abs(D).max() > float(np.finfo(np.float32).max)

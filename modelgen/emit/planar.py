@@ -10,7 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from modelgen import __version__
-from modelgen.description.spec import Robot
+from modelgen.description.spec import Robot, SpecError
 from modelgen.emit.common import environment, casadi_sources
 from modelgen.emit.folder import write
 from modelgen.emit.precision import selftest_float
@@ -73,13 +73,67 @@ def _wrapper(g: SplitFunction) -> dict:
                 n_r=max(len(c["outs"]) for c in calls))
 
 
+FLOAT_MAX = 3.4028234663852886e38     # the largest finite float (FLT_MAX)
+
+
+def check_float_range(robot: Robot, dv) -> None:
+    """A float folder's constants must be floats: refuse (SpecError naming the keys of
+    each arm concerned) a model whose stiffness K or damping D has an entry beyond
+    FLOAT_MAX, which float C turns into inf (and -Werror=overflow refuses to compile).
+    K of the mass-normalised elastic coordinates grows like EI beta^4 / (mass L^3), so a
+    short, stiff, light arm with many modes leaves the float range inside the
+    description's plausible ranges (arm length 1e-4 m, EI 1e12, mass 1e-6 kg, 30 modes:
+    K up to 2e40)."""
+    import numpy as np
+    K, D = np.abs(np.asarray(dv.K, float)), np.abs(np.asarray(dv.D, float))
+    over = (K > FLOAT_MAX) | (D > FLOAT_MAX)
+    if not over.any():
+        return
+    N = robot.n_joints
+    bad, k = [], N
+    for i, nm in enumerate(robot.arm_modes):
+        rows = slice(k, k + nm)
+        if nm and (over[rows].any() or over[:, rows].any()):
+            a = robot.bodies[i].arm
+            bad.append(f"body[{i}].arm (EI = {a.EI:g} N m^2, length = {a.length:g} m, mass = "
+                       f"{a.mass:g} kg, modes = {a.modes})")
+        k += nm
+    worst = float(max(K.max(), D.max()))
+    raise SpecError(robot.source, "--real float", f"{int(over.sum())} of {K.size} entries of "
+                    f"K or D exceed the float range (largest {worst:.3g} > {FLOAT_MAX:.3g}): "
+                    f"{'; '.join(bad) or 'the elastic coordinates'} do not fit in float; "
+                    "use --real double, fewer modes, or a longer, softer or heavier arm")
+
+
+def check_float_literals(robot: Robot, files: dict) -> None:
+    """Any other constant of the float C beyond FLOAT_MAX (products of the description's
+    numbers that K and D do not show): refused like check_float_range, naming every
+    flexible arm's keys."""
+    import re
+    lit = re.compile(rb"(?<![\w.])(\d+\.?\d*(?:[eE][+-]?\d+)?)f\b")
+    big = [float(x) for src in files.values() for x in lit.findall(src)
+           if float(x) > FLOAT_MAX]
+    if big:
+        arms = [f"body[{i}].arm (EI = {b.arm.EI:g} N m^2, length = {b.arm.length:g} m, "
+                f"mass = {b.arm.mass:g} kg, modes = {b.arm.modes})"
+                for i, b in enumerate(robot.bodies) if b.arm is not None]
+        raise SpecError(robot.source, "--real float", f"{len(big)} constants of the float C "
+                        f"exceed the float range (largest {max(big):.3g} > {FLOAT_MAX:.3g}): "
+                        f"the model of {'; '.join(arms) or robot.name} does not fit in float; "
+                        "use --real double")
+
+
 def render(robot: Robot, real: str = "double") -> dict[str, bytes]:
     """All files of the output folder, name -> bytes (deterministic); real "float" for a
     single-precision folder (modelgen.emit.precision)."""
     dv = derive(robot)
+    if real == "float":
+        check_float_range(robot, dv)
     fns = functions(robot)
     m = robot.cname
     files = casadi_sources(m, _emitted(fns), real)
+    if real == "float":
+        check_float_literals(robot, files)
     sizes = {g.slot: _sizes(g) for g in fns}
     split = {g.slot: g for g in fns if isinstance(g, SplitFunction)}
     ctx = dict(robot=robot, m=m, M=m.upper(), fns=fns, slots=FUNCTIONS,
