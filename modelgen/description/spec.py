@@ -53,6 +53,13 @@ PLAUSIBLE = {
     "zeta": (0.0, 10.0, ""),             # ten times critical
     "joint": (0.0, 1e6, "N m s/rad"),
     "g": (1e-6, 1e3, "m/s^2"),           # [gravity] magnitude (the Sun's surface: 274)
+    # joint friction (body.friction) and the actuator ([actuator]); see Friction, Actuator
+    "viscous": (0.0, 1e6, "N m s/rad"),
+    "coulomb": (0.0, 1e6, "N m"),
+    "stribeck": (0.0, 1e6, "N m"),
+    "stribeck_velocity": (1e-6, 1e3, "rad/s"),
+    "velocity": (1e-9, 1e3, "rad/s"),
+    "bandwidth": (1e-3, 1e7, "rad/s"),
 }
 
 
@@ -85,11 +92,38 @@ class Arm:
 
 
 @dataclass(frozen=True)
+class Friction:
+    """Joint friction torque opposing the joint rate w (docs/identification.md):
+
+    tau_f(w) = viscous w + (coulomb + (stribeck - coulomb) exp(-(w / stribeck_velocity)^2))
+               tanh(w / velocity)
+
+    tanh(w / velocity) is the smooth stand-in for sign(w): within 1 % of it for
+    |w| > 2.65 velocity. stribeck (the breakaway torque at rest) defaults to coulomb,
+    which switches the Stribeck term off."""
+    viscous: float = 0.0
+    coulomb: float = 0.0
+    stribeck: float | None = None
+    stribeck_velocity: float = 0.1
+    velocity: float = 0.01
+
+
+@dataclass(frozen=True)
+class Actuator:
+    """The joint drives: a first-order current-loop lag tau' = bandwidth (tau_c - tau)
+    (bandwidth in rad/s; absent: none) and a computation delay of `delay` controller
+    samples (0 or 1) between measuring and applying the torque."""
+    bandwidth: float = 0.0
+    delay: int = 0
+
+
+@dataclass(frozen=True)
 class Body:
     hub: Rigid
     arm: Arm | None
     tip: Rigid | None
     armature: float = 0.0
+    friction: Friction | None = None
 
     @property
     def length(self) -> float:
@@ -132,6 +166,7 @@ class Robot:
     source: str = "<memory>"
     gravity: Gravity | None = None       # None: no gravity (a horizontal arm)
     stiffening: str = "none"             # "foreshortening": docs/theory.md section 1.8
+    actuator: Actuator | None = None
 
     @property
     def cname(self) -> str:
@@ -251,6 +286,18 @@ class _Reader:
                       f"{mass * com * com!r}: not physically possible")
         return Rigid(length, mass, inertia, com)
 
+    def friction(self, data, path) -> Friction:
+        self.table(data, path, {"viscous", "coulomb", "stribeck", "stribeck_velocity",
+                                "velocity"})
+        f = Friction(viscous=self.number(data, "viscous", path, required=False, default=0.0),
+                     coulomb=self.number(data, "coulomb", path, required=False, default=0.0),
+                     stribeck=self.number(data, "stribeck", path, required=False),
+                     stribeck_velocity=self.number(data, "stribeck_velocity", path,
+                                                   required=False, default=0.1),
+                     velocity=self.number(data, "velocity", path, required=False,
+                                          default=0.01))
+        return f
+
     def arm(self, data, path) -> Arm:
         self.table(data, path, {"length", "mass", "EI", "modes", "basis"})
         return Arm(length=self.number(data, "length", path, positive=True),
@@ -264,7 +311,7 @@ class _Reader:
 def parse(data: dict, source: str = "<memory>") -> Robot:
     r = _Reader(source)
     r.table(data, "", {"name", "description", "rigid", "body", "payload", "end_effector",
-                       "damping", "analysis", "gravity", "model"})
+                       "damping", "analysis", "gravity", "model", "actuator"})
     name = data.get("name")
     try:
         c_prefix(name)
@@ -283,14 +330,15 @@ def parse(data: dict, source: str = "<memory>") -> Robot:
     bodies = []
     for i, b in enumerate(raw_bodies):
         path = f"body[{i + 1}]"
-        r.table(b, path, {"hub", "arm", "tip", "armature"})
+        r.table(b, path, {"hub", "arm", "tip", "armature", "friction"})
         if "hub" not in b:
             r.fail(f"{path}.hub", "missing required field")
         hub = r.rigid(b["hub"], f"{path}.hub")
         arm = r.arm(b["arm"], f"{path}.arm") if "arm" in b else None
         tip = r.rigid(b["tip"], f"{path}.tip") if "tip" in b else None
         armature = r.number(b, "armature", path, required=False, default=0.0, nonneg=True)
-        bodies.append(Body(hub, arm, tip, armature))
+        friction = r.friction(b["friction"], f"{path}.friction") if "friction" in b else None
+        bodies.append(Body(hub, arm, tip, armature, friction))
 
     payload = r.rigid(data["payload"], "payload", length_required=False) \
         if "payload" in data else None
@@ -337,6 +385,13 @@ def parse(data: dict, source: str = "<memory>") -> Robot:
     ana = r.table(data.get("analysis", {}), "analysis", {"joints"})
     joints = r.choice(ana, "joints", "analysis", ("free", "locked"), "free")
 
+    actuator = None
+    if "actuator" in data:
+        act = r.table(data["actuator"], "actuator", {"bandwidth", "delay"})
+        actuator = Actuator(
+            bandwidth=r.number(act, "bandwidth", "actuator", required=False, default=0.0),
+            delay=r.integer(act, "delay", "actuator", default=0, minimum=0, maximum=1))
+
     gravity = _gravity(r, data["gravity"]) if "gravity" in data else None
     mdl = r.table(data.get("model", {}), "model", {"stiffening"})
     stiffening = r.choice(mdl, "stiffening", "model", STIFFENING, "none")
@@ -350,7 +405,7 @@ def parse(data: dict, source: str = "<memory>") -> Robot:
     return Robot(name=name, bodies=tuple(bodies), payload=payload, ee_body=ee_body - 1,
                  ee_x=ee_x, output=output, damping=damping, joints=joints,
                  description=desc, rigid=rigid, source=source, gravity=gravity,
-                 stiffening=stiffening)
+                 stiffening=stiffening, actuator=actuator)
 
 
 def _gravity(r: _Reader, raw) -> Gravity:

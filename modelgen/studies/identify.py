@@ -49,7 +49,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from modelgen.description.spec import PLAUSIBLE, Robot, SpecError, parse, tomllib
+from modelgen.description.spec import (PLAUSIBLE, Friction, Robot, SpecError,
+                                       parse, tomllib)
 from modelgen.planar.bodies import stiffness
 from modelgen.planar.chain import derive
 
@@ -79,8 +80,10 @@ _KINEMATIC = {"length": "moves the kinematics (the model is affine only in masse
               "modes": "is an integer model size, not a parameter",
               "basis": "is a choice of shape functions, not a parameter",
               "x": "is the output point, not a parameter of the dynamics"}
+_FRICTION_FIELDS = ("viscous", "coulomb", "stribeck")
 _FIT_HELP = ("body.N.armature, body.N.hub|tip.mass|inertia|com, body.N.arm.mass|EI, "
-             "payload.mass|inertia|com, damping.d, damping.joint (N = 1-based body number)")
+             "body.N.friction.viscous|coulomb|stribeck, payload.mass|inertia|com, "
+             "damping.d, damping.joint, actuator.bandwidth (N = 1-based body number)")
 
 
 @dataclass(frozen=True)
@@ -143,8 +146,26 @@ def parse_key(robot: Robot, key: str) -> Param:
                 raise bad(f"unknown key {fld!r} of body.{n}.{part} (fittable: "
                           f"{', '.join(_PART_FIELDS[part])})")
             value = getattr(obj, fld)
+        elif len(rest) == 2 and rest[0] == "friction":
+            part, fld = rest
+            if fld not in _FRICTION_FIELDS:
+                raise bad(f"unknown or unfittable key {fld!r} of body.{n}.friction "
+                          f"(fittable: {', '.join(_FRICTION_FIELDS)}; velocity and "
+                          "stribeck_velocity shape the curve and are given, not fitted)")
+            fr = b.friction or Friction()
+            value = getattr(fr, fld)
+            if fld == "stribeck" and value is None:
+                value = fr.coulomb
         else:
             raise bad(f"unknown key (allowed: {_FIT_HELP})")
+    elif parts[0] == "actuator" and len(parts) == 2:
+        part, fld = parts
+        if fld != "bandwidth":
+            raise bad(f"unknown key {fld!r} of actuator (fittable: bandwidth; the delay is "
+                      "an integer number of samples)")
+        if robot.actuator is None or not robot.actuator.bandwidth:
+            raise bad("the description has no [actuator] bandwidth to start the fit from")
+        value = robot.actuator.bandwidth
     elif parts[0] == "payload" and len(parts) == 2:
         part, fld = parts
         if robot.payload is None:
@@ -165,7 +186,7 @@ def parse_key(robot: Robot, key: str) -> Param:
         raise bad(f"unknown key (allowed: {_FIT_HELP})")
     if robot.rigid and part == "arm" and fld == "EI":
         raise bad("the robot is rigid (rigid = true): EI does not enter its model")
-    rng_key = "armature" if fld == "armature" else fld
+    rng_key = fld
     lo, hi, unit = PLAUSIBLE[rng_key]
     if fld == "mass":
         lo = max(lo, 1e-6)
@@ -191,20 +212,27 @@ def parse_keys(robot: Robot, keys) -> list[Param]:
 def with_values(robot: Robot, params: list[Param], values) -> Robot:
     """robot with each param set to its value (not validated: a fit may probe anything)."""
     bodies = list(robot.bodies)
-    payload, damping = robot.payload, robot.damping
+    payload, damping, actuator = robot.payload, robot.damping, robot.actuator
     for prm, v in zip(params, values):
         v = float(v)
         if prm.part == "payload":
             payload = replace(payload, **{prm.field: v})
         elif prm.part == "damping":
             damping = replace(damping, **{prm.field: v})
+        elif prm.part == "actuator":
+            actuator = replace(actuator, bandwidth=v)
+        elif prm.part == "friction":
+            b = bodies[prm.body]
+            bodies[prm.body] = replace(b, friction=replace(b.friction or Friction(),
+                                                           **{prm.field: v}))
         elif prm.part is None:
             bodies[prm.body] = replace(bodies[prm.body], armature=v)
         else:
             b = bodies[prm.body]
             bodies[prm.body] = replace(b, **{prm.part: replace(getattr(b, prm.part),
                                                                 **{prm.field: v})})
-    return replace(robot, bodies=tuple(bodies), payload=payload, damping=damping)
+    return replace(robot, bodies=tuple(bodies), payload=payload, damping=damping,
+                   actuator=actuator)
 
 
 # ------------------------------------------------------------------ data
@@ -394,6 +422,335 @@ def frequencies_and_sensitivities(model: AffineModel, rec: FrequencyRecord, p
     return w, dlam / (2 * w[:, None])
 
 
+# ------------------------------------------------------------------ time series
+
+@dataclass(frozen=True)
+class SeriesRecord:
+    """A measured time series: t (K,), tau (K, N) commanded joint torques [N m], theta
+    (K, N) measured joint angles [rad], optional tip (K, n_out): the description's end
+    effector output (its `output` type)."""
+    t: np.ndarray
+    tau: np.ndarray
+    theta: np.ndarray
+    tip: np.ndarray | None = None
+    source: str = "<memory>"
+
+
+def series_columns(robot: Robot) -> tuple[list[str], list[str]]:
+    """(required, optional) CSV column names for the robot."""
+    N = robot.n_joints
+    req = ["t"] + [f"tau{i + 1}" for i in range(N)] + [f"theta{i + 1}" for i in range(N)]
+    return req, [f"tip{i + 1}" for i in range(robot.n_out)]
+
+
+def read_series(path, robot: Robot) -> SeriesRecord:
+    """A CSV time series `t,tau1..tauN,theta1..thetaN[,tip1..tipM]` (s, N m, rad; tip in
+    the output's units), validated: every column present, numbers finite, t increasing."""
+    src = str(path)
+    try:
+        lines = Path(path).read_text().splitlines()
+    except (OSError, UnicodeDecodeError) as e:
+        raise IdentifyError(f"{src}: cannot read: {getattr(e, 'strerror', None) or e}"
+                            ) from None
+    if not lines:
+        raise IdentifyError(f"{src}: empty file (expected a header line)")
+    header = [h.strip() for h in lines[0].split(",")]
+    req, opt = series_columns(robot)
+    missing = [c for c in req if c not in header]
+    if missing:
+        raise IdentifyError(f"{src}: missing column(s) {', '.join(missing)} (header must be "
+                            f"{','.join(req)}[,{','.join(opt)}])")
+    extra = [c for c in header if c not in req + opt]
+    if extra:
+        raise IdentifyError(f"{src}: unknown column {extra[0]!r} (allowed: "
+                            f"{','.join(req + opt)})")
+    if len(set(header)) != len(header):
+        raise IdentifyError(f"{src}: a column is given twice")
+    tips = [c for c in opt if c in header]
+    if tips and len(tips) != len(opt):
+        raise IdentifyError(f"{src}: tip columns must be all of {','.join(opt)}")
+    rows = []
+    for i, line in enumerate(lines[1:], start=2):
+        if not line.strip():
+            continue
+        cells = line.split(",")
+        if len(cells) != len(header):
+            raise IdentifyError(f"{src}: line {i}: {len(cells)} values, header has "
+                                f"{len(header)}")
+        try:
+            vals = [float(c) for c in cells]
+        except ValueError:
+            raise IdentifyError(f"{src}: line {i}: not a number in {line.strip()!r}"
+                                ) from None
+        for c, v in zip(header, vals):
+            if not math.isfinite(v):
+                raise IdentifyError(f"{src}: line {i}, column {c}: {v!r} is not finite")
+        rows.append(vals)
+    if len(rows) < 3:
+        raise IdentifyError(f"{src}: at least 3 samples are needed, got {len(rows)}")
+    a = np.array(rows)
+    col = {c: a[:, j] for j, c in enumerate(header)}
+    t = col["t"]
+    dt = np.diff(t)
+    if np.any(dt <= 0):
+        k = int(np.argmax(dt <= 0))
+        raise IdentifyError(f"{src}: t is not increasing at line {k + 3} "
+                            f"({t[k]!r} then {t[k + 1]!r})")
+    if np.max(np.abs(dt - dt.mean())) > 1e-6 * dt.mean():
+        raise IdentifyError(f"{src}: t must be uniformly sampled (steps from {dt.min()!r} "
+                            f"to {dt.max()!r} s)")
+    N = robot.n_joints
+    tau = np.stack([col[f"tau{i + 1}"] for i in range(N)], axis=1)
+    theta = np.stack([col[f"theta{i + 1}"] for i in range(N)], axis=1)
+    tip = np.stack([col[c] for c in opt], axis=1) if tips else None
+    return SeriesRecord(t, tau, theta, tip, src)
+
+
+def read_data(paths, robot: Robot) -> list:
+    """Records from files: .toml frequency tables, .csv time series."""
+    out = []
+    for pth in paths:
+        suffix = Path(pth).suffix.lower()
+        if suffix == ".toml":
+            out += read_frequencies(pth, robot)
+        elif suffix == ".csv":
+            out.append(read_series(pth, robot))
+        else:
+            raise IdentifyError(f"--data {pth}: expected a .toml file of [[measurement]] "
+                                "tables or a .csv time series")
+    if not out:
+        raise IdentifyError("--data: at least one file is needed")
+    return out
+
+
+def noise_level(y: np.ndarray) -> float:
+    """The white-noise standard deviation of a smooth signal sampled fast: the second
+    difference of white noise has variance 6 sigma^2, that of the signal itself is
+    O(h^2 y'') and negligible at a few hundred Hz and above."""
+    d2 = np.diff(y, 2)
+    return float(np.sqrt(np.mean(d2 * d2) / 6.0))
+
+
+def friction_torque(fr: Friction, w, viscous=None, coulomb=None, stribeck=None):
+    """tau_f(w) of `Friction` (CasADi), with any of its three fitted values replaced."""
+    b = fr.viscous if viscous is None else viscous
+    c = fr.coulomb if coulomb is None else coulomb
+    s = (fr.coulomb if fr.stribeck is None else fr.stribeck) if stribeck is None else stribeck
+    return b * w + (c + (s - c) * ca.exp(-(w / fr.stribeck_velocity) ** 2)) * ca.tanh(
+        w / fr.velocity)
+
+
+class SeriesModel:
+    """The plant's ODE in the nominal basis with the keys as CasADi symbols.
+
+    x = [q~; v~] (plus the applied torques with an actuator lag); the input is the
+    commanded torque, held over each sample (delayed by [actuator] delay samples).
+    M~ and h~ are affine in the keys (see the module docstring): the nominal derivation
+    plus (p - p0) / step times each key's difference."""
+
+    def __init__(self, robot: Robot, params: list[Param]):
+        from modelgen.planar.bodies import damping as damping_matrix
+        self.robot, self.params = robot, params
+        N, n = robot.n_joints, robot.n_q
+        self.N, self.n = N, n
+        act = robot.actuator
+        self.lag = bool(act and act.bandwidth) or any(p.part == "actuator" for p in params)
+        self.delay = act.delay if act else 0
+        self.nx = 2 * n + (N if self.lag else 0)
+        if robot.damping.zeta and any(p.part == "arm" for p in params):
+            raise IdentifyError("--fit: the description uses modal damping zeta, which is "
+                                "not affine in the arm's EI and mass; use damping.d")
+        z = ca.SX.sym("z", len(params))
+        pz = [prm.value * ca.exp(z[i]) if prm.log else prm.scale * z[i]
+              for i, prm in enumerate(params)]
+        self.z = z
+        p0 = np.array([prm.value for prm in params])
+        step = np.array([prm.value if prm.value else prm.scale for prm in params])
+        q, v, u = ca.SX.sym("q", n), ca.SX.sym("v", n), ca.SX.sym("u", N)
+        ta = ca.SX.sym("ta", N) if self.lag else None
+        dv0 = derive(robot)
+        Mh0 = ca.Function("Mh0", [dv0.q, dv0.qd], [dv0.composite.M, dv0.composite.h])
+        M0, h0 = Mh0(q, v)
+        M, h = M0, h0
+        K = ca.DM(stiffness(robot))
+        for i, prm in enumerate(params):
+            if prm.part in ("damping", "friction", "actuator"):
+                continue
+            vals = p0.copy()
+            vals[i] += step[i]
+            r = with_values(robot, params, vals)
+            T = _coordinate_scale(r, robot)
+            dvk = derive(r)
+            Mhk = ca.Function("Mhk", [dvk.q, dvk.qd], [dvk.composite.M, dvk.composite.h])
+            Tm = ca.DM(np.diag(T))
+            Mk, hk = Mhk(Tm @ q, Tm @ v)
+            c = (pz[i] - p0[i]) / step[i]
+            M = M + c * (Tm @ Mk @ Tm - M0)
+            h = h + c * (Tm @ hk - h0)
+            Kk = T[:, None] * stiffness(r) * T[None, :]
+            K = K + c * ca.DM(Kk - stiffness(robot))
+        val = {(prm.part, prm.field, prm.body): pz[i] for i, prm in enumerate(params)}
+        d = val.get(("damping", "d", None), robot.damping.d)
+        joint = val.get(("damping", "joint", None), robot.damping.joint)
+        if robot.damping.zeta:
+            D = ca.DM(damping_matrix(robot))
+        else:
+            D = ca.SX.zeros(n, n)
+            D[:N, :N] = joint * ca.DM.eye(N)
+            D[N:, N:] = d * K[N:, N:]
+        tf = []
+        for j, b in enumerate(robot.bodies):
+            keys = {f: val.get(("friction", f, j)) for f in _FRICTION_FIELDS}
+            if b.friction is None and all(x is None for x in keys.values()):
+                tf.append(0)
+                continue
+            tf.append(friction_torque(b.friction or Friction(), v[j], **keys))
+        tau = ta if self.lag else u
+        rhs = ca.vertcat(tau - ca.vertcat(*tf), ca.SX.zeros(n - N)) - h - K @ q - D @ v
+        acc = ca.solve(M, rhs)
+        dx = [v, acc]
+        x = [q, v]
+        if self.lag:
+            bw = val.get(("actuator", "bandwidth", None), act.bandwidth if act else 0.0)
+            dx.append(bw * (u - ta))
+            x.append(ta)
+        self.x = ca.vertcat(*x)
+        self.f = ca.Function("f", [self.x, u, z], [ca.vertcat(*dx)])
+        fk = ca.Function("fk", [dv0.q], [dv0.p])
+        self.out_theta = ca.Function("y", [self.x], [q[:N]])
+        self.out_tip = ca.Function("ytip", [self.x], [fk(q)])
+        # the spectral radius at the nominal point sets the RK4 sub-steps
+        Mn = np.array(ca.Function("M", [q], [M0])(np.zeros(n)), dtype=float)
+        Kn = stiffness(robot)
+        lam = np.linalg.eigvals(np.linalg.solve(Mn, Kn)).real if n > N else np.zeros(1)
+        self.omega_max = float(np.sqrt(max(lam.max(), 0.0)))
+
+    def interval(self, S: int, h: float, with_tip: bool) -> ca.Function:
+        """(x, U (N x S), z) -> (x after S samples, outputs at the S sample starts)."""
+        nsub = max(1, int(math.ceil(h * self.omega_max / 1.0)))
+        hs = h / nsub
+        x0 = ca.SX.sym("x0", self.nx)
+        U = ca.SX.sym("U", self.N, S)
+        z = self.z
+        x, ys = x0, []
+        for k in range(S):
+            y = self.out_theta(x)
+            if with_tip:
+                y = ca.vertcat(y, self.out_tip(x))
+            ys.append(y)
+            u = U[:, k]
+            for _ in range(nsub):
+                k1 = self.f(x, u, z)
+                k2 = self.f(x + hs / 2 * k1, u, z)
+                k3 = self.f(x + hs / 2 * k2, u, z)
+                k4 = self.f(x + hs * k3, u, z)
+                x = x + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return ca.Function("F", [x0, U, z], [x, ca.horzcat(*ys)])
+
+
+class _SeriesProblem:
+    """One record's multiple-shooting pieces: node variables, continuity, residuals."""
+
+    def __init__(self, model: SeriesModel, rec: SeriesRecord, S: int):
+        N, n = model.N, model.n
+        K = rec.t.size
+        h = float(rec.t[1] - rec.t[0])
+        u = rec.tau
+        if model.delay:
+            u = np.vstack([u[:1], u[:-1]])
+        self.rec, self.model = rec, model
+        self.with_tip = rec.tip is not None
+        Y = rec.theta if rec.tip is None else np.hstack([rec.theta, rec.tip])
+        self.sigma = np.array([max(noise_level(Y[:, j]), 1e-9 * (1 + np.ptp(Y[:, j])))
+                               for j in range(Y.shape[1])])
+        self.Y = Y
+        self.S = S
+        nint, rem = divmod(K - 1, S)
+        self.blocks = [S] * nint + ([rem] if rem else [])
+        self.F = {s: model.interval(s, h, self.with_tip) for s in set(self.blocks)}
+        self.u = u
+        self.starts = np.cumsum([0] + self.blocks)[:-1]
+        # initial guess of the nodes: measured angles, their central-difference rates
+        w = np.gradient(rec.theta, h, axis=0)
+        self.guess = []
+        for k in list(self.starts) + [K - 1]:
+            x = np.zeros(model.nx)
+            x[:N], x[n:n + N] = rec.theta[k], w[k]
+            if model.lag:
+                x[2 * n:] = u[k]
+            self.guess.append(x)
+
+    def build(self, z):
+        """Node symbols (nx x nodes), the continuity constraints and weighted residuals."""
+        nodes = len(self.blocks) + 1
+        X = ca.MX.sym("X", self.model.nx, nodes)
+        g, res = [], []
+        full = [j for j, s in enumerate(self.blocks) if s == self.S]
+        if full:
+            nf = len(full)
+            F = self.F[self.S].map(nf)
+            U = ca.DM(self.u[:nf * self.S].T)
+            xn, Yb = F(X[:, :nf], U, z)
+            g.append(ca.vec(xn - X[:, 1:nf + 1]))
+            res.append(ca.vec((Yb - ca.DM(self.Y[:nf * self.S].T)) / ca.DM(self.sigma)))
+        if len(full) < len(self.blocks):
+            j, k0, s = len(self.blocks) - 1, self.starts[-1], self.blocks[-1]
+            xn, Yb = self.F[s](X[:, j], ca.DM(self.u[k0:k0 + s].T), z)
+            g.append(xn - X[:, j + 1])
+            res.append(ca.vec((Yb - ca.DM(self.Y[k0:k0 + s].T)) / ca.DM(self.sigma)))
+        yl = self.model.out_theta(X[:, -1])
+        if self.with_tip:
+            yl = ca.vertcat(yl, self.model.out_tip(X[:, -1]))
+        res.append((yl - ca.DM(self.Y[-1])) / ca.DM(self.sigma))
+        return ca.vec(X), ca.vertcat(*g), ca.vertcat(*res)
+
+    def sensitivities(self, x0: np.ndarray, z: np.ndarray):
+        """Weighted residuals and their Jacobians in z and x0 by forward propagation
+        (single shooting from x0: the multiple-shooting solution is continuous)."""
+        nx, nz = self.model.nx, z.size
+        r, Jz, Jx = [], [], []
+        x = x0
+        Sx, Sz = np.eye(nx), np.zeros((nx, nz))
+        jac = {}
+        traj = []
+        for k0, s in zip(self.starts, self.blocks):
+            if s not in jac:
+                xs, Us, zs = ca.MX.sym("x", nx), ca.MX.sym("U", self.model.N, s), \
+                    ca.MX.sym("z", nz)
+                xn, Yb = self.F[s](xs, Us, zs)
+                Yv = ca.vec(Yb)
+                jac[s] = ca.Function("J", [xs, Us, zs],
+                                     [xn, Yv, ca.jacobian(xn, xs), ca.jacobian(xn, zs),
+                                      ca.jacobian(Yv, xs), ca.jacobian(Yv, zs)])
+            xn, Yv, A, B, C, D = (np.array(a, dtype=float) for a in
+                                  jac[s](x, self.u[k0:k0 + s].T, z))
+            w = np.tile(1.0 / self.sigma, s)
+            meas = self.Y[k0:k0 + s].reshape(-1)
+            r.append((Yv.ravel() - meas) * w)
+            Jx.append(w[:, None] * (C @ Sx))
+            Jz.append(w[:, None] * (C @ Sz + D))
+            traj.append(Yv.reshape(s, -1))
+            Sx, Sz = A @ Sx, A @ Sz + B
+            x = xn.ravel()
+        yl = np.array(self.model.out_theta(x), dtype=float).ravel()
+        Cl = np.zeros((yl.size, nx))
+        Cl[:self.model.N, :self.model.N] = np.eye(self.model.N)
+        if self.with_tip:
+            ft = ca.Function("t", [self.model.x], [self.model.out_tip(self.model.x),
+                                                   ca.jacobian(self.model.out_tip(
+                                                       self.model.x), self.model.x)])
+            yt, Ct = (np.array(a, dtype=float) for a in ft(x))
+            yl = np.concatenate([yl, yt.ravel()])
+            Cl = np.vstack([Cl, Ct])
+        w = 1.0 / self.sigma
+        r.append((yl - self.Y[-1]) * w)
+        Jx.append(w[:, None] * (Cl @ Sx))
+        Jz.append(w[:, None] * (Cl @ Sz))
+        traj.append(yl[None, :])
+        return (np.concatenate(r), np.vstack(Jz), np.vstack(Jx),
+                np.vstack(traj))
+
+
 # ------------------------------------------------------------------ the fit
 
 @dataclass
@@ -492,77 +849,110 @@ class _LeastSquares(ca.Callback):
 
 
 def identify(robot: Robot, records, keys, *, tol: float = 1e-10, max_iter: int = 200,
-             start=None) -> Result:
-    """Fit the description keys `keys` of `robot` to frequency `records`.
+             start=None, interval: int = 20) -> Result:
+    """Fit the description keys `keys` of `robot` to measured records.
 
-    robot: the nominal planar description (the fit starts from its values unless `start`
-    gives other physical values). records: FrequencyRecord objects (`read_frequencies`).
-    keys: dotted keys (`parse_key`). Returns a Result (converged or not: check
-    `result.converged`; `fitted_toml` refuses a fit that did not converge or is not
-    identifiable). Raises IdentifyError for bad input: an unknown key, a key none of the
-    records depends on, a key that is not affine in the model.
+    robot: the nominal planar description (the fit starts from its values, or from the
+    physical values `start`). records: FrequencyRecord (`read_frequencies`) and
+    SeriesRecord (`read_series`) objects, any mix. keys: dotted keys (`parse_key`).
+    interval: samples per multiple-shooting interval of the time series.
+    Returns a Result, converged or not (check `result.converged`; `fitted_toml` refuses a
+    fit that did not converge or is not identifiable). Raises IdentifyError for bad
+    input: an unknown key, a key none of the records depends on, a key that is not affine
+    in the model, a record that does not fit the robot.
     """
     params = parse_keys(robot, keys)
     records = list(records)
     if not records:
         raise IdentifyError("--data: no records")
-    if robot.n_elastic == 0:
+    freq = [r for r in records if isinstance(r, FrequencyRecord)]
+    series = [r for r in records if isinstance(r, SeriesRecord)]
+    if len(freq) + len(series) != len(records):
+        raise IdentifyError("records must be FrequencyRecord or SeriesRecord objects")
+    if freq and robot.n_elastic == 0:
         raise IdentifyError(f"robot {robot.name!r} has no elastic coordinates: it has no "
                             "natural frequencies to fit")
-    for rec in records:
-        if not isinstance(rec, FrequencyRecord):
-            raise IdentifyError(f"{rec!r}: not a frequency record")
+    for rec in freq:
         if rec.config.size != robot.n_joints:
             raise IdentifyError(f"{rec.source}.config: expected {robot.n_joints} values")
         if rec.frequencies.size > robot.n_elastic:
             raise IdentifyError(f"{rec.source}.frequencies: more than the model's "
                                 f"{robot.n_elastic} elastic frequencies")
-    model = _affine_model(robot, params)
-    for rec in records:
-        model.check_affine(rec.config)
+    for rec in series:
+        if rec.tau.shape[1] != robot.n_joints or rec.theta.shape[1] != robot.n_joints:
+            raise IdentifyError(f"{rec.source}: expected {robot.n_joints} torque and angle "
+                                "columns")
+    if not isinstance(interval, int) or interval < 1:
+        raise IdentifyError(f"interval must be a positive integer, got {interval!r}")
     n = len(params)
-    m = sum(r.frequencies.size for r in records)
-    weights = [1.0 / r.sigma if r.sigma is not None else np.ones(r.frequencies.size)
-               for r in records]
-
-    def evaluate(p):
-        ws, Js = [], []
-        for rec, wt in zip(records, weights):
-            w, dw = frequencies_and_sensitivities(model, rec, p)
-            ws.append(w)
-            Js.append(wt[:, None] * dw)
-        return ws, np.vstack(Js)
-
-    def residual_fn(z):
-        p = np.array([prm.p(zi) for prm, zi in zip(params, z)])
-        try:
-            ws, J = evaluate(p)
-        except (np.linalg.LinAlgError, FitFailed):
-            return np.full(m, 1e10), np.zeros((m, n))
-        r = np.concatenate([(w - rec.frequencies) * wt
-                            for w, rec, wt in zip(ws, records, weights)])
-        return r, J * np.array([prm.dp_dz(pi) for prm, pi in zip(params, p)])[None, :]
-
-    # a key the data cannot reach: its sensitivity is zero at the start
     z0 = np.array([prm.z(prm.value) for prm in params]) if start is None else \
         np.array([prm.z(float(s)) for prm, s in zip(params, start)])
-    r0, J0 = residual_fn(z0)
-    col = np.linalg.norm(J0, axis=0)
+
+    # frequencies: numpy residuals and their eigenvalue-sensitivity Jacobian
+    fmodel = None
+    weights = [1.0 / r.sigma if r.sigma is not None else np.ones(r.frequencies.size)
+               for r in freq]
+    m_f = sum(r.frequencies.size for r in freq)
+    if freq:
+        fmodel = _affine_model(robot, params)
+        for rec in freq:
+            fmodel.check_affine(rec.config)
+
+    def freq_fn(z):
+        if not freq:
+            return np.zeros(0), np.zeros((0, n)), []
+        p = np.array([prm.p(zi) for prm, zi in zip(params, z)])
+        try:
+            out = [frequencies_and_sensitivities(fmodel, rec, p) for rec in freq]
+        except (np.linalg.LinAlgError, FitFailed):
+            return np.full(m_f, 1e10), np.zeros((m_f, n)), []
+        r = np.concatenate([(w - rec.frequencies) * wt
+                            for (w, _), rec, wt in zip(out, freq, weights)])
+        J = np.vstack([wt[:, None] * dw for (_, dw), wt in zip(out, weights)])
+        dpdz = np.array([prm.dp_dz(pi) for prm, pi in zip(params, p)])
+        return r, J * dpdz[None, :], [w for w, _ in out]
+
+    # time series: the model's ODE, multiple shooting
+    problems = []
+    if series:
+        smodel = SeriesModel(robot, params)
+        problems = [_SeriesProblem(smodel, rec, interval) for rec in series]
+
+    def all_sensitivities(z, x0s):
+        """Stacked weighted residuals, Jacobian in z, Jacobian in the records' x0."""
+        r_f, J_f, w_f = freq_fn(z)
+        rs, Jzs, Jxs, trajs = [r_f], [J_f], [], []
+        for pb, x0 in zip(problems, x0s):
+            r, Jz, Jx, traj = pb.sensitivities(x0, z)
+            rs.append(r)
+            Jzs.append(Jz)
+            Jxs.append(Jx)
+            trajs.append(traj)
+        m = sum(a.size for a in rs)
+        Jx = np.zeros((m, sum(a.shape[1] for a in Jxs)))
+        row, colx = r_f.size, 0
+        for a in Jxs:
+            Jx[row:row + a.shape[0], colx:colx + a.shape[1]] = a
+            row, colx = row + a.shape[0], colx + a.shape[1]
+        return np.concatenate(rs), np.vstack(Jzs), Jx, w_f, trajs
+
+    # a key the data cannot reach: its sensitivity is zero at the start
+    x0_guess = [pb.guess[0] for pb in problems]
+    r0, Jz0, Jx0, _, _ = all_sensitivities(z0, x0_guess)
+    Jred0 = _project_out(Jz0, Jx0)
+    col = np.linalg.norm(Jz0, axis=0)
     scale = max(col.max(), 1e-300)
     for prm, c in zip(params, col):
-        if c <= 1e-12 * scale or c == 0.0:
+        if c <= 1e-12 * scale:
             raise IdentifyError(f"--fit {prm.key}: the data cannot reach this parameter "
-                                "(no measured frequency depends on it)")
-
+                                "(no measured quantity depends on it)")
     # combinations the data cannot separate: reported at the start, IPOPT not run (its
     # Gauss-Newton Hessian would be singular along them)
-    rel = np.array([prm.dp_dz(prm.p(zi)) for prm, zi in zip(params, z0)])
-    sv0 = np.linalg.svd(J0 / rel[None, :] * np.array(
-        [prm.p(zi) if prm.p(zi) else prm.scale for prm, zi in zip(params, z0)])[None, :],
-        compute_uv=False)
+    rel = np.array([_rel(prm, prm.p(zi)) / prm.dp_dz(prm.p(zi)) for prm, zi in zip(params, z0)])
+    sv0 = np.linalg.svd(Jred0 * rel[None, :], compute_uv=False)
     if sv0.size < n or sv0[-1] <= RANK_TOL * sv0[0]:
-        return _result(robot, params, model, records, weights, z0, residual_fn, evaluate,
-                       "Not_Identifiable", 0, False)
+        return _result(robot, params, z0, x0_guess, all_sensitivities, freq, weights,
+                       problems, "Not_Identifiable", 0, False)
 
     memo: dict = {}
 
@@ -571,24 +961,82 @@ def identify(robot: Robot, records, keys, *, tol: float = 1e-10, max_iter: int =
         if k not in memo:
             if len(memo) > 8:
                 memo.clear()
-            memo[k] = residual_fn(z)
+            r, J, _ = freq_fn(z)
+            memo[k] = (r, J)
         return memo[k]
 
-    cb = _LeastSquares("freq_fit", cached, n)
     zs = ca.MX.sym("z", n)
-    nlp = {"x": zs, "f": cb(zs)}
+    f = 0
+    if freq:
+        cb = _LeastSquares("freq_fit", cached, n)
+        f = cb(zs)
+    w, w0, g, rs = [zs], [z0], [], []
+    for pb in problems:
+        X, gj, rj = pb.build(zs)
+        w.append(X)
+        w0 += pb.guess
+        g.append(gj)
+        rs.append(rj)
+    wv = ca.vertcat(*w)
+    nw = wv.numel()
+    nx_total = nw - n
+    lb = [prm.z_bounds[0] for prm in params] + [-np.inf] * nx_total
+    ub = [prm.z_bounds[1] for prm in params] + [np.inf] * nx_total
     opts = {"ipopt.tol": tol, "ipopt.max_iter": max_iter, "ipopt.print_level": 0,
             "print_time": False, "ipopt.sb": "yes", "ipopt.acceptable_iter": 0}
+    if rs:
+        # the Gauss-Newton Hessian of the Lagrangian, J^T J of the stacked residuals
+        # (the constraints' curvature dropped): positive semidefinite, cheap, and the
+        # right model of a small-residual least-squares problem
+        r_all = ca.vertcat(*rs)
+        f = f + 0.5 * ca.dot(r_all, r_all)
+        J = ca.jacobian(r_all, wv)
+        lam_f = ca.MX.sym("lam_f")
+        lam_g = ca.MX.sym("lam_g", sum(a.numel() for a in g))
+        pp = ca.MX.sym("p", 0)
+        H = J.T @ J
+        if freq:
+            gn = _LeastSquares("freq_fit", cached, n, level=2)
+            Hf = gn(zs, 0, ca.MX.zeros(1, n))[0]
+            H = H + ca.diagcat(Hf, ca.MX(nx_total, nx_total))
+        opts["hess_lag"] = ca.Function("nlp_hess_l", [wv, pp, lam_f, lam_g],
+                                       [ca.triu(lam_f * H)],
+                                       ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+    nlp = {"x": wv, "f": f}
+    if g:
+        nlp["g"] = ca.vertcat(*g)
     solver = ca.nlpsol("identify", "ipopt", nlp, opts)
-    lb = [prm.z_bounds[0] for prm in params]
-    ub = [prm.z_bounds[1] for prm in params]
-    sol = solver(x0=z0, lbx=lb, ubx=ub)
+    args = {"x0": np.concatenate(w0), "lbx": lb, "ubx": ub}
+    if g:
+        args["lbg"] = args["ubg"] = 0
+    sol = solver(**args)
     stats = solver.stats()
     status = stats.get("return_status", "unknown")
     converged = bool(stats.get("success")) and status == "Solve_Succeeded"
-    z = np.array(sol["x"]).ravel()
-    return _result(robot, params, model, records, weights, z, residual_fn, evaluate,
+    wsol = np.array(sol["x"]).ravel()
+    z = wsol[:n]
+    x0s, off = [], n
+    for pb in problems:
+        x0s.append(wsol[off:off + smodel.nx])
+        off += smodel.nx * (len(pb.blocks) + 1)
+    return _result(robot, params, z, x0s, all_sensitivities, freq, weights, problems,
                    status, int(stats.get("iter_count", -1)), converged)
+
+
+def _rel(prm: Param, p: float) -> float:
+    """The scale of a relative change of a key (its value; its scale when it is 0)."""
+    return p if p else prm.scale
+
+
+def _project_out(Jz: np.ndarray, Jx: np.ndarray) -> np.ndarray:
+    """Jz with the directions the nuisance columns Jx explain removed (the Jacobian of
+    the residuals in z once the records' initial states are fitted too)."""
+    if Jx.shape[1] == 0:
+        return Jz
+    Q, R = np.linalg.qr(Jx)
+    keep = np.abs(np.diag(R)) > 1e-12 * max(np.abs(np.diag(R)).max(), 1e-300)
+    Q = Q[:, keep]
+    return Jz - Q @ (Q.T @ Jz)
 
 
 _MODELS: dict = {}
@@ -604,18 +1052,19 @@ def _affine_model(robot: Robot, params: list[Param]) -> AffineModel:
     return _MODELS[key]
 
 
-def _result(robot, params, model, records, weights, z, residual_fn, evaluate, status,
+def _result(robot, params, z, x0s, all_sensitivities, freq, weights, problems, status,
             iterations, converged) -> Result:
     from scipy.stats import t as student_t
 
     n = len(params)
     p = np.array([prm.p(zi) for prm, zi in zip(params, z)])
-    r, Jz = residual_fn(z)
-    ws, Jp = evaluate(p)
+    r, Jz, Jx, ws, trajs = all_sensitivities(z, x0s)
+    dpdz = np.array([prm.dp_dz(pi) for prm, pi in zip(params, p)])
+    Jp = Jz / dpdz[None, :]
     m = r.size
-    dof = m - n
+    dof = m - n - Jx.shape[1]
     cost = float(r @ r)
-    all_sigma = all(rec.sigma is not None for rec in records)
+    all_sigma = not problems and all(rec.sigma is not None for rec in freq)
     if dof > 0:
         s2 = cost / dof
         q = float(student_t.ppf(0.975, dof))
@@ -623,10 +1072,10 @@ def _result(robot, params, model, records, weights, z, residual_fn, evaluate, st
         s2, q = 1.0, 1.959963984540054
     else:
         s2, q = float("nan"), float("nan")
-    # identifiability: the sensitivity to relative changes (log form: dp/dz = p)
-    rel = np.array([pi if pi else prm.scale for prm, pi in zip(params, p)])
-    S = Jp * rel[None, :]
-    U, sv, Vt = np.linalg.svd(S, full_matrices=True)
+    # identifiability: the sensitivity to relative changes, initial states projected out
+    Jred = _project_out(Jp, Jx)
+    rel = np.array([_rel(prm, pi) for prm, pi in zip(params, p)])
+    U, sv, Vt = np.linalg.svd(Jred * rel[None, :], full_matrices=True)
     sv_full = np.concatenate([sv, np.zeros(max(0, n - sv.size))])
     inseparable = []
     for i in range(n):
@@ -637,10 +1086,10 @@ def _result(robot, params, model, records, weights, z, residual_fn, evaluate, st
                                 "combination": {prm.key: round(float(c), 6)
                                                 for prm, c in zip(params, v)
                                                 if abs(c) > 1e-6}})
-    H = Jp.T @ Jp
+    H = Jred.T @ Jred          # the Gauss-Newton Hessian with the initial states eliminated
     if inseparable:
         se = np.full(n, np.inf)
-        null = np.array([[1.0 if prm.key in d["combination"] else 0.0 for prm in params]
+        null = np.array([[prm.key in d["combination"] for prm in params]
                          for d in inseparable]).any(axis=0)
         keep = ~null
         if keep.any():
@@ -651,15 +1100,19 @@ def _result(robot, params, model, records, weights, z, residual_fn, evaluate, st
     else:
         C = s2 * np.linalg.inv(H)
         se = np.sqrt(np.diag(C))
-        d = np.sqrt(np.diag(C))
-        corr = C / np.outer(d, d)
+        corr = C / np.outer(se, se)
     ci = np.stack([p - q * se, p + q * se], axis=1)
     residuals = []
-    for rec, w, wt in zip(records, ws, weights):
-        residuals.append({"source": rec.source, "config": rec.config, "joints": rec.joints,
-                          "measured": rec.frequencies, "model": w,
+    for rec, w, wt in zip(freq, ws, weights):
+        residuals.append({"kind": "frequencies", "source": rec.source, "config": rec.config,
+                          "joints": rec.joints, "measured": rec.frequencies, "model": w,
                           "sigma": rec.sigma if rec.sigma is not None else None,
                           "weighted_residual": (w - rec.frequencies) * wt})
+    for pb, traj in zip(problems, trajs):
+        residuals.append({"kind": "series", "source": pb.rec.source, "t": pb.rec.t,
+                          "measured": pb.Y, "model": traj, "sigma": pb.sigma,
+                          "columns": series_columns(robot)[0][1 + robot.n_joints:]
+                          + (series_columns(robot)[1] if pb.with_tip else [])})
     return Result(robot=robot, fitted=with_values(robot, params, p),
                   keys=[prm.key for prm in params], nominal=np.array([x.value for x in params]),
                   estimate=p, se=se, correlation=corr, ci95=ci, singular_values=sv_full,
@@ -683,14 +1136,14 @@ def fitted_data(result: Result) -> dict:
     data = _source_data(result.robot)
     for prm, v in zip(result.params, result.estimate):
         v = float(v)
-        if prm.part in ("payload", "damping"):
+        if prm.part in ("payload", "damping", "actuator"):
             data.setdefault(prm.part, {})[prm.field] = v
         else:
             b = data["body"][prm.body]
             if prm.part is None:
                 b["armature"] = v
             else:
-                b[prm.part][prm.field] = v
+                b.setdefault(prm.part, {})[prm.field] = v
     return data
 
 
@@ -768,5 +1221,11 @@ def prm_value(robot: Robot, prm: Param) -> float:
         return getattr(robot.payload, prm.field)
     if prm.part == "damping":
         return getattr(robot.damping, prm.field)
+    if prm.part == "actuator":
+        return robot.actuator.bandwidth
     b = robot.bodies[prm.body]
+    if prm.part == "friction":
+        fr = b.friction or Friction()
+        v = getattr(fr, prm.field)
+        return fr.coulomb if v is None else v
     return b.armature if prm.part is None else getattr(getattr(b, prm.part), prm.field)
