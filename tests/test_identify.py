@@ -204,3 +204,62 @@ def test_standard_error_formula_on_a_one_key_fit():
     np.testing.assert_allclose(res.se[0], math.sqrt(s2 / (J @ J)), rtol=1e-6)
     q = student_t.ppf(0.975, r.size - 1)
     np.testing.assert_allclose(res.ci95[0], [EI - q * res.se[0], EI + q * res.se[0]])
+
+
+# ------------------------------------------------------------------ the command
+
+def _hammer(tmp_path, robot_name="single-link", ei=40.0):
+    robot = spec.load(robot_name)
+    true_robot = idf.with_values(robot, idf.parse_keys(robot, ["body.1.arm.EI"]), [ei])
+    w = modes.natural_frequencies(true_robot, [0.0], "free")
+    f = tmp_path / "hammer.toml"
+    f.write_text(f'[[measurement]]\nconfig = [0.0]\njoints = "free"\n'
+                 f'frequencies = [{float(w[0])!r}, {float(w[1])!r}]\n')
+    return f
+
+
+def test_cli_fits_writes_and_round_trips(tmp_path, capsys):
+    from modelgen.cli import main
+    data = _hammer(tmp_path)
+    out = tmp_path / "fitted.toml"
+    rc = main(["identify", "single-link", "--data", str(data), "--fit", "body.1.arm.EI",
+               "--out", str(out), "--report", str(tmp_path / "rep")])
+    assert rc == 0
+    assert "body.1.arm.EI" in capsys.readouterr().out
+    back = spec.load(out)
+    assert back.bodies[0].arm.EI == pytest.approx(40.0, rel=1e-9)
+    assert (tmp_path / "rep" / "identify.json").exists()
+    assert (tmp_path / "rep" / "residuals_frequencies.png").stat().st_size > 1000
+
+
+@pytest.mark.parametrize("fit, text, message", [
+    (["body.1.arm.EI", "damping.d"], None, "damping.d: the data cannot reach"),
+    (["body.1.arm.Ei"], None, "unknown key 'Ei'"),
+    (["body.1.arm.EI"], "t,tau1,theta2\n0,0,0\n", "missing column(s) theta1"),
+    (["body.1.arm.EI"], "t,tau1,theta1\n0,0,0\n0.002,0,0\n0.001,0,0\n", "not increasing"),
+    (["body.1.arm.EI"], "t,tau1,theta1\n0,0,0\n0.001,nan,0\n0.002,0,0\n",
+     "line 3, column tau1: nan is not finite"),
+    (["body.1.arm.EI"], "t,tau1,theta1,speed\n0,0,0,0\n", "unknown column 'speed'"),
+])
+def test_cli_bad_input_exit_2_nothing_written(tmp_path, capsys, fit, text, message):
+    from modelgen.cli import main
+    data = _hammer(tmp_path)
+    if text is not None:
+        data = tmp_path / "log.csv"
+        data.write_text(text)
+    out = tmp_path / "fitted.toml"
+    rc = main(["identify", "single-link", "--data", str(data), "--fit", *fit,
+               "--out", str(out)])
+    assert rc == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_cli_not_converged_exit_1_nothing_written(tmp_path, capsys):
+    from modelgen.cli import main
+    out = tmp_path / "fitted.toml"
+    rc = main(["identify", "single-link", "--data", str(_hammer(tmp_path)), "--fit",
+               "body.1.arm.EI", "--out", str(out), "--max-iter", "1"])
+    assert rc == 1
+    assert "did not converge" in capsys.readouterr().err
+    assert not out.exists()

@@ -8,8 +8,8 @@ row in COMMANDS (the order is the order of `modelgen --help`)."""
 from __future__ import annotations
 
 from modelgen.commands import (check, derive, equilibrium, export, fmu, generate,
-                               list_robots, modes, simulate, stability, stream, sweep,
-                               tune)
+                               identify, list_robots, modes, simulate, stability, stream,
+                               sweep, tune)
 
 COMMANDS = {
     "generate": generate,
@@ -22,6 +22,7 @@ COMMANDS = {
     "stream": stream,
     "sweep": sweep,
     "tune": tune,
+    "identify": identify,
     "export": export,
     "fmu": fmu,
     "list": list_robots,

@@ -535,7 +535,9 @@ def friction_torque(fr: Friction, w, viscous=None, coulomb=None, stribeck=None):
     """tau_f(w) of `Friction` (CasADi), with any of its three fitted values replaced."""
     b = fr.viscous if viscous is None else viscous
     c = fr.coulomb if coulomb is None else coulomb
-    s = (fr.coulomb if fr.stribeck is None else fr.stribeck) if stribeck is None else stribeck
+    if stribeck is None and fr.stribeck is None:      # no Stribeck term: s follows c
+        return b * w + c * ca.tanh(w / fr.velocity)
+    s = fr.stribeck if stribeck is None else stribeck
     return b * w + (c + (s - c) * ca.exp(-(w / fr.stribeck_velocity) ** 2)) * ca.tanh(
         w / fr.velocity)
 
@@ -669,6 +671,7 @@ class _SeriesProblem:
         self.blocks = [S] * nint + ([rem] if rem else [])
         self.F = {s: model.interval(s, h, self.with_tip) for s in set(self.blocks)}
         self.u = u
+        self._jac: dict = {}
         self.starts = np.cumsum([0] + self.blocks)[:-1]
         # initial guess of the nodes: measured angles, their central-difference rates
         w = np.gradient(rec.theta, h, axis=0)
@@ -711,7 +714,7 @@ class _SeriesProblem:
         r, Jz, Jx = [], [], []
         x = x0
         Sx, Sz = np.eye(nx), np.zeros((nx, nz))
-        jac = {}
+        jac = self._jac
         traj = []
         for k0, s in zip(self.starts, self.blocks):
             if s not in jac:
@@ -861,6 +864,11 @@ def identify(robot: Robot, records, keys, *, tol: float = 1e-10, max_iter: int =
     input: an unknown key, a key none of the records depends on, a key that is not affine
     in the model, a record that does not fit the robot.
     """
+    if getattr(robot, "gravity", None) is not None or \
+            getattr(robot, "stiffening", "none") != "none":
+        raise IdentifyError(f"robot {robot.name!r}: identification supports descriptions "
+                            "without [gravity] and [model] stiffening (their potential "
+                            "and geometric stiffness are not in the fitted model yet)")
     params = parse_keys(robot, keys)
     records = list(records)
     if not records:
@@ -1054,7 +1062,7 @@ def _affine_model(robot: Robot, params: list[Param]) -> AffineModel:
 
 def _result(robot, params, z, x0s, all_sensitivities, freq, weights, problems, status,
             iterations, converged) -> Result:
-    from scipy.stats import t as student_t
+    from scipy.special import stdtrit     # Student's t quantile (scipy.stats is slow to import)
 
     n = len(params)
     p = np.array([prm.p(zi) for prm, zi in zip(params, z)])
@@ -1067,7 +1075,7 @@ def _result(robot, params, z, x0s, all_sensitivities, freq, weights, problems, s
     all_sigma = not problems and all(rec.sigma is not None for rec in freq)
     if dof > 0:
         s2 = cost / dof
-        q = float(student_t.ppf(0.975, dof))
+        q = float(stdtrit(dof, 0.975))
     elif all_sigma:
         s2, q = 1.0, 1.959963984540054
     else:
@@ -1134,6 +1142,13 @@ def _source_data(robot: Robot) -> dict:
 def fitted_data(result: Result) -> dict:
     """The nominal description's TOML data with the fitted keys replaced."""
     data = _source_data(result.robot)
+    rob = result.robot
+    data["name"] = rob.name                         # --name, --modes, --rigid as run
+    if rob.rigid:
+        data["rigid"] = True
+    for b, raw in zip(rob.bodies, data["body"]):
+        if b.arm is not None:
+            raw["arm"]["modes"] = b.arm.modes
     for prm, v in zip(result.params, result.estimate):
         v = float(v)
         if prm.part in ("payload", "damping", "actuator"):
@@ -1229,3 +1244,82 @@ def prm_value(robot: Robot, prm: Param) -> float:
         v = getattr(fr, prm.field)
         return fr.coulomb if v is None else v
     return b.armature if prm.part is None else getattr(getattr(b, prm.part), prm.field)
+
+
+# ------------------------------------------------------------------ the report
+
+def table(result: Result) -> str:
+    """The estimates, standard errors, 95 % intervals, correlations and singular values
+    as text (what `modelgen identify` prints)."""
+    lines = [f"{result.robot.name}: {len(result.keys)} key(s), IPOPT {result.status} in "
+             f"{result.iterations} iterations; {result.dof} residual degrees of freedom, "
+             f"residual variance {result.s2:.4g}",
+             f"  {'key':<26} {'nominal':>13} {'estimate':>13} {'SE':>11} "
+             f"{'95 % interval':>27}  unit"]
+    for k, prm, n0, e, s, ci in zip(result.keys, result.params, result.nominal,
+                                    result.estimate, result.se, result.ci95):
+        iv = f"[{ci[0]:.6g}, {ci[1]:.6g}]" if math.isfinite(s) else "unidentifiable"
+        lines.append(f"  {k:<26} {n0:>13.6g} {e:>13.6g} {s:>11.3g} {iv:>27}  {prm.unit}")
+    if len(result.keys) > 1:
+        lines.append("  correlation:")
+        for k, row in zip(result.keys, result.correlation):
+            lines.append(f"    {k:<26} " + " ".join(f"{x:>7.3f}" for x in row))
+    lines.append("  singular values of the scaled sensitivity matrix: "
+                 + ", ".join(f"{v:.3g}" for v in result.singular_values))
+    for d in result.inseparable:
+        combo = " ".join(f"{w:+.3g} {k}" for k, w in d["combination"].items())
+        lines.append(f"  NOT IDENTIFIABLE: the data cannot separate {combo} "
+                     f"(relative changes; singular value {d['singular_value']:.2g})")
+    return "\n".join(lines)
+
+
+def write_report(result: Result, out_dir) -> list[Path]:
+    """identify.json (the summary) and residual plots (PNG) into out_dir, atomically."""
+    import json
+
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from modelgen.studies.output import staged
+
+    out_dir = Path(out_dir)
+    names = []
+    with staged(out_dir) as tmp:
+        (tmp / "identify.json").write_text(json.dumps(result.summary(), indent=2) + "\n")
+        names.append("identify.json")
+        fr = [r for r in result.residuals if r["kind"] == "frequencies"]
+        if fr:
+            fig, ax = plt.subplots(figsize=(7, 4))
+            for i, r in enumerate(fr):
+                k = np.arange(1, len(r["measured"]) + 1)
+                rel = (np.asarray(r["model"]) - r["measured"]) / r["measured"]
+                ax.plot(k + 0.05 * i, rel * 100, "o", label=r["source"])
+            ax.axhline(0, color="k", lw=0.5)
+            ax.set_xlabel("mode")
+            ax.set_ylabel("(model - measured) / measured [%]")
+            ax.set_title(f"{result.robot.name}: frequency residuals after the fit")
+            ax.legend(fontsize=7)
+            fig.tight_layout()
+            fig.savefig(tmp / "residuals_frequencies.png", dpi=110)
+            plt.close(fig)
+            names.append("residuals_frequencies.png")
+        for i, r in enumerate(x for x in result.residuals if x["kind"] == "series"):
+            cols = r["columns"]
+            fig, axes = plt.subplots(len(cols), 1, figsize=(8, 2.2 * len(cols)),
+                                     sharex=True, squeeze=False)
+            res = np.asarray(r["model"]) - np.asarray(r["measured"])
+            for j, (ax, c) in enumerate(zip(axes[:, 0], cols)):
+                ax.plot(r["t"], res[:, j], lw=0.6)
+                ax.axhline(2 * r["sigma"][j], color="r", lw=0.5, ls="--")
+                ax.axhline(-2 * r["sigma"][j], color="r", lw=0.5, ls="--")
+                ax.set_ylabel(f"{c} model - measured")
+            axes[-1, 0].set_xlabel("t [s]")
+            axes[0, 0].set_title(f"{Path(r['source']).name}: output residuals "
+                                 "(dashed: +-2 sigma of the noise)")
+            fig.tight_layout()
+            name = f"residuals_series_{i + 1}.png"
+            fig.savefig(tmp / name, dpi=110)
+            plt.close(fig)
+            names.append(name)
+    return [out_dir / n for n in names]

@@ -1,0 +1,85 @@
+"""`modelgen identify`: a description's parameters from measured data
+(modelgen/studies/identify.py, docs/identification.md)."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from modelgen.commands.common import EXIT_FAIL, robot, robot_args
+from modelgen.description.inputs import InputError, int_in
+
+HELP = "fit description parameters to measured frequencies and time series"
+DESCRIPTION = (
+    "Fits the numeric description keys --fit (dotted paths with 1-based body numbers: "
+    "body.2.arm.EI, payload.mass, body.1.armature, damping.d, body.1.friction.viscous, "
+    "actuator.bandwidth, ...) to the records in --data: TOML files of [[measurement]] "
+    "tables (config = [theta...] rad, joints = \"locked\"|\"free\", frequencies = [...] "
+    "rad/s lowest first, optional sigma = [...]) and CSV time series with the header "
+    "t,tau1..tauN,theta1..thetaN[,tip1..tipM] (s, N m, rad; tip: the description's end "
+    "effector output). CasADi + IPOPT, output error (multiple shooting on the model's ODE; "
+    "frequencies through eigenvalue sensitivities). Prints the estimates with standard "
+    "errors, 95 % intervals, correlations and the singular values of the scaled "
+    "sensitivity matrix; writes the fitted description to --out only when the fit "
+    "converged and every key is identifiable (else exit 1, nothing written).")
+
+
+def add_arguments(p) -> None:
+    robot_args(p)
+    p.add_argument("--data", nargs="+", required=True, metavar="FILE",
+                   help="measured records: .toml ([[measurement]] frequency tables) and/or "
+                        ".csv (time series)")
+    p.add_argument("--fit", nargs="+", required=True, metavar="KEY", action="extend",
+                   help="description keys to fit, e.g. body.1.arm.EI payload.mass")
+    p.add_argument("--out", required=True, metavar="FITTED.toml",
+                   help="the fitted description (written only for a converged, "
+                        "identifiable fit)")
+    p.add_argument("--report", metavar="DIR",
+                   help="write identify.json and residual plots (PNG) here")
+    p.add_argument("--json", action="store_true",
+                   help="print the summary as JSON instead of the table")
+    p.add_argument("--max-iter", type=int_in(1, 10000), default=200, metavar="N",
+                   help="IPOPT's iteration limit (1 to 10000, default 200); a fit that "
+                        "reaches it did not converge and is not written")
+    p.add_argument("--interval", type=int_in(1, 10000), default=20, metavar="SAMPLES",
+                   help="time series: samples per multiple-shooting interval (default 20)")
+
+
+def run(args) -> int:
+    import json
+
+    from modelgen.studies import identify as idf
+    from modelgen.studies.output import write_text
+
+    out = Path(args.out)
+    if out.suffix != ".toml":
+        raise InputError(f"--out {args.out}: the fitted description must be a .toml file")
+    if out.exists() and out.is_dir():
+        raise InputError(f"--out {args.out}: is a directory")
+    if args.report and Path(args.report).exists() and not Path(args.report).is_dir():
+        raise InputError(f"--report {args.report}: exists and is not a directory")
+    r = robot(args, urdf_ok=False)
+    for f in args.data:
+        if not Path(f).is_file():
+            raise InputError(f"--data {f}: no such file")
+    records = idf.read_data(args.data, r)
+    params = idf.parse_keys(r, args.fit)          # bad keys before any derivation
+    del params
+    res = idf.identify(r, records, args.fit, max_iter=args.max_iter,
+                       interval=args.interval)
+    if args.json:
+        print(json.dumps(res.summary(), indent=2))
+    else:
+        print(idf.table(res))
+    if args.report:
+        for p in idf.write_report(res, args.report):
+            print(f"wrote {p}", file=sys.stderr)
+    try:
+        text = idf.fitted_toml(res, header=f"fitted by modelgen identify from {r.source}: "
+                               + ", ".join(f"{k} = {float(v)!r}" for k, v in
+                                           zip(res.keys, res.estimate)))
+    except idf.FitFailed as e:
+        print(f"modelgen: {e}", file=sys.stderr)
+        return EXIT_FAIL
+    write_text(out, text)
+    print(f"wrote {out}", file=sys.stderr)
+    return 0

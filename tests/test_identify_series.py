@@ -1,0 +1,139 @@
+"""Identification from time series (modelgen/studies/identify.py: multiple shooting).
+
+References independent of the fitted model: the project's C plant (mg_loop's
+ROS34PW2 through Runtime.replay) for records without friction, and a scipy simulation
+(DOP853 at rtol 1e-11) of the independent quadrature model `modelgen.checks.numref`
+with the friction, actuator lag and one-sample delay written out below."""
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from modelgen.checks.numref import NumericModel
+from modelgen.description import spec
+from modelgen.studies import identify as idf
+
+Ts = 1e-3
+
+
+def _with_drives(tmp_path, viscous, coulomb, bandwidth):
+    """single-link with joint friction and an actuator, as a description file."""
+    text = (spec.ROBOTS_DIR / "single-link.toml").read_text()
+    text = text.replace("[end_effector]",
+                        "[actuator]\nbandwidth = %r\ndelay = 1\n\n[end_effector]" % bandwidth)
+    text = text.replace("tip = {", "friction = { viscous = %r, coulomb = %r, velocity = 0.05 }"
+                        "\ntip = {" % (viscous, coulomb), 1)
+    f = tmp_path / "drives.toml"
+    f.write_text(text)
+    return spec.load(f)
+
+
+def _scipy_record(robot, T, tau_c):
+    """The plant with friction tau_f = b w + c tanh(w / v), the lag
+    tau_a' = bw (u - tau_a) and u_k = tau_c[k - 1] (one-sample delay), integrated by
+    DOP853 sample by sample with u held."""
+    nm = NumericModel(robot)
+    fr, bw = robot.bodies[0].friction, robot.actuator.bandwidth
+    n = robot.n_q
+
+    def rhs(t, x, u):
+        q, v, ta = x[:n], x[n:2 * n], x[2 * n]
+        tf = fr.viscous * v[0] + fr.coulomb * math.tanh(v[0] / fr.velocity)
+        f = np.zeros(n)
+        f[0] = ta - tf
+        a = np.linalg.solve(nm.mass(q), f - nm.bias(q, v) - nm.D @ v - nm.K @ q)
+        return np.concatenate([v, a, [bw * (u - ta)]])
+
+    K = tau_c.size
+    x = np.zeros(2 * n + 1)
+    x[2 * n] = tau_c[0]
+    theta = np.zeros(K)
+    for k in range(K):
+        theta[k] = x[0]
+        if k == K - 1:
+            break
+        u = tau_c[k - 1] if k else tau_c[0]
+        x = solve_ivp(rhs, (0, Ts), x, args=(u,), method="DOP853", rtol=1e-11,
+                      atol=1e-13).y[:, -1]
+    return theta
+
+
+def test_friction_and_lag_fit_against_an_independent_scipy_plant(tmp_path):
+    truth = dict(viscous=0.05, coulomb=0.1, bandwidth=200.0)
+    true_robot = _with_drives(tmp_path, **truth)
+    nominal = _with_drives(tmp_path, viscous=0.02, coulomb=0.05, bandwidth=300.0)
+    t = np.arange(0, 0.4 + Ts / 2, Ts)
+    tau = 0.3 + 0.8 * np.sin(2 * np.pi * 2 * t) + 0.4 * np.sin(2 * np.pi * 9 * t)
+    theta = _scipy_record(true_robot, t[-1], tau)
+    rec = idf.SeriesRecord(t, tau[:, None], theta[:, None], None, "scipy")
+    keys = ["body.1.friction.viscous", "body.1.friction.coulomb", "actuator.bandwidth"]
+    res = idf.identify(nominal, [rec], keys)
+    assert res.converged, res.status
+    # noise-free: the estimates are limited by RK4 at 1 ms against DOP853 (h omega_max =
+    # 0.1: ~1e-9 rad on theta over the record) and the noise floor's weighting
+    np.testing.assert_allclose(res.estimate, [truth["viscous"], truth["coulomb"],
+                                              truth["bandwidth"]], rtol=2e-3)
+    # the model without friction (or with the lag off) cannot explain the record
+    off = [r for r in res.residuals if r["kind"] == "series"][0]
+    assert np.max(np.abs(off["model"][:, 0] - theta)) < 1e-6
+
+
+def _c_plant_record(seed, noise, T=0.5):
+    from modelgen.native.runtime import Runtime
+    robot = spec.load("single-link")
+    keys = ["body.1.arm.EI", "body.1.tip.mass"]
+    truth = np.array([40.0, 1.75])
+    plant = idf.with_values(robot, idf.parse_keys(robot, keys), truth)
+    t = np.arange(0, T + Ts / 2, Ts)
+    thd = 0.3 * np.sin(2 * np.pi * 0.7 * t) + 0.1 * np.sin(2 * np.pi * 3.1 * t)
+    thdd = (0.3 * 2 * np.pi * 0.7 * np.cos(2 * np.pi * 0.7 * t)
+            + 0.1 * 2 * np.pi * 3.1 * np.cos(2 * np.pi * 3.1 * t))
+    out = Runtime(robot).replay(np.zeros((t.size, 1)), thd[:, None], thdd[:, None], [0.0],
+                                Ts=Ts, Kp=[20.0], Kd=[2.0], plant=plant)
+    rng = np.random.default_rng(seed)
+    theta = out["q"][:, :1] + noise * rng.standard_normal((t.size, 1))
+    return robot, keys, truth, idf.SeriesRecord(t, out["tau"], theta, None, f"c-{seed}")
+
+
+@pytest.mark.slow
+def test_c_plant_records_monte_carlo():
+    """Eight records of the C plant (PD loop around the perturbed single-link, 0.5 s at
+    1 kHz) with seeded encoder noise of 1e-4 rad: the estimates' errors divided by their
+    SE have a mean within 3/sqrt(8) of 0 and a spread near 1."""
+    zs = []
+    for seed in range(8):
+        robot, keys, truth, rec = _c_plant_record(seed, 1e-4)
+        res = idf.identify(robot, [rec], keys)
+        assert res.converged and res.identifiable
+        assert abs(res.residuals[0]["sigma"][0] / 1e-4 - 1) < 0.1   # the noise estimate
+        zs.append((res.estimate - truth) / res.se)
+    zs = np.array(zs)
+    assert np.all(np.abs(zs.mean(axis=0)) < 3 / math.sqrt(8) + 0.5), zs
+    assert np.all((0.3 < zs.std(axis=0)) & (zs.std(axis=0) < 2.0)), zs
+    assert np.mean(np.abs(zs) < 1.96) >= 0.75
+
+
+def test_series_initial_states_and_report(tmp_path):
+    robot, keys, truth, rec = _c_plant_record(11, 1e-4, T=0.3)
+    res = idf.identify(robot, [rec], keys)
+    assert res.converged
+    assert np.all(np.abs(res.estimate - truth) < 4 * res.se)
+    assert res.dof == rec.t.size - 2 - 2 * robot.n_q
+    paths = idf.write_report(res, tmp_path / "rep")
+    assert {p.name for p in paths} == {"identify.json", "residuals_series_1.png"}
+
+
+def test_read_series_columns(tmp_path):
+    robot = spec.load("thesis-3dof")
+    f = tmp_path / "log.csv"
+    f.write_text("t,tau1,tau2,tau3,theta1,theta2,theta3,tip1\n0,0,0,0,0,0,0,0\n")
+    with pytest.raises(idf.IdentifyError, match="tip columns must be all of tip1,tip2,tip3"):
+        idf.read_series(f, robot)
+    f.write_text("t,tau1,tau2,tau3,theta1,theta2,theta3\n0,0,0,0,0,0,0\n0.001,0,0,0,0,0,0\n"
+                 "0.003,0,0,0,0,0,0\n")
+    with pytest.raises(idf.IdentifyError, match="uniformly sampled"):
+        idf.read_series(f, robot)
+    f.write_text("t,tau1,tau2,tau3,theta1,theta2,theta3\n0,0,0,0,0,0,x\n")
+    with pytest.raises(idf.IdentifyError, match="line 2: not a number"):
+        idf.read_series(f, robot)
