@@ -30,4 +30,22 @@ def run(args) -> int:
         print(f"  {'mode':>4} {'rad/s':>14} {'Hz':>12}")
         for i, v in enumerate(res.omega, 1):
             print(f"  {i:>4} {v:>14.6f} {v / 6.283185307179586:>12.6f}")
+        print(truncation_note(r))
     return 0
+
+
+def truncation_note(r) -> str:
+    """What the truncation of each flexible arm costs, in words and measured figures
+    (docs/theory.md section 1.7, 'What truncation costs'; tests/test_truncation.py)."""
+    arms = [f"body[{i}].arm {b.arm.modes} {b.arm.basis}" for i, b in enumerate(r.bodies)
+            if b.arm is not None and not r.rigid]
+    import textwrap
+    return textwrap.fill("truncation: " + ", ".join(arms) + " modes. Assumed modes give upper bounds "
+            "that converge from above; the highest of an arm's modes are the least "
+            "accurate (rerun with --modes K+2 to see them move). Against the exact beam "
+            "equation (single-link, clamped): 2 polynomial modes put omega1 0.26 % and "
+            "omega2 0.50 % high and the quasi-static tip deflection 0.67 % low; 6 modes "
+            "are within 3e-7. The eigen basis converges slowly under a heavy tip body "
+            "(omega2 still 2 % high at 12 modes): prefer the polynomial basis "
+            "(docs/theory.md section 1.7).", width=92, initial_indent="  ",
+                         subsequent_indent="    ")
