@@ -322,3 +322,125 @@ def test_equilibrium_of_single_link_in_gravity_matches_fe(tmp_path):
         assert e.tip_deflection[0] == pytest.approx(w[0], rel=1e-5, abs=1e-7)
         assert e.tau[0] == pytest.approx(tau[0], rel=1e-5, abs=1e-7)
         assert e.output[0] == pytest.approx(out[0], abs=1e-5 * abs(w[0]))
+
+
+# ------------------------------------------------- M and h at random states vs the FE
+
+def clamped_polynomials(L: float, m: float, k: int):
+    """The model's basis rebuilt here from its definition (docs/theory.md 1.2): phi_0 =
+    6 L^2 x^2 - 4 L x^3 + x^4, the three-term recurrence, psi = phi / sqrt(rho A int phi^2)."""
+    from numpy.polynomial import Polynomial as P
+    x = P([0.0, 1.0])
+    integ = lambda p: float(p.integ()(L) - p.integ()(0.0))
+    phis = [6 * L**2 * x**2 - 4 * L * x**3 + x**4]
+    prev = None
+    for _ in range(1, k):
+        p1 = phis[-1]
+        a = integ(x * p1 * p1) / integ(p1 * p1)
+        nxt = (x - a) * p1
+        if prev is not None:
+            nxt = nxt - integ(p1 * p1) / integ(prev * prev) * prev
+        prev = p1
+        phis.append(nxt)
+    return [p / math.sqrt(m / L * integ(p * p)) for p in phis]
+
+
+class ModalMap:
+    """The FE state of a modal state: nodal w and phi interpolate psi q_e, and with
+    stiffening the nodal u is the inextensional shortening -1/2 int_0^x (psi' q_e)^2."""
+
+    def __init__(self, fe: FEChain, modes: int, stiffening: bool):
+        self.fe, self.stiff = fe, stiffening
+        self.arms = []
+        N = fe.N
+        j = N
+        for b, ln in enumerate(fe.links):
+            if ln.arm is None:
+                continue
+            psi = clamped_polynomials(ln.arm.length, ln.arm.mass, modes)
+            dpsi = [p.deriv() for p in psi]
+            xs = ln.arm.length / fe.n_el * np.arange(1, fe.n_el + 1)
+            W = np.array([[p(x) for p in psi] for x in xs])
+            Ph = np.array([[p(x) for p in dpsi] for x in xs])
+            H = []
+            for x in xs:
+                H.append(np.array([[float((p * r).integ()(x)) for r in dpsi] for p in dpsi]))
+            self.arms.append((b, slice(j, j + modes), W, Ph, np.array(H)))
+            j += modes
+        self.n = j
+
+    def __call__(self, q, qd):
+        """q_FE, dq_FE/dq (n_FE x n) and the second derivative along qd."""
+        fe = self.fe
+        N = fe.N
+        qF = np.zeros(fe.n)
+        J = np.zeros((fe.n, self.n))
+        s = np.zeros(fe.n)
+        qF[:N] = q[:N]
+        J[:N, :N] = np.eye(N)
+        for b, sl, W, Ph, H in self.arms:
+            qe, ve = q[sl], qd[sl]
+            for i in range(fe.n_el):
+                iu, iw, ip = (fe.dof(b, i + 1, c) for c in "uwp")
+                qF[iw], qF[ip] = W[i] @ qe, Ph[i] @ qe
+                J[iw, sl], J[ip, sl] = W[i], Ph[i]
+                if self.stiff:
+                    qF[iu] = -0.5 * qe @ H[i] @ qe
+                    J[iu, sl] = -H[i] @ qe
+                    s[iu] = -ve @ H[i] @ ve
+        return qF, J, s
+
+
+@pytest.mark.parametrize("stiffening", [False, True])
+def test_mass_and_bias_with_gravity_match_fe_at_random_states(tmp_path, stiffening):
+    """vertical-2link (4 modes per arm) at random states (tip deflections up to 5 % of
+    the arm, random rates): the model's M and h (h = C qd + g) against the FE's kinetic
+    energy and gravity force for the same material motion, M_FE and h_FE - Q_g projected
+    through the modal map. The FE interpolates the shape's w with cubics (error h^4:
+    1e-5 at 16 elements) and, with stiffening, the shortening's u linearly (error h^2:
+    measured 4.3e-3, 1.1e-3 at 16, 32 elements), so there the two meshes are
+    extrapolated (Richardson) before the comparison."""
+    from modelgen.planar.functions import functions
+    path = variant(tmp_path, "vertical-2link", 4, stiffening)
+    r = load(path)
+    fs = {g.slot: g.fn for g in functions(r)}
+    rng = np.random.default_rng(19)
+    meshes = (16, 32) if stiffening else (16,)
+    maps = [ModalMap(FEChain.from_toml(path, n_el=n_el), 4, stiffening) for n_el in meshes]
+    for _ in range(2 if stiffening else 4):
+        q = np.concatenate([rng.uniform(-math.pi, math.pi, 2), rng.uniform(-1, 1, 8) * 0.02])
+        qd = np.concatenate([rng.uniform(-3, 3, 2), rng.uniform(-1, 1, 8)])
+        M = np.array(fs["mass"](q), float)
+        h = np.array(fs["bias"](q, qd), float).ravel()
+        est = []
+        for mp in maps:
+            qF, J, s = mp(q, qd)
+            MF, hF, Qg = mp.fe.mass_bias_gravity(qF, J @ qd)
+            est.append((J.T @ MF @ J, J.T @ (MF @ s + hF - Qg)))
+        if stiffening:
+            err = [np.abs(M - e[0]).max() / np.abs(M).max() for e in est]
+            assert 3.5 < err[0] / err[1] < 4.5, err          # the h^2 convergence
+            M_fe = (4 * est[1][0] - est[0][0]) / 3
+            h_fe = (4 * est[1][1] - est[0][1]) / 3
+        else:
+            M_fe, h_fe = est[0]
+        # what is left is the FE's higher-order interpolation error: up to 3.5e-5
+        # measured (3 % of the 32-element error with stiffening)
+        assert np.abs(M - M_fe).max() < 1e-4 * np.abs(M).max()
+        assert np.abs(h - h_fe).max() < 1e-4 * np.abs(h).max()
+
+
+def test_open_loop_swing_in_gravity_matches_exudyn():
+    """The bundled single-link hanging in gravity (no damping), swung by a 0.2 s sine
+    torque pulse of 1 N m (tip deflection 2.3 % of the arm), 1 s against Exudyn: with
+    foreshortening (4 modes) the tip deflection history is within 1.5 % of its peak and
+    the joint angle within 1.5 % of its range (0.7 % and 0.6 % measured); without
+    stiffening the model misses the tension of the hanging arm and is off by more than
+    50 % (187 %). The table over amplitudes is `python -m references.validity`."""
+    pytest.importorskip("exudyn", reason="the comparison needs Exudyn (pip install exudyn)")
+    from references.validity import errors
+    e = errors(1.0, cases=((4, True), (2, False)))
+    assert 0.02 < e["ratio"] < 0.03
+    tip, angle = e[(4, True)]
+    assert tip < 1.5e-2 and angle < 1.5e-2, e
+    assert e[(2, False)][0] > 0.5, e

@@ -96,9 +96,12 @@ def simulate_link(link, gravity=(0.0, 0.0), theta0: float = 0.0, t_end: float = 
     count = [0]
 
     def post(mbs, t):     # after each step: the state at t
+        t = mbs.systemData.GetTime()
+        if t <= out[-1][0]:           # the hook also runs once at the initial time
+            return True
         count[0] += 1
         if count[0] % every == 0:
-            record(mbs.systemData.GetTime())
+            record(t)
         return True
 
     record(0.0)
