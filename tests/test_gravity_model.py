@@ -324,6 +324,35 @@ def test_equilibrium_of_single_link_in_gravity_matches_fe(tmp_path):
         assert e.output[0] == pytest.approx(out[0], abs=1e-5 * abs(w[0]))
 
 
+# ------------------------------------------------ frequencies about the equilibrium
+
+def test_modes_about_gravity_equilibrium_match_fe(tmp_path):
+    """`modes` linearised about the equilibrium under gravity (single-link in a vertical
+    plane, 6 modes, foreshortening), hanging, horizontal (sagging 0.166 m) and 1 rad
+    above it, joints locked and free, against the FE (16 elements) linearised about its
+    own equilibrium: the first three frequencies within 3e-4 (1e-5..5e-5 measured; with
+    free joints the FE's pendulum mode is dropped as `modes` drops it). Without
+    stiffening the hanging arm's first frequency is 8 % low: the gravity tension."""
+    from modelgen.planar.modes import natural_frequencies
+    grav = '\n[gravity]\ng = 9.81\ndirection = [0, -1]\n'
+    path = variant(tmp_path, "single-link", 6, True, grav)
+    r = load(path)
+    fe = FEChain.from_toml(path, n_el=16)
+    for th in (-math.pi / 2, 0.0, 1.0):
+        q, _ = fe.equilibrium([th])
+        for joints in ("locked", "free"):
+            lam = fe.eigenvalues(q, joints)
+            if joints == "free":
+                lam = lam[1:]                      # the pendulum mode
+            w_fe = np.sqrt(lam[:3])
+            w = natural_frequencies(r, [th], joints)[:3]
+            np.testing.assert_allclose(w, w_fe, rtol=3e-4, err_msg=f"{th} {joints}")
+    plain = load(variant(tmp_path, "single-link", 6, False, grav))
+    q, _ = fe.equilibrium([-math.pi / 2])
+    w1 = natural_frequencies(plain, [-math.pi / 2], "locked")[0]
+    assert w1 < 0.95 * math.sqrt(fe.eigenvalues(q, "locked")[0])
+
+
 # ------------------------------------------------- M and h at random states vs the FE
 
 def clamped_polynomials(L: float, m: float, k: int):

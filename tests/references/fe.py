@@ -378,6 +378,15 @@ class FEChain:
             G[:, k] = (self.mass_bias_gravity(q, qd + d)[1] - self.mass_bias_gravity(q, qd - d)[1]) / (2 * eps)
         return G
 
+    def eigenvalues(self, q, joints: str = "locked") -> np.ndarray:
+        """Signed omega^2 (ascending) of M dqdd + K dq = 0 about the equilibrium q (no spin);
+        with free joints the joints' pendulum modes are among them (negative when the
+        arm is held above its joint)."""
+        fr = self.free() if joints == "locked" else np.arange(self.n)
+        M = self.mass_bias_gravity(q)[0][np.ix_(fr, fr)]
+        K = self._tangent(q, np.zeros(self.n))[np.ix_(fr, fr)]
+        return np.sort(np.real(np.linalg.eigvals(np.linalg.solve(M, K))))
+
     def frequencies(self, q, qd=None, joints: str = "locked", count: int | None = None):
         """Natural frequencies (rad/s, ascending) of the motion linearised about q (an
         equilibrium, or a relative equilibrium turning at qd): M dqdd + G dqd + K dq = 0
