@@ -57,10 +57,13 @@ def run(args) -> int:
         raise InputError(f"--out {args.out}: is a directory")
     if args.report and Path(args.report).exists() and not Path(args.report).is_dir():
         raise InputError(f"--report {args.report}: exists and is not a directory")
-    r = robot(args, urdf_ok=False)
+    r = robot(args)
     for f in args.data:
         if not Path(f).is_file():
             raise InputError(f"--data {f}: no such file")
+    from modelgen.commands.common import is_arm
+    if is_arm(r):
+        return _rigid(args, r, out)
     records = idf.read_data(args.data, r)
     params = idf.parse_keys(r, args.fit)          # bad keys before any derivation
     del params
@@ -81,5 +84,52 @@ def run(args) -> int:
         print(f"modelgen: {e}", file=sys.stderr)
         return EXIT_FAIL
     write_text(out, text)
+    print(f"wrote {out}", file=sys.stderr)
+    return 0
+
+
+def _rigid(args, arm, out: Path) -> int:
+    """URDF arms: base inertial parameters (--fit inertial) and joint friction (--fit
+    friction) by linear least squares on the joint-torque regressor."""
+    import json
+
+    import numpy as np
+
+    from modelgen.studies import identify as idf
+    from modelgen.studies import identify_rigid as idr
+    from modelgen.studies.output import write_text
+
+    bad = [k for k in args.fit if k not in ("inertial", "friction")]
+    if bad or "inertial" not in args.fit:
+        raise InputError(f"--fit {' '.join(args.fit)}: a URDF arm takes --fit inertial "
+                         "[friction] (its base inertial parameters, and the joints' viscous "
+                         "and Coulomb friction)")
+    recs = []
+    for f in args.data:
+        if Path(f).suffix.lower() != ".csv":
+            raise InputError(f"--data {f}: a URDF arm is identified from CSV time series")
+        recs.append(idf.read_series(f, arm))
+    t = recs[0].t
+    tau = np.vstack([r.tau for r in recs])
+    theta = np.vstack([r.theta for r in recs])
+    if len(recs) > 1:
+        raise InputError("--data: one CSV record per URDF fit (the rate filter needs a "
+                         "continuous record)")
+    res = idr.identify_rigid(arm, t, tau, theta, friction="friction" in args.fit)
+    rows = [{"name": n, "estimate": float(e), "se": float(s), "nominal": float(v)}
+            for n, e, s, v in zip(res.names, res.estimate, res.se, res.nominal)]
+    if args.json:
+        print(json.dumps({"robot": arm.name, "rank": res.rank, "dof": res.dof,
+                          "residual_variance": res.s2, "base_parameters": rows}, indent=2))
+    else:
+        print(f"{arm.name}: {res.rank} base parameters, residual RMS per joint "
+              + ", ".join(f"{v:.3g}" for v in res.residual_rms) + " N m")
+        for row in rows:
+            print(f"  {row['estimate']:>14.6g} +- {row['se']:<10.3g} (URDF {row['nominal']:.6g})"
+                  f"  {row['name']}")
+    text = "".join(f"[[base_parameter]]\nname = {json.dumps(row['name'])}\n"
+                   f"estimate = {row['estimate']!r}\nse = {row['se']!r}\n"
+                   f"urdf = {row['nominal']!r}\n\n" for row in rows)
+    write_text(out, f"# base parameters of {arm.name} fitted by modelgen identify\n\n" + text)
     print(f"wrote {out}", file=sys.stderr)
     return 0

@@ -440,7 +440,8 @@ def series_columns(robot: Robot) -> tuple[list[str], list[str]]:
     """(required, optional) CSV column names for the robot."""
     N = robot.n_joints
     req = ["t"] + [f"tau{i + 1}" for i in range(N)] + [f"theta{i + 1}" for i in range(N)]
-    return req, [f"tip{i + 1}" for i in range(robot.n_out)]
+    return req, ([f"tip{i + 1}" for i in range(robot.n_out)] if isinstance(robot, Robot)
+                 else [])
 
 
 def read_series(path, robot: Robot) -> SeriesRecord:
