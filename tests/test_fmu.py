@@ -451,3 +451,110 @@ def test_missing_out_folder_refused_before_compiling(tmp_path, capsys, monkeypat
     err = capsys.readouterr().err
     assert f"--out {out}" in err and "does not exist" in err and ".part" not in err
     assert list(tmp_path.iterdir()) == []
+
+
+# ------------------------------------------------------------------ other importers' habits
+
+DRIVER = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-g"]
+
+
+def _driver(fmu_path, ver, tmp_path, outputs, inputs=(), rows=None, state=True, lag=7,
+            san=False):
+    """Run tests/c/fmu_driver.c (an OMSimulator-like master of our own on the FMI C API)
+    on the FMU's binary, or with san on the FMU's sources built with ASan/UBSan; returns
+    the times and outputs of instance A's first run and the driver's summary."""
+    import os
+    from pathlib import Path
+    md = fmpy.read_model_description(str(fmu_path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    d = tmp_path / f"drv-{Path(fmu_path).stem}"
+    with zipfile.ZipFile(fmu_path) as z:
+        z.extractall(d)
+    ident = md.coSimulation.modelIdentifier
+    src = d / "sources"
+    flags = DRIVER + (SAN if san else ["-O1"])
+    lib = d / "binaries" / fmu.PLATFORM[ver] / f"{ident}.so"
+    if san:
+        lib = d / "san.so"
+        r = subprocess.run([compiler(), *SAN, "-fPIC", "-shared", "-I", str(src), "-o", str(lib),
+                            *map(str, sorted(src.glob("*.c"))), "-lm"],
+                           capture_output=True, text=True)
+        if r.returncode and "sanitize" in r.stderr:
+            pytest.skip("no sanitizer runtime: " + r.stderr[:200])
+        assert r.returncode == 0, r.stderr
+    exe = d / "driver"
+    r = subprocess.run([compiler(), *flags, *(["-DMG_FMI3"] if ver == 3 else []), "-I", str(src),
+                        str(Path(__file__).parent / "c" / "fmu_driver.c"), "-o", str(exe),
+                        "-ldl", "-lm"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    Ts = float(md.defaultExperiment.stepSize)
+    stop = float(md.defaultExperiment.stopTime)
+    token = md.guid if ver == 2 else md.instantiationToken
+    rows = np.zeros((0, len(inputs))) if rows is None else np.asarray(rows)
+    plan = [f"lib {lib}", f"token {token}", f"Ts {Ts!r}", f"stop {stop!r}",
+            f"state {int(state)}", f"lag {lag}",
+            f"out {len(outputs)} " + " ".join(str(vr[n]) for n in outputs),
+            f"in {len(inputs)} " + " ".join(str(vr[n]) for n in inputs), f"rows {len(rows)}"]
+    plan += [" ".join(repr(float(x)) for x in row) for row in rows] + ["end", ""]
+    env = dict(os.environ, ASAN_OPTIONS="detect_leaks=1:abort_on_error=0")
+    p = subprocess.run([str(exe)], input="\n".join(plan), capture_output=True, text=True,
+                       timeout=300, env=env)
+    assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-4000:]
+    a = np.array([[float(x) for x in ln.split()[1:]] for ln in p.stdout.splitlines()
+                  if ln.startswith("A ")])
+    last = p.stdout.splitlines()[-1].split()
+    summary = dict(zip(last[1::2], map(int, last[2::2])))
+    rem = [float(ln.split()[1]) for ln in p.stdout.splitlines() if ln.startswith("remainder")]
+    return a[:, 0], a[:, 1:], summary, rem, Ts
+
+
+@pytest.mark.parametrize("ver", [2, 3])
+def test_driver_sums_steps_and_ends_with_the_remainder(ref, ctl_fmus, tmp_path, ver):
+    """An OMSimulator-like master (our C driver: dlopen, steps of Ts summed in floating
+    point, the last step the remainder 2.5 - sum, two instances side by side, reset and
+    re-initialisation, FMU state set back and deserialised into the other instance) on the
+    closed-loop FMU with its built-in line manoeuvre: every status OK, the remainder step
+    (~1.6e-13 s) a no-op with the outputs unchanged, and the outputs over the whole
+    manoeuvre equal to `modelgen simulate`'s (relative 1e-9)."""
+    r, res, _, _ = ref
+    out = res.out
+    K = len(res.traj.t)
+    names = _ctl_names(r, "closed-loop")
+    t, y, summ, rem, Ts = _driver(ctl_fmus["closed-loop", ver], ver, tmp_path, names)
+    # one remainder step in each of the five runs (A, B, the rerun, the two restored halves)
+    assert summ["remainders"] == 1 and len(rem) == 5 and 0 < rem[0] < 1e-9 * Ts
+    assert summ["steps"] == K and len(t) == K + 1          # 2500 periods and the remainder
+    assert summ["compared"] >= 3 * K * len(names)          # B, the rerun, the restored halves
+    assert t[-1] == (K - 1) * Ts
+    assert np.array_equal(y[-1], y[-2])                     # the remainder changed nothing
+    col = {n: i for i, n in enumerate(names)}
+
+    def block(n, m):
+        return y[:K, [col[f"{n}[{i + 1}]"] for i in range(m)]]
+    assert _rel(block("q", r.n_q), out["q"]) <= REL
+    for n in ("tau_ff", "theta_d", "thetad_d", "tau"):
+        assert _rel(block(n, 3)[1:], out[n][:-1]) <= REL, n
+
+
+def test_driver_plant_with_inputs_under_sanitizers(ref, plant_fmus, tmp_path):
+    """The same master on the FMI 3 plant built from its sources with ASan/UBSan, fed the
+    torques of `modelgen simulate` (sample k's torque held over [t_k, t_k+1)): the states
+    equal the simulation's (relative 1e-9), the remainder step is a no-op, and the FMU
+    state moved into the other instance (its pointers relocated) runs clean."""
+    r, res, _, _ = ref
+    out = res.out
+    K = 1008       # the first length >= 600 whose summed steps fall short of (K - 1) Ts
+    tt, n = 0.0, 0
+    while tt < (K - 1) * 1e-3:
+        tt += min(1e-3, (K - 1) * 1e-3 - tt)
+        n += 1
+    assert n == K                                           # K - 1 periods and a remainder
+    path = tmp_path / "plant3.fmu"
+    fmu.build(r, "plant", path, 3, theta0=list(res.theta0), stop=(K - 1) * 1e-3)
+    names = [f"q[{i + 1}]" for i in range(r.n_q)] + [f"p[{i + 1}]" for i in range(r.n_out)]
+    t, y, summ, rem, Ts = _driver(path, 3, tmp_path, names, inputs=["tau[1]", "tau[2]", "tau[3]"],
+                                  rows=out["tau"][:K], san=True)
+    assert summ["steps"] == K and summ["remainders"] == 1
+    assert _rel(y[:K, :r.n_q], out["q"][:K]) <= REL
+    assert _rel(y[:K, r.n_q:], out["p_tip"][:K]) <= REL
+    assert np.array_equal(y[-1], y[-2])

@@ -35,7 +35,9 @@ def add_arguments(sp, finite, nonneg, positive, angle, int_in) -> None:
                          "full (default), or modes frozen at --theta-star")
     sp.add_argument("--theta0", type=angle, nargs="+", metavar="THETA",
                     help="start joint angles [rad] (parameter theta0; default: the IK start "
-                         "of --manoeuvre, else 0)")
+                         "of --manoeuvre; else, feedforward and closed-loop, of the robot's "
+                         "bundled manoeuvre, or joint 1 at 0 and the others at 0.5 rad; the "
+                         "plant: 0)")
     sp.add_argument("--theta-star", type=angle, nargs="+", metavar="THETA",
                     help="--model modal: the frozen configuration [rad] (default theta0)")
     sp.add_argument("--manoeuvre", metavar="NAME|CSV",
@@ -148,6 +150,18 @@ def run(args, robot, ff_given: dict, input_error, sim=None) -> int:
                 man = fmu.Manoeuvre(str(args.manoeuvre), traj.p, traj.pd, traj.pdd)
             if theta0 is None:
                 theta0 = list(kinematics.ik(robot, traj.p[0], branch=getattr(traj, "branch", 1.0)))
+        if theta0 is None and args.kind in ("feedforward", "closed-loop"):
+            # no --theta0, no --manoeuvre: the start of the manoeuvre bundled for this
+            # robot (thesis-3dof: line), else fmu.regular_theta0 (in fmu.build)
+            from modelgen.planar import kinematics
+            own = [m.name for m in sim.manoeuvres.MANOEUVRES.values() if m.robot == robot.name]
+            try:
+                traj = sim.trajectory(robot, own[0], Ts) if own else None
+            except ValueError:     # e.g. a --Ts too long for it: the regular start
+                traj = None
+            if traj is not None:
+                theta0 = list(kinematics.ik(robot, traj.p[0],
+                                            branch=getattr(traj, "branch", 1.0)))
         if args.kind == "closed-loop":
             kpv, kdv = sim.gains(robot, sim.Settings(kp=kp, kd=kd))
             kp, kd = list(kpv), list(kdv)

@@ -38,12 +38,23 @@ FMI_HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.
 PLATFORM = {2: "linux64", 3: "x86_64-linux"}
 INF = math.inf
 MAX_NSUB = 1000000
+ELASTIC = "m.kg(1/2)"      # unit of an elastic coordinate (Modelica unit syntax)
+OPEN_MIN = 1e-9            # declared min of a parameter whose range is open at 0
+# theta0 of a feedforward or closed-loop FMU when none is given: the first joint at 0, the
+# others bent by this angle [rad] (the straight arm, theta = 0, is a singular configuration
+# of a planar chain's tip Jacobian: the feedforward's inverse fails there)
+REGULAR_BEND = 0.5
 
 # unit name -> SI base-unit exponents (FMI <UnitDefinitions>)
 UNITS = {"m": dict(m=1), "rad": dict(rad=1), "s": dict(s=1), "1/s": dict(s=-1),
          "m/s": dict(m=1, s=-1), "m/s2": dict(m=1, s=-2), "rad/s": dict(rad=1, s=-1),
          "rad/s2": dict(rad=1, s=-2), "N.m": dict(kg=1, m=2, s=-2),
-         "N.m/rad": dict(kg=1, m=2, s=-2, rad=-1), "N.m.s/rad": dict(kg=1, m=2, s=-1, rad=-1)}
+         "N.m/rad": dict(kg=1, m=2, s=-2, rad=-1), "N.m.s/rad": dict(kg=1, m=2, s=-1, rad=-1),
+         "1": {}, "1/(kg.m)": dict(kg=-1, m=-1), "rad/(kg.m2)": dict(rad=1, kg=-1, m=-2),
+         # the elastic coordinates: the mode shapes psi are mass-normalised (int psi psi^T
+         # dm = I, so psi is in kg^-1/2 and the deflection psi^T q_e in m); FMI base units
+         # have integer exponents, so these carry their name only
+         ELASTIC: None, ELASTIC + "/s": None, ELASTIC + "/s2": None}
 
 
 class FMUError(ValueError):
@@ -195,7 +206,7 @@ def variables(mi: ModelInfo, kind: str, opts: dict) -> Builder:
                 units=list(mi.out_units), descs=[f"tip {lbl}" for lbl in mi.out_labels])
         if kind == "rigid-plant":
             b.block("R", [f"R[{i + 1},{j + 1}]" for j in range(3) for i in range(3)],
-                    causality="output", variability="continuous",
+                    causality="output", variability="continuous", unit="1",
                     descs=[f"end-frame rotation (world <- end), row {i + 1} column {j + 1}"
                            for j in range(3) for i in range(3)])
         b.block("TH", _vec("theta", N), causality="output", variability="continuous",
@@ -204,19 +215,22 @@ def variables(mi: ModelInfo, kind: str, opts: dict) -> Builder:
                 unit="rad/s", descs=[f"rate of {j}" for j in jn])
         qdesc = [f"angle of {j}" for j in jn] + [f"elastic coordinate {i + 1}"
                                                 for i in range(nq - N)]
-        qunit = ang + [""] * (nq - N)
+        qunit = ang + [ELASTIC] * (nq - N)
         b.block("Q", _vec("q", nq), causality="local", variability="continuous",
                 units=qunit, descs=["state: " + d for d in qdesc])
         b.block("QD", _vec("qd", nq), causality="local", variability="continuous",
-                units=[u and u + "/s" for u in qunit],
+                units=[u + "/s" for u in qunit],
                 descs=["state: rate of " + d for d in qdesc])
         q0 = b.blocks["Q"]
         b.block("DQ", [f"der(q[{i + 1}])" for i in range(nq)], causality="local",
-                variability="continuous", units=[u and u + "/s" for u in qunit])
+                variability="continuous", units=[u + "/s" for u in qunit],
+                descs=[f"derivative of q[{i + 1}]: rate of {d}" for i, d in enumerate(qdesc)])
         for i in range(nq):
             b.vars[-nq + i].derivative = q0 + i
         b.block("DQD", [f"der(qd[{i + 1}])" for i in range(nq)], causality="local",
-                variability="continuous", units=[u and u + "/s2" for u in qunit])
+                variability="continuous", units=[u + "/s2" for u in qunit],
+                descs=[f"derivative of qd[{i + 1}]: acceleration of {d}"
+                       for i, d in enumerate(qdesc)])
         for i in range(nq):
             b.vars[-nq + i].derivative = q0 + nq + i
     else:
@@ -225,7 +239,8 @@ def variables(mi: ModelInfo, kind: str, opts: dict) -> Builder:
                                  "desired tip rate of"),
                                  ("PDD_D", "pdd_d", 2, "desired tip acceleration of")):
             b.block(blk, _vec(nm, no), causality="input", variability="discrete",
-                    starts=[0.0] * no, units=[_rate(u, k) for u in ou],
+                    starts=[x if k == 0 else 0.0 for x in opts["p_start"]],
+                    units=[_rate(u, k) for u in ou],
                     descs=[f"{what} {lbl} (sample k, held over the period)"
                            for lbl in mi.out_labels])
         b.block("TAU_FF", _vec("tau_ff", N), causality="output", variability="discrete",
@@ -246,13 +261,16 @@ def variables(mi: ModelInfo, kind: str, opts: dict) -> Builder:
                     units=ang, descs=[f"plant angle of {j}" for j in jn])
             b.block("THD", _vec("thetad", N), causality="output", variability="continuous",
                     unit="rad/s", descs=[f"plant rate of {j}" for j in jn])
+            qunit = ang + [ELASTIC] * (nq - N)
+            qdesc = [f"angle of {j}" for j in jn] + [f"elastic coordinate {i + 1}"
+                                                    for i in range(nq - N)]
             b.block("Q", _vec("q", nq), causality="local", variability="continuous",
-                    descs=[f"plant coordinate {i + 1}" for i in range(nq)])
+                    units=qunit, descs=["plant " + d for d in qdesc])
             b.block("QD", _vec("qd", nq), causality="local", variability="continuous",
-                    descs=[f"plant rate {i + 1}" for i in range(nq)])
+                    units=[u + "/s" for u in qunit],
+                    descs=["plant rate of " + d for d in qdesc])
     # parameters
-    th0 = opts.get("theta0")
-    th0 = [0.0] * N if th0 is None else list(th0)
+    th0 = list(opts["theta0"])
     b.block("THETA0", _vec("theta0", N), causality="parameter", variability="fixed",
             starts=th0, units=ang, lo=-1e3, hi=1e3,
             descs=[f"start angle of {j} (elastic coordinates and rates start at 0)" for j in jn])
@@ -268,15 +286,19 @@ def variables(mi: ModelInfo, kind: str, opts: dict) -> Builder:
                                 "mg_loop.h, from the slow modes)"))
     if kind in ("plant", "closed-loop"):
         b.one("DSCALE", "damping_scale", causality="parameter", variability="tunable",
-              start=opts.get("damping_scale", 1.0), lo=0.0, hi=1e3,
+              start=opts.get("damping_scale", 1.0), lo=0.0, hi=1e3, unit="1",
               description="plant damping D = damping_scale x the description's D "
                           "(tunable during the simulation)")
     if kind == "rigid-plant":
         b.block("BSCALE", _vec("body_scale", N), causality="parameter", variability="tunable",
-                starts=opts.get("body_scale") or [1.0] * N, lo=1e-6, hi=1e6,
+                starts=opts.get("body_scale") or [1.0] * N, lo=1e-6, hi=1e6, unit="1",
                 descs=[f"inertia factor of the body moved by {j} (mass, first and second "
                        "moments; a payload change; tunable)" for j in jn])
     if kind in ("feedforward", "closed-loop"):
+        # d (torque -> output acceleration) is (m/s2)/(N m) on position rows and
+        # (rad/s2)/(N m) on angle rows; its singular values have a unit only if one applies
+        sigma_unit = {("m",): "1/(kg.m)", ("rad",): "rad/(kg.m2)"}.get(
+            tuple(sorted(set(mi.out_units))), "1")
         methods = c_methods()
         b.enums["FeedforwardMethod"] = [(m.name, m.summary) for m in methods]
         b.enums["FeedforwardModel"] = [("full", "the full model"),
@@ -291,13 +313,16 @@ def variables(mi: ModelInfo, kind: str, opts: dict) -> Builder:
               description="full model, or modes frozen at theta_star")
         vals = opts.get("params") or {}
         for p in c_params():
-            lo = p.lo if not p.lo_open else math.nextafter(p.lo, INF)
+            # an open bound at 0 is declared as OPEN_MIN (FMI's min is inclusive)
+            lo = p.lo if not p.lo_open else (OPEN_MIN if p.lo == 0 else
+                                             math.nextafter(p.lo, INF))
             hi = p.hi if not p.hi_open or p.hi == INF else math.nextafter(p.hi, -INF)
-            u = _unit(p.unit)
+            u = _unit(p.unit) or ("1" if p.name != "sigma_min" else sigma_unit)
             b.one("FF_" + p.c_field.upper(), p.c_field, causality="parameter",
                   variability="fixed", start=vals.get(p.name, p.default),
                   unit=u if u in UNITS else "", lo=lo, hi=hi,
-                  description=f"{p.help}{'' if u in UNITS or not u else ' [' + p.unit + ']'} "
+                  description=f"{p.help}{'' if u in UNITS or not u else ' [' + p.unit + ']'}"
+                  f"{' (d mixes m and rad rows: a plain number)' if p.name == 'sigma_min' and u == '1' else ''} "
                   f"(CLI {p.option}; applies to: "
                   f"{', '.join(m.name for m in methods if p.name in m.params) or 'none'})")
         ts = opts.get("theta_star")
@@ -440,7 +465,10 @@ def _log_and_experiment(stop, Ts) -> list[str]:
 def _units_xml(units, ind="  ") -> list[str]:
     out = [f"{ind}<UnitDefinitions>"]
     for u in units:
-        out.append(f"{ind}  <Unit{_attrs(name=u)}><BaseUnit{_attrs(**UNITS[u])}/></Unit>")
+        if UNITS[u] is None:
+            out.append(f"{ind}  <Unit{_attrs(name=u)}/>")
+        else:
+            out.append(f"{ind}  <Unit{_attrs(name=u)}><BaseUnit{_attrs(**UNITS[u])}/></Unit>")
     out.append(f"{ind}</UnitDefinitions>")
     return out
 
@@ -460,14 +488,18 @@ def model_description(mi: ModelInfo, kind: str, b: Builder, fmi: int, ident: str
     outs = [v for v in b.vars if v.causality == "output"]
     states = [v for v in b.vars if v.block in ("Q", "QD")] if has_me else []
     ders = [v for v in b.vars if v.derivative is not None] if has_me else []
+    # FMU states for every kind; directional derivatives for the plants (fd_derivs)
+    caps2 = dict(canGetAndSetFMUstate="true", canSerializeFMUstate="true")
+    caps3 = dict(canGetAndSetFMUState="true", canSerializeFMUState="true")
     L = ['<?xml version="1.0" encoding="UTF-8"?>']
     if fmi == 2:
         L.append(f"<fmiModelDescription{_attrs(fmiVersion='2.0', modelName=mi.name + ' ' + kind, guid=token, description=desc, generationTool='modelgen ' + __version__, variableNamingConvention='structured', numberOfEventIndicators=0)}>")
         srcs = ["    <SourceFiles>"] + [f"      <File{_attrs(name=s)}/>" for s in sources] + \
             ["    </SourceFiles>"]
         if has_me:
-            L += [f"  <ModelExchange{_attrs(modelIdentifier=ident)}>", *srcs, "  </ModelExchange>"]
-        L += [f"  <CoSimulation{_attrs(modelIdentifier=ident, canHandleVariableCommunicationStepSize='true')}>",
+            L += [f"  <ModelExchange{_attrs(modelIdentifier=ident, **caps2)}>", *srcs,
+                  "  </ModelExchange>"]
+        L += [f"  <CoSimulation{_attrs(modelIdentifier=ident, canHandleVariableCommunicationStepSize='true', **caps2)}>",
               *srcs, "  </CoSimulation>"]
         L += _units_xml(units)
         if b.enums:
@@ -508,8 +540,8 @@ def model_description(mi: ModelInfo, kind: str, b: Builder, fmi: int, ident: str
     # FMI 3.0
     L.append(f"<fmiModelDescription{_attrs(fmiVersion='3.0', modelName=mi.name + ' ' + kind, instantiationToken=token, description=desc, generationTool='modelgen ' + __version__, variableNamingConvention='structured')}>")
     if has_me:
-        L.append(f"  <ModelExchange{_attrs(modelIdentifier=ident)}/>")
-    L.append(f"  <CoSimulation{_attrs(modelIdentifier=ident, canHandleVariableCommunicationStepSize='true', fixedInternalStepSize=_num(float(Ts)))}/>")
+        L.append(f"  <ModelExchange{_attrs(modelIdentifier=ident, **caps3)}/>")
+    L.append(f"  <CoSimulation{_attrs(modelIdentifier=ident, canHandleVariableCommunicationStepSize='true', fixedInternalStepSize=_num(float(Ts)), **caps3)}/>")
     L += _units_xml(units)
     if b.enums:
         L.append("  <TypeDefinitions>")
@@ -587,6 +619,22 @@ def compile_binary(src: Path, names: list[str], out: Path, extra=("-O2",)) -> No
         raise BuildError(f"compiling the FMU failed:\n$ {' '.join(cmd)}\n{r.stderr}")
 
 
+def regular_theta0(n: int) -> list[float]:
+    """The start angles of a feedforward or closed-loop FMU built without theta0: joint 1
+    at 0, every further joint bent by REGULAR_BEND (away from the straight arm, where a
+    planar chain's tip Jacobian is singular)."""
+    return [0.0] + [REGULAR_BEND] * (n - 1)
+
+
+def tip_at(robot, theta) -> list[float]:
+    """The planar model's tip output at q = (theta, 0): the desired-tip inputs' start
+    values, so that an FMU with its inputs unconnected holds still."""
+    from modelgen.planar.functions import functions
+    fk = {g.slot: g.fn for g in functions(robot)}["fk"]
+    q = list(theta) + [0.0] * (robot.n_q - robot.n_joints)
+    return [float(x) for x in list(fk(q).full().ravel())]
+
+
 def identifier(mi: ModelInfo, kind: str) -> str:
     return f"{mi.cname}_{kind.replace('-', '_')}"
 
@@ -640,7 +688,10 @@ def build(robot, kind: str, out, fmi: int = 2, *, ff: str = "modified-tip",
             stop = (manoeuvre.n - 1) * Ts
     if kind == "closed-loop" and (kp is None or kd is None):
         raise FMUError("--kp/--kd: the closed-loop FMU needs the PD gains")
-    opts = dict(theta0=theta0, theta_star=theta_star, Ts=Ts, nsub=nsub, kp=kp, kd=kd,
+    if theta0 is None:
+        theta0 = regular_theta0(N) if kind in ("feedforward", "closed-loop") else [0.0] * N
+    p_start = tip_at(robot, theta0) if kind in ("feedforward", "closed-loop") else None
+    opts = dict(theta0=theta0, p_start=p_start, theta_star=theta_star, Ts=Ts, nsub=nsub, kp=kp, kd=kd,
                 tau_max=tau_max, quantum=quantum, damping_scale=damping_scale,
                 body_scale=body_scale, ff=ff, model=model, params=values,
                 manoeuvre=manoeuvre)

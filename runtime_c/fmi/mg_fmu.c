@@ -8,6 +8,7 @@
  * (the runtimes guarantee it) and puts the instance in the error state (reset or free). */
 #include <math.h>
 #include <stdarg.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <string.h>
 #include "mg_fmu.h"
@@ -17,6 +18,10 @@
 #include "mg_work.h"
 
 #define MGF_MAX_SAMPLES_PER_STEP 10000000L
+/* a communication step's end must be a sample instant within this relative round-off
+   (of max(Ts, |t|)); an importer's declared tolerance widens it up to MGF_STEP_TOL_MAX */
+#define MGF_STEP_TOL 1e-9
+#define MGF_STEP_TOL_MAX 1e-6
 
 struct mgf_inst {
     char name[64];
@@ -26,7 +31,7 @@ struct mgf_inst {
     mgf_alloc_fn alloc;
     mgf_free_fn release;
     int logging, me, state, dirty;
-    double time, t0;
+    double time, t0, tol;         /* tol: relative round-off of a step's end */
     long k;                       /* controller samples done */
     double v[MGF_NV];
 #if MGF_KIND == MGF_RIGID_PLANT
@@ -51,6 +56,7 @@ struct mgf_inst {
     double *rw, *mw;              /* runtime workspace, model function workspace */
     mg_int *iw, *miw;
     size_t n_rw, n_iw;
+    size_t bytes;                 /* of the whole block (an FMU state copies it) */
 };
 
 /* ------------------------------------------------------------------ logging */
@@ -278,8 +284,14 @@ static void start_values(mgf_inst *s) {
     int i;
     for (i = 0; i < MGF_NV; ++i) s->v[i] = mgf_vars[i].start;
     s->time = s->t0 = 0.0;
+    s->tol = MGF_STEP_TOL;
     s->k = 0;
     s->dirty = 1;
+}
+
+void mgf_set_tolerance(mgf_inst *s, double tol) {
+    if (!s || !isfinite(tol)) return;
+    s->tol = tol < MGF_STEP_TOL ? MGF_STEP_TOL : tol > MGF_STEP_TOL_MAX ? MGF_STEP_TOL_MAX : tol;
 }
 
 mgf_inst *mgf_new(const char *name, const char *token, int me, void *env, mgf_log_fn log,
@@ -312,6 +324,7 @@ mgf_inst *mgf_new(const char *name, const char *token, int me, void *env, mgf_lo
     }
     memset(block, 0, bytes);
     s = (mgf_inst *)block;
+    s->bytes = bytes;
     if (name) strncpy(s->name, name, sizeof s->name - 1);
     s->env = env; s->log = log; s->alloc = alloc; s->release = release;
     s->logging = logging_on; s->me = me;
@@ -609,24 +622,37 @@ static int sample(mgf_inst *s, const char **what) {
 
 int mgf_do_step(mgf_inst *s, double t, double h) {
     const char *fn = "doStep", *what = "";
-    double Ts, r;
+    double Ts, tol, e, scale;
     long m, j;
     int st;
     if (!mgf_allowed(s, fn, MGF_S_STEP)) return MGF_ERROR;
     Ts = s->v[MGF_O_TS];
-    if (!isfinite(t) || fabs(t - s->time) > 1e-9 * (fabs(s->time) > Ts ? fabs(s->time) : Ts)) {
+    tol = s->tol;
+    /* round-off scale: the step's end t + h is as exact as the larger of Ts and |t| */
+    scale = Ts;
+    if (isfinite(t) && fabs(t) > scale) scale = fabs(t);
+    if (fabs(s->time) > scale) scale = fabs(s->time);
+    if (!isfinite(t) || fabs(t - s->time) > tol * scale) {
         mgf_error(s, fn, "currentCommunicationPoint %.17g is not the FMU's time %.17g", t,
                   s->time);
         return MGF_ERROR;
     }
-    r = h / Ts;
-    if (!isfinite(h) || !(h > 0) || !(r < (double)MGF_MAX_SAMPLES_PER_STEP + 0.5) ||
-        fabs(r - floor(r + 0.5)) > 1e-6 || floor(r + 0.5) < 1) {
+    /* the step must end on a sample instant t0 + m Ts within round-off; it runs the
+       samples k .. m-1 (none: a remainder step far below Ts, a no-op) */
+    e = (t + h - s->t0) / Ts;
+    if (!isfinite(h) || !(h > 0) || !(e - (double)s->k < (double)MGF_MAX_SAMPLES_PER_STEP + 0.5) ||
+        floor(e + 0.5) < (double)s->k ||
+        fabs(t + h - (s->t0 + floor(e + 0.5) * Ts)) > tol * scale) {
         mgf_error(s, fn, "communicationStepSize %.17g is not a positive multiple of Ts = %g "
-                  "(at most %ld periods)", h, Ts, MGF_MAX_SAMPLES_PER_STEP);
+                  "within %g of max(Ts, |t|) (at most %ld periods; t = %.17g)", h, Ts, tol,
+                  MGF_MAX_SAMPLES_PER_STEP, t);
         return MGF_ERROR;
     }
-    m = (long)floor(r + 0.5);
+    m = (long)floor(e + 0.5) - s->k;
+    if (m == 0) { /* e.g. the 1.6e-13 s remainder of summing 2500 steps of 1 ms */
+        info(s, "doStep(%.17g, %.3g): ends on the current sample, nothing to do", t, h);
+        return MGF_OK;
+    }
     for (j = 0; j < m; ++j) {
         if ((st = sample(s, &what))) return runtime_error(s, fn, what, st);
         s->k += 1;
@@ -770,3 +796,237 @@ int mgf_bench_direct(void *inst, const double *in, double *out) {
     return MG_OK;
 }
 #endif
+
+/* ------------------------------------------------------------------ FMU states
+ *
+ * An FMU state is a header and a verbatim copy of the instance's one block (struct,
+ * runtime and model workspaces); serialised, it is those bytes. Setting it copies the
+ * block back over everything but the importer's side (name, callbacks, logging) and
+ * then re-points what the copy points to: pointers into the block it was taken from
+ * (workspace arrays, the descriptor copy, the gains) move to the same offsets in this
+ * block, and pointers to static data (the model descriptor's functions, the method
+ * table) are taken afresh from this binary, so a state deserialised in another process
+ * works too. A final scan refuses a state that still points into its old block (a
+ * runtime struct that gained a pointer this list does not know). */
+
+#define MGF_STATE_MAGIC "mgfstat1"
+typedef struct {
+    char magic[8];
+    char token[48];
+    uint64_t bytes, base, sum; /* sum: FNV-1a of the block copy, set when serialised */
+    int me, state;
+} mgf_state_hdr;
+#define MGF_STATE_OFF ((sizeof(mgf_state_hdr) + 15u) / 16u * 16u)
+
+size_t mgf_state_size(const mgf_inst *s) { return s ? MGF_STATE_OFF + s->bytes : 0; }
+
+static int state_ok(mgf_inst *s, const char *fn, const void *st) {
+    const mgf_state_hdr *h = (const mgf_state_hdr *)st;
+    if (!st) {
+        mgf_error(s, fn, "the FMU state is NULL");
+        return 0;
+    }
+    if (memcmp(h->magic, MGF_STATE_MAGIC, 8) != 0 || strncmp(h->token, MGF_TOKEN, sizeof h->token)) {
+        mgf_error(s, fn, "not an FMU state of this FMU (" MGF_TOKEN ")");
+        return 0;
+    }
+    if (h->bytes != (uint64_t)s->bytes || h->me != s->me) {
+        mgf_error(s, fn, "the FMU state is of a %s instance of %lu bytes, this one %s of %lu",
+                  h->me ? "model-exchange" : "co-simulation", (unsigned long)h->bytes,
+                  s->me ? "model exchange" : "co-simulation", (unsigned long)s->bytes);
+        return 0;
+    }
+    return 1;
+}
+
+void *mgf_state_get(mgf_inst *s, void *reuse) {
+    const char *fn = "getFMUstate";
+    mgf_state_hdr *h;
+    if (!mgf_allowed(s, fn, MGF_S_ANY & ~MGF_S_ERROR)) return NULL;
+    if (reuse && !state_ok(s, fn, reuse)) return NULL;
+    h = (mgf_state_hdr *)(reuse ? reuse : s->alloc(s->env, 1, mgf_state_size(s)));
+    if (!h) {
+        mgf_error(s, fn, "out of memory (%lu bytes)", (unsigned long)mgf_state_size(s));
+        return NULL;
+    }
+    memset(h, 0, MGF_STATE_OFF); /* padding too: the checksum covers the header's bytes */
+    memcpy(h->magic, MGF_STATE_MAGIC, 8);
+    memset(h->token, 0, sizeof h->token);
+    strncpy(h->token, MGF_TOKEN, sizeof h->token - 1);
+    h->bytes = s->bytes;
+    h->base = (uint64_t)(uintptr_t)s;
+    h->me = s->me;
+    h->state = s->state;
+    memcpy((char *)h + MGF_STATE_OFF, s, s->bytes);
+    return h;
+}
+
+typedef struct { uintptr_t old_lo, old_hi, base; } mgf_reloc;
+
+static void *rb(const mgf_reloc *r, const void *p) {
+    uintptr_t u = (uintptr_t)p;
+    if (u >= r->old_lo && u < r->old_hi) return (void *)(r->base + (u - r->old_lo));
+    return (void *)(uintptr_t)p;
+}
+#define RB(x) ((x) = rb(r, (x)))
+
+static void relocate(mgf_inst *s, const mgf_reloc *r) {
+    RB(s->rw); RB(s->mw); RB(s->iw); RB(s->miw);
+#if MGF_KIND == MGF_RIGID_PLANT
+    s->m = MGF_DESC;
+#else
+    s->mod = *MGF_DESC;
+    s->mod.D = s->Dm;
+#endif
+#if MGF_KIND == MGF_PLANT || MGF_KIND == MGF_CLOSED_LOOP
+    {
+        mg_loop *l = &s->lo;
+        RB(l->m); RB(l->Kp); RB(l->Kd); RB(l->z); RB(l->th_prev); RB(l->thm); RB(l->zs);
+        RB(l->zt); RB(l->ks); RB(l->c); RB(l->M); RB(l->Mn); RB(l->S); RB(l->h); RB(l->f);
+        RB(l->tau); RB(l->mw); RB(l->pw); RB(l->Jw); RB(l->rows); RB(l->miw);
+    }
+#endif
+#if MGF_KIND == MGF_FEEDFORWARD || MGF_KIND == MGF_CLOSED_LOOP
+    if (s->method) {
+        int meth = (int)s->v[MGF_O_METHOD] - 1, modal = (int)s->v[MGF_O_MODEL] - 1;
+        s->method = mg_ff_find(mgf_ff_rows[meth][modal]);
+    }
+    if (s->method && !strcmp(s->method->name, "rigid")) {
+        mg_rigid *g = &s->ff.rigid;
+        RB(g->m); RB(g->th); RB(g->thd); RB(g->Jr); RB(g->LU); RB(g->Mr); RB(g->Cr); RB(g->jd);
+        RB(g->pr); RB(g->e); RB(g->th_new); RB(g->thd_new); RB(g->thdd); RB(g->mw);
+        RB(g->piv); RB(g->miw); RB(g->A); RB(g->L); RB(g->Jdf); RB(g->qf); RB(g->vf);
+        RB(g->w); RB(g->g); RB(g->c);
+    } else if (s->method) {
+        mg_mtip *t = &s->ff.mtip;
+        RB(t->m); RB(t->Ax); RB(t->bx); RB(t->Cx); RB(t->dinv); RB(t->Atl); RB(t->Alu);
+        RB(t->Bt); RB(t->P); RB(t->Pn); RB(t->xv); RB(t->xb); RB(t->px); RB(t->cw); RB(t->sw);
+        RB(t->piv_x); RB(t->Phi); RB(t->Qe); RB(t->Om2); RB(t->B); RB(t->Km); RB(t->D);
+        RB(t->z); RB(t->F); RB(t->u); RB(t->p); RB(t->Wq); RB(t->Wv); RB(t->y_prev);
+        RB(t->M); RB(t->L); RB(t->Minv); RB(t->h); RB(t->J); RB(t->Jd); RB(t->C); RB(t->G);
+        RB(t->dm); RB(t->a0); RB(t->t1); RB(t->t2); RB(t->X1); RB(t->X2); RB(t->X3);
+        RB(t->T); RB(t->S); RB(t->k1); RB(t->k2); RB(t->z2); RB(t->F2); RB(t->zn);
+        RB(t->Fn); RB(t->un); RB(t->pn); RB(t->Wqn); RB(t->Wvn); RB(t->mw); RB(t->jdq);
+        RB(t->qf); RB(t->vf); RB(t->Mr); RB(t->Cr); RB(t->ev); RB(t->piv_d); RB(t->piv_S);
+        RB(t->miw); RB(t->th_ref); RB(t->Tm); RB(t->Gt); RB(t->Gi); RB(t->Jh); RB(t->Aa);
+        RB(t->Y); RB(t->R); RB(t->Np); RB(t->U); RB(t->V1); RB(t->ss);
+    }
+#endif
+}
+
+/* 1 when a pointer-aligned word of the instance struct still holds an address inside
+ * the block the state was taken from (the safety net above) */
+static int stale(const mgf_inst *s, const mgf_reloc *r) {
+    const unsigned char *b = (const unsigned char *)s;
+    size_t i;
+    if (r->old_lo == r->base) return 0;
+    for (i = 0; i + sizeof(uintptr_t) <= sizeof(mgf_inst); i += sizeof(void *)) {
+        uintptr_t u;
+        memcpy(&u, b + i, sizeof u);
+        if (u >= r->old_lo && u < r->old_hi && (b + i < (const unsigned char *)s->v ||
+                                                b + i >= (const unsigned char *)(s->v + MGF_NV)))
+            return 1;
+    }
+    return 0;
+}
+
+int mgf_state_set(mgf_inst *s, const void *st) {
+    const char *fn = "setFMUstate";
+    const mgf_state_hdr *h = (const mgf_state_hdr *)st;
+    char name[sizeof s->name];
+    double user[8];
+    void *env;
+    mgf_log_fn log;
+    mgf_alloc_fn alloc;
+    mgf_free_fn release;
+    int logging;
+    mgf_reloc r;
+    if (!mgf_allowed(s, fn, MGF_S_ANY)) return MGF_ERROR;
+    if (!state_ok(s, fn, st)) return MGF_ERROR;
+    memcpy(name, s->name, sizeof name);
+    memcpy(user, s->user, sizeof user);
+    env = s->env; log = s->log; alloc = s->alloc; release = s->release; logging = s->logging;
+    memcpy(s, (const char *)h + MGF_STATE_OFF, s->bytes);
+    memcpy(s->name, name, sizeof name);
+    memcpy(s->user, user, sizeof user);
+    s->env = env; s->log = log; s->alloc = alloc; s->release = release; s->logging = logging;
+    r.old_lo = (uintptr_t)h->base;
+    r.old_hi = r.old_lo + (uintptr_t)h->bytes;
+    r.base = (uintptr_t)s;
+    relocate(s, &r);
+    s->state = h->state;
+    if (stale(s, &r)) {
+        mgf_error(s, fn, "the FMU state holds a pointer this FMU cannot move (instance left "
+                  "in the error state)");
+        s->state = MGF_S_ERROR;
+        return MGF_ERROR;
+    }
+    return MGF_OK;
+}
+
+int mgf_state_free(mgf_inst *s, void *st) {
+    if (!s) return MGF_ERROR;
+    if (st) {
+        if (!state_ok(s, "freeFMUstate", st)) return MGF_ERROR;
+        s->release(s->env, st);
+    }
+    return MGF_OK;
+}
+
+static uint64_t fnv1a(uint64_t h, const unsigned char *p, size_t n) {
+    size_t i;
+    for (i = 0; i < n; ++i) {
+        h ^= p[i];
+        h *= 1099511628211u;
+    }
+    return h;
+}
+
+/* FNV-1a of a serialised state: its header (with sum = 0) and the block copy */
+static uint64_t state_sum(const unsigned char *buf, size_t n) {
+    mgf_state_hdr hh;
+    memcpy(&hh, buf, sizeof hh);
+    hh.sum = 0;
+    return fnv1a(fnv1a(14695981039346656037u, (const unsigned char *)&hh, sizeof hh),
+                 buf + MGF_STATE_OFF, n - MGF_STATE_OFF);
+}
+
+int mgf_state_serialize(mgf_inst *s, const void *st, unsigned char *buf, size_t n) {
+    const char *fn = "serializeFMUstate";
+    uint64_t sum;
+    if (!s || !state_ok(s, fn, st)) return MGF_ERROR;
+    if (!buf || n != mgf_state_size(s)) {
+        mgf_error(s, fn, "needs a buffer of %lu bytes, got %lu%s",
+                  (unsigned long)mgf_state_size(s), (unsigned long)n, buf ? "" : " (NULL)");
+        return MGF_ERROR;
+    }
+    memcpy(buf, st, n);
+    sum = state_sum(buf, n);
+    memcpy(buf + offsetof(mgf_state_hdr, sum), &sum, sizeof sum); /* buf may be unaligned */
+    return MGF_OK;
+}
+
+void *mgf_state_deserialize(mgf_inst *s, const unsigned char *buf, size_t n) {
+    const char *fn = "deSerializeFMUstate";
+    mgf_state_hdr hh;
+    void *st;
+    if (!s) return NULL;
+    if (!buf || n != mgf_state_size(s)) {
+        mgf_error(s, fn, "a serialised state of this FMU has %lu bytes, got %lu%s",
+                  (unsigned long)mgf_state_size(s), (unsigned long)n, buf ? "" : " (NULL)");
+        return NULL;
+    }
+    memcpy(&hh, buf, sizeof hh); /* buf may be unaligned */
+    if (!state_ok(s, fn, &hh)) return NULL;
+    if (hh.sum != state_sum(buf, n)) {
+        mgf_error(s, fn, "the serialised state is damaged (checksum mismatch)");
+        return NULL;
+    }
+    st = s->alloc(s->env, 1, n);
+    if (!st) {
+        mgf_error(s, fn, "out of memory (%lu bytes)", (unsigned long)n);
+        return NULL;
+    }
+    memcpy(st, buf, n);
+    return st;
+}

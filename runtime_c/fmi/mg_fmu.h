@@ -64,6 +64,9 @@ void mgf_error(mgf_inst *s, const char *fn, const char *fmt, ...);
 int mgf_reset(mgf_inst *s);
 /* the start time (instantiated state only; FMI 2's setupExperiment) */
 int mgf_setup(mgf_inst *s, double t0);
+/* the importer's declared relative tolerance (setupExperiment / enterInitializationMode):
+ * the round-off a step's end may be off a sample instant, clipped to [1e-9, 1e-6] */
+void mgf_set_tolerance(mgf_inst *s, double tol);
 int mgf_enter_init(mgf_inst *s, double t0);
 int mgf_exit_init(mgf_inst *s);
 int mgf_terminate(mgf_inst *s);
@@ -73,9 +76,21 @@ int mgf_get(mgf_inst *s, const char *fn, char type, const unsigned *vr, size_t n
 int mgf_set(mgf_inst *s, const char *fn, char type, const unsigned *vr, size_t n,
             const double *v);
 
-/* co-simulation: t must be the instance's time, h a positive multiple of Ts */
+/* co-simulation: t must be the instance's time and t + h a sample instant t0 + m Ts, both
+ * within the round-off tolerance (relative to max(Ts, |t|)); a step that ends on the
+ * current sample (a remainder far below Ts) is a no-op returning MGF_OK */
 int mgf_do_step(mgf_inst *s, double t, double h);
 double mgf_time(const mgf_inst *s);
+
+/* FMU states (see mg_fmu.c): get (into `reuse` when not NULL) returns the state or NULL
+ * after logging; a state can be set on any instance of this FMU of the same interface,
+ * in this process or, deserialised, in another */
+void *mgf_state_get(mgf_inst *s, void *reuse);
+int mgf_state_set(mgf_inst *s, const void *st);
+int mgf_state_free(mgf_inst *s, void *st);
+size_t mgf_state_size(const mgf_inst *s);
+int mgf_state_serialize(mgf_inst *s, const void *st, unsigned char *buf, size_t n);
+void *mgf_state_deserialize(mgf_inst *s, const unsigned char *buf, size_t n);
 
 /* model exchange (plant kinds) */
 size_t mgf_n_states(void);

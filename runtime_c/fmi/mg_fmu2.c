@@ -91,9 +91,12 @@ void fmi2FreeInstance(fmi2Component c) {
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
                                fmi2Real tolerance, fmi2Real startTime,
                                fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
-    (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
+    int st;
+    (void)stopTimeDefined; (void)stopTime;
     if (!c) return fmi2Error;
-    return (fmi2Status)mgf_setup(INST(c), startTime);
+    st = mgf_setup(INST(c), startTime);
+    if (st == MGF_OK && toleranceDefined) mgf_set_tolerance(INST(c), tolerance);
+    return (fmi2Status)st;
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
@@ -183,30 +186,57 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 }
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
-    (void)FMUstate;
-    return unsupported(c, "fmi2GetFMUstate");
+    void *st;
+    if (!c) return fmi2Error;
+    if (!FMUstate) {
+        mgf_error(INST(c), "fmi2GetFMUstate", "FMUstate is NULL");
+        return fmi2Error;
+    }
+    st = mgf_state_get(INST(c), *FMUstate);
+    if (!st) return fmi2Error;
+    *FMUstate = st;
+    return fmi2OK;
 }
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
-    (void)FMUstate;
-    return unsupported(c, "fmi2SetFMUstate");
+    if (!c) return fmi2Error;
+    return (fmi2Status)mgf_state_set(INST(c), FMUstate);
 }
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
-    (void)FMUstate;
-    return unsupported(c, "fmi2FreeFMUstate");
+    int st;
+    if (!c) return fmi2Error;
+    if (!FMUstate) return fmi2OK;
+    st = mgf_state_free(INST(c), *FMUstate);
+    if (st == MGF_OK) *FMUstate = NULL;
+    return (fmi2Status)st;
 }
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
-    (void)FMUstate; (void)size;
-    return unsupported(c, "fmi2SerializedFMUstateSize");
+    (void)FMUstate;
+    if (!c) return fmi2Error;
+    if (!size) {
+        mgf_error(INST(c), "fmi2SerializedFMUstateSize", "size is NULL");
+        return fmi2Error;
+    }
+    *size = mgf_state_size(INST(c));
+    return fmi2OK;
 }
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[],
                                  size_t size) {
-    (void)FMUstate; (void)serializedState; (void)size;
-    return unsupported(c, "fmi2SerializeFMUstate");
+    if (!c) return fmi2Error;
+    return (fmi2Status)mgf_state_serialize(INST(c), FMUstate, (unsigned char *)serializedState,
+                                           size);
 }
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
                                    fmi2FMUstate *FMUstate) {
-    (void)FMUstate; (void)serializedState; (void)size;
-    return unsupported(c, "fmi2DeSerializeFMUstate");
+    void *st;
+    if (!c) return fmi2Error;
+    if (!FMUstate) {
+        mgf_error(INST(c), "fmi2DeSerializeFMUstate", "FMUstate is NULL");
+        return fmi2Error;
+    }
+    st = mgf_state_deserialize(INST(c), (const unsigned char *)serializedState, size);
+    if (!st) return fmi2Error;
+    *FMUstate = st;
+    return fmi2OK;
 }
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[],
                                         size_t nUnknown, const fmi2ValueReference vKnown_ref[],

@@ -1,6 +1,6 @@
 /* mg_fmu3.c - the FMI 3.0 API of a modelgen FMU over the core of mg_fmu.c.
  * Float64 (and Int32/Int64 for the integer parameters and enumerations) are the FMU's
- * variable types; every other type, clocks, FMU states, derivatives and scheduled
+ * variable types; every other type, clocks, adjoint derivatives and scheduled
  * execution are not offered by the model description, so their functions log and return
  * fmi3Error. The one instance block comes from calloc and goes back to free. */
 #include <stdlib.h>
@@ -127,9 +127,12 @@ void fmi3FreeInstance(fmi3Instance c) {
 fmi3Status fmi3EnterInitializationMode(fmi3Instance c, fmi3Boolean toleranceDefined,
                                        fmi3Float64 tolerance, fmi3Float64 startTime,
                                        fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
-    (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
+    int st;
+    (void)stopTimeDefined; (void)stopTime;
     if (!c) return fmi3Error;
-    return (fmi3Status)mgf_enter_init(INST(c), startTime);
+    st = mgf_enter_init(INST(c), startTime);
+    if (st == MGF_OK && toleranceDefined) mgf_set_tolerance(INST(c), tolerance);
+    return (fmi3Status)st;
 }
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance c) {
@@ -268,30 +271,57 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance c, fmi3ValueReference depend
 }
 
 fmi3Status fmi3GetFMUState(fmi3Instance c, fmi3FMUState *FMUState) {
-    (void)FMUState;
-    return unsupported(c, "fmi3GetFMUState");
+    void *st;
+    if (!c) return fmi3Error;
+    if (!FMUState) {
+        mgf_error(INST(c), "fmi3GetFMUState", "FMUState is NULL");
+        return fmi3Error;
+    }
+    st = mgf_state_get(INST(c), *FMUState);
+    if (!st) return fmi3Error;
+    *FMUState = st;
+    return fmi3OK;
 }
 fmi3Status fmi3SetFMUState(fmi3Instance c, fmi3FMUState FMUState) {
-    (void)FMUState;
-    return unsupported(c, "fmi3SetFMUState");
+    if (!c) return fmi3Error;
+    return (fmi3Status)mgf_state_set(INST(c), FMUState);
 }
 fmi3Status fmi3FreeFMUState(fmi3Instance c, fmi3FMUState *FMUState) {
-    (void)FMUState;
-    return unsupported(c, "fmi3FreeFMUState");
+    int st;
+    if (!c) return fmi3Error;
+    if (!FMUState) return fmi3OK;
+    st = mgf_state_free(INST(c), *FMUState);
+    if (st == MGF_OK) *FMUState = NULL;
+    return (fmi3Status)st;
 }
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance c, fmi3FMUState FMUState, size_t *size) {
-    (void)FMUState; (void)size;
-    return unsupported(c, "fmi3SerializedFMUStateSize");
+    (void)FMUState;
+    if (!c) return fmi3Error;
+    if (!size) {
+        mgf_error(INST(c), "fmi3SerializedFMUStateSize", "size is NULL");
+        return fmi3Error;
+    }
+    *size = mgf_state_size(INST(c));
+    return fmi3OK;
 }
 fmi3Status fmi3SerializeFMUState(fmi3Instance c, fmi3FMUState FMUState,
                                  fmi3Byte serializedState[], size_t size) {
-    (void)FMUState; (void)serializedState; (void)size;
-    return unsupported(c, "fmi3SerializeFMUState");
+    if (!c) return fmi3Error;
+    return (fmi3Status)mgf_state_serialize(INST(c), FMUState, (unsigned char *)serializedState,
+                                           size);
 }
 fmi3Status fmi3DeserializeFMUState(fmi3Instance c, const fmi3Byte serializedState[], size_t size,
                                    fmi3FMUState *FMUState) {
-    (void)FMUState; (void)serializedState; (void)size;
-    return unsupported(c, "fmi3DeserializeFMUState");
+    void *st;
+    if (!c) return fmi3Error;
+    if (!FMUState) {
+        mgf_error(INST(c), "fmi3DeserializeFMUState", "FMUState is NULL");
+        return fmi3Error;
+    }
+    st = mgf_state_deserialize(INST(c), (const unsigned char *)serializedState, size);
+    if (!st) return fmi3Error;
+    *FMUState = st;
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetDirectionalDerivative(fmi3Instance c, const fmi3ValueReference unknowns[],

@@ -1,7 +1,8 @@
 /* fmu_fuzz_fmi2.c - random sequences of FMI 2.0 calls on a modelgen FMU, built from the
  * FMU's own sources under ASan/UBSan (tests/test_fmu.py). Calls out of order, NaN, inf
  * and huge inputs and parameters, bad step sizes, wrong GUIDs, repeated instantiate and
- * free: every call must return a valid status, an OK get must give finite values, and
+ * free, FMU states taken, set on any instance, serialised (sometimes damaged) and
+ * deserialised: every call must return a valid status, an OK get must give finite values, and
  * nothing may crash or leak. Prints the number of calls and of each status. */
 #include <math.h>
 #include <stdarg.h>
@@ -46,21 +47,23 @@ int main(int argc, char **argv) {
     long iters = argc > 1 ? atol(argv[1]) : 20000, it;
     double x[2 * MGF_NQ + 1], buf[MGF_NV];
     fmi2ValueReference vr[MGF_NV];
+    fmi2FMUstate saved[NI] = {NULL, NULL, NULL};
+    static fmi2Byte bytes[1 << 22];
     size_t i;
     if (argc > 2) rng = strtoul(argv[2], NULL, 10);
     for (it = 0; it < iters; ++it) {
-        int k = (int)rnd(NI), op = (int)rnd(18), st = 0;
+        int k = (int)rnd(NI), op = (int)rnd(19), st = 0;
         double Ts = mgf_vars[MGF_O_TS].start;
         if (!c[k]) op = 0;
         switch (op) {
         case 0:
-            if (c[k]) { fmi2FreeInstance(c[k]); c[k] = NULL; }
+            if (c[k]) { fmi2FreeFMUstate(c[k], &saved[k]); fmi2FreeInstance(c[k]); c[k] = NULL; }
             c[k] = fmi2Instantiate("fuzz", rnd(2) ? fmi2CoSimulation : fmi2ModelExchange,
                                    rnd(10) ? MGF_TOKEN : "{wrong}", NULL, &cb, fmi2False,
                                    rnd(2) ? fmi2True : fmi2False);
             t[k] = 0;
             continue;
-        case 1: fmi2FreeInstance(c[k]); c[k] = NULL; continue;
+        case 1: fmi2FreeFMUstate(c[k], &saved[k]); fmi2FreeInstance(c[k]); c[k] = NULL; continue;
         case 2: st = fmi2SetupExperiment(c[k], fmi2False, 0, rnd(4) ? 0.0 : value(), fmi2False, 0); break;
         case 3: st = fmi2EnterInitializationMode(c[k]); break;
         case 4: case 5: st = fmi2ExitInitializationMode(c[k]); break;
@@ -117,6 +120,39 @@ int main(int argc, char **argv) {
             }
             break;
         }
+        case 17: { /* FMU states: instance k's own, set on any live instance */
+            int m = (int)rnd(NI);
+            fmi2FMUstate fs = NULL;
+            size_t n = 0;
+            fmi2ValueReference v0 = 0;
+            switch (rnd(6)) {
+            case 0: st = fmi2GetFMUstate(c[k], &saved[k]); break;
+            case 1: st = fmi2SetFMUstate(c[k], saved[m] && c[m] ? saved[m] : NULL);
+                    if (st == fmi2OK) fmi2GetReal(c[k], &v0, 1, &t[k]);
+                    break;
+            case 2: st = fmi2FreeFMUstate(c[k], &saved[k]); break;
+            case 3:
+                if (!saved[k]) { st = fmi2SerializedFMUstateSize(c[k], NULL, NULL); break; }
+                st = fmi2SerializedFMUstateSize(c[k], saved[k], &n);
+                if (st != fmi2OK || n > sizeof bytes) break;
+                st = fmi2SerializeFMUstate(c[k], saved[k], bytes, rnd(6) ? n : n - 1);
+                if (st != fmi2OK) break;
+                if (rnd(3) == 0) bytes[rnd((unsigned)n)] ^= (fmi2Byte)(1 + rnd(255));
+                st = fmi2DeSerializeFMUstate(c[m] ? c[m] : c[k], bytes, n, &fs);
+                if (st == fmi2OK) {
+                    int j = c[m] ? m : k;
+                    if (rnd(2)) {
+                        st = fmi2SetFMUstate(c[j], fs);
+                        if (st == fmi2OK) fmi2GetReal(c[j], &v0, 1, &t[j]);
+                    }
+                    fmi2FreeFMUstate(c[j], &fs);
+                }
+                break;
+            case 4: st = fmi2DeSerializeFMUstate(c[k], bytes, rnd(100), &fs); break;
+            default: st = fmi2GetFMUstate(c[k], NULL); break;
+            }
+            break;
+        }
         default: { /* calls with NULL arguments */
             st = fmi2GetReal(c[k], NULL, 1, NULL);
             break;
@@ -126,7 +162,8 @@ int main(int argc, char **argv) {
         if (st < 0 || st > 4) { fprintf(stderr, "invalid status %d\n", st); return 1; }
         counts[st]++;
     }
-    for (i = 0; i < NI; ++i) if (c[i]) fmi2FreeInstance(c[i]);
+    for (i = 0; i < NI; ++i)
+        if (c[i]) { fmi2FreeFMUstate(c[i], &saved[i]); fmi2FreeInstance(c[i]); }
     printf("calls %ld ok %ld warning %ld discard %ld error %ld fatal %ld log %ld nonfinite %ld "
            "leaked %ld\n", calls, counts[0], counts[1], counts[2], counts[3], counts[4], n_log,
            bad, n_alloc);

@@ -67,10 +67,12 @@ int main(int argc, char **argv) {
     long iters = argc > 1 ? atol(argv[1]) : 20000, it;
     double x[2 * MGF_NQ + 1], buf[MGF_NV + 1];
     fmi3ValueReference vr[MGF_NV + 1];
+    fmi3FMUState saved[NI] = {NULL, NULL, NULL};
+    static fmi3Byte bytes[1 << 22];
     size_t i;
     if (argc > 2) rng = strtoul(argv[2], NULL, 10);
     for (it = 0; it < iters; ++it) {
-        int k = (int)rnd(NI), op = (int)rnd(20), st = 0;
+        int k = (int)rnd(NI), op = (int)rnd(21), st = 0;
         long errs_before = n_err_log;
         double Ts = mgf_vars[MGF_O_TS].start;
         fmi3Boolean b1, b2, b3, b4, b5;
@@ -81,7 +83,7 @@ int main(int argc, char **argv) {
             int me = (int)rnd(2), ev = rnd(10) == 0, req = rnd(10) == 0;
             const char *tok = rnd(10) ? MGF_TOKEN : (rnd(2) ? "{wrong}" : NULL);
             fmi3ValueReference rv = 1;
-            if (c[k]) { fmi3FreeInstance(c[k]); c[k] = NULL; }
+            if (c[k]) { fmi3FreeFMUState(c[k], &saved[k]); fmi3FreeInstance(c[k]); c[k] = NULL; }
             if (rnd(20) == 0) {
                 c[k] = fmi3InstantiateScheduledExecution("fuzz", tok, NULL, fmi3False, fmi3True,
                                                          NULL, logger, NULL, NULL, NULL);
@@ -101,7 +103,9 @@ int main(int argc, char **argv) {
             ++calls;
             continue;
         }
-        case 1: fmi3FreeInstance(c[k]); c[k] = NULL; ++calls; continue;
+        case 1:
+            fmi3FreeFMUState(c[k], &saved[k]);
+            fmi3FreeInstance(c[k]); c[k] = NULL; ++calls; continue;
         case 2: st = fmi3EnterInitializationMode(c[k], rnd(2), value(), rnd(4) ? 0.0 : value(),
                                                  rnd(2), value());
                 break;
@@ -232,7 +236,9 @@ int main(int argc, char **argv) {
             case 2: st = fmi3GetString(c[k], vr, 2, sv, 2); break;
             case 3: st = fmi3SetFloat32(c[k], vr, 2, fv, 2); break;
             case 4: st = fmi3GetUInt64(c[k], vr, 2, uv, 2); break;
-            case 5: st = fmi3GetFMUState(c[k], &fs); break;
+            case 5: st = fmi3GetFMUState(c[k], &fs);
+                    if (st == fmi3OK) st = fmi3FreeFMUState(c[k], &fs);
+                    break;
             case 6: st = fmi3SerializedFMUStateSize(c[k], fs, &sz); break;
             case 7: st = fmi3EnterConfigurationMode(c[k]); break;
             case 8: st = fmi3EnterStepMode(c[k]); break;
@@ -242,6 +248,41 @@ int main(int argc, char **argv) {
             case 11: st = fmi3GetClock(c[k], vr, 1, bv); break;
             case 12: st = fmi3EvaluateDiscreteStates(c[k]); break;
             default: st = fmi3GetOutputDerivatives(c[k], vr, 1, NULL, x, 1); break;
+            }
+            break;
+        }
+        case 19: { /* FMU states: instance k's own, set on any live instance, serialised
+                      (sometimes damaged) and deserialised into another */
+            int m = (int)rnd(NI);
+            fmi3FMUState fs = NULL;
+            size_t n = 0;
+            fmi3ValueReference v0 = 0;
+            switch (rnd(6)) {
+            case 0: st = fmi3GetFMUState(c[k], &saved[k]); break;
+            case 1: st = fmi3SetFMUState(c[k], saved[m] && c[m] ? saved[m] : NULL);
+                    if (st == fmi3OK) fmi3GetFloat64(c[k], &v0, 1, &t[k], 1);
+                    break;
+            case 2: st = fmi3FreeFMUState(c[k], &saved[k]); break;
+            case 3:
+                if (!saved[k]) { st = fmi3SerializedFMUStateSize(c[k], NULL, NULL); break; }
+                st = fmi3SerializedFMUStateSize(c[k], saved[k], &n);
+                if (st != fmi3OK || n > sizeof bytes) break;
+                st = fmi3SerializeFMUState(c[k], saved[k], bytes, rnd(6) ? n : n - 1);
+                if (st != fmi3OK) break;
+                if (rnd(3) == 0) bytes[rnd((unsigned)n)] ^= (fmi3Byte)(1 + rnd(255));
+                errs_before = n_err_log;
+                st = fmi3DeserializeFMUState(c[m] ? c[m] : c[k], bytes, n, &fs);
+                if (st == fmi3OK) {
+                    int j = c[m] ? m : k;
+                    if (rnd(2)) {
+                        st = fmi3SetFMUState(c[j], fs);
+                        if (st == fmi3OK) fmi3GetFloat64(c[j], &v0, 1, &t[j], 1);
+                    }
+                    fmi3FreeFMUState(c[j], &fs);
+                }
+                break;
+            case 4: st = fmi3DeserializeFMUState(c[k], bytes, rnd(100), &fs); break;
+            default: st = fmi3GetFMUState(c[k], NULL); break;
             }
             break;
         }
@@ -258,7 +299,8 @@ int main(int argc, char **argv) {
             ++silent;
         }
     }
-    for (i = 0; i < NI; ++i) if (c[i]) fmi3FreeInstance(c[i]);
+    for (i = 0; i < NI; ++i)
+        if (c[i]) { fmi3FreeFMUState(c[i], &saved[i]); fmi3FreeInstance(c[i]); }
     printf("calls %ld ok %ld warning %ld discard %ld error %ld fatal %ld log %ld errlog %ld "
            "nonfinite %ld silent %ld\n", calls, counts[0], counts[1], counts[2], counts[3],
            counts[4], n_log, n_err_log, bad, silent);
