@@ -558,3 +558,178 @@ def test_driver_plant_with_inputs_under_sanitizers(ref, plant_fmus, tmp_path):
     assert _rel(y[:K, :r.n_q], out["q"][:K]) <= REL
     assert _rel(y[:K, r.n_q:], out["p_tip"][:K]) <= REL
     assert np.array_equal(y[-1], y[-2])
+
+
+def _low_level(path, ver, me, name="x"):
+    """An FMPy low-level instance (model exchange or co-simulation) and the variables."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Model, FMU2Slave
+    from fmpy.fmi3 import FMU3Model, FMU3Slave
+    md = read_model_description(str(path))
+    ident = (md.modelExchange if me else md.coSimulation).modelIdentifier
+    cls = {(2, 1): FMU2Model, (2, 0): FMU2Slave, (3, 1): FMU3Model, (3, 0): FMU3Slave}[ver, me]
+    m = cls(guid=md.guid, unzipDirectory=extract(str(path)), modelIdentifier=ident,
+            instanceName=name)
+    m.instantiate()
+    return m, md, {v.name: v.valueReference for v in md.modelVariables}
+
+
+def _init(m, ver, sets=()):
+    if ver == 2:
+        m.setupExperiment(startTime=0.0)
+    m.enterInitializationMode()
+    for vr, val in sets:
+        (m.setReal if ver == 2 else m.setFloat64)([vr], [val])
+    m.exitInitializationMode()
+
+
+def _me_jacobians(path, ver, sets, h=1e-4, seed=0):
+    """The FMU's directional derivatives (every unit seed of the states q, qd and inputs
+    tau; unknowns der(.) and the outputs) at a random state and input, and the reference:
+    Richardson-extrapolated central differences of the FMU's own derivatives and outputs
+    (the mass, bias and Cholesky path of mg_fmu.c, not fd_derivs)."""
+    import ctypes
+    m, md, vr = _low_level(path, ver, 1)
+    _init(m, ver, sets)
+    m.enterContinuousTimeMode()
+    get = m.getReal if ver == 2 else m.getFloat64
+    put = m.setReal if ver == 2 else m.setFloat64
+    states = [v.valueReference for v in md.modelVariables if v.name.startswith(("q[", "qd["))]
+    taus = [v.valueReference for v in md.modelVariables if v.name.startswith("tau[")]
+    unk = [v.valueReference for v in md.modelVariables
+           if v.name.startswith("der(") or v.causality == "output"]
+    nx = len(states)
+    rng = np.random.default_rng(seed)
+    z0 = np.concatenate([rng.uniform(-0.5, 0.5, nx), rng.uniform(-1, 1, len(taus))])
+
+    def F(z):
+        m.setContinuousStates((ctypes.c_double * nx)(*z[:nx]), nx)
+        put(taus, list(z[nx:]))
+        return np.array(get(unk))
+    F(z0)
+    J = np.array([m.getDirectionalDerivative(unk, states + taus, list(e))
+                  for e in np.eye(len(z0))]).T
+    seedv = rng.uniform(-1, 1, len(z0))       # a general direction: J seed
+    Js = np.array(m.getDirectionalDerivative(unk, states + taus, list(seedv)))
+    R = np.zeros_like(J)
+    for j in range(len(z0)):
+        def cd(hh):
+            e = np.zeros(len(z0))
+            e[j] = hh
+            return (F(z0 + e) - F(z0 - e)) / (2 * hh)
+        R[:, j] = (4 * cd(h / 2) - cd(h)) / 3
+    m.terminate()
+    m.freeInstance()
+    return J, Js, seedv, R
+
+
+@pytest.mark.parametrize("ver, dscale", [(2, 1.0), (3, 2.5)])
+def test_directional_derivatives_of_the_planar_plant(plant_fmus, ver, dscale):
+    """providesDirectionalDerivative: fd_derivs' Jacobians (combined at qd and -qd for a
+    damping_scale != 1) and the tip Jacobian, through FMPy's low-level API, against
+    central differences of the FMU's derivatives and outputs. Richardson with h = 1e-4:
+    truncation ~h^4 |f^(5)| and rounding ~eps |f| / h (|f| ~ 2e6 for der(qd)) give a
+    measured 3e-10 of max |J|; the damping scale moves J by 9e-3 of max |J|."""
+    path = plant_fmus[ver]["path"]
+    md = fmpy.read_model_description(str(path))
+    caps = md.modelExchange
+    assert caps.canGetAndSetFMUstate and caps.canSerializeFMUstate
+    if ver == 2:
+        assert caps.providesDirectionalDerivative
+    else:   # FMPy does not read FMI 3's attribute
+        with zipfile.ZipFile(path) as z:
+            assert b'providesDirectionalDerivatives="true"' in z.read("modelDescription.xml")
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    J, Js, seedv, R = _me_jacobians(path, ver, [(vr["damping_scale"], dscale)])
+    scale = np.abs(R).max()
+    assert np.abs(J - R).max() <= 1e-8 * scale
+    assert np.abs(Js - J @ seedv).max() <= 1e-12 * scale
+    if dscale != 1.0:
+        J1, _, _, _ = _me_jacobians(path, ver, [])
+        assert np.abs(J1 - J).max() > 1e-4 * scale      # the scale is in the Jacobian
+
+
+def test_directional_derivatives_of_the_urdf_plant_and_in_co_simulation(tmp_path):
+    """dd-arm (FMI 3): der(qd) from the rigid fd_derivs, p and R from the 6 x n Jacobian
+    (dR = [J_w dq]x R) against central differences (measured 2e-12 of max |J|); a
+    co-simulation instance after 50 steps gives the model-exchange instance's derivatives
+    at the same states and inputs bit for bit; body_scale != 1 is refused with the reason."""
+    from fmpy.fmi1 import FMICallException
+    arm = urdf.load("dd-arm")
+    path = tmp_path / "dd.fmu"
+    fmu.build(arm, "plant", path, 3, theta0=[0.3, -0.4, 0.5])
+    J, Js, seedv, R = _me_jacobians(path, 3, [])
+    assert np.abs(J - R).max() <= 1e-8 * np.abs(R).max()
+    cs, md, vr = _low_level(path, 3, 0, "cs")
+    _init(cs, 3)
+    taus = [vr[f"tau[{i + 1}]"] for i in range(3)]
+    cs.setFloat64(taus, [0.5, -0.2, 0.1])
+    for k in range(50):
+        cs.doStep(k * 2e-3, 2e-3)
+    states = [v.valueReference for v in md.modelVariables if v.name.startswith(("q[", "qd["))]
+    unk = [v.valueReference for v in md.modelVariables
+           if v.name.startswith("der(") or v.causality == "output"]
+    x = cs.getFloat64(states)
+    d_cs = cs.getDirectionalDerivative(unk, states + taus, list(seedv))
+    me, _, _ = _low_level(path, 3, 1, "me")
+    _init(me, 3)
+    me.enterContinuousTimeMode()
+    import ctypes
+    me.setContinuousStates((ctypes.c_double * len(x))(*x), len(x))
+    me.setFloat64(taus, [0.5, -0.2, 0.1])
+    assert me.getDirectionalDerivative(unk, states + taus, list(seedv)) == d_cs
+    cs.setFloat64([vr["body_scale[1]"]], [2.0])
+    with pytest.raises(FMICallException):
+        cs.getDirectionalDerivative(unk, states, [1.0] * len(states))
+    for m in (cs, me):
+        m.terminate()
+        m.freeInstance()
+
+
+@pytest.mark.parametrize("ver", [2, 3])
+def test_fmu_state_get_set_serialise_through_fmpy(ref, ctl_fmus, ver):
+    """canGetAndSetFMUstate / canSerializeFMUstate through FMPy's low-level API on the
+    closed loop (built-in manoeuvre): state taken at step 300, 300 more steps, state set
+    back and the same 300 steps again bit for bit; serialised, deserialised into a second
+    instance, which then gives the same 300 steps; a damaged byte is refused (checksum)."""
+    from fmpy.fmi1 import FMICallException
+    r, res, _, _ = ref
+    path = ctl_fmus["closed-loop", ver]
+    md = fmpy.read_model_description(str(path))
+    assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+    a, _, vr = _low_level(path, ver, 0, "a")
+    b, _, _ = _low_level(path, ver, 0, "b")
+    _init(a, ver)
+    _init(b, ver)
+    get = a.getReal if ver == 2 else a.getFloat64
+    outs = [vr[n] for n in _ctl_names(r, "closed-loop")]
+    Ts = 1e-3
+    for k in range(300):
+        a.doStep(k * Ts, Ts)
+    st = a.getFMUstate() if ver == 2 else a.getFMUState()
+
+    def run(inst, k0):
+        g = inst.getReal if ver == 2 else inst.getFloat64
+        rows = []
+        for k in range(k0, k0 + 300):
+            inst.doStep(k * Ts, Ts)
+            rows.append(g(outs))
+        return np.array(rows)
+    first = run(a, 300)
+    assert _rel(first[:, :3], res.out["tau_ff"][300:600]) <= REL
+    (a.setFMUstate if ver == 2 else a.setFMUState)(st)
+    assert get([0]) == [300 * Ts]
+    assert np.array_equal(run(a, 300), first)
+    blob = (a.serializeFMUstate if ver == 2 else a.serializeFMUState)(st)
+    (a.freeFMUstate if ver == 2 else a.freeFMUState)(st)
+    deser = b.deSerializeFMUstate if ver == 2 else b.deserializeFMUState
+    st_b = deser(blob)
+    (b.setFMUstate if ver == 2 else b.setFMUState)(st_b)
+    assert np.array_equal(run(b, 300), first)
+    bad = bytearray(blob)
+    bad[len(bad) // 2] ^= 0x10
+    with pytest.raises(FMICallException):
+        deser(bytes(bad))
+    for m in (a, b):
+        m.terminate()
+        m.freeInstance()

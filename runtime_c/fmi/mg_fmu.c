@@ -53,6 +53,11 @@ struct mgf_inst {
     double theta_star[MGF_NJ];
 #endif
     double M[MGF_NQ * MGF_NQ], f[MGF_NQ], pw[MGF_NOUT_FK];
+#if MGF_HAS_ME
+    /* directional derivatives: fd_derivs' qdd, dqdd/dq, dqdd/dqd, dqdd/dtau (at qd and, for
+       a damping scale != 1, at -qd), the tip Jacobian, the seed split by block */
+    double jd[2][MGF_NQ * (1 + 2 * MGF_NQ + MGF_NJ)], jt[6 * MGF_NQ], dx[2 * MGF_NQ + MGF_NJ];
+#endif
     double *rw, *mw;              /* runtime workspace, model function workspace */
     mg_int *iw, *miw;
     size_t n_rw, n_iw;
@@ -1029,4 +1034,173 @@ void *mgf_state_deserialize(mgf_inst *s, const unsigned char *buf, size_t n) {
     }
     memcpy(st, buf, n);
     return st;
+}
+
+/* ------------------------------------------------------------------ directional derivatives
+ *
+ * The plants' partial derivatives at the current states and inputs: the unknowns are
+ * der(q), der(qd) and the outputs p (R), theta, thetad; the knowns the states q, qd and
+ * the inputs tau. der(qd)'s come from the model's fd_derivs (CasADi's exact derivatives of
+ * the forward dynamics the generator wrote), the outputs' from the tip Jacobian `jac`.
+ * fd_derivs is of the description's damping D; with damping_scale c the plant is
+ * qdd_c = fd(qd) - (c - 1) M^-1 D qd, and as fd(q, qd, tau) is a quadratic polynomial in qd
+ * whose linear term is -M^-1 D qd, M^-1 D qd = (fd(-qd) - fd(qd)) / 2 exactly, so
+ * qdd_c = (c + 1)/2 fd(qd) - (c - 1)/2 fd(-qd) and its Jacobians are the same combination
+ * of fd_derivs at qd and at -qd (the qd block with the sign of the chain rule). The URDF
+ * plant's fd_derivs is of the unscaled arm: with a body_scale != 1 the derivatives are
+ * refused (nothing in the generated code gives them exactly). */
+
+#if MGF_HAS_ME
+static int fd_jac(mgf_inst *s, const double *qd, double *out) {
+    const double *arg[3];
+    double *res[4];
+    int n = MGF_NQ;
+#if MGF_KIND == MGF_RIGID_PLANT
+    const mg_function *f = &s->m->fd_derivs;
+#else
+    const mg_function *f = &s->mod.fd_derivs;
+#endif
+    if (!f->eval) return MG_E_ARG;
+    arg[0] = s->v + MGF_O_Q; arg[1] = qd; arg[2] = s->v + MGF_O_TAU_IN;
+    res[0] = out; res[1] = out + n; res[2] = out + n + n * n; res[3] = out + n + 2 * n * n;
+    return mg_call(f, arg, res, s->miw, s->mw);
+}
+#endif
+
+int mgf_directional(mgf_inst *s, const char *fn, const unsigned *unk, size_t nu,
+                    const unsigned *kn, size_t nk, const double *seed, double *sens) {
+#if MGF_HAS_ME
+    int n = MGF_NQ, N = MGF_NJ, st, i, j;
+    size_t a;
+    double c = 1.0, *A, *B, *C, *dq, *dqd, *dtau;
+    const double *arg[1];
+    double *res[2];
+    if (!mgf_allowed(s, fn, MGF_S_INIT | MGF_S_STEP | MGF_S_EVENT | MGF_S_CT | MGF_S_TERMINATED))
+        return MGF_ERROR;
+    if ((nu && (!unk || !sens)) || (nk && (!kn || !seed))) {
+        mgf_error(s, fn, "NULL value reference, seed or sensitivity array");
+        return MGF_ERROR;
+    }
+    for (i = 0; i < 2 * n + N; ++i) s->dx[i] = 0.0;
+    for (a = 0; a < nk; ++a) { /* the seed, by block: dq, dqd, dtau */
+        unsigned v = kn[a];
+        if (v >= MGF_O_Q && v < MGF_O_Q + 2u * (unsigned)n) s->dx[v - MGF_O_Q] += seed[a];
+        else if (v >= MGF_O_TAU_IN && v < MGF_O_TAU_IN + (unsigned)N)
+            s->dx[2 * n + (int)(v - MGF_O_TAU_IN)] += seed[a];
+        else {
+            mgf_error(s, fn, "known value reference %u is not a state q, qd or an input tau", v);
+            return MGF_ERROR;
+        }
+        if (!isfinite(seed[a])) {
+            mgf_error(s, fn, "seed %g of value reference %u is not finite", seed[a], v);
+            return MGF_ERROR;
+        }
+    }
+    for (a = 0; a < nu; ++a) {
+        unsigned v = unk[a];
+        if (!((v >= MGF_O_DQ && v < MGF_O_DQ + 2u * (unsigned)n) ||
+              (v >= MGF_O_P && v < MGF_O_P + (unsigned)MGF_NOUT) ||
+#ifdef MGF_O_R
+              (v >= MGF_O_R && v < MGF_O_R + 9u) ||
+#endif
+              (v >= MGF_O_TH && v < MGF_O_TH + (unsigned)N) ||
+              (v >= MGF_O_THD && v < MGF_O_THD + (unsigned)N))) {
+            mgf_error(s, fn, "unknown value reference %u is not a derivative der(q), der(qd) or "
+                      "an output", v);
+            return MGF_ERROR;
+        }
+    }
+    if (s->state == MGF_S_INIT && (st = initial_values(s)))
+        return runtime_error(s, fn, "the initial outputs", st);
+    if (!mg_all_finite(s->v + MGF_O_Q, 2 * n) || !mg_all_finite(s->v + MGF_O_TAU_IN, N)) {
+        mgf_error(s, fn, "a state or input is not finite");
+        return MGF_ERROR;
+    }
+#if MGF_KIND == MGF_RIGID_PLANT
+    for (i = 0; i < N; ++i)
+        if (s->v[MGF_O_BSCALE + i] != 1.0) {
+            mgf_error(s, fn, "body_scale[%d] = %g: the derivatives are fd_derivs' of the unscaled "
+                      "arm (body_scale 1)", i + 1, s->v[MGF_O_BSCALE + i]);
+            return MGF_ERROR;
+        }
+#else
+    c = s->v[MGF_O_DSCALE];
+#endif
+    if ((st = derivatives(s))) { /* the outputs (R for dR) at the current states */
+        mgf_error(s, fn, "the derivatives at t = %.17g: %s (mg_status %d)", s->time,
+                  mg_status_str(st), st);
+        return MGF_ERROR;
+    }
+    dq = s->dx; dqd = s->dx + n; dtau = s->dx + 2 * n;
+    if ((st = fd_jac(s, s->v + MGF_O_QD, s->jd[0]))) {
+        mgf_error(s, fn, "fd_derivs at t = %.17g: %s (mg_status %d)%s", s->time,
+                  mg_status_str(st), st, st == MG_E_ARG ? " (not generated for this model)" : "");
+        return MGF_ERROR;
+    }
+    A = s->jd[0] + n; B = A + n * n; C = B + n * n;
+    if (c != 1.0) {
+        double mqd[MGF_NQ], *A2 = s->jd[1] + n, *B2 = A2 + n * n, ca = 0.5 * (c + 1.0),
+               cb = 0.5 * (c - 1.0);
+        for (i = 0; i < n; ++i) mqd[i] = -s->v[MGF_O_QD + i];
+        if ((st = fd_jac(s, mqd, s->jd[1]))) {
+            mgf_error(s, fn, "fd_derivs at -qd: %s (mg_status %d)", mg_status_str(st), st);
+            return MGF_ERROR;
+        }
+        for (i = 0; i < n * n; ++i) {
+            A[i] = ca * A[i] - cb * A2[i];
+            B[i] = ca * B[i] + cb * B2[i];
+        }
+    }
+    /* tip Jacobian at q: planar n_out x n_q; URDF 6 x n (linear rows, then angular) */
+    arg[0] = s->v + MGF_O_Q; res[0] = s->jt; res[1] = NULL;
+#if MGF_KIND == MGF_RIGID_PLANT
+    st = mg_call(&s->m->jac, arg, res, s->miw, s->mw);
+#else
+    st = mg_call(&s->mod.jac, arg, res, s->miw, s->mw);
+#endif
+    if (st) {
+        mgf_error(s, fn, "the tip Jacobian: %s (mg_status %d)", mg_status_str(st), st);
+        return MGF_ERROR;
+    }
+    for (a = 0; a < nu; ++a) {
+        unsigned v = unk[a];
+        double d = 0.0;
+        if (v >= MGF_O_DQ && v < MGF_O_DQ + (unsigned)n) {
+            d = dqd[v - MGF_O_DQ];
+        } else if (v >= MGF_O_DQD && v < MGF_O_DQD + (unsigned)n) {
+            int r = (int)(v - MGF_O_DQD);
+            for (j = 0; j < n; ++j) d += A[r + j * n] * dq[j] + B[r + j * n] * dqd[j];
+            for (j = 0; j < N; ++j) d += C[r + j * n] * dtau[j];
+        } else if (v >= MGF_O_P && v < MGF_O_P + (unsigned)MGF_NOUT) {
+            int r = (int)(v - MGF_O_P), rows = MGF_KIND == MGF_RIGID_PLANT ? 6 : MGF_NOUT;
+            for (j = 0; j < n; ++j) d += s->jt[r + j * rows] * dq[j];
+#ifdef MGF_O_R
+        } else if (v >= MGF_O_R && v < MGF_O_R + 9u) {
+            /* dR = [w]x R, w = J_angular dq (world axes); R column-major as the outputs */
+            int e = (int)(v - MGF_O_R), r = e % 3, col = e / 3, k;
+            double w[3] = {0.0, 0.0, 0.0}, Rc[3];
+            for (k = 0; k < 3; ++k)
+                for (j = 0; j < n; ++j) w[k] += s->jt[3 + k + j * 6] * dq[j];
+            for (k = 0; k < 3; ++k) Rc[k] = s->v[MGF_O_R + k + 3 * col];
+            d = r == 0 ? w[1] * Rc[2] - w[2] * Rc[1]
+                : r == 1 ? w[2] * Rc[0] - w[0] * Rc[2] : w[0] * Rc[1] - w[1] * Rc[0];
+#endif
+        } else if (v >= MGF_O_TH && v < MGF_O_TH + (unsigned)N) {
+            d = dq[v - MGF_O_TH];
+        } else {
+            d = dqd[v - MGF_O_THD];
+        }
+        sens[a] = d;
+    }
+    if (!mg_all_finite(sens, (int)nu)) {
+        mgf_error(s, fn, "a derivative is not finite");
+        return MGF_ERROR;
+    }
+    return MGF_OK;
+#else
+    (void)unk; (void)nu; (void)kn; (void)nk; (void)seed; (void)sens;
+    mgf_error(s, fn, "not supported by this FMU (the plant FMUs provide directional "
+              "derivatives)");
+    return MGF_ERROR;
+#endif
 }

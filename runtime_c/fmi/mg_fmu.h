@@ -92,6 +92,12 @@ size_t mgf_state_size(const mgf_inst *s);
 int mgf_state_serialize(mgf_inst *s, const void *st, unsigned char *buf, size_t n);
 void *mgf_state_deserialize(mgf_inst *s, const unsigned char *buf, size_t n);
 
+/* the plants' partial derivatives sens = d unknowns / d knowns . seed at the current
+ * states and inputs (unknowns: der(q), der(qd), outputs; knowns: q, qd, tau), from the
+ * model's fd_derivs and tip Jacobian (see mg_fmu.c); MGF_ERROR for the other kinds */
+int mgf_directional(mgf_inst *s, const char *fn, const unsigned *unk, size_t nu,
+                    const unsigned *kn, size_t nk, const double *seed, double *sens);
+
 /* model exchange (plant kinds) */
 size_t mgf_n_states(void);
 int mgf_set_time(mgf_inst *s, double t);

@@ -242,9 +242,9 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
                                         size_t nUnknown, const fmi2ValueReference vKnown_ref[],
                                         size_t nKnown, const fmi2Real dvKnown[],
                                         fmi2Real dvUnknown[]) {
-    (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown;
-    (void)dvUnknown;
-    return unsupported(c, "fmi2GetDirectionalDerivative");
+    if (!c) return fmi2Error;
+    return (fmi2Status)mgf_directional(INST(c), "fmi2GetDirectionalDerivative", vUnknown_ref,
+                                       nUnknown, vKnown_ref, nKnown, dvKnown, dvUnknown);
 }
 
 /* ------------------------------------------------------------------ model exchange */

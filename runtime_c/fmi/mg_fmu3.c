@@ -328,9 +328,15 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance c, const fmi3ValueReference
                                         size_t nUnknowns, const fmi3ValueReference knowns[],
                                         size_t nKnowns, const fmi3Float64 seed[], size_t nSeed,
                                         fmi3Float64 sensitivity[], size_t nSensitivity) {
-    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed;
-    (void)sensitivity; (void)nSensitivity;
-    return unsupported(c, "fmi3GetDirectionalDerivative");
+    if (!c) return fmi3Error;
+    if (nSeed != nKnowns || nSensitivity != nUnknowns) {
+        mgf_error(INST(c), "fmi3GetDirectionalDerivative", "nSeed %lu != nKnowns %lu or "
+                  "nSensitivity %lu != nUnknowns %lu (scalars only)", (unsigned long)nSeed,
+                  (unsigned long)nKnowns, (unsigned long)nSensitivity, (unsigned long)nUnknowns);
+        return fmi3Error;
+    }
+    return (fmi3Status)mgf_directional(INST(c), "fmi3GetDirectionalDerivative", unknowns,
+                                       nUnknowns, knowns, nKnowns, seed, sensitivity);
 }
 fmi3Status fmi3GetAdjointDerivative(fmi3Instance c, const fmi3ValueReference unknowns[],
                                     size_t nUnknowns, const fmi3ValueReference knowns[],
