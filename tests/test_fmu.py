@@ -23,6 +23,7 @@ from modelgen.fmi import fmu  # noqa: E402
 from modelgen.native.build import compiler  # noqa: E402
 
 REL = 1e-9
+_KEEP_ALIVE = []
 
 
 @pytest.fixture(scope="module")
@@ -256,6 +257,10 @@ def test_errors_are_fmi_errors_with_a_message(plant_fmus):
     cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
     cb.stepFinished = fmi2StepFinishedTYPE()
     addLoggerProxy(ctypes.byref(cb))    # formats the variadic logger's message
+    # FMPy's proxy keeps the Python logger in one global of its C library, for every
+    # FMU: keep this one alive, or a later error logged through FMPy's default callbacks
+    # would call a freed ctypes thunk (a segmentation fault)
+    _KEEP_ALIVE.append(cb)
     s = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
                   modelIdentifier=md.coSimulation.modelIdentifier, instanceName="t")
     s.instantiate(callbacks=cb)
@@ -459,7 +464,7 @@ DRIVER = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-g"]
 
 
 def _driver(fmu_path, ver, tmp_path, outputs, inputs=(), rows=None, state=True, lag=7,
-            san=False):
+            san=False, dd=None):
     """Run tests/c/fmu_driver.c (an OMSimulator-like master of our own on the FMI C API)
     on the FMU's binary, or with san on the FMU's sources built with ASan/UBSan; returns
     the times and outputs of instance A's first run and the driver's summary."""
@@ -494,7 +499,11 @@ def _driver(fmu_path, ver, tmp_path, outputs, inputs=(), rows=None, state=True, 
     plan = [f"lib {lib}", f"token {token}", f"Ts {Ts!r}", f"stop {stop!r}",
             f"state {int(state)}", f"lag {lag}",
             f"out {len(outputs)} " + " ".join(str(vr[n]) for n in outputs),
-            f"in {len(inputs)} " + " ".join(str(vr[n]) for n in inputs), f"rows {len(rows)}"]
+            f"in {len(inputs)} " + " ".join(str(vr[n]) for n in inputs)]
+    if dd:
+        plan.append(f"dd {len(dd[0])} " + " ".join(str(vr[n]) for n in dd[0]) +
+                    f" {len(dd[1])} " + " ".join(str(vr[n]) for n in dd[1]))
+    plan.append(f"rows {len(rows)}")
     plan += [" ".join(repr(float(x)) for x in row) for row in rows] + ["end", ""]
     env = dict(os.environ, ASAN_OPTIONS="detect_leaks=1:abort_on_error=0")
     p = subprocess.run([str(exe)], input="\n".join(plan), capture_output=True, text=True,
@@ -505,7 +514,9 @@ def _driver(fmu_path, ver, tmp_path, outputs, inputs=(), rows=None, state=True, 
     last = p.stdout.splitlines()[-1].split()
     summary = dict(zip(last[1::2], map(int, last[2::2])))
     rem = [float(ln.split()[1]) for ln in p.stdout.splitlines() if ln.startswith("remainder")]
-    return a[:, 0], a[:, 1:], summary, rem, Ts
+    D = np.array([[float(x) for x in ln.split()[2:]] for ln in p.stdout.splitlines()
+                  if ln.startswith("D ")]).T
+    return (a[:, 0], a[:, 1:], summary, rem, Ts) + ((D,) if dd else ())
 
 
 @pytest.mark.parametrize("ver", [2, 3])
@@ -552,12 +563,31 @@ def test_driver_plant_with_inputs_under_sanitizers(ref, plant_fmus, tmp_path):
     path = tmp_path / "plant3.fmu"
     fmu.build(r, "plant", path, 3, theta0=list(res.theta0), stop=(K - 1) * 1e-3)
     names = [f"q[{i + 1}]" for i in range(r.n_q)] + [f"p[{i + 1}]" for i in range(r.n_out)]
-    t, y, summ, rem, Ts = _driver(path, 3, tmp_path, names, inputs=["tau[1]", "tau[2]", "tau[3]"],
-                                  rows=out["tau"][:K], san=True)
+    qd = [f"qd[{i + 1}]" for i in range(r.n_q)]
+    taus = ["tau[1]", "tau[2]", "tau[3]"]
+    unk = [f"der(qd[{i + 1}])" for i in range(r.n_q)] + [f"p[{i + 1}]" for i in range(r.n_out)]
+    kn = names[:r.n_q] + qd + taus
+    t, y, summ, rem, Ts, D = _driver(path, 3, tmp_path, names + qd, inputs=taus,
+                                     rows=out["tau"][:K], san=True, dd=(unk, kn))
     assert summ["steps"] == K and summ["remainders"] == 1
     assert _rel(y[:K, :r.n_q], out["q"][:K]) <= REL
-    assert _rel(y[:K, r.n_q:], out["p_tip"][:K]) <= REL
+    assert _rel(y[:K, r.n_q:r.n_q + r.n_out], out["p_tip"][:K]) <= REL
     assert np.array_equal(y[-1], y[-2])
+    # the directional derivatives the driver got at the end of A's run (through the C API)
+    # equal FMPy's of a model-exchange instance at the same states and the last torque
+    import ctypes
+    m, md, vr = _low_level(path, 3, 1, "me")
+    _init(m, 3)
+    m.enterContinuousTimeMode()
+    x = [float(v) for v in y[-1, :r.n_q]] + [float(v) for v in y[-1, r.n_q + r.n_out:]]
+    m.setContinuousStates((ctypes.c_double * len(x))(*x), len(x))
+    m.setFloat64([vr[n] for n in taus], [float(v) for v in out["tau"][K - 1]])
+    ref_D = np.array([m.getDirectionalDerivative([vr[n] for n in unk], [vr[n] for n in kn],
+                                                 list(e)) for e in np.eye(len(kn))]).T
+    assert D.shape == (len(unk), len(kn)) and np.array_equal(D, ref_D)
+    assert np.abs(D).max() > 0
+    m.terminate()
+    m.freeInstance()
 
 
 def _low_level(path, ver, me, name="x"):
@@ -733,3 +763,62 @@ def test_fmu_state_get_set_serialise_through_fmpy(ref, ctl_fmus, ver):
     for m in (a, b):
         m.terminate()
         m.freeInstance()
+
+
+def test_every_real_has_a_unit_and_every_variable_a_description(plant_fmus, ctl_fmus, ref):
+    """Units on every Real (elastic coordinates m.kg(1/2), their rates and der(.), the
+    dimensionless scales and mu, zeta "1"), descriptions on every variable, the closed
+    loop's q and qd with the plant's units, no min below 1e-9 (was 5e-324)."""
+    r = ref[0]
+    units = {}
+    for path in [plant_fmus[2]["path"], plant_fmus[3]["path"], *ctl_fmus.values()]:
+        md = fmpy.read_model_description(str(path))
+        for v in md.modelVariables:
+            assert v.description, (path, v.name)
+            if v.type in ("Real", "Float64"):
+                assert v.unit, (path, v.name)
+                units.setdefault(v.name, set()).add(v.unit)
+            if v.min is not None:
+                assert float(v.min) == 0 or abs(float(v.min)) >= 1e-9, (v.name, v.min)
+    N = r.n_joints
+    assert units[f"q[{N + 1}]"] == {"m.kg(1/2)"} and units[f"qd[{N + 1}]"] == {"m.kg(1/2)/s"}
+    assert units[f"der(qd[{N + 1}])"] == {"m.kg(1/2)/s2"} and units["q[1]"] == {"rad"}
+    for n in ("damping_scale", "mu", "zeta"):
+        assert units[n] == {"1"}, n
+
+
+def test_unconnected_fmus_hold_still_under_fmpy_defaults(tmp_path, ref):
+    """FMPy's simulate_fmu with every default (no inputs, the default experiment) on
+    feedforward and closed-loop FMUs built without --theta0 or --manoeuvre: theta0 is the
+    line manoeuvre's IK start (CLI) or fmu.regular_theta0 (fmu.build), the desired-tip
+    inputs start at the tip there, and the arm holds still: torques 0, angles theta0 (the
+    old start theta0 = 0, p_d = 0 failed at t = 0 with a singular matrix)."""
+    from modelgen.cli import main
+    from modelgen.planar import kinematics
+    from modelgen.studies import manoeuvres
+    r = ref[0]
+    line = manoeuvres.get("line", r)
+    th_line = kinematics.ik(r, line.p[0], branch=getattr(line, "branch", 1.0))
+    cases = []
+    for kind, ver in (("feedforward", 2), ("closed-loop", 3)):
+        path = tmp_path / f"{kind}{ver}.fmu"
+        assert main(["fmu", "thesis-3dof", "--kind", kind, "--fmi", str(ver),
+                     "--out", str(path)]) == 0
+        cases.append((path, th_line, line.p[0]))
+    path = tmp_path / "regular.fmu"
+    fmu.build(r, "closed-loop", path, 2, kp=[100.0] * 3, kd=[5.0] * 3)
+    cases.append((path, np.array(fmu.regular_theta0(3)), None))
+    for path, th0, p_start in cases:
+        md = fmpy.read_model_description(str(path))
+        start = {v.name: float(v.start) for v in md.modelVariables if v.start is not None}
+        assert [start[f"theta0[{i + 1}]"] for i in range(3)] == pytest.approx(th0, abs=1e-12)
+        rr = fmpy.simulate_fmu(str(path))
+        assert rr["time"][-1] == pytest.approx(1.0)
+        tau = _stack(rr, "tau_ff", 3)
+        assert np.abs(tau).max() <= 1e-12
+        th = _stack(rr, "theta" if "theta[1]" in rr.dtype.names else "theta_d", 3)
+        assert np.abs(th - th0).max() <= 1e-12
+        if p_start is not None:      # the tip at the IK start is the manoeuvre's start
+            p0 = [start[f"p_d[{j + 1}]"] for j in range(3)]
+            assert np.abs(np.array(p0) - p_start).max() <= 1e-9
+        assert all(start[f"{n}[{j + 1}]"] == 0.0 for n in ("pd_d", "pdd_d") for j in range(3))

@@ -7,6 +7,8 @@
  *     then one step of 1.6e-13 s);
  *   - two instances A and B run side by side, B starting `lag` steps after A;
  *   - A is reset, re-initialised and run again (the same outputs bit for bit);
+ *   - with `dd N vr... M vr...`: after A's run, getDirectionalDerivative of the N unknowns
+ *     for each unit seed of the M knowns, printed as "D j d_1 .. d_N" (column j);
  *   - with `state 1`: A's FMU state is taken half way, A runs on, the state is set back
  *     and the second half rerun (bit for bit), then serialised, deserialised into B after
  *     B's run and the second half rerun on B (bit for bit);
@@ -49,9 +51,9 @@ typedef fmi2Byte byte_t;
 static void *lib;
 static char token[256], path[4096];
 static double Ts, stop_t;
-static int use_state, lag, nout, nin;
+static int use_state, lag, nout, nin, n_unk, n_kn;
 static long K;
-static vr_t vout[MAXV], vin[MAXV];
+static vr_t vout[MAXV], vin[MAXV], vunk[MAXV], vkn[MAXV];
 static double *rows;
 
 static void die(const char *fmt, ...) {
@@ -100,6 +102,7 @@ static fmi3FreeFMUStateTYPE *f_fstate;
 static fmi3SerializedFMUStateSizeTYPE *f_ssize;
 static fmi3SerializeFMUStateTYPE *f_ser;
 static fmi3DeserializeFMUStateTYPE *f_deser;
+static fmi3GetDirectionalDerivativeTYPE *f_dd;
 
 static void load(void) {
     LOAD(f_inst, "fmi3InstantiateCoSimulation");
@@ -117,6 +120,7 @@ static void load(void) {
     LOAD(f_ssize, "fmi3SerializedFMUStateSize");
     LOAD(f_ser, "fmi3SerializeFMUState");
     LOAD(f_deser, "fmi3DeserializeFMUState");
+    LOAD(f_dd, "fmi3GetDirectionalDerivative");
 }
 
 static inst_t instantiate(const char *name) {
@@ -152,6 +156,10 @@ static void state_ser(inst_t c, fstate_t s, byte_t *b, size_t n) { CHECK(f_ser(c
 static void state_deser(inst_t c, const byte_t *b, size_t n, fstate_t *s) {
     CHECK(f_deser(c, b, n, s));
 }
+static void dd(inst_t c, const double *seed, double *out) {
+    CHECK(f_dd(c, vunk, (size_t)n_unk, vkn, (size_t)n_kn, seed, (size_t)n_kn, out,
+               (size_t)n_unk));
+}
 #else
 static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
                    fmi2String category, fmi2String message, ...) {
@@ -180,6 +188,7 @@ static fmi2FreeFMUstateTYPE *f_fstate;
 static fmi2SerializedFMUstateSizeTYPE *f_ssize;
 static fmi2SerializeFMUstateTYPE *f_ser;
 static fmi2DeSerializeFMUstateTYPE *f_deser;
+static fmi2GetDirectionalDerivativeTYPE *f_dd;
 static fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
 
 static void load(void) {
@@ -199,6 +208,7 @@ static void load(void) {
     LOAD(f_ssize, "fmi2SerializedFMUstateSize");
     LOAD(f_ser, "fmi2SerializeFMUstate");
     LOAD(f_deser, "fmi2DeSerializeFMUstate");
+    LOAD(f_dd, "fmi2GetDirectionalDerivative");
 }
 
 static inst_t instantiate(const char *name) {
@@ -227,6 +237,9 @@ static void state_size(inst_t c, fstate_t s, size_t *n) { CHECK(f_ssize(c, s, n)
 static void state_ser(inst_t c, fstate_t s, byte_t *b, size_t n) { CHECK(f_ser(c, s, b, n)); }
 static void state_deser(inst_t c, const byte_t *b, size_t n, fstate_t *s) {
     CHECK(f_deser(c, b, n, s));
+}
+static void dd(inst_t c, const double *seed, double *out) {
+    CHECK(f_dd(c, vunk, (size_t)n_unk, vkn, (size_t)n_kn, seed, out));
 }
 #endif
 
@@ -311,6 +324,14 @@ static void read_input(void) {
                 if (scanf("%u", &vin[i]) != 1) die("bad in list");
             continue;
         }
+        if (!strcmp(key, "dd") && scanf("%d", &n_unk) == 1 && n_unk > 0 && n_unk <= MAXV) {
+            for (i = 0; i < n_unk; ++i)
+                if (scanf("%u", &vunk[i]) != 1) die("bad dd unknowns");
+            if (scanf("%d", &n_kn) != 1 || n_kn < 1 || n_kn > MAXV) die("bad dd knowns");
+            for (i = 0; i < n_kn; ++i)
+                if (scanf("%u", &vkn[i]) != 1) die("bad dd knowns");
+            continue;
+        }
         if (!strcmp(key, "rows") && scanf("%ld", &K) == 1 && K >= 0 && K < 100000000L) {
             rows = (double *)calloc((size_t)(K * nin + 1), sizeof(double));
             if (!rows) die("out of memory");
@@ -347,6 +368,17 @@ int main(void) {
         printf("A %.17g", A.tt[i]);
         for (j = 0; j < nout; ++j) printf(" %.17g", A.y[(size_t)i * (size_t)nout + (size_t)j]);
         printf("\n");
+    }
+    if (n_kn) { /* A's partial derivatives at the end of its run, one column per known */
+        double seed[MAXV], col[MAXV];
+        int j, q;
+        for (j = 0; j < n_kn; ++j) {
+            for (q = 0; q < n_kn; ++q) seed[q] = q == j ? 1.0 : 0.0;
+            dd(A.c, seed, col);
+            printf("D %d", j);
+            for (q = 0; q < n_unk; ++q) printf(" %.17g", col[q]);
+            printf("\n");
+        }
     }
     /* reset and re-initialise A: the same run */
     terminate(A.c);
