@@ -496,6 +496,25 @@ class SimulationResult(_Result):
             files = write_simulation(self.raw, tmp)
         return [out / f.name for f in files]
 
+    def animate(self, out: str | Path, *, exaggeration: float | None = None,
+                fps: float = 25.0, speed: float = 0.5, mp4: bool | None = None) -> list[Path]:
+        """The animation of `simulate --out DIR --animate` (studies/animate.py): the
+        plant's arm with its deflections times `exaggeration` (default: the largest
+        arm-end deflection drawn at about 8 % of the reach, a 1-2-5 factor, stated in
+        every frame), the joints, the closed-loop tip path and the desired path; axes in
+        m; `fps` frames per second showing the run at `speed` (0.5: slow motion x 2; a
+        2.5 s manoeuvre plays in 5 s). Writes animation.gif, and animation.mp4 when
+        ffmpeg is on PATH (mp4=True requires it, False skips it), into the folder `out`
+        (created if missing; other files there stay), each file whole or not at all."""
+        from modelgen.studies import animate
+        from modelgen.studies.output import staged
+        out = _out_dir(out)
+        _value_errors(animate.plan, self.t, self.q, self.robot, exaggeration, fps, speed)
+        with staged(out) as tmp:
+            files = animate.simulation(self.raw, tmp, exaggeration=exaggeration, fps=fps,
+                                       speed=speed, mp4=mp4)
+        return [out / f.name for f in files]
+
 
 def write_simulation(raw, out_dir) -> list[Path]:
     from modelgen.studies.simulate import write
@@ -589,15 +608,23 @@ class ModesResult(_Result):
                            {"mode": "", "omega_rad_s": "rad/s", "f_hz": "Hz"})
 
     def plot(self) -> "Figure":
-        """The natural frequencies, one bar per mode [Hz]."""
-        plt = _pyplot()
-        fig, ax = plt.subplots(figsize=(6, 3.5))
-        ax.bar(np.arange(1, len(self.omega) + 1), self.hz)
-        ax.set_xlabel("mode"); ax.set_ylabel("f [Hz]"); ax.set_yscale("log")
-        ax.set_title(f"{self.robot.name}: joints {self.joints}, theta = {self.config} rad",
-                     fontsize=9)
-        fig.tight_layout()
-        return fig
+        """One panel per mode shape (up to 6): the arm at rest and at plus and minus an
+        amplitude whose largest displacement is 4 % of the reach."""
+        from modelgen.studies import animate
+        return animate.mode_figure(self)
+
+    def animate(self, out: str | Path, *, fps: float = 20.0, mp4: bool | None = None
+                ) -> list[Path]:
+        """The animation of `modes --animate` (studies/animate.py): each mode shape (up
+        to 6) oscillating for two cycles, one after the other; modes.gif, and modes.mp4
+        when ffmpeg is on PATH, into the folder `out`."""
+        from modelgen.studies import animate
+        from modelgen.studies.output import staged
+        out = _out_dir(out)
+        fps = number(fps, "fps", positive=True)
+        with staged(out) as tmp:
+            files = animate.modes(self, tmp, fps=fps, mp4=mp4)
+        return [out / f.name for f in files]
 
 
 @dataclass

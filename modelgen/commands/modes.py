@@ -4,7 +4,7 @@ from __future__ import annotations
 import json
 
 from modelgen.commands.common import robot, robot_args
-from modelgen.description.inputs import angle
+from modelgen.description.inputs import InputError, angle
 
 HELP = "natural frequencies at a configuration"
 DESCRIPTION = None
@@ -17,11 +17,22 @@ def add_arguments(p) -> None:
     p.add_argument("--joints", choices=("free", "locked"),
                    help="joint condition (default: the description's [analysis] joints)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.add_argument("--animate", action="store_true",
+                   help="with --out: write modes.gif (and modes.mp4 when ffmpeg is on PATH), "
+                        "each mode shape (up to 6) oscillating for two cycles")
+    p.add_argument("--out", metavar="DIR", help="--animate: the folder for the animation")
 
 
 def run(args) -> int:
     from modelgen import api
+    from modelgen.commands.common import check_out
     r = robot(args, urdf_ok=False)
+    if args.out is not None and not args.animate:
+        raise InputError("--out: belongs to --animate (the folder for the animation); the "
+                         "frequencies are printed")
+    if args.animate and args.out is None:
+        raise InputError("--animate: needs --out DIR (the folder for modes.gif)")
+    out = check_out(args.out) if args.animate else None
     res = api.modes(r, args.config, args.joints)     # the checks and the analysis
     if args.json:
         print(json.dumps(res.as_json(), indent=2))
@@ -31,6 +42,13 @@ def run(args) -> int:
         for i, v in enumerate(res.omega, 1):
             print(f"  {i:>4} {v:>14.6f} {v / 6.283185307179586:>12.6f}")
         print(truncation_note(r))
+    if out is not None:
+        from modelgen.studies import animate
+        from modelgen.studies.output import staged
+        with staged(out) as tmp:
+            files = animate.modes(res, tmp)
+        if not args.json:
+            print(f"wrote {', '.join(f.name for f in files)} to {args.out}")
     return 0
 
 

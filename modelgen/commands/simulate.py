@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 from modelgen.commands.common import EXIT_FAIL, check_out, ff_args, is_arm, robot, robot_args
-from modelgen.description.inputs import angle, finite, int_in, nonneg, positive
+from modelgen.description.inputs import InputError, angle, finite, int_in, nonneg, positive
 
 HELP = "run a manoeuvre through the C runtimes"
 DESCRIPTION = ("Planar robots: a tip manoeuvre through a feedforward method, alone and inside "
@@ -82,6 +82,11 @@ def add_arguments(p) -> None:
         help="--noise: seed of its deterministic sequence, 0 ... 2^64-1 "
              "(default 0)")
     p.add_argument("--out", metavar="DIR", help="write CSV time series and PNG plots here")
+    p.add_argument("--animate", action="store_true",
+                   help="planar robots, with --out: also write animation.gif (and "
+                        "animation.mp4 when ffmpeg is on PATH) of the plant's deformed arm, "
+                        "deflections exaggerated by the factor stated in each frame, at 25 "
+                        "frames/s in slow motion x 2")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(option_scopes=scopes)
 
@@ -97,6 +102,11 @@ def run(args) -> int:
     as exceptions) and the studies run it."""
     from modelgen import api
     r = robot(args)
+    if args.animate and is_arm(r):
+        raise InputError(f"--animate: draws the deforming planar arm; the rigid URDF arm "
+                         f"{r.name} has no elastic shape to animate")
+    if args.animate and args.out is None:
+        raise InputError("--animate: needs --out DIR (the folder for animation.gif)")
     if is_arm(r):
         return _simulate_arm(args, r, api.arm_simulation(r, **_inputs(args)))
     return _simulate_planar(args, r, api.planar_simulation(r, **_inputs(args)))
@@ -118,6 +128,9 @@ def _simulate_planar(args, r, st) -> int:
     if out:
         with staged(out) as tmp:
             files = write(res, tmp)
+            if args.animate:
+                from modelgen.studies import animate
+                files += animate.simulation(res, tmp)
         if not args.json:
             print(f"wrote {', '.join(f.name for f in files)} to {args.out}")
     return 0
