@@ -992,10 +992,12 @@ def identify(robot: RobotRef, data, keys: Sequence[str], **options) -> "Identifi
     """The description's keys fitted to measured natural frequencies
     (modelgen.studies.identify, the library of `modelgen identify`).
 
-    data: a TOML file of [[measurement]] tables (config [rad], joints, frequencies
-    [rad/s], optional sigma), or a list of studies.identify.FrequencyRecord. keys: dotted
+    data: files (or one file) as `modelgen identify --data` reads them (.toml files of
+    [[measurement]] tables: config [rad], joints, frequencies [rad/s], optional sigma;
+    .csv time series t, tau1..N, theta1..N), or a list of records (studies.identify
+    FrequencyRecord, SeriesRecord). keys: dotted
     description keys with 1-based body numbers ("body.2.arm.EI", "payload.mass").
-    options: the fit's tol, max_iter, start. Returns an IdentificationResult
+    options: the fit's keywords (tol, max_iter, start, interval, ...). Returns an IdentificationResult
     (`.fitted` the fitted Robot, `.to_pandas()` one row per key, `.fitted_toml()`).
 
         >>> mg.identify("clamped-beam", [], ["body.1.arm.EI"])
@@ -1006,9 +1008,12 @@ def identify(robot: RobotRef, data, keys: Sequence[str], **options) -> "Identifi
     from modelgen.studies import identify as ident
     r = _planar(robot, "identify")
     if isinstance(data, (str, Path)):
-        records = ident.read_frequencies(data, r)
+        data = [data]
+    data = list(data)
+    if data and all(isinstance(d, (str, Path)) for d in data):
+        records = ident.read_data(data, r)         # .toml frequency tables, .csv series
     else:
-        records = list(data)
+        records = data
     if isinstance(keys, str):
         keys = [keys]
     return IdentificationResult(ident.identify(r, records, list(keys), **options))
