@@ -286,6 +286,18 @@ def test_errors_are_fmi_errors_with_a_message(plant_fmus):
     s.setReal([vr["tau[1]"]], [0.1])
     s.doStep(0.0, 2e-3)                             # two periods in one step
     assert s.getReal([vr["time"]])[0] == pytest.approx(2e-3, rel=1e-12)
+    # round-off: a remainder far below Ts is a no-op (OK, outputs unchanged), a step
+    # ending on a sample within 1e-9 of max(Ts, |t|) is whole; 1e-6 off is refused
+    y = s.getReal([vr["p[1]"], vr["q[4]"]])
+    s.doStep(2e-3, 1.6e-16)
+    assert s.getReal([vr["p[1]"], vr["q[4]"]]) == y
+    assert s.getReal([vr["time"]])[0] == pytest.approx(2e-3, rel=1e-12)
+    s.doStep(2e-3 + 1.6e-16, 1e-3 * (1 + 5e-10))
+    assert s.getReal([vr["time"]])[0] == pytest.approx(3e-3, rel=1e-12)
+    assert s.getReal([vr["q[4]"]]) != y[1:]
+    with pytest.raises(FMICallException):
+        s.doStep(3e-3, 1e-3 * (1 + 1e-6))
+    assert "multiple of Ts" in msgs[-1]
     s.terminate()
     s.freeInstance()
 
