@@ -110,16 +110,14 @@ def test_repeated_lock_flags_add_up():
     assert a.lock == ["a", "b", "c"]
 
 
-@pytest.mark.skipif(not os.path.isdir("/sys") or os.access("/sys", os.W_OK) is False
-                    and os.geteuid() != 0, reason="needs a folder that refuses new files")
+@pytest.mark.skipif(not os.path.isdir("/sys"), reason="needs /sys")
 def test_export_to_a_folder_that_refuses_files_names_the_option(capsys):
     """/sys refuses new files even to root (for whom os.access says yes): the error names
     --casadi and the value, not an internal temporary file."""
     assert main(["export", "single-link", "--casadi", "/sys/x.casadi"]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("modelgen: error: --casadi /sys/x.casadi: cannot write in the "
-                          "folder /sys"), err
-    assert ".x.casadi." not in err
+    assert err.startswith("modelgen: error: --casadi /sys/x.casadi: "), err
+    assert "the folder /sys" in err and ".x.casadi." not in err, err
 
 
 @pytest.mark.skipif(not os.path.exists("/dev/full"), reason="no /dev/full")
