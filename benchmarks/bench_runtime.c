@@ -25,7 +25,10 @@
 #define IW (1 << 16)
 #ifdef MG_COUNT_INSTRUCTIONS
 #include <valgrind/callgrind.h>
-#define STEPS 500
+#ifndef MG_COUNT_STEPS /* overridable for profiling large models (benchmarks/instructions.py uses 500) */
+#define MG_COUNT_STEPS 500
+#endif
+#define STEPS MG_COUNT_STEPS
 #define REPEATS 1
 #define COUNT_CALLS 100
 #define COUNT_ON() CALLGRIND_TOGGLE_COLLECT

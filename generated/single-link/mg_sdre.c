@@ -192,8 +192,24 @@ static void hessenberg(int n, mg_real *H, mg_real *Z, mg_real *v, mg_real *w, mg
         if (vv == 0) continue; /* guard only: |v[k+1]| >= |alpha| > 0 barring underflow */
         beta = 2 / vv;
         if (R) { for (i = k + 1; i < n; ++i) R[i + n * k] = v[i]; R[k + n * k] = beta; }
-        /* H <- (I - beta v v^T) H; columns j < k have zeros in rows > k and are unchanged */
-        for (j = 0; j < n; ++j) {
+        /* H <- (I - beta v v^T) H; columns j < k have exact zeros in rows > k and are
+           unchanged (s = +0 there, and +0 - (+-0) = +0), so they are skipped. Four columns
+           at a time: four independent sums (each still over i ascending, so bit for bit
+           the one-column result) instead of one chain of dependent additions */
+        for (j = k; j + 3 < n; j += 4) {
+            mg_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+            mg_real *h0 = H + n * j, *h1 = h0 + n, *h2 = h1 + n, *h3 = h2 + n;
+            for (i = k + 1; i < n; ++i) {
+                mg_real vi = v[i];
+                s0 += vi * h0[i]; s1 += vi * h1[i]; s2 += vi * h2[i]; s3 += vi * h3[i];
+            }
+            s0 *= beta; s1 *= beta; s2 *= beta; s3 *= beta;
+            for (i = k + 1; i < n; ++i) {
+                mg_real vi = v[i];
+                h0[i] -= s0 * vi; h1[i] -= s1 * vi; h2[i] -= s2 * vi; h3[i] -= s3 * vi;
+            }
+        }
+        for (; j < n; ++j) {
             mg_real s = 0;
             for (i = k + 1; i < n; ++i) s += v[i] * H[i + n * j];
             s *= beta;

@@ -6,5 +6,5 @@
 #   thesis_3dof_REAL              double or float (the real type of mg_model.h)
 include("${CMAKE_CURRENT_LIST_DIR}/thesis_3dofTargets.cmake")
 set(thesis_3dof_MODELGEN_VERSION "0.1.0")
-set(thesis_3dof_MODEL_DIGEST "aba6ff1423782330e9e3a0a843f7009f853cf6098c448efe10473c5a759923f1")
+set(thesis_3dof_MODEL_DIGEST "e43dc32ea5a47ec1a8b611c3df34ad0c1361077972d9d9a65d62061e4201c0c0")
 set(thesis_3dof_REAL "double")

@@ -6,5 +6,5 @@
 #   vertical_2link_REAL              double or float (the real type of mg_model.h)
 include("${CMAKE_CURRENT_LIST_DIR}/vertical_2linkTargets.cmake")
 set(vertical_2link_MODELGEN_VERSION "0.1.0")
-set(vertical_2link_MODEL_DIGEST "9383266253c4269dbac93e6c510a5ac66888ed03df1d7b095752545dbe01a203")
+set(vertical_2link_MODEL_DIGEST "0b798f577f070524080ac271cddbfb679450cff8e919ee3ee2bb4def6e3b46bf")
 set(vertical_2link_REAL "double")

@@ -72,7 +72,8 @@ def source_digest() -> str:
 
 
 def build_with_runtime(files, cname: str, sources, what: str, extra=("-O2",),
-                       main: str | None = None, defines=(), key: str | None = None) -> Path:
+                       main: str | None = None, defines=(), key: str | None = None,
+                       cached_only: bool = False) -> Path | None:
     """Generated model files + runtime_c `sources` compiled strict into a shared library,
     or with `main` (a runtime_c file with main()) into an executable.
 
@@ -82,9 +83,17 @@ def build_with_runtime(files, cname: str, sources, what: str, extra=("-O2",),
     of modelgen itself, the compiler and its flags, so a cache hit needs no code
     generation at all; without it, of the files. Safe under concurrency: each build is
     made in a private folder and renamed into place; a loser of the race uses the
-    winner's (identical) build."""
+    winner's (identical) build. With cached_only (and key): the cached build, or None
+    when there is none (nothing is generated or compiled)."""
     cc = compiler()
     tag = repr((cname, tuple(sources), tuple(extra), main, tuple(defines), cc)).encode()
+    if cached_only:
+        if key is None:
+            raise ValueError("cached_only needs key")
+        digest = hashlib.sha256(source_digest().encode() + key.encode() + tag).hexdigest()
+        name = f"{cname}_{main[:-2]}" if main else f"lib{cname}_rt.so"
+        hit = _built.get(digest) or cache_root() / digest[:32] / name
+        return hit if hit.is_file() and os.environ.get("MODELGEN_NO_CACHE") != "1" else None
     if key is not None:
         digest = hashlib.sha256(source_digest().encode() + key.encode() + tag).hexdigest()
     else:

@@ -12,13 +12,12 @@ from pathlib import Path
 import numpy as np
 
 from modelgen.description.spec import Robot
-from modelgen.emit import planar as emit_planar
 from modelgen.native import feedforward as ffreg
 from modelgen.native.build import build_with_runtime
 from modelgen.native.cabi import (FFArgs, LoopParams, StatusError, WorkSize, _Model, ptr,
                                   status_names)
 
-SOURCES = ffreg.SOURCES + ("mg_loop.c", "mg_sim.c", "mg_replay.c", "mg_eigbatch.c",
+SOURCES = ffreg.SOURCES + ("mg_loop.c", "mg_sim.c", "mg_replay.c", "mg_eigbatch.c", "mg_batch.c",
                            "mg_equil.c")
 
 _P = ctypes.POINTER(ctypes.c_double)
@@ -29,9 +28,20 @@ class RuntimeError_(StatusError):
 
 
 def build(robot: Robot, extra=("-O2",)) -> Path:
-    """Shared library of runtime_c + the robot's generated C (cached)."""
-    return build_with_runtime(lambda: emit_planar.render(robot), robot.cname, SOURCES,
+    """Shared library of runtime_c + the robot's generated C (cached). The emitter (and
+    with it the symbolic derivation and its sympy/CasADi imports) is imported only when
+    the cache misses: a warm run loads the cached library without them."""
+    def render():
+        from modelgen.emit import planar as emit_planar
+        return emit_planar.render(robot)
+    return build_with_runtime(render, robot.cname, SOURCES,
                               "the runtime", extra, key=repr(robot))
+
+
+def cached(robot: Robot, extra=("-O2",)) -> bool:
+    """Whether `build(robot)` would load a cached library (nothing to generate or compile)."""
+    return build_with_runtime(None, robot.cname, SOURCES, "the runtime", extra,
+                              key=repr(robot), cached_only=True) is not None
 
 
 def _seed(seed) -> int:
@@ -45,7 +55,8 @@ def _seed(seed) -> int:
 class Runtime:
     def __init__(self, robot: Robot):
         self.robot = robot
-        self.lib = ctypes.CDLL(str(build(robot)))
+        self.path = build(robot)
+        self.lib = ctypes.CDLL(str(self.path))
         self.model = _Model.in_dll(self.lib, f"{robot.cname}_model")
         L = self.lib
         L.mg_sim_work_size.restype = WorkSize
@@ -92,6 +103,31 @@ class Runtime:
         if st:
             raise RuntimeError_(L, "mg_equilibrium", st)
         return q, tau, it.value
+
+    def damping(self, d: float, zeta: float, joint_damping: float) -> np.ndarray:
+        """The feedforward damping D_ff (n_q x n_q) by the runtime's mg_damping (the
+        formula of docs/runtime.md; modelgen.planar.bodies.damping is its Python
+        counterpart), without the symbolic layers."""
+        n = self.robot.n_q
+        D = np.zeros((n, n), order="F")
+        w = np.zeros(2 * n * n + n)
+        st = self.lib.mg_damping(ctypes.addressof(self.model), float(d), float(zeta),
+                                 float(joint_damping), ptr(D), ptr(w), w.size)
+        if st:
+            raise RuntimeError_(self.lib, "mg_damping", st)
+        return np.array(D)
+
+    def rest_terms(self, thetas):
+        """M (B x n x n) and J (B x n_out x n) at rest, q = (theta, 0), for a batch of joint
+        angles (B x N), by the compiled model (one mg_eval_batch call each)."""
+        from modelgen.native.cabi import CModel
+        cm = self.__dict__.get("_cmodel")
+        if cm is None:
+            cm = self._cmodel = CModel(self.path, self.robot)
+        th = np.atleast_2d(np.asarray(thetas, float))
+        Q = np.zeros((th.shape[0], self.robot.n_q))
+        Q[:, :self.robot.n_joints] = th
+        return cm.batch("mass", Q), cm.batch("jac", Q), cm.K
 
     def eigenvalues_batch(self, A: np.ndarray):
         """Eigenvalues of a stack of real square matrices A (B x n x n) by the C

@@ -228,8 +228,8 @@ def check_reachable(robot, traj: Trajectory) -> None:
     """Raise kinematics.Unreachable (a ValueError) if a sample is outside the rigid
     workspace: by the closed-form IK where the robot has one, else by the exact
     workspace (annulus) test of kinematics.reach_violation."""
-    from modelgen.planar.functions import functions
-    from modelgen.planar.kinematics import Unreachable, has_closed_form, reach_violation
+    from modelgen.planar.kinematics import (Unreachable, _closed_form_fn, has_closed_form,
+                                            reach_violation)
     if not has_closed_form(robot):
         bad = reach_violation(robot, traj.p)
         if bad is not None:
@@ -238,7 +238,9 @@ def check_reachable(robot, traj: Trajectory) -> None:
                               f"p = {traj.p[k].tolist()}) is outside the workspace of "
                               f"{robot.name!r}: {why}")
         return
-    ik = {g.slot: g.fn for g in functions(robot)}["rigid_ik"]
+    # the closed-form IK alone (the generated rigid_ik is built from the same
+    # expressions): no derivation of the model's other functions for this check
+    ik = _closed_form_fn(robot)
     K = traj.t.size
     _, ok = ik.map(K)(traj.p.T, np.full((1, K), traj.branch))
     ok = np.asarray(ok).ravel()

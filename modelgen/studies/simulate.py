@@ -19,6 +19,7 @@ from modelgen.studies import manoeuvres
 from modelgen.checks.metrics import metrics
 from modelgen.native import feedforward as ffreg
 from modelgen.native.runtime import Runtime
+from modelgen.native.runtime import cached as runtime_cached
 from modelgen.description.outputs import OUTPUTS
 from modelgen.description.spec import Robot
 
@@ -163,8 +164,12 @@ def run(robot: Robot, manoeuvre: str, s: Settings, rt: Runtime | None = None) ->
     branch = None if guess is not None else getattr(traj, "branch", 1.0)
     theta0 = kinematics.ik(robot, traj.p[0], branch=branch, guess=guess)
     if s.ff == "modified-tip" and s.model == "full":
+        # with the runtime in the build cache, D_ff, M and J come from the compiled model
+        # (a warm run derives nothing); a cold one checks first, before compiling
+        if rt is None and runtime_cached(robot):
+            rt = Runtime(robot)
         check_zero_dynamics(robot, traj, values, theta0,
-                            eig=getattr(rt, "eigenvalues_batch", None))
+                            eig=getattr(rt, "eigenvalues_batch", None), runtime=rt)
     if not ffreg.METHODS[s.ff].causal:   # offline (e.g. studies/optimal.py), then the C loop
         import importlib
         mod, attr = ffreg.METHODS[s.ff].solver.split(":")
@@ -233,7 +238,7 @@ def _path_configurations(robot: Robot, P: np.ndarray, theta0) -> np.ndarray:
 
 
 def check_zero_dynamics(robot: Robot, traj, values: dict, theta0, points: int = 41,
-                        eig=None) -> None:
+                        eig=None, runtime=None) -> None:
     """Before a modified-tip run: A~_mu (docs/theory.md section 3.3) at rest at `points`
     configurations along the path (rigid IK of the desired tip, each solved from the
     previous one) must be Hurwitz at the requested mu. Where it is not, the run would
@@ -241,9 +246,15 @@ def check_zero_dynamics(robot: Robot, traj, values: dict, theta0, points: int = 
     there. All configurations in one batched test (stability.rest_stability; `eig`: the
     runtime's batched eigenvalues when one is at hand); the path's IK and matrices are
     kept for the next run of the same path."""
-    from modelgen.planar.bodies import damping
     from modelgen.studies import stability
-    D = damping(robot, d=values["d"], zeta=values["zeta"], joint_damping=values["joint_damping"])
+    if runtime is not None and hasattr(runtime, "rest_terms"):
+        D = runtime.damping(values["d"], values["zeta"], values["joint_damping"])
+        terms = runtime.rest_terms
+    else:
+        from modelgen.planar.bodies import damping
+        D = damping(robot, d=values["d"], zeta=values["zeta"],
+                    joint_damping=values["joint_damping"])
+        terms = None
     mu, lambda_ = values["mu"], values["lambda_"]
     ks = np.unique(np.linspace(0, len(traj.t) - 1, points).round().astype(int))
     ths = _path_configurations(robot, traj.p[ks], theta0)
@@ -251,7 +262,7 @@ def check_zero_dynamics(robot: Robot, traj, values: dict, theta0, points: int = 
     if vkey in _VERDICTS and _VERDICTS[vkey][0] is robot:
         stable = _VERDICTS[vkey][1]                   # this path, mu and D passed before
     else:
-        stable = stability.rest_stability(robot, ths, mu, lambda_, D, eig=eig)
+        stable = stability.rest_stability(robot, ths, mu, lambda_, D, eig=eig, terms=terms)
         if len(_VERDICTS) > 1024:
             _VERDICTS.clear()
         _VERDICTS[vkey] = (robot, stable)

@@ -69,8 +69,6 @@ from pathlib import Path
 
 import numpy as np
 
-from modelgen.planar.bodies import damping as _damping
-from modelgen.planar.bodies import stiffness
 from modelgen.planar.kinematics import check_invertible, null_space_gains
 from modelgen.description.spec import Robot
 
@@ -97,6 +95,7 @@ def _model(robot: Robot) -> _Model:
     from modelgen.planar.functions import functions
     N, n = robot.n_joints, robot.n_q
     check_invertible(robot)     # fewer joints moving the output than it has: no inverse
+    from modelgen.planar.bodies import stiffness   # here: the symbolic layers load on use
     return _Model({g.slot: g.fn for g in functions(robot)}, stiffness(robot), N, n,
                   n - N)
 
@@ -562,6 +561,7 @@ def describe_damping(robot: Robot, D_ff) -> str:
     r = float(D[0, 0])
     parts = []
     rigid_ok = np.allclose(D[:N, :N], r * np.eye(N), rtol=1e-12, atol=1e-15)
+    from modelgen.planar.bodies import damping as _damping, stiffness
     K = stiffness(robot)
     Kee, Dee = K[N:, N:], D[N:, N:]
     elastic = None
@@ -714,22 +714,32 @@ _REST: dict = {}     # (id(robot), thetas, D_ff) -> (robot, frozen matrices): pa
 
 
 def rest_stability(robot: Robot, thetas, mu: float, lambda_: float, D_ff,
-                   eig=None) -> np.ndarray:
+                   eig=None, terms=None) -> np.ndarray:
     """Whether Ã_μ at rest passes `is_stable` at each configuration of `thetas` (B x N);
     False also where d_μ is singular (where `eigenvalues` would raise). One batch, the
     decisions of the scans (`_stable_pairs`: the zero dynamics, close calls on the full
     Ã_μ), for studies/simulate.check_zero_dynamics along a path. `eig`: a batched
-    eigenvalue function (`native_eigenvalues`), else numpy's. The matrices of a path are
+    eigenvalue function (`native_eigenvalues`), else numpy's. `terms`: thetas -> (M, J,
+    K) at rest from a compiled model (Runtime.rest_terms), else the CasADi functions of
+    the description are derived (once per robot). The matrices of a path are
     kept (per robot, configurations and D_ff) for the next call, which may change μ."""
     thetas = np.atleast_2d(np.asarray(thetas, dtype=float))
     D_ff = np.asarray(D_ff, dtype=float)
     key = (id(robot), thetas.tobytes(), D_ff.tobytes())
     hit = _REST.get(key)
     if hit is None or hit[0] is not robot:
-        mdl = _model(robot)
+        if terms is not None:
+            # M, J, K from a compiled model (no symbolic derivation: a warm run)
+            check_invertible(robot)
+            M, J, K = terms(thetas)
+            N, n = robot.n_joints, robot.n_q
+            mdl = _Model({}, np.asarray(K, float), N, n, n - N)
+        else:
+            mdl = _model(robot)
+            M, J = _eval_rest(mdl, thetas)
         if len(_REST) > 64:
             _REST.clear()
-        hit = _REST[key] = (robot, _freeze(mdl, *_eval_rest(mdl, thetas), D_ff))
+        hit = _REST[key] = (robot, _freeze(mdl, M, J, D_ff))
     fz = hit[1]
     if fz.red is not None:
         fz.red.eig = eig
