@@ -263,3 +263,52 @@ def test_cli_not_converged_exit_1_nothing_written(tmp_path, capsys):
     assert rc == 1
     assert "did not converge" in capsys.readouterr().err
     assert not out.exists()
+
+
+# ------------------------------------------------------------------ friction and actuator keys
+
+def _single_link_data():
+    return spec.tomllib.loads((spec.ROBOTS_DIR / "single-link.toml").read_text())
+
+
+def test_friction_and_actuator_parse_and_default_off():
+    base = spec.load("single-link")
+    assert base.bodies[0].friction is None and base.actuator is None
+    d = _single_link_data()
+    d["body"][0]["friction"] = {"viscous": 0.05, "coulomb": 0.2}
+    d["actuator"] = {"bandwidth": 300.0, "delay": 1}
+    r = spec.parse(d, "x")
+    fr = r.bodies[0].friction
+    assert (fr.viscous, fr.coulomb, fr.stribeck, fr.velocity) == (0.05, 0.2, None, 0.01)
+    assert (r.actuator.bandwidth, r.actuator.delay) == (300.0, 1)
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda d: d["body"][0].update(friction={"viscus": 0.1}), "body[1].friction.viscus: unknown key"),
+    (lambda d: d["body"][0].update(friction={"coulomb": -1.0}), "not plausible"),
+    (lambda d: d["body"][0].update(friction={"velocity": 0.0}), "friction.velocity"),
+    (lambda d: d.update(actuator={"delay": 2}), "actuator.delay: must be at most 1"),
+    (lambda d: d.update(actuator={"bandwidth": 0.0}), "actuator.bandwidth"),
+])
+def test_friction_and_actuator_bad_values(edit, message):
+    d = _single_link_data()
+    edit(d)
+    with pytest.raises(spec.SpecError, match=message.replace("[", r"\[").replace("]", r"\]")):
+        spec.parse(d, "x")
+
+
+def test_friction_keys_round_trip_in_the_fitted_description():
+    robot = spec.load("single-link")
+    keys = ["body.1.friction.viscous", "body.1.friction.coulomb"]
+    prm = idf.parse_keys(robot, keys)
+    res = idf.Result(robot=robot, fitted=None, keys=keys, nominal=np.zeros(2),
+                     estimate=np.array([0.031, 0.12]), se=np.ones(2), correlation=np.eye(2),
+                     ci95=np.zeros((2, 2)), singular_values=np.ones(2), inseparable=[],
+                     residuals=[], status="Solve_Succeeded", iterations=1, converged=True,
+                     dof=1, s2=1.0, cost=0.0, params=prm)
+    back = spec.parse(spec.tomllib.loads(idf.fitted_toml(res)), "fitted")
+    assert (back.bodies[0].friction.viscous, back.bodies[0].friction.coulomb) == (0.031, 0.12)
+    with pytest.raises(idf.IdentifyError, match="no \\[actuator\\] bandwidth"):
+        idf.parse_key(robot, "actuator.bandwidth")
+    with pytest.raises(idf.IdentifyError, match="shape the curve"):
+        idf.parse_key(robot, "body.1.friction.velocity")
