@@ -297,8 +297,9 @@ class Model:
         return self._eval("mass", "mass(q)", q)
 
     def bias(self, q, qd) -> np.ndarray:
-        """h(q, qd) = C(q, qd) qd, the Coriolis and centrifugal forces [N m, N]: (n_q,)
-        or (B, n_q). (For a URDF arm without gravity terms; `nle` adds them.)"""
+        """h(q, qd): the Coriolis and centrifugal forces C(q, qd) qd [N m, N], plus the
+        gravity forces g(q) for a planar description with [gravity]: (n_q,) or
+        (B, n_q). (For a URDF arm without gravity: model.c.call("nle", q, qd) adds it.)"""
         return self._eval("bias", "bias(q, qd)", q, qd)
 
     def fk(self, q):

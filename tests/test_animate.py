@@ -137,6 +137,17 @@ def test_mp4_only_with_ffmpeg(slew, tmp_path):
         files = slew.animate(tmp_path / "m", speed=5.0)
         assert [f.name for f in files] == ["animation.gif", "animation.mp4"]
         assert files[1].stat().st_size > 1000
+        probe = Path(animate.ffmpeg()).with_name("ffprobe")
+        if probe.is_file():
+            out = subprocess.run([str(probe), "-v", "error", "-show_entries",
+                                  "stream=codec_name,width,height,nb_frames", "-of",
+                                  "default=noprint_wrappers=1", str(files[1])],
+                                 capture_output=True, text=True, check=True).stdout.split()
+            with Image.open(files[0]) as im:
+                n = im.n_frames
+            # the GIF's frames at 25/s, its last one held 1 s (25 frames) in the MP4
+            assert out == ["codec_name=h264", "width=640", "height=480",
+                           f"nb_frames={n - 1 + 25}"]
 
 
 def test_bad_animation_arguments(slew, tmp_path):
