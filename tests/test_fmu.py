@@ -834,3 +834,42 @@ def test_unconnected_fmus_hold_still_under_fmpy_defaults(tmp_path, ref):
             p0 = [start[f"p_d[{j + 1}]"] for j in range(3)]
             assert np.abs(np.array(p0) - p_start).max() <= 1e-9
         assert all(start[f"{n}[{j + 1}]"] == 0.0 for n in ("pd_d", "pdd_d") for j in range(3))
+
+
+def test_libcosim_runs_the_closed_loop_to_the_end(ref, ctl_fmus):
+    """A second importer from the registry: libcosim (libcosimpy, the Open Simulation
+    Platform's co-simulation library on FMI Library; integer-nanosecond time) runs the
+    FMI 2 closed loop with its built-in line manoeuvre to 2.5 s; its time series of the
+    plant state q and the torques equal `modelgen simulate`'s (relative 1e-9; the
+    controller outputs one period later, as in FMPy)."""
+    pytest.importorskip("libcosimpy")
+    from libcosimpy.CosimEnums import CosimVariableType
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+    r, res, _, _ = ref
+    out = res.out
+    path = str(ctl_fmus["closed-loop", 2])
+    md = fmpy.read_model_description(path)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    ex = CosimExecution.from_step_size(step_size=1_000_000)          # 1 ms in ns
+    i = ex.add_local_slave(local_slave=CosimLocalSlave(fmu_path=path, instance_name="loop"))
+    obs = CosimObserver.create_time_series(buffer_size=5000)
+    ex.add_observer(observer=obs)
+    names = [f"q[{k + 1}]" for k in range(r.n_q)] + ["tau_ff[1]", "tau_ff[2]", "tau_ff[3]",
+                                                    "tau[1]", "tau[2]", "tau[3]"]
+    for n in names:
+        obs.start_time_series(i, vr[n], CosimVariableType.REAL)
+    assert ex.simulate_until(target_time=2_500_000_000)
+    assert ex.status().current_time == 2_500_000_000
+    series = {}
+    for n in names:
+        t, _, y = obs.time_series_real_samples(i, vr[n], from_step=0, sample_count=5000)
+        series[n] = np.array(y)
+    K = len(series["q[1]"])
+    assert K >= 2500 and np.array_equal(np.array(t[:3]), [0, 1_000_000, 2_000_000])
+    q = np.stack([series[f"q[{k + 1}]"] for k in range(r.n_q)], 1)
+    assert _rel(q, out["q"][:K]) <= REL
+    for n in ("tau_ff", "tau"):
+        y = np.stack([series[f"{n}[{k + 1}]"] for k in range(3)], 1)
+        assert _rel(y[1:], out[n][:K - 1]) <= REL, n
