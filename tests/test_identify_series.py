@@ -98,12 +98,12 @@ def _c_plant_record(seed, noise, T=0.5):
 
 @pytest.mark.slow
 def test_c_plant_records_monte_carlo():
-    """Eight records of the C plant (PD loop around the perturbed single-link, 0.5 s at
+    """Eight records of the C plant (PD loop around the perturbed single-link, 0.3 s at
     1 kHz) with seeded encoder noise of 1e-4 rad: the estimates' errors divided by their
     SE have a mean within 3/sqrt(8) of 0 and a spread near 1."""
     zs = []
     for seed in range(8):
-        robot, keys, truth, rec = _c_plant_record(seed, 1e-4)
+        robot, keys, truth, rec = _c_plant_record(seed, 1e-4, T=0.3)
         res = idf.identify(robot, [rec], keys)
         assert res.converged and res.identifiable
         assert abs(res.residuals[0]["sigma"][0] / 1e-4 - 1) < 0.1   # the noise estimate
