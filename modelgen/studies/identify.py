@@ -992,7 +992,8 @@ def identify(robot: Robot, records, keys, *, tol: float = 1e-10, max_iter: int =
     lb = [prm.z_bounds[0] for prm in params] + [-np.inf] * nx_total
     ub = [prm.z_bounds[1] for prm in params] + [np.inf] * nx_total
     opts = {"ipopt.tol": tol, "ipopt.max_iter": max_iter, "ipopt.print_level": 0,
-            "print_time": False, "ipopt.sb": "yes", "ipopt.acceptable_iter": 0}
+            "print_time": False, "ipopt.sb": "yes", "ipopt.acceptable_iter": 0,
+            "show_eval_warnings": False}   # a trial step that overflows: IPOPT backs off
     if rs:
         # the Gauss-Newton Hessian of the Lagrangian, J^T J of the stacked residuals
         # (the constraints' curvature dropped): positive semidefinite, cheap, and the
