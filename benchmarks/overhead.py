@@ -45,7 +45,7 @@ def main(argv=None):
         "mu varied per run": lambda i: Settings(params={"mu": 0.70 + 0.001 * i}),
         "identical runs": lambda i: Settings(),
         "plant mismatch (payload x 1.1)": lambda i: Settings(
-            plant={"payload_mass": 1.1 * (r.payload.mass if r.payload else
+            plant={"plant_payload": 1.1 * (r.payload.mass if r.payload else
                                           r.bodies[-1].tip.mass)}),
     }
     print(f"{r.name}, manoeuvre {a.manoeuvre}, {a.runs} runs each (medians)")

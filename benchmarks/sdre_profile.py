@@ -134,7 +134,7 @@ def build(robot, runtime: Path, tmp: Path, opt: str, model_opt: str | None) -> P
 
 def params():
     p = {k: v.default for k, v in ffreg.PARAMS.items()}
-    return [p["lambda_"], p["d"], p["zeta"], p["joint_damping"], p["sigma_min"], p["delta"]]
+    return [p["lambda"], p["damping"], p["zeta"], p["joint_damping"], p["sigma_min"], p["delta"]]
 
 
 def run_driver(exe: Path, robot, traj, th0, steps: int, repeats: int) -> dict:

@@ -36,19 +36,19 @@ def main(argv=None):
     a = ap.parse_args(argv)
     r = load(a.robot)
     v = ffreg.resolve("modified-tip", {})
-    D = damping(r, d=v["d"], zeta=v["zeta"], joint_damping=v["joint_damping"])
+    D = damping(r, d=v["damping"], zeta=v["zeta"], joint_damping=v["joint_damping"])
     stability.native_eigenvalues(r)                  # build (or load) the runtime first
-    print(f"{r.name}: lambda = {v['lambda_']:g}, {stability.describe_damping(r, D)}")
+    print(f"{r.name}: lambda = {v['lambda']:g}, {stability.describe_damping(r, D)}")
     gs = np.linspace(-3.0, 3.0, a.small)
-    new, wn, cn = timed(lambda: stability.stability_map(r, v["lambda_"], D, gs, gs))
-    old, wo, co = timed(lambda: stability.stability_map(r, v["lambda_"], D, gs, gs,
+    new, wn, cn = timed(lambda: stability.stability_map(r, v["lambda"], D, gs, gs))
+    old, wo, co = timed(lambda: stability.stability_map(r, v["lambda"], D, gs, gs,
                                                         reduced=False))
     same = new.intervals == old.intervals and np.array_equal(new.mu_max, old.mu_max)
     print(f"{a.small} x {a.small}: former path {wo:.2f} s wall ({co:.2f} s CPU), reduced + "
           f"native {wn:.2f} s wall ({cn:.2f} s CPU): x {co / cn:.2f} in CPU; maps "
           f"{'identical' if same else 'DIFFER'}")
     g = np.linspace(-3.0, 3.0, a.grid)
-    m, w, c = timed(lambda: stability.stability_map(r, v["lambda_"], D, g, g))
+    m, w, c = timed(lambda: stability.stability_map(r, v["lambda"], D, g, g))
     print(f"{a.grid} x {a.grid}: {w:.1f} s wall ({c:.1f} s CPU), "
           f"{1e6 * c / g.size ** 2:.0f} us CPU per configuration; mu_max median "
           f"{np.median(m.mu_max):.4f}, min {m.mu_max.min():.4f}")

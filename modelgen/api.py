@@ -169,10 +169,8 @@ def number(value, option: str, *, lo: float = -math.inf, positive: bool = False)
 def noise_settings(noise: float, seed: int | None) -> dict:
     """noise and seed checked as `simulate --noise/--seed` checks them: noise a standard
     deviation of at most 1 rad, a seed only with noise > 0."""
-    noise = number(noise, "--noise", lo=0.0)
-    if noise > 1.0:
-        raise InputError(f"--noise {noise:g}: the encoder noise is a standard deviation "
-                         "of at most 1 rad")
+    from modelgen.description.inputs import RUN_INPUTS
+    noise = RUN_INPUTS["noise"].check(noise)
     if seed is not None:
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) \
                 or not 0 <= seed < 2 ** 64:
@@ -182,11 +180,22 @@ def noise_settings(noise: float, seed: int | None) -> dict:
     return {"noise": noise, "seed": 0 if seed is None else int(seed)}
 
 
+def _lambda_keyword(kw: dict) -> dict:
+    """The run input `lambda` is a Python keyword: a call spells it lambda_ (the one
+    place where Python's spelling differs from the run-input table's)."""
+    if "lambda_" in kw:
+        if "lambda" in kw:
+            raise InputError("lambda_ and lambda both given: lambda_ is lambda")
+        kw = {("lambda" if k == "lambda_" else k): v for k, v in kw.items()}
+    return kw
+
+
 def _ff_params(params: dict) -> dict:
     """Feedforward parameters given as keywords (names of native.feedforward.PARAMS:
-    mu, lambda_, d, zeta, joint_damping, sigma_min, delta, ...); an unknown keyword is
+    mu, lambda, damping, zeta, joint_damping, sigma_min, delta, ...); an unknown keyword is
     refused with the list of known ones."""
     from modelgen.native.feedforward import PARAMS
+    params = _lambda_keyword(params)
     for k in params:
         if k not in PARAMS:
             raise InputError(f"unknown keyword {k!r} (feedforward parameters: "
@@ -739,6 +748,7 @@ def _is_default(v, d) -> bool:
 
 
 def _inputs(kw: dict) -> dict:
+    kw = _lambda_keyword(kw)
     table = simulate_inputs()
     known = [k for k, *_ in table]
     for k in kw:
@@ -760,7 +770,8 @@ def simulate(robot: RobotRef, manoeuvre: str | Path | None = None, ff: str | Non
 
     Planar robots: `manoeuvre` (a bundled name of studies/manoeuvres.py or a CSV of
     tip samples), the feedforward `ff` (default "modified-tip"; any method of
-    native/feedforward.py), its parameters as keywords (mu, lambda_, d, zeta,
+    native/feedforward.py), its parameters as keywords (mu, lambda_ (the run input
+    lambda, a Python keyword), damping, zeta,
     joint_damping, sigma_min, delta, ...), model ("full" | "modal" with theta_star
     [rad]), controller period Ts [s] (default 1e-3), PD gains kp [N m/rad], kd
     [N m s/rad] (one per joint; default the thesis' for the bundled robots), tau_max
@@ -828,15 +839,16 @@ def planar_simulation(r: Robot, **inputs):
     N = r.n_joints
     if r.n_elastic == 0:
         bad = [PARAMS[k].option for k, x in given.items()
-               if x is not None and k in ("mu", "d", "zeta")]
+               if x is not None and k in ("mu", "damping", "zeta")]
         if model != "full":
             bad.append("--model modal")
         if bad:
             raise InputError(f"{', '.join(bad)}: {r.name} has no elastic coordinates, so "
                              "there is no elastic motion to keep (mu), damp or freeze")
-    plant = {k: x for k, x in (("description", v["plant"]), ("payload_mass", v["plant_payload"]),
-                               ("ei_scale", v["plant_ei_scale"]),
-                               ("armature_scale", v["plant_armature_scale"])) if x is not None}
+    plant = {k: v[k] for k in ("plant_payload", "plant_ei_scale", "plant_armature_scale")
+             if v[k] is not None}
+    if v["plant"] is not None:
+        plant = {"description": v["plant"], **plant}
     st = Settings(ff=ff, model=model, params=given,
                   Ts=number(v["Ts"], "--Ts", positive=True) if v["Ts"] is not None else 1e-3,
                   kp=_gains(v["kp"], N, "--kp", "position gains [N m/rad]"),
@@ -867,6 +879,7 @@ def _gains(values, n, option, what):
 def arm_simulation(r: RigidArm, **inputs) -> dict:
     """Every check of `modelgen simulate` for a URDF arm; returns the loops to run and
     studies.control.compare's keyword arguments. `inputs`: keywords of simulate_inputs()."""
+    from modelgen.description.inputs import RUN_INPUTS, check_period
     from modelgen.studies import control
     v = _inputs(inputs)
     loop = v["loop"]
@@ -880,13 +893,13 @@ def arm_simulation(r: RigidArm, **inputs) -> dict:
     if loop not in ("ct", "fed", "rfed", "all"):
         raise InputError(f"--loop {loop}: choose from ct, fed, rfed, all")
     trajectory = v["trajectory"] or "khosla-t1"
-    Ts = number(v["Ts"], "--Ts", positive=True) if v["Ts"] is not None else 2e-3
-    if not (1e-6 <= Ts <= 0.1):
-        raise InputError(f"--Ts {Ts:g}: the control loops need a period between 1e-6 and 0.1 s")
+    Ts = check_period(number(v["Ts"], "--Ts", positive=True) if v["Ts"] is not None
+                      else 2e-3)
     if trajectory not in control.TRAJECTORIES:
         raise InputError(f"--trajectory {trajectory}: choose from "
                          f"{', '.join(control.TRAJECTORIES)}")
     n = r.n
+    check_period(Ts, float(control.trajectory(trajectory, n, 1e-2).t[-1]), "trajectory")
     kp = _gains(v["kp"], n, "--kp", "position gains")
     kd = _gains(v["kd"], n, "--kd", "velocity gains")
     ms = v["mass_scale"]
@@ -894,8 +907,8 @@ def arm_simulation(r: RigidArm, **inputs) -> dict:
         ms = [float(x) for x in np.atleast_1d(np.asarray(ms, dtype=float))]
         if len(ms) not in (1, n):
             raise InputError(f"--mass-scale: one factor or {n} (one per body), got {len(ms)}")
-        if not all(x > 0 for x in ms):
-            raise InputError(f"--mass-scale: factors must be > 0, got {ms}")
+        for x in ms:
+            RUN_INPUTS["mass_scale"].check(x)
     nsub = v["nsub"]
     if nsub is not None and (isinstance(nsub, bool) or not isinstance(nsub, (int, np.integer))
                              or not 1 <= nsub <= 1000):
@@ -943,7 +956,8 @@ def stability(robot: RobotRef, config=None, *, grid: int | None = None,
     are stable, and mu_max with the stable mu intervals (StabilityResult). Without: a
     mu_max map over a grid x grid (default 41) (theta2, theta3) grid over the ranges
     theta2, theta3 [rad] (default -3 ... 3) (StabilityMapResult). Feedforward
-    parameters as keywords (mu, lambda_, d, zeta, joint_damping).
+    parameters as keywords (mu, lambda_ (the run input lambda: a Python keyword), damping,
+    zeta, joint_damping).
 
         >>> res = mg.stability("thesis-3dof", config=[0, 1.0, -1.0])
         >>> res.stable, round(res.mu_max, 2) >= 0.75
@@ -954,8 +968,8 @@ def stability(robot: RobotRef, config=None, *, grid: int | None = None,
     from modelgen.studies import stability as stab
     r = _planar(robot, "stability")
     v = _value_errors(resolve, "modified-tip", _ff_params(params))
-    D = damping(r, d=v["d"], zeta=v["zeta"], joint_damping=v["joint_damping"])
-    lambda_ = v["lambda_"]
+    D = damping(r, d=v["damping"], zeta=v["zeta"], joint_damping=v["joint_damping"])
+    lambda_ = v["lambda"]
     if config is not None:
         config = vector(config, r.n_joints, "--config", "joint angles [rad]")
         for opt, given in (("--grid", grid), ("--theta2", theta2), ("--theta3", theta3)):

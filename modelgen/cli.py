@@ -50,13 +50,26 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def _numerical(e: BaseException) -> bool:
+    """A numerical failure (numpy's LinAlgError, which is a ValueError), never bad input;
+    the commands turn the ones that do mean bad input into InputError themselves."""
+    np = sys.modules.get("numpy")
+    return np is not None and isinstance(e, np.linalg.LinAlgError)
+
+
 def main(argv=None) -> int:
     try:
         args = parser().parse_args(argv)
         from modelgen.emit.folder import OutputError
         try:
             return args.fn(args)
-        except (spec.SpecError, OutputError, InputError, ValueError) as e:
+        except ValueError as e:
+            if _numerical(e):           # LinAlgError is a ValueError: not bad input
+                print(f"modelgen: numerical failure: {e}", file=sys.stderr)
+                return EXIT_FAIL
+            print(f"modelgen: error: {e}", file=sys.stderr)
+            return EXIT_INPUT
+        except (spec.SpecError, OutputError, InputError) as e:
             print(f"modelgen: error: {e}", file=sys.stderr)
             return EXIT_INPUT
         except RuntimeError as e:   # the C compiler refused (a broken toolchain or folder)

@@ -95,9 +95,9 @@ def test_resolve_refuses_what_does_not_apply_and_checks_ranges():
     with pytest.raises(ValueError, match=r"--mu: 0.0 is outside \(0, 1\]"):
         ffreg.resolve("modified-tip", {"mu": 0.0})
     with pytest.raises(ValueError, match="--lambda"):
-        ffreg.resolve("modified-tip", {"lambda_": -1.0})
+        ffreg.resolve("modified-tip", {"lambda": -1.0})
     with pytest.raises(ValueError, match="choose one elastic damping"):
-        ffreg.resolve("modified-tip", {"d": 0.01, "zeta": 0.2})
+        ffreg.resolve("modified-tip", {"damping": 0.01, "zeta": 0.2})
     v = ffreg.resolve("modified-tip", {"mu": 0.8})
-    assert v == {"mu": 0.8, "lambda_": 30.0, "d": 0.03, "zeta": 0.0, "joint_damping": 0.01}
+    assert v == {"mu": 0.8, "lambda": 30.0, "damping": 0.03, "zeta": 0.0, "joint_damping": 0.01}
     assert ffreg.resolve("rigid", {}) == {}

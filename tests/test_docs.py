@@ -42,3 +42,11 @@ def test_markdown_links_resolve():
             if not (f.parent / target).exists():
                 bad.append(f"{f.relative_to(ROOT)}: {target}")
     assert not bad, "\n".join(bad)
+
+
+def test_the_run_input_page_is_the_run_input_table():
+    """docs/inputs.md shows RUN_INPUTS (modelgen/description/inputs.py) row for row: the
+    one table of run inputs is also the documentation's."""
+    from modelgen.description.inputs import markdown_table
+    text = (ROOT / "docs" / "inputs.md").read_text()
+    assert text.endswith(markdown_table()), "regenerate the table in docs/inputs.md"

@@ -52,8 +52,8 @@ def _sim(rt, tr, th0, k=K, plant=None, ff="modified-tip"):
 def test_perturb_changes_what_it_says():
     r = spec.load("thesis-3dof")
     assert mismatch.perturb(r) is r
-    assert mismatch.perturb(r, payload_mass=None, ei_scale=1.0, armature_scale=1.0) is r
-    p = mismatch.perturb(r, payload_mass=3.0, ei_scale=0.8, armature_scale=1.5)
+    assert mismatch.perturb(r, plant_payload=None, plant_ei_scale=1.0, plant_armature_scale=1.0) is r
+    p = mismatch.perturb(r, plant_payload=3.0, plant_ei_scale=0.8, plant_armature_scale=1.5)
     assert p.payload.mass == 3.0 and p.payload.com == r.payload.com
     assert p.payload.inertia == pytest.approx(r.payload.inertia * 3.0 / 2.385, rel=1e-15)
     for b0, b1 in zip(r.bodies, p.bodies):
@@ -65,23 +65,23 @@ def test_perturb_changes_what_it_says():
     # no [payload]: the last body's tip is the payload
     s = spec.load("single-link")
     assert mismatch.payload_part(s) == "tip"
-    q = mismatch.perturb(s, payload_mass=2.0)
+    q = mismatch.perturb(s, plant_payload=2.0)
     assert q.bodies[-1].tip.mass == 2.0
     assert q.bodies[-1].tip.inertia == pytest.approx(s.bodies[-1].tip.inertia * 2.0 / 1.637)
     # the stiffness follows EI: K_ee of the perturbed model is 0.8 K_ee (the mass integrals
     # do not change), computed independently by the model's own stiffness
     from modelgen.planar.bodies import stiffness
-    np.testing.assert_allclose(stiffness(mismatch.perturb(s, ei_scale=0.8)),
+    np.testing.assert_allclose(stiffness(mismatch.perturb(s, plant_ei_scale=0.8)),
                                0.8 * stiffness(s), rtol=1e-14, atol=0)
 
 
 @pytest.mark.parametrize("kw,msg", [
-    (dict(payload_mass=0.0), "--plant-payload 0.0: must lie in"),
-    (dict(payload_mass=float("nan")), "--plant-payload nan"),
-    (dict(payload_mass="x"), "--plant-payload: must be a number"),
-    (dict(ei_scale=0.0), "--plant-ei-scale 0.0: must lie in"),
-    (dict(ei_scale=1e4), "--plant-ei-scale"),
-    (dict(armature_scale=-1.0), "--plant-armature-scale -1.0"),
+    (dict(plant_payload=0.0), "--plant-payload 0.0: must lie in"),
+    (dict(plant_payload=float("nan")), "--plant-payload nan"),
+    (dict(plant_payload="x"), "--plant-payload: must be a number"),
+    (dict(plant_ei_scale=0.0), "--plant-ei-scale 0.0: must lie in"),
+    (dict(plant_ei_scale=1e4), "--plant-ei-scale"),
+    (dict(plant_armature_scale=-1.0), "--plant-armature-scale -1.0"),
 ])
 def test_perturb_refuses_out_of_range(kw, msg):
     with pytest.raises(mismatch.MismatchError, match=msg.replace("(", r"\(")):
@@ -91,12 +91,12 @@ def test_perturb_refuses_out_of_range(kw, msg):
 def test_perturb_refuses_what_does_not_apply(tmp_path):
     s = spec.load("single-link")
     with pytest.raises(mismatch.MismatchError, match="no armature on any joint"):
-        mismatch.perturb(s, armature_scale=2.0)
+        mismatch.perturb(s, plant_armature_scale=2.0)
     with pytest.raises(mismatch.MismatchError, match="no flexible arm"):
-        mismatch.perturb(s.as_rigid(), ei_scale=0.5)
+        mismatch.perturb(s.as_rigid(), plant_ei_scale=0.5)
     bare = replace(s, bodies=(replace(s.bodies[0], tip=None),))
     with pytest.raises(mismatch.MismatchError, match="has no payload"):
-        mismatch.perturb(bare, payload_mass=1.0)
+        mismatch.perturb(bare, plant_payload=1.0)
     with pytest.raises(mismatch.MismatchError, match="the plant has 3 joints"):
         mismatch.perturb(s, description="thesis-3dof")
 
@@ -112,7 +112,7 @@ def test_no_perturbation_is_the_nominal_run_bit_for_bit(sl):
         assert np.array_equal(nom[k], two[k]), k
     # and through simulate.run: an empty / identity perturbation is the nominal run
     a = run(r, "single-link-slew", Settings(), rt)
-    b = run(r, "single-link-slew", Settings(plant={"ei_scale": 1.0}), rt)
+    b = run(r, "single-link-slew", Settings(plant={"plant_ei_scale": 1.0}), rt)
     assert "plant" not in b.extra
     for k in a.out:
         assert np.array_equal(a.out[k], b.out[k]), k
@@ -151,12 +151,12 @@ def _loop_alone(rt_plant, th0, tau_ff, th_d, thd_d, Ts=1e-3):
     return out
 
 
-@pytest.mark.parametrize("plant_kw", [dict(payload_mass=2.2, ei_scale=0.85),
+@pytest.mark.parametrize("plant_kw", [dict(plant_payload=2.2, plant_ei_scale=0.85),
                                       dict(description="modes3")])
 def test_mismatch_is_nominal_feedforward_and_perturbed_loop(sl, plant_kw):
     r, tr, th0, rt = sl
     if plant_kw.get("description") == "modes3":
-        plant_kw = dict(description=r.with_modes(3), payload_mass=1.8)
+        plant_kw = dict(description=r.with_modes(3), plant_payload=1.8)
     P = mismatch.perturb(r, **plant_kw)
     assert P != r
     mm, _ = _sim(rt, tr, th0, plant=P)
@@ -171,8 +171,8 @@ def test_mismatch_is_nominal_feedforward_and_perturbed_loop(sl, plant_kw):
         assert np.array_equal(mm[k], alone[k]), k
 
 
-@pytest.mark.parametrize("plant_kw", [dict(payload_mass=2.2, ei_scale=0.85),
-                                      dict(modes=3, payload_mass=1.8)])
+@pytest.mark.parametrize("plant_kw", [dict(plant_payload=2.2, plant_ei_scale=0.85),
+                                      dict(modes=3, plant_payload=1.8)])
 def test_mismatch_against_numpy_reference(sl, plant_kw):
     """refsim.ModifiedTip on the nominal single-link inside refsim.PDLoop on the perturbed
     one; C and numpy agree to 1e-8 of each coordinate's range (as the unperturbed loop
@@ -227,9 +227,9 @@ def test_cli_mismatch_run(tmp_path):
              "--plant-payload", "2.0", "--plant-ei-scale", "0.9")
     assert r.returncode == 0, r.stderr
     js = json.loads(r.stdout)
-    assert js["settings"]["plant"] == {"payload_mass": 2.0, "ei_scale": 0.9}
+    assert js["settings"]["plant"] == {"plant_payload": 2.0, "plant_ei_scale": 0.9}
     res = run(spec.load("single-link"), "single-link-slew",
-              Settings(plant={"payload_mass": 2.0, "ei_scale": 0.9}))
+              Settings(plant={"plant_payload": 2.0, "plant_ei_scale": 0.9}))
     assert js["closed_loop"]["L2"]["angle"] == float(res.cl_metrics["L2"][0])
 
 
@@ -262,7 +262,7 @@ def test_stiffness_only_plant_needs_no_build_and_equals_the_built_one(sl):
     the descriptor; the same plant compiled as its own library (forced here by another
     description text, which changes no number) gives the same run bit for bit."""
     r, tr, th0, rt = sl
-    P = mismatch.perturb(r, ei_scale=0.7)
+    P = mismatch.perturb(r, plant_ei_scale=0.7)
     fast, _ = _sim(rt, tr, th0, plant=P)
     assert isinstance(rt._plants[repr(P)][0], tuple)       # no library of its own
     built, _ = _sim(rt, tr, th0, plant=replace(P, description="built separately"))
@@ -284,7 +284,7 @@ def test_plant_build_is_not_in_the_simulation_wall_time(monkeypatch):
                         lambda p: (events.append("plant_model"), real_plant(p))[1])
     monkeypatch.setattr(rt, "simulate", lambda *a, **k: (
         events.append(("simulate", len(rt._plants))), real_sim(*a, **k))[1])
-    res = run(r, "single-link-slew", Settings(plant={"ei_scale": 0.8}), rt)
+    res = run(r, "single-link-slew", Settings(plant={"plant_ei_scale": 0.8}), rt)
     assert events[0] == "plant_model" and ("simulate", 1) in events
     assert events.index(("simulate", 1)) > 0
     assert res.extra["plant_build_s"] > 0.0

@@ -48,7 +48,7 @@ def test_a_stable_mu_passes_and_the_check_agrees_with_the_spectrum(flexible3):
     r = spec.load(flexible3)
     tr = manoeuvres.get("line", r)
     th0 = kinematics.ik(r, tr.p[0], branch=-1)
-    vals = {"mu": 0.2, "lambda_": 30.0, "d": 0.03, "zeta": 0.0, "joint_damping": 0.01}
+    vals = {"mu": 0.2, "lambda": 30.0, "damping": 0.03, "zeta": 0.0, "joint_damping": 0.01}
     check_zero_dynamics(r, tr, vals, th0)          # does not raise
     with pytest.raises(ZeroDynamicsUnstable):
         check_zero_dynamics(r, tr, dict(vals, mu=0.9), th0)

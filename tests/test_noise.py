@@ -141,8 +141,7 @@ def test_noisy_c_run_matches_the_numpy_loop_fed_the_same_sequence(rt):
     samples = (tr.p[:n], tr.pd[:n], tr.pdd[:n])
     th0 = kinematics.ik(SL, tr.p[0])
     sigma, seed = 1e-4, 7
-    c = rt.simulate(samples, theta0=th0, params=dict(mu=0.75, lambda_=30, d=0.03,
-                                                      joint_damping=0.01),
+    c = rt.simulate(samples, theta0=th0, params={"mu": 0.75, "lambda": 30, "damping": 0.03, "joint_damping": 0.01},
                     Kp=[15.0], Kd=[25.0], noise=sigma, seed=seed)
     ff = dict(tau_ff=c["tau_ff"], theta_d=c["theta_d"], thetad_d=c["thetad_d"])
     seq = sigma * refsim.encoder_normals(seed, n).reshape(n, 1)
@@ -157,8 +156,7 @@ def test_noisy_c_run_matches_the_numpy_loop_fed_the_same_sequence(rt):
     assert np.abs(c["tau"] - tau_r).max() < 1e-8 * scale
     assert np.abs(c["p_tip"] - p_r).max() < 1e-8 * np.abs(p_r).max()
     # and the noise mattered: the run without it is far away
-    c0 = rt.simulate(samples, theta0=th0, params=dict(mu=0.75, lambda_=30, d=0.03,
-                                                       joint_damping=0.01),
+    c0 = rt.simulate(samples, theta0=th0, params={"mu": 0.75, "lambda": 30, "damping": 0.03, "joint_damping": 0.01},
                      Kp=[15.0], Kd=[25.0])
     assert np.abs(c0["tau"] - tau_r).max() > 1e3 * 1e-8 * scale
 
@@ -199,7 +197,7 @@ SIM = ["simulate", "single-link", "--manoeuvre", "single-link-slew"]
 
 @pytest.mark.parametrize("extra, word", [
     (["--noise", "-1e-4"], "--noise"), (["--noise", "nan"], "--noise"),
-    (["--noise", "2"], "--noise 2: the encoder noise"),
+    (["--noise", "2"], "--noise: 2.0 is outside [0, 1] rad"),
     (["--seed", "3"], "--seed 3: applies with --noise > 0"),
     (["--noise", "0", "--seed", "3"], "--seed 3"),
     (["--noise", "1e-4", "--seed", "-1"], "--seed"),

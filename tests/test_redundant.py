@@ -209,8 +209,7 @@ def test_modal_matches_reference(key):
     th0 = kinematics.ik(r, tr.p[0], guess=_starts(r)[0])
     ts = kinematics.ik(r, tr.p[-1], guess=th0)
     c = runtime(key).simulate((tr.p, tr.pd, tr.pdd), ff="modified-tip-modal", theta0=th0,
-                              params=dict(mu=MU, lambda_=LAM, d=0.0, zeta=0.5,
-                                          joint_damping=0.01), Ts=TS, loop=False,
+                              params={"mu": MU, "lambda": LAM, "damping": 0.0, "zeta": 0.5, "joint_damping": 0.01}, Ts=TS, loop=False,
                               theta_star=ts)
     ref = refsim.simulate(r, tr, ff="modified-tip", mu=MU, lambda_=LAM, d=0.0, zeta=0.5,
                           joint_damping=0.01, theta0=th0, closed_loop=False,
@@ -510,11 +509,11 @@ def test_redundant_paths_clean_under_sanitizers(tmp_path, cc):
     got = np.array([[float(v) for v in line.split()] for line in out.stdout.split("\n")
                     if line.strip()]).reshape(3, r.n_joints, 3)
     rt = runtime(key)
-    params = dict(mu=MU, lambda_=LAM, d=0.03, zeta=0.0, joint_damping=0.01)
+    params = {"mu": MU, "lambda": LAM, "damping": 0.03, "zeta": 0.0, "joint_damping": 0.01}
     full = rt.simulate((tr.p, tr.pd, tr.pdd), ff="modified-tip", theta0=th0, params=params,
                        Ts=TS, loop=False)
     modal = rt.simulate((tr.p, tr.pd, tr.pdd), ff="modified-tip-modal", theta0=th0,
-                        params=dict(params, d=0.0, zeta=0.5), Ts=TS, loop=False,
+                        params={**params, "damping": 0.0, "zeta": 0.5}, Ts=TS, loop=False,
                         theta_star=th0)
     rigid = rt.simulate((tr.p, tr.pd, tr.pdd), ff="rigid", theta0=th0, Ts=TS, loop=False)
     for g, c in zip(got, (full, modal, rigid)):

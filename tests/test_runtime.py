@@ -40,7 +40,7 @@ def _close(a, b, rtol, what):
 def test_c_matches_numpy_reference_sample_by_sample(rt3, line, ff):
     th0 = kinematics.ik(TH, line.p[0], branch=-1)
     c = rt3.simulate((line.p, line.pd, line.pdd), ff=ff, theta0=th0,
-                     params=dict(mu=0.75, lambda_=30, d=0.03, joint_damping=0.01),
+                     params={"mu": 0.75, "lambda": 30, "damping": 0.03, "joint_damping": 0.01},
                      Kp=KP, Kd=KD)
     ref = refsim.simulate(TH, line, ff=ff, mu=0.75, lambda_=30.0, d=0.03, joint_damping=0.01,
                           Kp=KP, Kd=KD, theta0=th0)
@@ -54,7 +54,7 @@ def test_single_link_matches_reference():
     tr = manoeuvres.get("single-link-slew", r)
     th0 = kinematics.ik(r, tr.p[0])
     c = Runtime(r).simulate((tr.p, tr.pd, tr.pdd), theta0=th0,
-                            params=dict(mu=0.75, lambda_=30, d=0.03, joint_damping=0.01),
+                            params={"mu": 0.75, "lambda": 30, "damping": 0.03, "joint_damping": 0.01},
                             Kp=[15.0], Kd=[25.0])
     ref = refsim.simulate(r, tr, ff="modified-tip", mu=0.75, lambda_=30.0, d=0.03,
                           joint_damping=0.01, Kp=[15.0], Kd=[25.0], theta0=th0)
@@ -137,8 +137,7 @@ def test_modal_modified_tip_matches_reference(rt3, line):
     ths = kinematics.ik(TH, line.p[-1], branch=-1)
     K = 600
     c = rt3.simulate((line.p[:K], line.pd[:K], line.pdd[:K]), ff="modified-tip-modal",
-                     theta0=th0, params=dict(mu=0.75, lambda_=30, d=0.0, zeta=0.5,
-                                             joint_damping=0.01),
+                     theta0=th0, params={"mu": 0.75, "lambda": 30, "damping": 0.0, "zeta": 0.5, "joint_damping": 0.01},
                      theta_star=ths, loop=False)
     ref = ModalReference(TH, 0.75, 30.0, 0.5, 0.01, ths, th0, 1e-3)
     out = [ref.step(line.pd[k], line.pdd[k]) for k in range(K)]

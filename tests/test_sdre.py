@@ -184,7 +184,7 @@ def test_inner_outer_step_matches_reference(rt):
     D = damping(TH, d=0.03, joint_damping=0.01)
     K = 400
     c = rt.simulate((tr.p[:K], tr.pd[:K], tr.pdd[:K]), ff="inner-outer", theta0=th0,
-                    params=dict(lambda_=30, d=0.03, joint_damping=0.01), loop=False)
+                    params={"lambda": 30, "damping": 0.03, "joint_damping": 0.01}, loop=False)
     ref = refsim.InnerOuter(TH, 30.0, D, th0, 1e-3)
     out = [ref.step(tr.p[k], tr.pd[k], tr.pdd[k]) for k in range(K)]
     for i, key in enumerate(("tau_ff", "theta_d", "thetad_d", "p_ff")):
@@ -232,7 +232,7 @@ def test_modal_inner_outer_matches_reference(rt):
     ths = kinematics.ik(TH, tr.p[-1], branch=-1)
     K = 300
     c = rt.simulate((tr.p[:K], tr.pd[:K], tr.pdd[:K]), ff="inner-outer-modal", theta0=th0,
-                    params=dict(lambda_=30, d=0.0, zeta=0.5, joint_damping=0.01),
+                    params={"lambda": 30, "damping": 0.0, "zeta": 0.5, "joint_damping": 0.01},
                     theta_star=ths, loop=False)
     ref = ModalInnerOuter(TH, 30.0, 0.5, 0.01, ths, th0, 1e-3)
     out = [ref.step(tr.p[k], tr.pd[k], tr.pdd[k]) for k in range(K)]

@@ -51,13 +51,19 @@ BAD = [
      "required"),
     (BASE + "ff = 'rigid'\n[dims.mu]\nvalues = [0.5]\n", "dims.mu", "applies to none"),
     (BASE + "kp = [1.0, 2.0]\nkd = [1.0, 2.0]\n", "fixed.kp", "3 joints"),
-    (BASE + "zeta = 0.1\nd = 0.02\n", "fixed.zeta", "choose one"),
+    (BASE + "zeta = 0.1\ndamping = 0.02\n", "fixed.zeta", "choose one"),
+    # former spellings (docs/architecture.md, one spelling per concept): refused by name
+    (BASE + "d = 0.02\n", "fixed.d", "renamed: write damping"),
+    (BASE + "lambda_ = 20.0\n", "fixed.lambda_", "renamed: write lambda"),
+    (BASE + "[dims.lambda_]\nvalues = [10.0, 20.0]\n", "dims.lambda_", "write dims.lambda"),
+    (BASE + "[dims.payload_mass]\nvalues = [1.0]\n", "dims.payload_mass",
+     "write dims.plant_payload"),
     (BASE.replace('"thesis-3dof"', '"no-such-robot"'), "fixed.robot", "no-such-robot"),
     (BASE.replace('"line"', '"single-link-slew"'), "fixed.manoeuvre", "output coordinate"),
     (BASE + "[dims.ff]\nvalues = ['modified-tip', 'pid']\n", "dims.ff.values", "'pid'"),
-    (BASE + "[dims.lambda_]\nrange = [0, 50]\nnum = 3\nscale = 'log'\n", "dims.lambda_.range",
+    (BASE + "[dims.lambda]\nrange = [0, 50]\nnum = 3\nscale = 'log'\n", "dims.lambda.range",
      "outside"),
-    (BASE + "[dims.payload_mass]\nvalues = [1.0, -2.0]\n", "dims.payload_mass.values",
+    (BASE + "[dims.plant_payload]\nvalues = [1.0, -2.0]\n", "dims.plant_payload.values",
      "outside"),
     (BASE + "mu = 0.5\n[dims.mu]\nvalues = [0.5]\n", "dims.mu", "also given in [fixed]"),
     ("[sweep\n", "", "invalid TOML"),
@@ -98,11 +104,11 @@ def test_out_of_another_sweep_or_a_foreign_folder_is_refused(tmp_path, capsys):
 
 def test_grid_is_the_cartesian_product_last_dimension_fastest(tmp_path):
     s = sweep_spec.load(_spec(tmp_path, BASE + "[dims.mu]\nvalues = [0.3, 0.6]\n"
-                              "[dims.lambda_]\nrange = [10.0, 90.0]\nnum = 3\nscale = 'log'\n"))
+                              "[dims.lambda]\nrange = [10.0, 90.0]\nnum = 3\nscale = 'log'\n"))
     pts = sweep_spec.points(s)
     lam = [10.0, 30.0, 90.0]                    # geometric: 10 * 3^k
     want = [(m, l) for m in (0.3, 0.6) for l in lam]
-    got = [(p["mu"], p["lambda_"]) for p in pts]
+    got = [(p["mu"], p["lambda"]) for p in pts]
     assert [g[0] for g in got] == [w[0] for w in want]
     np.testing.assert_allclose([g[1] for g in got], [w[1] for w in want], rtol=1e-14)
     assert [p["point"] for p in pts] == list(range(6)) and s.n_chunks == 3
@@ -122,7 +128,7 @@ manoeuvre = "line"
 [dims.mu]
 range = [0.2, 0.9]
 
-[dims.lambda_]
+[dims.lambda]
 range = [5.0, 500.0]
 scale = "log"
 
@@ -149,7 +155,7 @@ def test_lhs_puts_exactly_one_point_in_each_stratum_of_every_dimension(tmp_path)
 
     mu = [p["mu"] for p in pts]
     assert strata((np.array(mu) - 0.2) / 0.7) == list(range(n))
-    lam = np.log([p["lambda_"] for p in pts])
+    lam = np.log([p["lambda"] for p in pts])
     assert strata((lam - math.log(5.0)) / (math.log(500.0) - math.log(5.0))) == list(range(n))
     # the normal dimension: stratified in probability (its CDF, computed independently)
     kp = np.array([p["kp_scale"] for p in pts])

@@ -34,7 +34,7 @@ def test_tuned_values_are_feasible_better_than_the_defaults_and_reproduce(tuned)
     from scipy.integrate import trapezoid
     r, o = tuned
     best, default = o.best, o.default
-    assert default["trial"] == 0 and default["values"] == {"mu": 0.75, "lambda_": 30.0, "d": 0.03}
+    assert default["trial"] == 0 and default["values"] == {"mu": 0.75, "lambda": 30.0, "damping": 0.03}
     # the defaults are the first trial, so the best can only improve on them
     assert best["cl_L2_tip"] <= default["cl_L2_tip"]
     assert best["status"] == "ok"
@@ -73,11 +73,11 @@ def test_infeasible_trials_are_marked_and_the_choice_is_feasible():
 
 
 def test_same_seed_same_result(capsys):
-    a = _run(capsys, "--trials", "6", "--batch", "3", "--seed", "9", "--params", "mu", "d")
-    b = _run(capsys, "--trials", "6", "--batch", "3", "--seed", "9", "--params", "mu", "d")
+    a = _run(capsys, "--trials", "6", "--batch", "3", "--seed", "9", "--params", "mu", "damping")
+    b = _run(capsys, "--trials", "6", "--batch", "3", "--seed", "9", "--params", "mu", "damping")
     assert a["trials"] == b["trials"] and a["best"] == b["best"]
     assert a["objective"].startswith("closed-loop L2 tip error")
-    c = _run(capsys, "--trials", "6", "--batch", "3", "--seed", "10", "--params", "mu", "d")
+    c = _run(capsys, "--trials", "6", "--batch", "3", "--seed", "10", "--params", "mu", "damping")
     assert [t["values"] for t in c["trials"][1:]] != [t["values"] for t in a["trials"][1:]]
 
 
@@ -85,9 +85,13 @@ def test_same_seed_same_result(capsys):
     (["--ff", "rigid"], "no parameters"),
     (["--ff", "inner-outer", "--params", "mu"], "does not apply"),
     (["--params", "mu", "--bounds", "mu=0.5:1.5"], "--mu"),
-    (["--params", "mu", "--bounds", "lambda_=1:2"], "not tuned"),
-    (["--params", "zeta", "d"], "tune one"),
+    (["--params", "mu", "--bounds", "lambda=1:2"], "not tuned"),
+    (["--params", "zeta", "damping"], "tune one"),
     (["--bounds", "mu=0.9"], "NAME=LO:HI"),
+    # former spellings (docs/architecture.md): refused with the new name
+    (["--params", "mu", "lambda_"], "renamed lambda"),
+    (["--params", "d"], "renamed damping"),
+    (["--params", "mu", "--bounds", "d=0.01:0.1"], "renamed damping"),
 ])
 def test_bad_options_exit_2(capsys, args, why):
     rc = main(["tune", "thesis-3dof", "--manoeuvre", "line", "--workers", "0", *args])
@@ -125,7 +129,7 @@ def test_an_angle_output_reports_rad_units(capsys):
     r = dspec.load("single-link")
     assert tune.unit(r) == "rad" and tune.unit(dspec.load("thesis-3dof")) == "m"
     rc = main(["tune", "single-link", "--manoeuvre", "single-link-slew", "--workers", "0",
-               "--params", "lambda_", "--trials", "1"])
+               "--params", "lambda", "--trials", "1"])
     out = capsys.readouterr().out
     assert rc == 0
     assert "rad s^1/2" in out and "m s^1/2" not in out and "(x, y)" not in out

@@ -838,11 +838,11 @@ def make(method: str, robot: Robot, values: dict, theta0, Ts: float):
         raise ValueError(f"the {method} feedforward has no full-model reference")
     if cls is RigidInverse:
         return RigidInverse(robot, theta0)
-    D = damping(robot, d=values["d"], zeta=values["zeta"],
+    D = damping(robot, d=values["damping"], zeta=values["zeta"],
                 joint_damping=values["joint_damping"])
     if cls is ModifiedTip:
-        return ModifiedTip(robot, values["mu"], values["lambda_"], D, theta0, Ts)
+        return ModifiedTip(robot, values["mu"], values["lambda"], D, theta0, Ts)
     if cls is InnerOuter:
-        return InnerOuter(robot, values["lambda_"], D, theta0, Ts, values["sigma_min"],
+        return InnerOuter(robot, values["lambda"], D, theta0, Ts, values["sigma_min"],
                           values["delta"])
     raise ValueError(f"no reference adapter for {cls.__name__}")

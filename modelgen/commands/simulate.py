@@ -10,7 +10,8 @@ import sys
 from pathlib import Path
 
 from modelgen.commands.common import EXIT_FAIL, check_out, ff_args, is_arm, robot, robot_args
-from modelgen.description.inputs import InputError, angle, finite, int_in, nonneg, positive
+from modelgen.description.inputs import (RUN_INPUTS, InputError, angle, finite, int_in, nonneg,
+                                         positive)
 
 HELP = "run a manoeuvre through the C runtimes"
 DESCRIPTION = ("Planar robots: a tip manoeuvre through a feedforward method, alone and inside "
@@ -46,8 +47,10 @@ def add_arguments(p) -> None:
     add(PLANAR, "--theta0", type=angle, nargs="+", metavar="THETA",
         help="start joint angles [rad], or the guess that picks the IK branch "
              "(default: the manoeuvre's branch)")
+    ri = RUN_INPUTS
     add(BOTH, "--Ts", type=positive, default=None, metavar="SEC",
-        help="controller period [s] (default 1e-3; 2e-3 for the rigid-arm loops)")
+        help=f"controller period [s], {ri['Ts'].range_text()}, at most a tenth of the "
+             "manoeuvre (default 1e-3; 2e-3 for the rigid-arm loops)")
     add(BOTH, "--kp", type=nonneg, nargs="+", metavar="K",
         help="PD position gains, one per joint [N m/rad] (default: the thesis')")
     add(BOTH, "--kd", type=nonneg, nargs="+", metavar="K",
@@ -57,27 +60,22 @@ def add_arguments(p) -> None:
     add(ARM, "--trajectory", default=None,
         help="rigid URDF arms: joint trajectory (default khosla-t1)")
     add(ARM, "--mass-scale", type=finite, nargs="+", metavar="S",
-        help="rigid URDF arms: plant body inertias x S (one, or one per body)")
+        help=f"{ri['mass_scale'].meaning}, {ri['mass_scale'].range_text()}")
     add(ARM, "--nsub", type=int_in(1, 1000), default=None, metavar="N",
         help="rigid URDF arms: plant RK4 sub-steps per period (default 4)")
     add(PLANAR, "--plant", metavar="FILE",
         help="plant/model mismatch: simulate the plant from this description "
              "(same joints and output; other modes allowed) while the "
              "feedforward uses ROBOT (docs/mismatch.md)")
-    add(PLANAR, "--plant-payload", type=finite, default=None, metavar="KG",
-        help="plant's payload mass [kg] (the [payload], else the last body's "
-             "tip; its inertia scales with it), 1e-6 ... 1e5")
-    add(PLANAR, "--plant-ei-scale", type=finite, default=None, metavar="S",
-        help="plant's EI of every flexible arm x S, 1e-3 ... 1e3")
-    add(PLANAR, "--plant-armature-scale", type=finite, default=None, metavar="S",
-        help="plant's armature of every joint x S, 0 ... 1e3")
-    add(BOTH, "--tau-max", type=nonneg, default=0.0, metavar="NM",
-        help="torque saturation [N m] (0: none)")
-    add(PLANAR, "--quantum", type=nonneg, default=0.0, metavar="RAD",
-        help="encoder resolution [rad] (0: exact)")
-    add(PLANAR, "--noise", type=nonneg, default=0.0, metavar="RAD",
-        help="encoder noise: standard deviation of the measured joint angles "
-             "[rad], 0 ... 1 (0: none); rates then come from backward differences")
+    for name, metavar in (("plant_payload", "KG"), ("plant_ei_scale", "S"),
+                          ("plant_armature_scale", "S")):
+        q = ri[name]
+        add(PLANAR, q.option, type=finite, default=None, metavar=metavar,
+            help=f"{q.meaning}{' [' + q.unit + ']' if q.unit else ''}, {q.range_text()}")
+    for scope, name, metavar in ((BOTH, "tau_max", "NM"), (PLANAR, "quantum", "RAD"),
+                                 (PLANAR, "noise", "RAD")):
+        add(scope, ri[name].option, type=nonneg, default=0.0, metavar=metavar,
+            help=ri[name].option_help())
     add(PLANAR, "--seed", type=int_in(0, 2 ** 64 - 1), default=None, metavar="N",
         help="--noise: seed of its deterministic sequence, 0 ... 2^64-1 "
              "(default 0)")

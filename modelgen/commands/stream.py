@@ -3,7 +3,8 @@ references on stdout."""
 from __future__ import annotations
 
 from modelgen.commands.common import ff_args, ff_given, robot, robot_args
-from modelgen.description.inputs import InputError, angle, finite, positive, vector
+from modelgen.description.inputs import (InputError, angle, check_period, finite, positive,
+                                         vector)
 
 HELP = ("feedforward as a filter: tip samples on stdin, torques and joint references on "
         "stdout")
@@ -22,7 +23,7 @@ def add_arguments(p) -> None:
                    help="feedforward method (default modified-tip)")
     ff_args(p)
     p.add_argument("--Ts", type=positive, default=1e-3, metavar="SEC",
-                   help="sample period [s] (default 1e-3)")
+                   help="sample period [s], in [1e-07, 1] (default 1e-3)")
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument("--theta0", type=angle, nargs="+", metavar="THETA",
                    help="start joint angles [rad]")
@@ -43,8 +44,7 @@ def run(args) -> int:
         raise InputError("--branch: picks the IK branch for --start; --theta0 gives the "
                          "start joint angles themselves")
     args.branch = -1.0 if args.branch is None else args.branch
-    if not (1e-6 <= args.Ts <= 1.0):
-        raise InputError(f"--Ts {args.Ts:g}: a sample period must be between 1e-6 and 1 s")
+    check_period(args.Ts)
     args.ff = args.ff or "modified-tip"
     args.values = resolve(args.ff, ff_given(args))
     return run_stream(r, args)

@@ -25,9 +25,10 @@ def add_arguments(p) -> None:
                    help=f"{', '.join(MANOEUVRES)}, or a CSV file of tip samples")
     p.add_argument("--ff", choices=tuple(METHODS), default="modified-tip",
                    help="feedforward method (default modified-tip)")
+    from modelgen.studies.tune import DEFAULT_TUNED
     p.add_argument("--params", nargs="+", action="extend", metavar="NAME",
-                   help="parameters to tune (default: modified-tip mu lambda_ d; "
-                        "inner-outer lambda_ d sigma_min)")
+                   help="parameters to tune (default: " + "; ".join(
+                       f"{k} {' '.join(v)}" for k, v in DEFAULT_TUNED.items()) + ")")
     p.add_argument("--bounds", nargs="+", action="extend", metavar="NAME=LO:HI",
                    help="search range of a tuned parameter (defaults in docs/sweeps.md)")
     p.add_argument("--trials", type=int_in(1, 100000), default=40, metavar="N",

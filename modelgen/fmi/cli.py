@@ -127,8 +127,8 @@ def run(args, robot, ff_given: dict, input_error, sim=None) -> int:
     ff = args.ff or "modified-tip"
     model = args.model or "full"
     Ts = args.Ts if args.Ts is not None else (2e-3 if spatial else 1e-3)
-    if not (1e-7 <= Ts <= 1.0):
-        raise input_error(f"--Ts {Ts:g}: a period must be between 1e-7 and 1 s")
+    from modelgen.description.inputs import check_period
+    check_period(Ts)
     params = {}
     if args.kind != "plant":
         from modelgen.native import feedforward as ffreg

@@ -25,6 +25,7 @@ from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 from modelgen import __version__
+from modelgen.description.inputs import RUN_INPUTS
 from modelgen.description.outputs import OUTPUTS
 from modelgen.native import feedforward as ffreg
 from modelgen.native.build import STRICT, BuildError, compiler
@@ -275,7 +276,7 @@ def variables(mi: ModelInfo, kind: str, opts: dict) -> Builder:
             starts=th0, units=ang, lo=-1e3, hi=1e3,
             descs=[f"start angle of {j} (elastic coordinates and rates start at 0)" for j in jn])
     b.one("TS", "Ts", causality="parameter", variability="fixed", start=opts["Ts"], unit="s",
-          lo=1e-7, hi=1.0, description="controller / zero-order-hold period: every "
+          lo=RUN_INPUTS["Ts"].lo, hi=RUN_INPUTS["Ts"].hi, description="controller / zero-order-hold period: every "
           "communication step is a whole number of periods")
     if kind in ("plant", "closed-loop", "rigid-plant"):
         b.one("NSUB", "nsub", causality="parameter", variability="fixed", type="Integer",
@@ -318,7 +319,7 @@ def variables(mi: ModelInfo, kind: str, opts: dict) -> Builder:
                                              math.nextafter(p.lo, INF))
             hi = p.hi if not p.hi_open or p.hi == INF else math.nextafter(p.hi, -INF)
             u = _unit(p.unit) or ("1" if p.name != "sigma_min" else sigma_unit)
-            b.one("FF_" + p.c_field.upper(), p.c_field, causality="parameter",
+            b.one("FF_" + p.c_field.upper(), p.name, causality="parameter",
                   variability="fixed", start=vals.get(p.name, p.default),
                   unit=u if u in UNITS else "", lo=lo, hi=hi,
                   description=f"{p.help}{'' if u in UNITS or not u else ' [' + p.unit + ']'}"
@@ -332,14 +333,16 @@ def variables(mi: ModelInfo, kind: str, opts: dict) -> Builder:
     if kind == "closed-loop":
         kp, kd = opts["kp"], opts["kd"]
         b.block("KP", _vec("Kp", N), causality="parameter", variability="fixed", starts=kp,
-                unit="N.m/rad", lo=0.0, hi=1e12, descs=[f"PD position gain of {j}" for j in jn])
+                unit="N.m/rad", lo=0.0, hi=RUN_INPUTS["kp"].hi, descs=[f"PD position gain of {j}" for j in jn])
         b.block("KD", _vec("Kd", N), causality="parameter", variability="fixed", starts=kd,
-                unit="N.m.s/rad", lo=0.0, hi=1e12, descs=[f"PD rate gain of {j}" for j in jn])
+                unit="N.m.s/rad", lo=0.0, hi=RUN_INPUTS["kd"].hi, descs=[f"PD rate gain of {j}" for j in jn])
         b.one("TAU_MAX", "tau_max", causality="parameter", variability="fixed",
-              start=opts.get("tau_max", 0.0), unit="N.m", lo=0.0, hi=1e12,
+              start=opts.get("tau_max", 0.0), unit="N.m", lo=RUN_INPUTS["tau_max"].lo,
+              hi=RUN_INPUTS["tau_max"].hi,
               description="torque saturation |tau_i| <= tau_max (0: none)")
         b.one("QUANTUM", "quantum", causality="parameter", variability="fixed",
-              start=opts.get("quantum", 0.0), unit="rad", lo=0.0, hi=1.0,
+              start=opts.get("quantum", 0.0), unit="rad", lo=RUN_INPUTS["quantum"].lo,
+              hi=RUN_INPUTS["quantum"].hi,
               description="encoder resolution (0: exact angles and rates)")
     man = opts.get("manoeuvre")
     if man is not None and kind in ("feedforward", "closed-loop"):
@@ -671,8 +674,11 @@ def build(robot, kind: str, out, fmi: int = 2, *, ff: str = "modified-tip",
         if vec is not None and (len(vec) != N or not all(math.isfinite(x) for x in vec)):
             raise FMUError(f"{nm}: needs {N} finite values, got {list(vec)}")
     Ts = Ts if Ts is not None else (2e-3 if mi.spatial else 1e-3)
-    if not (1e-7 <= Ts <= 1.0):
-        raise FMUError(f"--Ts {Ts:g}: a period must be between 1e-7 and 1 s")
+    from modelgen.description.inputs import InputError, check_period
+    try:
+        check_period(Ts)
+    except InputError as e:
+        raise FMUError(str(e)) from None
     if not (0 <= nsub <= MAX_NSUB):
         raise FMUError(f"--nsub {nsub}: must be between 0 and {MAX_NSUB}")
     values = None

@@ -14,86 +14,37 @@ modelgen/checks/refsim.py. See docs/architecture.md.
 from __future__ import annotations
 
 import ctypes
-import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
+from modelgen.description.inputs import RUN_INPUTS, RunInput
 from modelgen.native.cabi import FFArgs
-
-INF = math.inf
 
 
 @dataclass(frozen=True)
-class Param:
-    """A feedforward parameter: its Python name (also the mg_ff_args field, except that
-    the Python keyword `lambda` is spelled `lambda_`), its option, default, unit, range."""
-    name: str
-    option: str
-    default: float
-    unit: str
-    help: str
-    lo: float = 0.0
-    hi: float = INF
-    lo_open: bool = False
-    hi_open: bool = True
+class Param(RunInput):
+    """A feedforward parameter: its run input (modelgen/description/inputs.py: name,
+    option, unit, range, default, meaning) and its field of mg_ff_args (`c_field`; none
+    for a parameter of an offline solver, c_arg False)."""
+    c_field: str = ""
     c_arg: bool = True     # a field of mg_ff_args (False: used by an offline solver only)
 
-    @property
-    def c_field(self) -> str:
-        return self.name.rstrip("_")
 
-    def range_text(self) -> str:
-        lo = f"{'(' if self.lo_open else '['}{self.lo:g}"
-        hi = f"{'inf' if self.hi == INF else f'{self.hi:g}'}{')' if self.hi_open else ']'}"
-        return f"{lo}, {hi}"
-
-    def check(self, value) -> float:
-        """The value as a float, or ValueError naming the option, the value and the range."""
-        try:
-            v = float(value)
-        except (TypeError, ValueError):
-            raise ValueError(f"{self.option}: must be a number, got {value!r}") from None
-        ok = math.isfinite(v) and (v > self.lo if self.lo_open else v >= self.lo) and (
-            v < self.hi if self.hi_open else v <= self.hi)
-        if not ok:
-            raise ValueError(f"{self.option}: {value!r} is outside {self.range_text()} "
-                             f"({self.help})")
-        return v
+def _param(name: str, c_field: str | None = None, c_arg: bool = True) -> Param:
+    r = RUN_INPUTS[name]
+    return Param(**{f.name: getattr(r, f.name) for f in fields(RunInput)},
+                 c_field=c_field or name, c_arg=c_arg)
 
 
+# mg_ff_args spells the elastic damping d (the thesis' symbol in D_ee = d K_ee)
 PARAMS: dict[str, Param] = {p.name: p for p in (
-    Param("mu", "--mu", 0.75, "", "fraction of the elastic tip motion kept in the modified "
-          "output (1 = the true tip)", lo=0.0, hi=1.0, lo_open=True, hi_open=False),
-    # upper bounds: far beyond any useful value, low enough that the products the
-    # inverses form (lambda^2, d omega^2) stay finite for every plausible model
-    Param("lambda_", "--lambda", 30.0, "1/s", "output filter y = pdd + lambda pd",
-          hi=1e4, lo_open=True, hi_open=False),
-    Param("d", "--damping", 0.03, "s", "feedforward elastic damping D_ee = d K_ee",
-          hi=10.0, hi_open=False),
-    Param("zeta", "--zeta", 0.0, "", "modal feedforward damping D_ee = 2 zeta sqrt(K_ee) "
-          "(replaces --damping when given)", hi=10.0, hi_open=False),
-    Param("joint_damping", "--joint-damping", 0.01, "N m s/rad",
-          "feedforward joint damping D_rr = joint_damping I", hi=1e6, hi_open=False),
-    Param("sigma_min", "--sigma-min", 0.05, "", "the singular values of the inner-outer "
-          "inverse's d are raised to this", hi=1e3, lo_open=True, hi_open=False),
-    Param("delta", "--delta", 1e-6, "1/s", "eigenvalues of A~ with Re <= delta count as "
-          "stable in the inner-outer factorisation", hi=1e3, hi_open=False),
+    _param("mu"), _param("lambda"), _param("damping", "d"), _param("zeta"),
+    _param("joint_damping"), _param("sigma_min"), _param("delta"),
     # the optimal (offline, noncausal) feedforward, modelgen/studies/optimal.py
-    Param("preview", "--preview", 0.0, "s", "optimal: pre-actuation window before the "
-          "manoeuvre (desired tip held at its start, torque free)", hi=10.0, hi_open=False,
-          c_arg=False),
-    Param("post", "--post", 0.0, "s", "optimal: window after the manoeuvre (desired tip "
-          "held at its end)", hi=10.0, hi_open=False, c_arg=False),
-    Param("rate_weight", "--rate-weight", 1e-10, "unit^2 s^2/(N m)^2", "optimal: weight "
-          "of int |dtau/dt|^2 dt against int |tip error|^2 dt", hi=1.0, hi_open=False,
-          c_arg=False),
-    Param("window", "--window", 0.0, "s", "optimal: length of each receding-horizon NLP "
-          "(0: automatic, one NLP up to 4000 intervals, else windows)", hi=1000.0,
-          hi_open=False, c_arg=False),
-    Param("overlap", "--overlap", 1.0, "s", "optimal: the part of each window re-solved by "
-          "the next one (not committed)", hi=10.0, hi_open=False, c_arg=False),
+    *(_param(n, c_arg=False) for n in ("preview", "post", "rate_weight", "window",
+                                       "overlap")),
 )}
 
-_DAMPING = ("d", "zeta", "joint_damping")
+_DAMPING = ("damping", "zeta", "joint_damping")
 
 
 @dataclass(frozen=True)
@@ -142,11 +93,11 @@ class Method:
 
 METHODS: dict[str, Method] = {m.name: m for m in (
     Method("modified-tip", "causal inverse of the modified output J_mu = [J_r, mu J_e] "
-           "(ROS2 integrated)", ("mu", "lambda_") + _DAMPING,
+           "(ROS2 integrated)", ("mu", "lambda") + _DAMPING,
            {"full": "modified-tip", "modal": "modified-tip-modal"},
            {"full": "modelgen.checks.refsim:ModifiedTip"}),
     Method("inner-outer", "SDRE inner-outer factorised inverse of the true tip",
-           ("lambda_",) + _DAMPING + ("sigma_min", "delta"),
+           ("lambda",) + _DAMPING + ("sigma_min", "delta"),
            {"full": "inner-outer", "modal": "inner-outer-modal"},
            {"full": "modelgen.checks.refsim:InnerOuter"},
            {"mu": "the inner-outer inverse tracks the true tip (mu = 1); --mu belongs to "
@@ -159,7 +110,7 @@ METHODS: dict[str, Method] = {m.name: m for m in (
            ("preview", "post", "rate_weight", "window", "overlap"),
            why_not={p: "the optimal feedforward uses the nominal model with the plant's own "
                        "damping and tracks the true tip; it has no inverse parameters"
-                    for p in ("mu", "lambda_", "d", "zeta", "joint_damping", "sigma_min",
+                    for p in ("mu", "lambda", "damping", "zeta", "joint_damping", "sigma_min",
                               "delta")},
            solver="modelgen.studies.optimal:run"),
 )}
@@ -187,7 +138,7 @@ def resolve(method: str, given: dict, model: str = "full") -> dict:
     out = {}
     for name, value in given.items():
         if name not in PARAMS:
-            raise ValueError(f"unknown feedforward parameter {name!r}")
+            raise ValueError(_unknown(name))
         if value is None:
             continue
         p = PARAMS[name]
@@ -195,20 +146,31 @@ def resolve(method: str, given: dict, model: str = "full") -> dict:
             why = m.why_not.get(name, f"it is not a parameter of the {method} feedforward")
             raise ValueError(f"{p.option} does not apply to --ff {method}: {why}")
         out[name] = p.check(value)
-    if "zeta" in out and "d" in out and out["zeta"] > 0:
-        raise ValueError(f"{PARAMS['zeta'].option} and {PARAMS['d'].option} both given: "
+    if "zeta" in out and "damping" in out and out["zeta"] > 0:
+        raise ValueError(f"{PARAMS['zeta'].option} and {PARAMS['damping'].option} both given: "
                          "choose one elastic damping (modal zeta or stiffness-proportional d)")
     for name in m.params:
         out.setdefault(name, PARAMS[name].default)
     if out.get("zeta", 0.0) > 0:
-        out["d"] = 0.0           # the modal damping replaces d K_ee
+        out["damping"] = 0.0     # the modal damping replaces d K_ee
     return out
 
 
+def _unknown(name: str) -> str:
+    from modelgen.description.inputs import RENAMED
+    if name in RENAMED:
+        return f"feedforward parameter {name!r} is renamed {RENAMED[name]!r}"
+    return f"unknown feedforward parameter {name!r} (the registry has {', '.join(PARAMS)})"
+
+
 def c_args(values: dict, Ts: float, theta_star=None) -> tuple[FFArgs, object]:
-    """mg_ff_args for the C table from resolved values; returns the struct and the array
-    it points into (keep it alive while C uses the struct)."""
+    """mg_ff_args for the C table from resolved values (registry names; a name it does
+    not know is refused, never ignored); returns the struct and the array it points into
+    (keep it alive while C uses the struct)."""
     import numpy as np
+    for name in values:
+        if name not in PARAMS:
+            raise ValueError(_unknown(name))
     a = FFArgs()
     for p in PARAMS.values():
         if p.c_arg:

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from modelgen.description.inputs import check_period
 from modelgen.planar import kinematics
 from modelgen.studies import manoeuvres
 from modelgen.checks.metrics import metrics
@@ -45,7 +46,7 @@ class Settings:
     theta_star: list | None = None   # modal: frozen configuration (default: the end)
     theta0: list | None = None       # start joint angles, or the IK's guess (branch)
     # plant/model mismatch: keyword arguments of modelgen.studies.mismatch.perturb
-    # (payload_mass, ei_scale, armature_scale, description); None: plant = model
+    # (plant_payload, plant_ei_scale, plant_armature_scale, description); None: plant = model
     plant: dict | None = None
 
     def resolved(self) -> dict:
@@ -97,19 +98,12 @@ def gains(robot: Robot, s: Settings):
     return np.array(kp, float), np.array(kd, float)
 
 
-MAX_SAMPLES = 10_000_000
 
 
 def trajectory(robot: Robot, name: str, Ts: float):
-    if not (1e-7 <= Ts <= 1.0):
-        raise ValueError(f"--Ts {Ts:g}: a controller period must be between 1e-7 and 1 s")
+    check_period(Ts)
     if name in manoeuvres.MANOEUVRES:
-        T = manoeuvres.MANOEUVRES[name].make(1e-2).T
-        if T / Ts > MAX_SAMPLES:
-            raise ValueError(f"--Ts {Ts:g}: the {T:g} s manoeuvre would need "
-                             f"{T / Ts:.3g} samples (at most {MAX_SAMPLES:g})")
-        if Ts > T / 10:
-            raise ValueError(f"--Ts {Ts:g}: longer than a tenth of the {T:g} s manoeuvre")
+        check_period(Ts, manoeuvres.MANOEUVRES[name].make(1e-2).T)
     if Path(name).suffix.lower() == ".csv" or Path(name).is_file():
         return manoeuvres.from_csv(name, Ts, n_out=robot.n_out,
                                    angles=OUTPUTS[robot.output].angles)
@@ -248,14 +242,14 @@ def check_zero_dynamics(robot: Robot, traj, values: dict, theta0, points: int = 
     kept for the next run of the same path."""
     from modelgen.studies import stability
     if runtime is not None and hasattr(runtime, "rest_terms"):
-        D = runtime.damping(values["d"], values["zeta"], values["joint_damping"])
+        D = runtime.damping(values["damping"], values["zeta"], values["joint_damping"])
         terms = runtime.rest_terms
     else:
         from modelgen.planar.bodies import damping
-        D = damping(robot, d=values["d"], zeta=values["zeta"],
+        D = damping(robot, d=values["damping"], zeta=values["zeta"],
                     joint_damping=values["joint_damping"])
         terms = None
-    mu, lambda_ = values["mu"], values["lambda_"]
+    mu, lambda_ = values["mu"], values["lambda"]
     ks = np.unique(np.linspace(0, len(traj.t) - 1, points).round().astype(int))
     ths = _path_configurations(robot, traj.p[ks], theta0)
     vkey = (id(robot), ths.tobytes(), float(mu), float(lambda_), D.tobytes())

@@ -27,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from modelgen.description.inputs import RENAMED, RUN_INPUTS
+
 try:
     import tomllib
 except ModuleNotFoundError:         # Python 3.10
@@ -35,7 +37,7 @@ except ModuleNotFoundError:         # Python 3.10
 DESIGNS = ("grid", "random", "lhs")
 KINDS = ("simulate",)
 MAX_POINTS = 1_000_000     # the rows are read back whole at the end (plots)
-PLANT = ("payload_mass", "ei_scale", "armature_scale")
+PLANT = ("plant_payload", "plant_ei_scale", "plant_armature_scale")   # run-input names
 MAX_PLANTS = 64
 
 
@@ -88,6 +90,18 @@ def _str(v):
     return v
 
 
+def _number(r):
+    """The run input's range check, for a TOML value (a bool is not a number)."""
+    def f(v):
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ValueError(f"must be a number, got {v!r}")
+        if not r.contains(float(v)):
+            raise ValueError(f"{v!r} is outside {r.range_text()}"
+                             f"{' ' + r.unit if r.unit else ''} ({r.meaning})")
+        return float(v)
+    return f
+
+
 def _inputs() -> dict[str, Input]:
     from modelgen.native.feedforward import METHODS, PARAMS
 
@@ -105,29 +119,19 @@ def _inputs() -> dict[str, Input]:
            Input("manoeuvre", "str", "a bundled manoeuvre or a CSV file of tip samples", _str),
            Input("ff", "str", "feedforward method", method, "modified-tip"),
            Input("model", "str", "full or modal", model, "full")]
-    for p in PARAMS.values():
-        ins.append(Input(p.name, "float", p.help, lambda v, p=p: p.check(v)))
-    ins += [Input("Ts", "float", "controller period [s]", _float_in(1e-7, 1.0, lo_open=True), 1e-3),
-            Input("kp", "vector", "PD position gains [N m/rad], one per joint",
-                  _vector_of(_float_in(0, 1e9))),
-            Input("kd", "vector", "PD velocity gains [N m s/rad], one per joint",
-                  _vector_of(_float_in(0, 1e9))),
-            Input("kp_scale", "float", "factor on the PD position gains",
-                  _float_in(0, 1e6), 1.0),
-            Input("kd_scale", "float", "factor on the PD velocity gains",
-                  _float_in(0, 1e6), 1.0),
-            Input("tau_max", "float", "torque saturation [N m] (0: none)", _float_in(0, 1e9), 0.0),
-            Input("quantum", "float", "encoder resolution [rad] (0: exact)", _float_in(0, 1.0), 0.0),
-            Input("noise", "float", "encoder angle noise, standard deviation [rad] (0: none); "
-                  "its sequence is seeded by the point's seed", _float_in(0, 1.0), 0.0),
-            Input("theta0", "vector", "start joint angles [rad] or the IK's guess",
-                  _vector_of(_float_in(-1e3, 1e3))),
-            Input("payload_mass", "float", "plant payload mass [kg] (plant/model mismatch)",
-                  _float_in(0, 1e4)),
-            Input("ei_scale", "float", "factor on the plant's EI (plant/model mismatch)",
-                  _float_in(0, 1e3, lo_open=True)),
-            Input("armature_scale", "float", "factor on the plant's armatures "
-                  "(plant/model mismatch)", _float_in(0, 1e3))]
+    # every numeric input: its row of the run-input table (name, unit, range, meaning)
+    numeric = [*PARAMS, "Ts", "kp", "kd", "kp_scale", "kd_scale", "tau_max", "quantum",
+               "noise", "theta0", *PLANT]
+    for name in numeric:
+        r = RUN_INPUTS[name]
+        unit = f" [{r.unit}]" if r.unit else ""
+        # a feedforward parameter's default is the method's (resolved per point); a
+        # plant input absent means the nominal plant
+        default = None if name in PARAMS or name in PLANT else r.default
+        if r.kind == "float":
+            ins.append(Input(name, "float", r.meaning + unit, _number(r), default))
+        else:
+            ins.append(Input(name, "vector", r.meaning + unit, _vector_of(_number(r))))
     return {i.name: i for i in ins}
 
 
@@ -254,6 +258,9 @@ def _checked(src, key, inp: Input, v):
 def _dim(src, name, data) -> Dim:
     key = f"dims.{name}"
     ins = inputs()
+    if name in RENAMED:
+        raise SweepSpecError(src, key, f"renamed: write dims.{RENAMED[name]} "
+                             "(docs/architecture.md, one spelling per concept)")
     if name not in ins:
         raise SweepSpecError(src, key, f"unknown input (sweepable: {', '.join(ins)})")
     inp = ins[name]
@@ -354,6 +361,10 @@ def parse(data: dict, path) -> Spec:
             raise SweepSpecError(src, "sweep.samples", f"required by design = \"{design}\"")
         samples = _int(src, "sweep.samples", samples, 1, MAX_POINTS)
     ins = inputs()
+    for k in data.get("fixed", {}) if isinstance(data.get("fixed"), dict) else ():
+        if k in RENAMED:
+            raise SweepSpecError(src, f"fixed.{k}", f"renamed: write {RENAMED[k]} "
+                                 "(docs/architecture.md, one spelling per concept)")
     fixed_raw = _table(src, data.get("fixed", {}), "fixed", set(ins))
     fixed = {k: _checked(src, f"fixed.{k}", ins[k], v) for k, v in fixed_raw.items()}
     dims_raw = data.get("dims", {})
@@ -464,12 +475,13 @@ def _cross_check(spec: Spec) -> None:
                                  f"than overlap {max(overlaps):g} s for some points (each "
                                  "receding-horizon window commits window - overlap; "
                                  "window = 0 picks it automatically)")
-    zeta, d = spec.values_of("zeta"), spec.values_of("d")
+    zeta = spec.values_of("zeta")
     if ("zeta" in spec.fixed or "zeta" in spec.varying()) and (
-            "d" in spec.fixed or "d" in spec.varying()):
+            "damping" in spec.fixed or "damping" in spec.varying()):
         if any(z > 0 for z in zeta):
-            raise SweepSpecError(src, where("zeta"), "zeta and d both given: choose one "
-                                 "elastic damping (modal zeta or stiffness-proportional d)")
+            raise SweepSpecError(src, where("zeta"), "zeta and damping both given: choose "
+                                 "one elastic damping (modal zeta or stiffness-proportional "
+                                 "damping)")
     for k in ("kp", "kd", "theta0"):
         for v in spec.values_of(k):
             for ref, r in robots.items():
@@ -478,7 +490,7 @@ def _cross_check(spec: Spec) -> None:
                                          f"{r.n_joints} joints")
     for ref, r in robots.items():
         if r.n_elastic == 0:
-            for k in ("mu", "d", "zeta"):
+            for k in ("mu", "damping", "zeta"):
                 if k in spec.fixed or k in spec.varying():
                     raise SweepSpecError(src, where(k), f"robot {ref!r} has no elastic "
                                          "coordinates: nothing to keep (mu) or damp")
@@ -518,7 +530,7 @@ def _cross_check(spec: Spec) -> None:
 # ------------------------------------------------------------------ the design
 
 def plant_sets(spec: Spec) -> set:
-    """The distinct (payload_mass, ei_scale, armature_scale) combinations of the design
+    """The distinct (plant_payload, plant_ei_scale, plant_armature_scale) combinations of the design
     (None: not perturbed); a continuous range drawn at random counts one per sample."""
     if not any(k in spec.fixed or k in spec.varying() for k in PLANT):
         return set()

@@ -28,16 +28,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from modelgen.description.inputs import RENAMED, RUN_INPUTS
 from modelgen.native.feedforward import METHODS, PARAMS
 
 PENALTY = 1e3           # objective of an infeasible trial (m s^1/2)
 
-# search ranges (inside the registry's ranges): (lo, hi, log scale)
-SEARCH = {"mu": (0.05, 1.0, False), "lambda_": (1.0, 300.0, True), "d": (1e-4, 0.3, True),
-          "zeta": (1e-3, 1.0, True), "joint_damping": (1e-4, 1.0, True),
-          "sigma_min": (1e-3, 1.0, True), "delta": (1e-9, 1e-3, True)}
-DEFAULT_TUNED = {"modified-tip": ("mu", "lambda_", "d"),
-                 "inner-outer": ("lambda_", "d", "sigma_min")}
+# search ranges (inside the registry's ranges): (lo, hi, log scale), from the run-input
+# table (modelgen/description/inputs.py)
+SEARCH = {n: RUN_INPUTS[n].search for n in PARAMS if RUN_INPUTS[n].search}
+DEFAULT_TUNED = {"modified-tip": ("mu", "lambda", "damping"),
+                 "inner-outer": ("lambda", "damping", "sigma_min")}
 OBJECTIVE = ("closed-loop L2 tip error J = sqrt(int |p_tip - p_d|^2 dt) over the tip "
              "position (x, y) [m s^1/2]")
 
@@ -88,6 +88,9 @@ def problem(robot_ref: str, robot_path: str, robot, manoeuvre: str, ff: str,
     names = tuple(params) if params else tuple(p for p in DEFAULT_TUNED.get(ff, m.params)
                                                if p in m.params)
     for n in names:
+        if n in RENAMED:
+            raise ValueError(f"--params {n}: renamed {RENAMED[n]} (docs/architecture.md, "
+                             "one spelling per concept)")
         if n not in PARAMS:
             raise ValueError(f"--params: unknown parameter {n!r} (the {ff} feedforward has "
                              f"{', '.join(m.params)})")
@@ -99,11 +102,11 @@ def problem(robot_ref: str, robot_path: str, robot, manoeuvre: str, ff: str,
                              f"the {ff} solver; tunable: {', '.join(SEARCH)})")
     if len(set(names)) != len(names):
         raise ValueError(f"--params: {' '.join(names)} names a parameter twice")
-    if "zeta" in names and "d" in names:
-        raise ValueError("--params: zeta and d are two choices of the elastic damping; "
-                         "tune one of them")
+    if "zeta" in names and "damping" in names:
+        raise ValueError("--params: zeta and damping are two choices of the elastic "
+                         "damping; tune one of them")
     if robot.n_elastic == 0:
-        bad = [n for n in names if n in ("mu", "d", "zeta")]
+        bad = [n for n in names if n in ("mu", "damping", "zeta")]
         if bad:
             raise ValueError(f"--params {' '.join(bad)}: {robot.name} has no elastic "
                              "coordinates")
@@ -115,6 +118,9 @@ def problem(robot_ref: str, robot_path: str, robot, manoeuvre: str, ff: str,
             lo, hi = (float(v) for v in rng.split(":"))
         except ValueError:
             raise ValueError(f"--bounds {text!r}: write NAME=LO:HI, e.g. mu=0.2:0.95") from None
+        if n in RENAMED:
+            raise ValueError(f"--bounds {text!r}: {n} is renamed {RENAMED[n]} "
+                             "(docs/architecture.md, one spelling per concept)")
         if n not in b:
             raise ValueError(f"--bounds {text!r}: {n} is not tuned (tuned: {', '.join(names)})")
         if n in seen:
