@@ -724,12 +724,12 @@ def simulate_inputs() -> tuple:
     every input of `simulate`, in the order of `modelgen simulate --help` (the command
     declares the same; tests/test_api.py compares the two)."""
     from modelgen.native.feedforward import PARAMS
-    return ((("manoeuvre", "--manoeuvre", PLANAR, None), ("ff", "--ff", PLANAR, None),
+    return ((("manoeuvre", "--manoeuvre", BOTH, None), ("ff", "--ff", PLANAR, None),
              ("model", "--model", PLANAR, "full"))
             + tuple((k, p.option, PLANAR, None) for k, p in PARAMS.items())
             + (("theta_star", "--theta-star", PLANAR, None), ("theta0", "--theta0", PLANAR, None),
                ("Ts", "--Ts", BOTH, None), ("kp", "--kp", BOTH, None), ("kd", "--kd", BOTH, None),
-               ("loop", "--loop", ARM, None), ("trajectory", "--trajectory", ARM, None),
+               ("loop", "--loop", ARM, None),
                ("mass_scale", "--mass-scale", ARM, None), ("nsub", "--nsub", ARM, None),
                ("plant", "--plant", PLANAR, None), ("plant_payload", "--plant-payload", PLANAR, None),
                ("plant_ei_scale", "--plant-ei-scale", PLANAR, None),
@@ -749,6 +749,10 @@ def _is_default(v, d) -> bool:
 
 def _inputs(kw: dict) -> dict:
     kw = _lambda_keyword(kw)
+    if kw.get("trajectory") is not None:
+        raise InputError(f"--trajectory {kw['trajectory']}: renamed --manoeuvre (one "
+                         "spelling for the desired motion of every robot)")
+    kw.pop("trajectory", None)
     table = simulate_inputs()
     known = [k for k, *_ in table]
     for k in kw:
@@ -779,8 +783,8 @@ def simulate(robot: RobotRef, manoeuvre: str | Path | None = None, ff: str | Non
     (plant: a description file; plant_payload [kg], plant_ei_scale,
     plant_armature_scale). Returns a SimulationResult.
 
-    URDF arms: loop ("ct" | "fed" | "rfed" | "all"), trajectory (default
-    "khosla-t1"), mass_scale, kp, kd, Ts (default 2e-3), nsub, tau_max. Returns a
+    URDF arms: loop ("ct" | "fed" | "rfed" | "all"), manoeuvre (a joint trajectory,
+    default "khosla-t1"), mass_scale, kp, kd, Ts (default 2e-3), nsub, tau_max. Returns a
     ControlResult. The keywords are `simulate_inputs()`; one that does not apply to the
     robot is refused, as the command refuses its option.
 
@@ -892,12 +896,12 @@ def arm_simulation(r: RigidArm, **inputs) -> dict:
                          f"the rigid URDF arm {r.name} (its loops take {', '.join(taken)})")
     if loop not in ("ct", "fed", "rfed", "all"):
         raise InputError(f"--loop {loop}: choose from ct, fed, rfed, all")
-    trajectory = v["trajectory"] or "khosla-t1"
+    trajectory = v["manoeuvre"] or control.TRAJECTORIES[0]
     Ts = check_period(number(v["Ts"], "--Ts", positive=True) if v["Ts"] is not None
                       else 2e-3)
     if trajectory not in control.TRAJECTORIES:
-        raise InputError(f"--trajectory {trajectory}: choose from "
-                         f"{', '.join(control.TRAJECTORIES)}")
+        raise InputError(f"--manoeuvre {trajectory}: a rigid URDF arm runs a joint "
+                         f"trajectory: choose from {', '.join(control.TRAJECTORIES)}")
     n = r.n
     check_period(Ts, float(control.trajectory(trajectory, n, 1e-2).t[-1]), "trajectory")
     kp = _gains(v["kp"], n, "--kp", "position gains")

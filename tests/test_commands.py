@@ -36,8 +36,6 @@ def _value(action):
         return ["thesis-3dof"]
     if action.dest == "manoeuvre":
         return ["line"]
-    if action.dest == "trajectory":
-        return ["khosla-t1"]
     if action.dest in ("theta_star", "theta0", "kp", "kd"):
         return ["0.1"] * 3
     return ["2"] if action.dest != "mu" else ["0.5"]
@@ -52,10 +50,48 @@ def test_simulate_refuses_every_option_of_the_other_kind_of_robot(kind, robot, b
     sp = _sub("simulate")
     scopes = sp.get_default("option_scopes")
     wrong = [a for a in sp._actions if a.dest in scopes and scopes[a.dest][1] == kind
-             and a.dest not in ("manoeuvre", "loop")]
-    assert len(wrong) >= (3 if kind == simulate.ARM else 10)
+             and a.dest != "loop"]
+    assert len(wrong) >= (2 if kind == simulate.ARM else 10)
     for a in wrong:
         opt = a.option_strings[0]
         assert cli.main(["simulate", robot, *base, opt, *_value(a)]) == 2, opt
         err = capsys.readouterr().err
         assert f"{opt}" in err and ("rigid URDF arms" in err or "planar flexible" in err), err
+
+
+def test_urdf_arms_take_manoeuvre_and_trajectory_is_refused_with_the_new_name(capsys):
+    """One spelling for the desired motion of every robot (docs/architecture.md):
+    --manoeuvre names a URDF arm's joint trajectory; the former --trajectory is refused
+    with the new name, before anything runs."""
+    import json
+    assert cli.main(["simulate", "dd-arm", "--loop", "ct", "--trajectory", "khosla-t1"]) == 2
+    assert "renamed --manoeuvre" in capsys.readouterr().err
+    assert cli.main(["simulate", "dd-arm", "--loop", "ct", "--manoeuvre", "line"]) == 2
+    assert "khosla-t1" in capsys.readouterr().err
+    assert cli.main(["simulate", "dd-arm", "--loop", "ct", "--manoeuvre", "khosla-t1",
+                     "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["manoeuvre"] == "khosla-t1" and "trajectory" not in out and "kp" in out
+
+
+@pytest.mark.parametrize("value", ["1e308", "1e-300", "0"])
+def test_mass_scale_has_the_bounds_of_the_run_input_table(value, capsys):
+    """--mass-scale is refused outside RUN_INPUTS' range (exit 2, option and value named)
+    instead of failing numerically (1e308: singular matrix, 1e-300: divergence)."""
+    from modelgen.description.inputs import RUN_INPUTS
+    assert not RUN_INPUTS["mass_scale"].contains(float(value))
+    assert cli.main(["simulate", "dd-arm", "--loop", "ct", "--mass-scale", value]) == 2
+    err = capsys.readouterr().err
+    assert "--mass-scale" in err and RUN_INPUTS["mass_scale"].range_text() in err
+
+
+def test_a_numerical_failure_is_exit_1_not_bad_input(monkeypatch, capsys):
+    """numpy's LinAlgError is a ValueError; the CLI reports it as a numerical failure
+    (exit 1), never as bad input (exit 2)."""
+    import numpy as np
+
+    def boom(args):
+        raise np.linalg.LinAlgError("Singular matrix")
+    monkeypatch.setattr(COMMANDS["list"], "run", boom)
+    assert cli.main(["list"]) == 1
+    assert "numerical failure" in capsys.readouterr().err

@@ -245,13 +245,85 @@ def test_uncse_functions_compute_the_same(name):
 
 # ------------------------------------------------------------------ LaTeX compiles
 
-@pytest.mark.skipif(shutil.which("pdflatex") is None, reason="pdflatex not installed")
+_TABLES = ("tabular", "longtable")
+_MATH = ("align*", "align", "equation", "equation*", "gather*", "multline*")
+
+
+def _tex_parses(tex: str) -> None:
+    """A TeX-aware check without a TeX engine: pylatexenc parses the whole document
+    strictly (balanced groups and environments), and in text (outside math) no `_ ^ #`
+    is bare and `&` appears only as a column separator of a table or alignment."""
+    pytest.importorskip("pylatexenc")
+    from pylatexenc import latexwalker as lw
+    nodes, _, _ = lw.LatexWalker(tex, tolerant_parsing=False).get_latex_nodes()
+    assert tex.lstrip().startswith(r"\documentclass")
+    envs = [n for n in nodes if n.isNodeType(lw.LatexEnvironmentNode)]
+    assert [e.environmentname for e in envs] == ["document"], "one document environment"
+    bad = []
+
+    def walk(ns, in_table):
+        for n in ns or ():
+            if n is None or n.isNodeType(lw.LatexMathNode):
+                continue
+            if n.isNodeType(lw.LatexCharsNode):
+                text = n.chars
+                bad.extend(c for c in "_^#" if c in text)
+                if "&" in text and not in_table:
+                    bad.append("&")
+            elif n.isNodeType(lw.LatexEnvironmentNode):
+                if n.environmentname not in _MATH:
+                    walk(n.nodelist, in_table or n.environmentname in _TABLES)
+            elif n.isNodeType(lw.LatexGroupNode):
+                walk(n.nodelist, in_table)
+            elif n.isNodeType(lw.LatexMacroNode) and n.nodeargd is not None:
+                walk([a for a in n.nodeargd.argnlist if a is not None], in_table)
+    walk(nodes, False)
+    assert not bad, f"unescaped {sorted(set(bad))} in text"
+
+
+def _tex_compiles(tex: str, where) -> None:
+    """pdflatex builds the document (where a TeX engine with the document's packages is
+    installed; always checked by _tex_parses)."""
+    pkgs = re.findall(r"\\usepackage(?:\[[^]]*\])?\{([^}]*)\}", tex)
+    if shutil.which("pdflatex") is None or shutil.which("kpsewhich") is None or any(
+            subprocess.run(["kpsewhich", f"{p}.sty"], capture_output=True).returncode
+            for p in pkgs):
+        return
+    (where / "doc.tex").write_text(tex)
+    p = subprocess.run(["pdflatex", "-interaction=nonstopmode", "-halt-on-error", "doc.tex"],
+                       cwd=where, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stdout[-3000:]
+    assert (where / "doc.pdf").stat().st_size > 0
+    log = (where / "doc.log").read_text(errors="replace")
+    assert "Overfull \\hbox" not in log
+
+
 @pytest.mark.parametrize("name", ["single-link", "thesis-3dof"])
 def test_latex_compiles(docs, name, tmp_path):
-    (tmp_path / "doc.tex").write_text(docs[name, "tex"])
-    p = subprocess.run(["pdflatex", "-interaction=nonstopmode", "-halt-on-error", "doc.tex"],
-                       cwd=tmp_path, capture_output=True, text=True, timeout=120)
-    assert p.returncode == 0, p.stdout[-3000:]
-    assert (tmp_path / "doc.pdf").stat().st_size > 0
-    log = (tmp_path / "doc.log").read_text(errors="replace")
-    assert "Overfull \\hbox" not in log
+    _tex_parses(docs[name, "tex"])
+    _tex_compiles(docs[name, "tex"], tmp_path)
+
+
+@pytest.mark.parametrize("name", ["dd-arm", "ur5", "hostile"])
+def test_urdf_arm_latex_is_a_compilable_escaped_document(name, tmp_path):
+    """`derive ARM --format tex` for a URDF arm is a complete LaTeX article (it used to be
+    a bare fragment without \\documentclass) with `_ ^ # &` of every name escaped by the
+    one rule of emit/documents.py."""
+    from pathlib import Path
+
+    from modelgen.description import formats
+    from modelgen.studies import report_spatial
+    ref = name
+    if name == "hostile":
+        dd = Path(formats.find("dd-arm").load("dd-arm").source)
+        text = dd.read_text().replace('name="joint1"', 'name="joint_1^#&amp;x"') \
+            .replace('"base_link"', '"base_#link%~"')
+        (tmp_path / "arm_$^.urdf").write_text(text)
+        ref = str(tmp_path / "arm_$^.urdf")
+    arm = formats.find(ref).load(ref)
+    tex = report_spatial.render(arm, "tex")
+    assert tex.startswith(r"\documentclass") and tex.rstrip().endswith(r"\end{document}")
+    if name == "hostile":
+        assert r"joint\_1\^{}\#\&x" in tex and r"base\_\#link\%\~{}" in tex
+    _tex_parses(tex)
+    _tex_compiles(tex, tmp_path)

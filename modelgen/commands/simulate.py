@@ -5,6 +5,7 @@ declared once with the robots it applies to (PLANAR, ARM or BOTH) and the comman
 refuses, from that declaration, an option given for the other kind of robot."""
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 from pathlib import Path
@@ -32,9 +33,11 @@ def add_arguments(p) -> None:
         scopes[a.dest] = (flags[0], scope, a.default)
 
     ff_help = "; ".join(f"{k}: {v.summary}" for k, v in METHODS.items())
-    add(PLANAR, "--manoeuvre", metavar="NAME|CSV",
-        help=f"{', '.join(MANOEUVRES)}, or a CSV file of tip samples "
-             "(columns t then the output coordinates)")
+    from modelgen.studies.control import TRAJECTORIES
+    add(BOTH, "--manoeuvre", metavar="NAME|CSV",
+        help=f"planar robots: {', '.join(MANOEUVRES)}, or a CSV file of tip samples "
+             "(columns t then the output coordinates); rigid URDF arms: the joint "
+             f"trajectory {', '.join(TRAJECTORIES)} (default {TRAJECTORIES[0]})")
     add(PLANAR, "--ff", choices=tuple(METHODS), default=None,
         help=f"feedforward method (default modified-tip). {ff_help}")
     add(PLANAR, "--model", choices=("full", "modal"), default="full",
@@ -57,8 +60,8 @@ def add_arguments(p) -> None:
         help="PD velocity gains, one per joint [N m s/rad]")
     add(ARM, "--loop", choices=("ct", "fed", "rfed", "all"),
         help="rigid URDF arms: computed torque, feedforward, reduced feedforward")
-    add(ARM, "--trajectory", default=None,
-        help="rigid URDF arms: joint trajectory (default khosla-t1)")
+    # the former spelling of --manoeuvre for URDF arms: refused with the new name
+    p.add_argument("--trajectory", default=None, help=argparse.SUPPRESS)
     add(ARM, "--mass-scale", type=finite, nargs="+", metavar="S",
         help=f"{ri['mass_scale'].meaning}, {ri['mass_scale'].range_text()}")
     add(ARM, "--nsub", type=int_in(1, 1000), default=None, metavar="N",
@@ -99,6 +102,9 @@ def run(args) -> int:
     """A layer over the Python API: modelgen.api checks every input (the same messages
     as exceptions) and the studies run it."""
     from modelgen import api
+    if args.trajectory is not None:
+        raise InputError(f"--trajectory {args.trajectory}: renamed --manoeuvre (one "
+                         "spelling for the desired motion of every robot)")
     r = robot(args)
     if args.animate and is_arm(r):
         raise InputError(f"--animate: draws the deforming planar arm; the rigid URDF arm "

@@ -335,9 +335,10 @@ def table(results, joints=None) -> str:
 
 def as_json(results) -> dict:
     r0 = results[0]
-    return {"robot": r0.arm.name, "trajectory": r0.traj.name, "Ts": r0.Ts,
-            "mass_scale": r0.mass_scale.tolist(), "J": r0.J.tolist(), "Kp": r0.Kp.tolist(),
-            "Kd": r0.Kd.tolist(), "samples": int(len(r0.traj.t)),
+    # field names: docs/architecture.md, one spelling per concept
+    return {"robot": r0.arm.name, "manoeuvre": r0.traj.name, "Ts": r0.Ts,
+            "mass_scale": r0.mass_scale.tolist(), "J": r0.J.tolist(), "kp": r0.Kp.tolist(),
+            "kd": r0.Kd.tolist(), "samples": int(len(r0.traj.t)),
             "loops": {r.loop: {"max_position_error_rad": r.pos_err.tolist(),
                                "max_velocity_error_rad_s": r.vel_err.tolist(),
                                "peak_torque_Nm": np.abs(r.out["tau"]).max(axis=0).tolist(),

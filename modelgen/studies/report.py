@@ -32,6 +32,7 @@ from modelgen.planar.bodies import body_integrals
 from modelgen.planar.chain import Derivation, derive
 from modelgen.planar.functions import functions
 from modelgen.symbolic import GenFunction
+from modelgen.emit.documents import article, tex_escape
 from modelgen.description.outputs import OUTPUTS
 from modelgen.description.spec import Robot
 
@@ -60,13 +61,6 @@ class Raw:
         return Raw(other, tex_escape(other)) + self
 
 
-_TEX_SPECIAL = {"\\": r"\textbackslash{}", "{": r"\{", "}": r"\}", "$": r"\$", "&": r"\&",
-                "#": r"\#", "^": r"\^{}", "_": r"\_", "%": r"\%", "~": r"\~{}",
-                "<": r"\textless{}", ">": r"\textgreater{}", "|": r"\textbar{}"}
-
-
-def tex_escape(s: str) -> str:
-    return "".join(_TEX_SPECIAL.get(c, c) for c in str(s))
 
 
 def _fmt(v: float) -> str:
@@ -619,31 +613,9 @@ def render(robot: Robot, fmt: str = "md") -> str:
     body = d.render()
     if fmt == "md":
         return body
-    return _TEX_HEAD.replace("@TITLE@", tex_escape(f"modelgen review: {robot.name}")) \
-        + body + "\\end{document}\n"
+    return article(f"modelgen review: {robot.name}", body)
 
 
-_TEX_HEAD = r"""\documentclass[a4paper,10pt]{article}
-\usepackage{amsmath}
-\usepackage{booktabs}
-\usepackage{longtable}
-\allowdisplaybreaks
-\setlength{\textwidth}{17cm}
-\setlength{\oddsidemargin}{-0.46cm}
-\setlength{\evensidemargin}{-0.46cm}
-\setlength{\textheight}{24cm}
-\setlength{\topmargin}{-1.5cm}
-\setlength{\parindent}{0pt}
-\setlength{\parskip}{0.5ex}
-\setlength{\LTleft}{0pt}
-\setlength{\LTright}{\fill}
-\title{@TITLE@}
-\author{}
-\date{}
-\begin{document}
-\maketitle
-
-"""
 
 
 def _title(d: _Doc, r: Robot):
