@@ -81,3 +81,55 @@ def test_package_init_imports_the_api_lazily_only():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.split()
     assert out == ["False", "False"]
+
+
+def _graph():
+    """module -> the package's modules it imports (module level or inside a function)."""
+    mods = {}
+    for f in PKG.rglob("*.py"):
+        parts = f.relative_to(PKG).with_suffix("").parts
+        m = ".".join(("modelgen",) + parts)
+        mods[m[:-len(".__init__")] if m.endswith(".__init__") else m] = f
+    g = {m: set() for m in mods}
+    for m, f in mods.items():
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module and \
+                    node.module.startswith("modelgen"):
+                for a in node.names:
+                    t = f"{node.module}.{a.name}"
+                    g[m].add(t if t in mods else node.module)
+            elif isinstance(node, ast.Import):
+                g[m].update(a.name for a in node.names if a.name in mods)
+    return {m: {t for t in ts if t in mods and t != m} for m, ts in g.items()}
+
+
+def test_no_import_cycles():
+    """No module imports, directly or through others, a module that imports it (a
+    function-level import included): the graph is acyclic, so every module can be read,
+    tested and replaced from the bottom up."""
+    g = _graph()
+    state, cycles = {}, []
+
+    def visit(m, path):
+        state[m] = 1
+        for t in sorted(g[m]):
+            if state.get(t) == 1:
+                cycles.append(" -> ".join(path[path.index(t):] + [t]))
+            elif t not in state:
+                visit(t, path + [t])
+        state[m] = 2
+    for m in sorted(g):
+        if m not in state:
+            visit(m, [m])
+    assert not cycles, "\n".join(cycles)
+
+
+def test_no_module_is_imported_by_a_string():
+    """importlib.import_module / __import__ / "package.module:attribute" strings hide an
+    import from the layer and cycle checks above: every import is an import statement."""
+    import re
+    pat = re.compile(r"import_module\(|__import__\(|[\"']modelgen(\.\w+)+:\w+[\"']")
+    bad = [f"{f.relative_to(PKG.parent)}:{i}: {line.strip()}"
+           for f in sorted(PKG.rglob("*.py"))
+           for i, line in enumerate(f.read_text().splitlines(), 1) if pat.search(line)]
+    assert not bad, "\n".join(bad)

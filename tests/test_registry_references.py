@@ -21,8 +21,16 @@ def setup():
     return r, tr, Runtime(r), kinematics.ik(r, tr.p[0], branch=-1)
 
 
-@pytest.mark.parametrize("method", [m for m in ffreg.METHODS
-                                    if ffreg.METHODS[m].reference("full") is not None])
+def test_every_method_has_its_reference_or_solver():
+    """A causal method without an independent reference (refsim.REFERENCES), or an
+    offline one without a solver (simulate.solvers()), is an incomplete registry entry."""
+    from modelgen.studies.simulate import solvers
+    for name, m in ffreg.METHODS.items():
+        assert name in (refsim.REFERENCES if m.causal else solvers()), name
+    assert set(refsim.REFERENCES) | set(solvers()) == set(ffreg.METHODS)
+
+
+@pytest.mark.parametrize("method", [m for m in ffreg.METHODS if m in refsim.REFERENCES])
 def test_c_row_matches_the_registered_reference(setup, method):
     r, tr, rt, th0 = setup
     values = ffreg.resolve(method, {})

@@ -24,7 +24,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from modelgen.checks.harness import CheckResult, Mismatch, U, _Collector, sample_torque
+from modelgen.checks.results import CheckResult, Mismatch, U, _Collector, sample_torque
 from modelgen.description.spec import Robot
 from modelgen.native.cabi import CModel
 from modelgen.planar.chain import derive

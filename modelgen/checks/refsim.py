@@ -827,13 +827,13 @@ class InnerOuter:
 
 # ------------------------------------------------------------------ the registry's view
 
+
 def make(method: str, robot: Robot, values: dict, theta0, Ts: float):
     """The independent reference of a feedforward method of the registry
     (modelgen.native.feedforward.METHODS), full model, built from the registry's resolved
     parameter values: an object with step(p_d, pd_d, pdd_d) -> (tau_ff, theta_d,
     thetad_d, p_ff), as the C row of the same name computes them."""
-    from modelgen.native import feedforward as ffreg
-    cls = ffreg.METHODS[method].reference("full")
+    cls = REFERENCES.get(method)
     if cls is None:
         raise ValueError(f"the {method} feedforward has no full-model reference")
     if cls is RigidInverse:
@@ -846,3 +846,9 @@ def make(method: str, robot: Robot, values: dict, theta0, Ts: float):
         return InnerOuter(robot, values["lambda"], D, theta0, Ts, values["sigma_min"],
                           values["delta"])
     raise ValueError(f"no reference adapter for {cls.__name__}")
+
+
+# the independent reference of each causal method of the registry (full model), by name:
+# tests/test_registry_references.py compares each with its C row and fails for a causal
+# method that has none
+REFERENCES = {"modified-tip": ModifiedTip, "inner-outer": InnerOuter, "rigid": RigidInverse}

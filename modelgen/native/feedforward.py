@@ -50,30 +50,31 @@ _DAMPING = ("damping", "zeta", "joint_damping")
 @dataclass(frozen=True)
 class Method:
     """A feedforward method. `c_names` maps the model variant ("full", "modal") to the
-    row of runtime_c/mg_ff.c; `references` the same variants to the independent numpy
-    implementation ("module:attribute", imported only when asked for)."""
+    row of runtime_c/mg_ff.c. Its independent reference is the entry of the same name in
+    modelgen/checks/refsim.py REFERENCES; an offline method's solver is the entry in
+    modelgen/studies/simulate.py SOLVERS (the layers above read this registry, never the
+    other way round)."""
     name: str
     summary: str
     params: tuple[str, ...]
     c_names: dict = field(default_factory=dict)
-    references: dict = field(default_factory=dict)
     why_not: dict = field(default_factory=dict)   # parameter -> why it does not apply
-    # an offline method computed over the whole manoeuvre in Python ("module:function");
-    # its torques then drive the C loop (runtime_c/mg_replay.c). No C row, not causal.
-    solver: str = ""
+    # computed offline over the whole manoeuvre in Python; its torques then drive the C
+    # loop (runtime_c/mg_replay.c). No C row, not causal.
+    offline: bool = False
 
     @property
     def causal(self) -> bool:
-        return not self.solver
+        return not self.offline
 
     @property
     def models(self) -> tuple[str, ...]:
-        if self.solver:
+        if self.offline:
             return ("full",)
         return tuple(self.c_names)
 
     def c_name(self, model: str) -> str:
-        if self.solver and model in self.models:
+        if self.offline and model in self.models:
             raise ValueError(f"--ff {self.name}: computed offline over the whole manoeuvre "
                              "(noncausal), it has no causal C row; a streaming or "
                              "per-sample use needs a causal method")
@@ -82,28 +83,18 @@ class Method:
                              f"{' and '.join(self.c_names)}")
         return self.c_names[model]
 
-    def reference(self, model: str = "full"):
-        import importlib
-        ref = self.references.get(model)
-        if ref is None:
-            return None
-        mod, attr = ref.split(":")
-        return getattr(importlib.import_module(mod), attr)
-
 
 METHODS: dict[str, Method] = {m.name: m for m in (
     Method("modified-tip", "causal inverse of the modified output J_mu = [J_r, mu J_e] "
            "(ROS2 integrated)", ("mu", "lambda") + _DAMPING,
-           {"full": "modified-tip", "modal": "modified-tip-modal"},
-           {"full": "modelgen.checks.refsim:ModifiedTip"}),
+           {"full": "modified-tip", "modal": "modified-tip-modal"}),
     Method("inner-outer", "SDRE inner-outer factorised inverse of the true tip",
            ("lambda",) + _DAMPING + ("sigma_min", "delta"),
            {"full": "inner-outer", "modal": "inner-outer-modal"},
-           {"full": "modelgen.checks.refsim:InnerOuter"},
            {"mu": "the inner-outer inverse tracks the true tip (mu = 1); --mu belongs to "
                   "--ff modified-tip"}),
     Method("rigid", "inverse of the equivalent rigid robot (the baseline)", (),
-           {"full": "rigid"}, {"full": "modelgen.checks.refsim:RigidInverse"},
+           {"full": "rigid"},
            {p: "the rigid inverse has no parameters" for p in PARAMS}),
     Method("optimal", "noncausal optimum over the whole manoeuvre: min int |tip error|^2 + "
            "rate-weight int |dtau/dt|^2 on the nominal model (CasADi + IPOPT, offline)",
@@ -112,7 +103,7 @@ METHODS: dict[str, Method] = {m.name: m for m in (
                        "damping and tracks the true tip; it has no inverse parameters"
                     for p in ("mu", "lambda", "damping", "zeta", "joint_damping", "sigma_min",
                               "delta")},
-           solver="modelgen.studies.optimal:run"),
+           offline=True),
 )}
 for _m in METHODS.values():   # the optimal feedforward's parameters belong to it alone
     if _m.causal:

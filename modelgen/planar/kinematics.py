@@ -164,11 +164,17 @@ def reach_violation(robot: Robot, P) -> tuple[int, str] | None:
 @lru_cache(maxsize=32)
 def _rigid_fns(robot: Robot):
     """rigid fk, J_r and the Hessian (theta, nu) -> sum_i nu_i d2 p_i / dtheta2."""
-    from modelgen.planar.functions import functions   # functions imports this module
-    f = {g.slot: g.fn for g in functions(robot)}
+    # from the derivation, as planar/functions.py builds its rigid_fk and rigid_jac slots
+    # (functions imports this module for the closed forms, not the other way round)
+    from modelgen.planar.chain import derive, rigid_expressions
+    th_s, _, _, _, Jr, _, pr = rigid_expressions(derive(robot))
+    fk = ca.Function(f"{robot.cname}_rigid_fk", [th_s], [ca.densify(pr)], ["theta"], ["p"],
+                     {"cse": True})
+    jac = ca.Function(f"{robot.cname}_rigid_jac", [th_s], [ca.densify(Jr)], ["theta"],
+                      ["J_r"], {"cse": True})
     th, nu = ca.SX.sym("theta", robot.n_joints), ca.SX.sym("nu", robot.n_out)
-    hess = ca.Function("ik_hess", [th, nu], [ca.hessian(ca.dot(nu, f["rigid_fk"](th)), th)[0]])
-    return f["rigid_fk"], f["rigid_jac"], hess
+    hess = ca.Function("ik_hess", [th, nu], [ca.hessian(ca.dot(nu, fk(th)), th)[0]])
+    return fk, jac, hess
 
 
 RESTARTS = 8          # further starts when the first one fails (fixed seed: deterministic)

@@ -660,7 +660,7 @@ def run(robot, traj, theta0, s, values: dict, kp, kd, rt=None, plant=None):
     from modelgen.checks.metrics import metrics
     from modelgen.description.outputs import OUTPUTS
     from modelgen.native.runtime import Runtime
-    from modelgen.studies.simulate import Result
+    from modelgen.studies.runs import Result
     if s.model != "full":
         raise ValueError(f"--model {s.model}: the optimal feedforward uses the full model")
     Ts = s.Ts
@@ -673,7 +673,7 @@ def run(robot, traj, theta0, s, values: dict, kp, kd, rt=None, plant=None):
     window, overlap = values.get("window", 0.0), values.get("overlap", OVERLAP)
     L, O = plan(Kn - 1, Ts, window, overlap)      # refused here, before anything is built
     rt = rt or Runtime(robot)          # compiled (or a build error) before the long solve
-    from modelgen.studies.simulate import plant_build_s
+    from modelgen.studies.runs import plant_build_s
     plant_build = plant_build_s(rt, plant)         # so is the plant's; not in the wall time
     guess = rigid_guess(robot, ext.p, theta0, Ts)
     if n_pre:

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from modelgen.description.inputs import check_period
+from modelgen.studies.runs import Result, plant_build_s  # noqa: F401  (re-exported)
 from modelgen.planar import kinematics
 from modelgen.studies import manoeuvres
 from modelgen.checks.metrics import metrics
@@ -54,20 +55,6 @@ class Settings:
         return ffreg.resolve(self.ff, self.params, self.model)
 
 
-@dataclass
-class Result:
-    robot: Robot
-    settings: Settings
-    traj: object
-    theta0: np.ndarray
-    out: dict
-    ff_metrics: dict
-    cl_metrics: dict
-    wall_s: float
-    params: dict = field(default_factory=dict)   # the resolved feedforward parameters
-    extra: dict = field(default_factory=dict)
-
-
 def _bundled(robot: Robot) -> bool:
     return _bundled_source(robot.source)
 
@@ -79,6 +66,13 @@ def _bundled_source(source: str) -> bool:     # resolving paths costs, once per 
         return Path(source).resolve().parent == ROBOTS_DIR.resolve()
     except (OSError, ValueError):
         return False
+
+
+def solvers() -> dict:
+    """The solver of each offline method of the registry (Method.offline): a function
+    (robot, traj, theta0, settings, values, kp, kd, runtime, plant) -> Result."""
+    from modelgen.studies import optimal
+    return {"optimal": optimal.run}
 
 
 def gains(robot: Robot, s: Settings):
@@ -165,10 +159,7 @@ def run(robot: Robot, manoeuvre: str, s: Settings, rt: Runtime | None = None) ->
         check_zero_dynamics(robot, traj, values, theta0,
                             eig=getattr(rt, "eigenvalues_batch", None), runtime=rt)
     if not ffreg.METHODS[s.ff].causal:   # offline (e.g. studies/optimal.py), then the C loop
-        import importlib
-        mod, attr = ffreg.METHODS[s.ff].solver.split(":")
-        return getattr(importlib.import_module(mod), attr)(robot, traj, theta0, s, values,
-                                                           kp, kd, rt, plant)
+        return solvers()[s.ff](robot, traj, theta0, s, values, kp, kd, rt, plant)
     kind = ffreg.METHODS[s.ff].c_name(s.model)
     ts = None
     if s.model == "modal":
@@ -187,16 +178,6 @@ def run(robot: Robot, manoeuvre: str, s: Settings, rt: Runtime | None = None) ->
     return Result(robot, s, traj, theta0, out, ffm, clm, wall, values,
                   extra={} if plant is None else {"plant": plant,
                                                   "plant_build_s": plant_build})
-
-
-def plant_build_s(rt, plant) -> float:
-    """Build (or find in the cache) the mismatched plant's library before the timed
-    simulation; the seconds it took (0 without a plant)."""
-    if plant is None:
-        return 0.0
-    t0 = time.perf_counter()
-    rt.plant_model(plant)
-    return time.perf_counter() - t0
 
 
 def _plant(robot: Robot, s: Settings) -> Robot | None:
