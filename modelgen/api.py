@@ -814,7 +814,7 @@ def _value_errors(fn, *a, **kw):
     try:
         return fn(*a, **kw)
     except ValueError as e:
-        if type(e) is not ValueError:
+        if type(e) not in (ValueError, inputs.InputError):
             raise
         raise InputError(str(e)) from None
 

@@ -97,6 +97,8 @@ def _graph():
                     node.module.startswith("modelgen"):
                 for a in node.names:
                     t = f"{node.module}.{a.name}"
+                    if node.module == "modelgen" and a.name == "__version__":
+                        continue    # the version string, not the package's lazy API facade
                     g[m].add(t if t in mods else node.module)
             elif isinstance(node, ast.Import):
                 g[m].update(a.name for a in node.names if a.name in mods)
