@@ -422,23 +422,24 @@ class ModalMap:
 
 @pytest.mark.parametrize("stiffening", [False, True])
 def test_mass_and_bias_with_gravity_match_fe_at_random_states(tmp_path, stiffening):
-    """vertical-2link (4 modes per arm) at random states (tip deflections up to 5 % of
-    the arm, random rates): the model's M and h (h = C qd + g) against the FE's kinetic
-    energy and gravity force for the same material motion, M_FE and h_FE - Q_g projected
-    through the modal map. The FE interpolates the shape's w with cubics (error h^4:
-    1e-5 at 16 elements) and, with stiffening, the shortening's u linearly (error h^2:
-    measured 4.3e-3, 1.1e-3 at 16, 32 elements), so there the two meshes are
-    extrapolated (Richardson) before the comparison."""
+    """vertical-2link (2 modes per arm, as bundled) at 4 random states (tip deflections
+    1 to 15 cm on the 0.6 m and 0.5 m arms, random rates): the model's M and h
+    (h = C qd + g) against the FE's kinetic energy and gravity force for the same
+    material motion, M_FE and h_FE - Q_g projected through the modal map. The FE
+    interpolates the shape's w with cubics (error h^4) and, with stiffening, the
+    shortening's u linearly (error h^2), so there two meshes (16, 32) are extrapolated
+    (Richardson) before the comparison. Measured: 4e-7 relative at most."""
     from modelgen.planar.functions import functions
-    path = variant(tmp_path, "vertical-2link", 4, stiffening)
+    k = 2
+    path = variant(tmp_path, "vertical-2link", k, stiffening)
     r = load(path)
     fs = {g.slot: g.fn for g in functions(r)}
     rng = np.random.default_rng(19)
     meshes = (16, 32) if stiffening else (16,)
-    maps = [ModalMap(FEChain.from_toml(path, n_el=n_el), 4, stiffening) for n_el in meshes]
-    for _ in range(2 if stiffening else 4):
-        q = np.concatenate([rng.uniform(-math.pi, math.pi, 2), rng.uniform(-1, 1, 8) * 0.02])
-        qd = np.concatenate([rng.uniform(-3, 3, 2), rng.uniform(-1, 1, 8)])
+    maps = [ModalMap(FEChain.from_toml(path, n_el=n_el), k, stiffening) for n_el in meshes]
+    for _ in range(4):
+        q = np.concatenate([rng.uniform(-math.pi, math.pi, 2), rng.uniform(-1, 1, 2 * k) * 0.02])
+        qd = np.concatenate([rng.uniform(-3, 3, 2), rng.uniform(-1, 1, 2 * k)])
         M = np.array(fs["mass"](q), float)
         h = np.array(fs["bias"](q, qd), float).ravel()
         est = []
@@ -453,10 +454,8 @@ def test_mass_and_bias_with_gravity_match_fe_at_random_states(tmp_path, stiffeni
             h_fe = (4 * est[1][1] - est[0][1]) / 3
         else:
             M_fe, h_fe = est[0]
-        # what is left is the FE's higher-order interpolation error: up to 3.5e-5
-        # measured (3 % of the 32-element error with stiffening)
-        assert np.abs(M - M_fe).max() < 1e-4 * np.abs(M).max()
-        assert np.abs(h - h_fe).max() < 1e-4 * np.abs(h).max()
+        assert np.abs(M - M_fe).max() < 2e-6 * np.abs(M).max()
+        assert np.abs(h - h_fe).max() < 2e-6 * np.abs(h).max()
 
 
 def test_open_loop_swing_in_gravity_matches_exudyn():
