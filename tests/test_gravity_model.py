@@ -154,10 +154,10 @@ def test_rotating_beam_frequencies_with_stiffening_match_published_table(tmp_pat
 
 # -------------------------------------------------------------------------- spin-up
 
-def model_spin_up(model: Model, t_end=16.0):
+def model_spin_up(model: Model, t_end=16.0, law=None):
     """Joint prescribed by the spin-up law, elastic rows integrated:
-    M_ee qdd_e = -M_e0 thetadd - F_e(q, qd). Returns rows (t, tip deflection)."""
-    law = spin_law()
+    M_ee qdd_e = -M_e0 thetadd - F_e(q, qd). Returns the solution."""
+    law = spin_law() if law is None else law
     N, n = model.N, model.n
     acc = model.elastic_acceleration()
 
@@ -178,11 +178,11 @@ def spin_robot(tmp_path, stiffening, modes=3):
                           stiffening=stiffening))
 
 
-def spin_tip(tmp_path, stiffening):
+def spin_tip(tmp_path, stiffening, law=None):
     from modelgen.planar.equilibrium import tip_rows
     r = spin_robot(tmp_path, stiffening)
     (i0, psi_l), = tip_rows(r)
-    sol = model_spin_up(Model(r))
+    sol = model_spin_up(Model(r), law=law)
     assert sol.success
     return sol.t, sol.y[i0 - 1:i0 - 1 + psi_l.size].T @ psi_l
 
@@ -206,6 +206,20 @@ def test_spin_up_bounded_with_stiffening_and_growing_without(tmp_path):
     assert np.abs(w0[-1]) > 100 * peak                 # diverged (over 40 m)
     late = np.abs(w0[t0 > 12])
     assert late[-1] > 10 * late[0]                     # and still growing
+
+
+def test_half_rate_spin_up_needs_stiffening_too(tmp_path):
+    """The same spin-up to 2 rad/s, below the first frequency: the model without
+    stiffening stays bounded but its peak tip deflection is 11 % too large against the
+    FE (0.2298 m vs 0.2067 m); with foreshortening it is within 0.5 % (0.06 % measured)."""
+    law = smooth_spin_up(2.0, SPIN["T"])
+    fe = spin_beam(6)
+    out = fe.simulate(np.zeros(fe.n), np.zeros(fe.n), 16.0, 0.01, prescribed=law,
+                      record=lambda t, q, v: (t, fe.tip_deflection(q)[0]))
+    peak = np.abs(out[:, 1]).max()
+    assert np.abs(spin_tip(tmp_path, "foreshortening", law)[1]).max() == \
+        pytest.approx(peak, rel=5e-3)
+    assert np.abs(spin_tip(tmp_path, None, law)[1]).max() > 1.08 * peak
 
 
 def test_spin_up_with_stiffening_matches_exudyn(tmp_path):
