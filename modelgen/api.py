@@ -271,8 +271,8 @@ class Model:
                                  f"{first} has shape {one(B, spec_[0].size)}; give every input "
                                  "as one state, or every input with the same leading axis B "
                                  "(nothing is broadcast)")
-            bad = np.argwhere(~np.isfinite(a))
-            if bad.size:
+            if not np.isfinite(a).all():
+                bad = np.argwhere(~np.isfinite(a))
                 raise InputError(f"{what}: {a_spec.name} has a non-finite entry at index "
                                  f"{tuple(int(i) for i in bad[0])}")
             arrays.append(a)
