@@ -132,7 +132,7 @@ def build(robot, tmp: Path, opt: str) -> Path:
     m = robot.cname
     cmd = [compiler(), *STRICT, opt, f'-DMODEL_HEADER="{m}_model.h"', f"-DMODEL={m}_model",
            "-I", str(gen), "-I", str(RUNTIME), "-o", str(exe), str(tmp / "driver.c"),
-           str(RUNTIME / "mg_linalg.c"), str(RUNTIME / "mg_loop.c"),
+           str(RUNTIME / "mg_linalg.c"), str(RUNTIME / "mg_loop.c"), str(RUNTIME / "mg_equil.c"),
            str(gen / f"{m}_casadi.c"), str(gen / f"{m}_model.c"), "-lm"]
     subprocess.run(cmd, check=True)
     return exe

@@ -115,6 +115,8 @@ def build(robot, runtime: Path, tmp: Path, opt: str, model_opt: str | None) -> P
              ("main", opt, [f'-DMODEL_HEADER="{m}_model.h"', f"-DMODEL={m}_model"], DRIVER),
              ("linalg", opt, [], runtime / "mg_linalg.c"), ("svd", opt, [], runtime / "mg_svd.c"),
              ("casadi", mopt, [], gen / f"{m}_casadi.c"), ("model", mopt, [], gen / f"{m}_model.c")]
+    if (runtime / "mg_equil.c").is_file():   # the start at rest (mg_mtip.c's init)
+        parts.append(("equil", opt, [], runtime / "mg_equil.c"))
     for part, level, defs, src in parts:
         flags = [*STRICT, *OPTS[level], "-I", str(gen), "-I", str(runtime)]
         o = tmp / f"{tag}-{level}-{part}.o"

@@ -43,7 +43,7 @@ from modelgen.resources import RUNTIME  # noqa: E402
 from modelgen.studies import manoeuvres  # noqa: E402
 
 RUNTIMES = ("mg_linalg.c", "mg_svd.c", "mg_sdre.c", "mg_mtip.c", "mg_rigid.c", "mg_ff.c",
-            "mg_loop.c")
+            "mg_loop.c", "mg_equil.c")
 OPT = ["-std=c99", "-O2"]
 # entry points: what a controller calls per step, and once at start
 ENTRIES = {

@@ -9,7 +9,7 @@ LDLIBS ?= -lm
 MODEL = ../generated/thesis-3dof
 RT = ../runtime_c
 RT_SRC = $(RT)/mg_linalg.c $(RT)/mg_svd.c $(RT)/mg_sdre.c $(RT)/mg_mtip.c $(RT)/mg_rigid.c \
-         $(RT)/mg_ff.c $(RT)/mg_loop.c $(RT)/mg_sim.c
+         $(RT)/mg_ff.c $(RT)/mg_loop.c $(RT)/mg_sim.c $(RT)/mg_equil.c
 CPPFLAGS = -I$(MODEL) -I$(RT)
 
 all: controller

@@ -343,3 +343,51 @@ def test_gravity_bundle_instructions_within_target(name):
     plain = count(dataclasses.replace(r, gravity=None, name=r.name + "-p"))
     grav = count(dataclasses.replace(r, gravity=g, name=r.name + "-g"))
     assert plain < grav <= 1.3 * plain
+
+
+# ------------------------------------------------------------------ runs start at rest
+
+def test_runs_start_at_rest_in_the_equilibrium():
+    """vertical-2link held still: the modified-tip feedforward and the plant of the PD
+    loop both start in the static equilibrium (mg_mtip_init, mg_loop_init), so nothing
+    moves: the plant's state stays at rest to rounding and the feedforward torque is
+    the holding torque. The rigid inverse compensates gravity (its torque is the rigid
+    robot's gravity torque), so the loop only corrects the sag's small torque change."""
+    from modelgen.native.runtime import Runtime
+    from modelgen.planar.equilibrium import ik_at_rest
+    from modelgen.planar.kinematics import ik
+    r = spec.load("vertical-2link")
+    rt = Runtime(r)
+    K = 500
+    p_hold = np.array([0.9, -0.5])
+    th_r = ik(r, p_hold, branch=1.0)
+    th0 = ik_at_rest(r, p_hold, th_r)
+    e = equilibrium(r, th0)
+    assert np.abs(e.output - p_hold).max() < 1e-12
+    samples = (np.tile(p_hold, (K, 1)), np.zeros((K, 2)), np.zeros((K, 2)))
+    kp, kd = [60.0, 20.0], [6.0, 1.5]
+    out = rt.simulate(samples, ff="modified-tip", theta0=th0, Kp=kp, Kd=kd)
+    assert np.abs(out["q"] - e.q).max() < 1e-10
+    assert np.abs(out["tau_ff"] - e.tau).max() < 1e-8 * np.abs(e.tau).max()
+    assert np.abs(out["p_tip"] - p_hold).max() < 1e-10
+    # the independent numpy runtimes start in the same state (Python equilibrium)
+    from modelgen.checks import refsim
+    loop = refsim.PDLoop(r, kp, kd, 1e-3, th0)
+    assert np.abs(loop.q - e.q).max() < 1e-13
+    # rigid: tau_ff = g_r(theta_d); the plant (starting sagged at rest) moves by the
+    # difference of holding torques over Kp only (a rigid inverse without gravity would
+    # let the arm drop by g / Kp, 0.1 rad)
+    out = rt.simulate(samples, ff="rigid", theta0=th_r, Kp=kp, Kd=kd)
+    g_r = refsim.gravity_torque(refsim.model(r), th_r)
+    assert np.abs(out["tau_ff"] - g_r).max() < 1e-12 * np.abs(g_r).max()
+    assert np.abs(g_r).max() > 1.0
+    assert np.abs(out["q"][:, :2] - th_r).max() < 2e-3
+    ref = refsim.RigidInverse(r, th_r)
+    tau, *_ = ref.step(p_hold, np.zeros(2), np.zeros(2))
+    assert np.allclose(tau, g_r, rtol=1e-12)
+
+
+def test_inner_outer_refuses_gravity():
+    from modelgen.studies.simulate import Settings, run
+    with pytest.raises(ValueError, match="inner-outer.*gravity"):
+        run(spec.load("vertical-2link"), "vertical-reach", Settings(ff="inner-outer"))

@@ -41,7 +41,8 @@ def _p(a):
 def lib(robot, opt="-O2"):
     """runtime_c's mg_loop.c + mg_linalg.c with the robot's generated model."""
     path = build_with_runtime(emit_planar.render(robot), robot.cname,
-                              ("mg_linalg.c", "mg_loop.c"), "the plant", extra=(opt,))
+                              ("mg_linalg.c", "mg_loop.c", "mg_equil.c"), "the plant",
+                              extra=(opt,))
     L = ctypes.CDLL(str(path))
     L.mg_loop_work_size.restype = WorkSize
     L.mg_loop_work_size.argtypes = [ctypes.c_void_p]

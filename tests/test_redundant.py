@@ -492,7 +492,7 @@ def test_redundant_paths_clean_under_sanitizers(tmp_path, cc):
     (tmp_path / "driver.c").write_text(DRIVER)
     srcs = [tmp_path / "driver.c", gen / f"{m}_casadi.c", gen / f"{m}_model.c"] + [
         RUNTIME / s for s in ("mg_linalg.c", "mg_svd.c", "mg_sdre.c", "mg_mtip.c",
-                              "mg_rigid.c")]
+                              "mg_rigid.c", "mg_equil.c")]
     exe = tmp_path / "drv"
     san = ["-O1", "-g", "-fsanitize=address,undefined", "-fno-sanitize-recover=all"]
     b = subprocess.run([cc, *STRICT, *san, f'-DMODEL_HEADER="{m}_model.h"',

@@ -19,6 +19,7 @@ add_library(clamped_beam STATIC
   mg_ff.c
   mg_loop.c
   mg_sim.c
+  mg_equil.c
 )
 add_library(clamped_beam::clamped_beam ALIAS clamped_beam)
 target_include_directories(clamped_beam PUBLIC
@@ -56,6 +57,7 @@ install(FILES
   mg_ff.h
   mg_loop.h
   mg_sim.h
+  mg_equil.h
   DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/clamped_beam)
 install(EXPORT clamped_beamTargets NAMESPACE clamped_beam:: DESTINATION ${clamped_beam_CMAKEDIR})
 install(FILES clamped_beamConfig.cmake clamped_beamConfigVersion.cmake DESTINATION ${clamped_beam_CMAKEDIR})

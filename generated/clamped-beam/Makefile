@@ -19,9 +19,9 @@ CMAKEDIR ?= $(LIBDIR)/cmake/clamped_beam
 INSTALL ?= install
 # the real type this folder was generated for (mg_model.h); part of the library's ABI
 MG_CPPFLAGS =
-HEADERS = clamped_beam_model.h clamped_beam_casadi.h mg_model.h mg_status.h mg_work.h mg_linalg.h mg_svd.h mg_sdre.h mg_mtip.h mg_rigid.h mg_ff.h mg_loop.h mg_sim.h
+HEADERS = clamped_beam_model.h clamped_beam_casadi.h mg_model.h mg_status.h mg_work.h mg_linalg.h mg_svd.h mg_sdre.h mg_mtip.h mg_rigid.h mg_ff.h mg_loop.h mg_sim.h mg_equil.h
 MODEL_OBJS = clamped_beam_casadi.o clamped_beam_model.o
-RUNTIME_OBJS = mg_linalg.o mg_svd.o mg_sdre.o mg_mtip.o mg_rigid.o mg_ff.o mg_loop.o mg_sim.o
+RUNTIME_OBJS = mg_linalg.o mg_svd.o mg_sdre.o mg_mtip.o mg_rigid.o mg_ff.o mg_loop.o mg_sim.o mg_equil.o
 OBJS = $(MODEL_OBJS) $(RUNTIME_OBJS)
 
 all: libclamped_beam.a clamped_beam_selftest

@@ -6,5 +6,5 @@
 #   clamped_beam_REAL              double or float (the real type of mg_model.h)
 include("${CMAKE_CURRENT_LIST_DIR}/clamped_beamTargets.cmake")
 set(clamped_beam_MODELGEN_VERSION "0.1.0")
-set(clamped_beam_MODEL_DIGEST "fe116d1c2ab5d24041ea1324c0c949b88d1079fa5c85b32ec8e5b7cc00d0f49c")
+set(clamped_beam_MODEL_DIGEST "a301569508e7ee33d65e86412feb328287335921afa3c2d64b2b3ac86220d38f")
 set(clamped_beam_REAL "double")

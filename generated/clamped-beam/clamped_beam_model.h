@@ -33,7 +33,7 @@ extern "C" {
 #define CLAMPED_BEAM_MODELGEN_VERSION_MINOR 1
 #define CLAMPED_BEAM_MODELGEN_VERSION_PATCH 0
 #define CLAMPED_BEAM_MODEL_NAME "clamped-beam"
-#define CLAMPED_BEAM_MODEL_DIGEST "fe116d1c2ab5d24041ea1324c0c949b88d1079fa5c85b32ec8e5b7cc00d0f49c"
+#define CLAMPED_BEAM_MODEL_DIGEST "a301569508e7ee33d65e86412feb328287335921afa3c2d64b2b3ac86220d38f"
 
 extern const int clamped_beam_arm_modes[CLAMPED_BEAM_N_JOINTS];
 extern const mg_real clamped_beam_armature[CLAMPED_BEAM_N_JOINTS];

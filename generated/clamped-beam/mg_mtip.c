@@ -3,6 +3,7 @@
 #include <string.h>
 #include "mg_linalg.h"
 #include "mg_mtip.h"
+#include "mg_equil.h"
 #include "mg_sdre.h"
 #include "mg_svd.h"
 
@@ -48,6 +49,10 @@ static void layout(mg_mtip *s, const mg_model *m, mg_arena *a) {
         s->Y = mg_take(a, no * N); s->R = mg_take(a, N * no); s->Np = mg_take(a, N * N);
         s->U = mg_take(a, N * n); s->V1 = mg_take(a, N * n); s->ss = mg_take(a, N);
     }
+    /* at init only: the static equilibrium the full model starts in (mg_equil.h) and its
+       torques; last, so that init finds it at the end of the used workspace */
+    mg_take(a, mg_equilibrium_work_size(m).n_real + N);
+    mg_take_int(a, mg_equilibrium_work_size(m).n_int);
 }
 
 mg_worksize mg_mtip_work_size(const mg_model *m) {
@@ -481,6 +486,17 @@ static int init_common(mg_mtip *t, const mg_model *m, mg_real mu, mg_real lambda
     return MG_OK;
 }
 
+/* the start at rest: q = [theta0; q_e] in the static equilibrium under gravity
+ * (mg_equil.h; q_e = 0 exactly without gravity), from the end of the workspace */
+static int rest_state(mg_mtip *t, const mg_model *m, const mg_real *theta0, mg_real *rwork,
+                      mg_int *iwork) {
+    mg_worksize eq = mg_equilibrium_work_size(m), all = mg_mtip_work_size(m);
+    mg_real *er = rwork + (all.n_real - eq.n_real - (size_t)t->N);
+    if (!m->bias.eval) return MG_OK;
+    return mg_equilibrium(m, theta0, t->z, er + eq.n_real, NULL, er, eq.n_real,
+                          iwork + (all.n_int - eq.n_int), eq.n_int);
+}
+
 int mg_mtip_init(mg_mtip *s, const mg_model *m, const mg_mtip_params *p,
                  const mg_real *theta0, mg_real *rwork, size_t n_real, mg_int *iwork,
                  size_t n_int) {
@@ -492,6 +508,7 @@ int mg_mtip_init(mg_mtip *s, const mg_model *m, const mg_mtip_params *p,
                           n_int)))
         return st;
     memcpy(t.D, p->D, sizeof(mg_real) * t.n * t.n);
+    if ((st = rest_state(&t, m, theta0, rwork, iwork))) return st;
     *s = t;
     return MG_OK;
 }
@@ -554,6 +571,9 @@ int mg_mtip_init_modal(mg_mtip *s, const mg_model *m, const mg_mtip_modal_params
     if ((st = init_common(&t, m, p->mu, p->lambda, p->Ts, theta0, rwork, n_real, iwork,
                           n_int)))
         return st;
+    /* gravity: the modal model (3.7) has none, so a model that sags at rest is refused */
+    if ((st = rest_state(&t, m, theta0, rwork, iwork))) return st;
+    for (i = t.N; i < t.n; ++i) if (t.z[i] != MG_R(0.0)) return MG_E_ARG;
     if ((st = modes(&t, p->theta_star))) return st;
     n = t.n; N = t.N;
     t.modal = 1;
@@ -605,6 +625,12 @@ int mg_io_init(mg_mtip *s, const mg_model *m, const mg_io_params *p, const mg_re
 #endif
     mp.mu = MG_R(1.0); mp.lambda = p->lambda; mp.D = p->D; mp.Ts = p->Ts;
     if ((st = mg_mtip_init(s, m, &mp, theta0, rwork, n_real, iwork, n_int))) return st;
+    {   /* gravity: the state-dependent factorisation (docs/theory.md section 4) has no
+           gravity term, so a model that sags at rest is refused */
+        int i;
+        for (i = s->N; i < s->n; ++i)
+            if (s->z[i] != MG_R(0.0)) { s->m = 0; return MG_E_ARG; }
+    }
     if ((st = io_setup(s, p))) { s->m = 0; return st; }
     return MG_OK;
 }

@@ -19,6 +19,7 @@ add_library(single_link STATIC
   mg_ff.c
   mg_loop.c
   mg_sim.c
+  mg_equil.c
 )
 add_library(single_link::single_link ALIAS single_link)
 target_include_directories(single_link PUBLIC
@@ -56,6 +57,7 @@ install(FILES
   mg_ff.h
   mg_loop.h
   mg_sim.h
+  mg_equil.h
   DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/single_link)
 install(EXPORT single_linkTargets NAMESPACE single_link:: DESTINATION ${single_link_CMAKEDIR})
 install(FILES single_linkConfig.cmake single_linkConfigVersion.cmake DESTINATION ${single_link_CMAKEDIR})

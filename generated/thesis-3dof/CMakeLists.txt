@@ -19,6 +19,7 @@ add_library(thesis_3dof STATIC
   mg_ff.c
   mg_loop.c
   mg_sim.c
+  mg_equil.c
 )
 add_library(thesis_3dof::thesis_3dof ALIAS thesis_3dof)
 target_include_directories(thesis_3dof PUBLIC
@@ -56,6 +57,7 @@ install(FILES
   mg_ff.h
   mg_loop.h
   mg_sim.h
+  mg_equil.h
   DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/thesis_3dof)
 install(EXPORT thesis_3dofTargets NAMESPACE thesis_3dof:: DESTINATION ${thesis_3dof_CMAKEDIR})
 install(FILES thesis_3dofConfig.cmake thesis_3dofConfigVersion.cmake DESTINATION ${thesis_3dof_CMAKEDIR})

@@ -19,9 +19,9 @@ CMAKEDIR ?= $(LIBDIR)/cmake/thesis_3dof
 INSTALL ?= install
 # the real type this folder was generated for (mg_model.h); part of the library's ABI
 MG_CPPFLAGS =
-HEADERS = thesis_3dof_model.h thesis_3dof_casadi.h mg_model.h mg_status.h mg_work.h mg_linalg.h mg_svd.h mg_sdre.h mg_mtip.h mg_rigid.h mg_ff.h mg_loop.h mg_sim.h
+HEADERS = thesis_3dof_model.h thesis_3dof_casadi.h mg_model.h mg_status.h mg_work.h mg_linalg.h mg_svd.h mg_sdre.h mg_mtip.h mg_rigid.h mg_ff.h mg_loop.h mg_sim.h mg_equil.h
 MODEL_OBJS = thesis_3dof_casadi.o thesis_3dof_model.o
-RUNTIME_OBJS = mg_linalg.o mg_svd.o mg_sdre.o mg_mtip.o mg_rigid.o mg_ff.o mg_loop.o mg_sim.o
+RUNTIME_OBJS = mg_linalg.o mg_svd.o mg_sdre.o mg_mtip.o mg_rigid.o mg_ff.o mg_loop.o mg_sim.o mg_equil.o
 OBJS = $(MODEL_OBJS) $(RUNTIME_OBJS)
 
 all: libthesis_3dof.a thesis_3dof_selftest

@@ -1,6 +1,7 @@
 /* mg_rigid.h - equivalent rigid inverse: the baseline feedforward of every thesis table.
  * theta_d = IK(p_d), thetad_d = J_r^-1 pd_d, thetadd_d = J_r^-1 (pdd_d - Jdot_r thetad_d),
- * tau = M_rr thetadd_d + C_rr thetad_d. Closed-form IK where the model has it (branch
+ * tau = M_rr thetadd_d + C_rr thetad_d (+ g_r(theta_d), the rigid robot's gravity torque,
+ * for a model with gravity). Closed-form IK where the model has it (branch
  * chosen at init from theta0), damped Newton from the previous solution otherwise.
  * More joints than outputs (n_out < N): theta_d is the solution nearest the previous
  * sample's (bounded Newton iterations from it, starting at theta0), thetad_d = J_r^+ pd_d
@@ -28,6 +29,10 @@ typedef struct {
        dJ/dt at (theta, 0), its arguments, scratch */
     int no, red;
     mg_real *A, *L, *Jdf, *qf, *vf, *w, *g, *c;
+    /* gravity (a model whose bias at rest is not zero): tau adds the rigid robot's gravity
+       torque h_theta((theta, 0), 0); its arguments and result */
+    int grav;
+    mg_real *gq, *gz, *gh;
 } mg_rigid;
 
 mg_worksize mg_rigid_work_size(const mg_model *m);

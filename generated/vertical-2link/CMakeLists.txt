@@ -19,6 +19,7 @@ add_library(vertical_2link STATIC
   mg_ff.c
   mg_loop.c
   mg_sim.c
+  mg_equil.c
 )
 add_library(vertical_2link::vertical_2link ALIAS vertical_2link)
 target_include_directories(vertical_2link PUBLIC
@@ -56,6 +57,7 @@ install(FILES
   mg_ff.h
   mg_loop.h
   mg_sim.h
+  mg_equil.h
   DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/vertical_2link)
 install(EXPORT vertical_2linkTargets NAMESPACE vertical_2link:: DESTINATION ${vertical_2link_CMAKEDIR})
 install(FILES vertical_2linkConfig.cmake vertical_2linkConfigVersion.cmake DESTINATION ${vertical_2link_CMAKEDIR})

@@ -19,9 +19,9 @@ CMAKEDIR ?= $(LIBDIR)/cmake/vertical_2link
 INSTALL ?= install
 # the real type this folder was generated for (mg_model.h); part of the library's ABI
 MG_CPPFLAGS =
-HEADERS = vertical_2link_model.h vertical_2link_casadi.h mg_model.h mg_status.h mg_work.h mg_linalg.h mg_svd.h mg_sdre.h mg_mtip.h mg_rigid.h mg_ff.h mg_loop.h mg_sim.h
+HEADERS = vertical_2link_model.h vertical_2link_casadi.h mg_model.h mg_status.h mg_work.h mg_linalg.h mg_svd.h mg_sdre.h mg_mtip.h mg_rigid.h mg_ff.h mg_loop.h mg_sim.h mg_equil.h
 MODEL_OBJS = vertical_2link_casadi.o vertical_2link_model.o
-RUNTIME_OBJS = mg_linalg.o mg_svd.o mg_sdre.o mg_mtip.o mg_rigid.o mg_ff.o mg_loop.o mg_sim.o
+RUNTIME_OBJS = mg_linalg.o mg_svd.o mg_sdre.o mg_mtip.o mg_rigid.o mg_ff.o mg_loop.o mg_sim.o mg_equil.o
 OBJS = $(MODEL_OBJS) $(RUNTIME_OBJS)
 
 all: libvertical_2link.a vertical_2link_selftest

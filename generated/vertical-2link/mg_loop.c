@@ -3,6 +3,7 @@
 #include <string.h>
 #include "mg_linalg.h"
 #include "mg_loop.h"
+#include "mg_equil.h"
 
 /* ROS34PW2 (Rang & Angermann, BIT 45, 2005): order 3 for any W (a W-method), L-stable,
  * stiffly accurate. Stage i: (I - g h W) k_i = F(z + h sum_j A_ij k_j) + h W sum_j G_ij k_j
@@ -34,6 +35,10 @@ static void layout(mg_loop *s, const mg_model *m, mg_arena *a) {
     s->mw = mg_take(a, (size_t)m->sz_w + 1); s->pw = mg_take(a, 4 * n * n + 2 * n);
     s->Jw = mg_take(a, no * n + no + no); s->miw = mg_take_int(a, (size_t)m->sz_iw + 1);
     s->rows = mg_take(a, 4 * n);
+    /* at init only: the static equilibrium the plant starts in (mg_equil.h), and its
+       torques; last, so that init finds it at the end of the used workspace */
+    mg_take(a, mg_equilibrium_work_size(m).n_real + N);
+    mg_take_int(a, mg_equilibrium_work_size(m).n_int);
 }
 
 /* K and D are block diagonal per arm (and zero on the joints for K), mostly zero at many
@@ -267,6 +272,13 @@ int mg_loop_init(mg_loop *s, const mg_model *m, const mg_loop_params *p, const m
     memcpy(t.Kd, p->Kd, sizeof(mg_real) * t.N);
     for (i = 0; i < 2 * t.n; ++i) t.z[i] = MG_R(0.0);
     memcpy(t.z, theta0, sizeof(mg_real) * t.N);
+    {   /* at rest in the static equilibrium under gravity (q_e = 0 without gravity) */
+        mg_worksize eq = mg_equilibrium_work_size(m);
+        mg_real *er = rwork + (a.used_r - eq.n_real - (size_t)t.N);
+        if ((st = mg_equilibrium(m, theta0, t.z, er + eq.n_real, NULL, er, eq.n_real,
+                                 iwork + (a.used_i - eq.n_int), eq.n_int)))
+            return st;
+    }
     row_ranges(t.n, m->K, t.rows, t.rows + t.n);
     row_ranges(t.n, m->D, t.rows + 2 * t.n, t.rows + 3 * t.n);
     if ((st = plant_modes(&t, &rho, &wslow))) return st;

@@ -25,6 +25,7 @@ static void layout(mg_rigid *s, const mg_model *m, mg_arena *a) {
     s->th_new = mg_take(a, N); s->thd_new = mg_take(a, N); s->thdd = mg_take(a, N);
     s->mw = mg_take(a, (size_t)m->sz_w + 1);
     s->piv = mg_take_int(a, N); s->miw = mg_take_int(a, (size_t)m->sz_iw + 1);
+    s->gq = mg_take(a, n); s->gz = mg_take(a, n); s->gh = mg_take(a, n);
     if (no < N) { /* only then: a square robot's workspace is as before */
         s->A = mg_take(a, no * no); s->L = mg_take(a, no * no); s->Jdf = mg_take(a, no * n);
         s->qf = mg_take(a, n); s->vf = mg_take(a, n); s->w = mg_take(a, no);
@@ -61,6 +62,15 @@ int mg_rigid_init(mg_rigid *s, const mg_model *m, const mg_real *theta0, mg_real
     t.branch = (t.N >= 2 && mg_sin(theta0[1]) < 0) ? -MG_R(1.0) : MG_R(1.0);
     memcpy(t.th, theta0, sizeof(mg_real) * t.N);
     memset(t.thd, 0, sizeof(mg_real) * t.N);
+    if (m->bias.eval) {   /* gravity: the bias at rest is not zero */
+        const mg_real *arg[2];
+        mg_real *res[1];
+        int i, n = m->n_q, st;
+        for (i = 0; i < n; ++i) { t.gq[i] = i < t.N ? theta0[i] : MG_R(0.0); t.gz[i] = MG_R(0.0); }
+        arg[0] = t.gq; arg[1] = t.gz; res[0] = t.gh;
+        if ((st = mg_call(&m->bias, arg, res, t.miw, t.mw))) return st;
+        for (i = 0; i < n; ++i) if (t.gh[i] != MG_R(0.0)) t.grav = 1;
+    }
     *s = t;
     return MG_OK;
 }
@@ -215,6 +225,13 @@ static int torque(mg_rigid *s) {
     if ((st = mg_call(&m->rigid_fk, arg, res, s->miw, s->mw))) return st;
     mg_gemv(N, N, MG_R(1.0), s->Mr, s->thdd, MG_R(0.0), s->e);
     mg_gemv(N, N, MG_R(1.0), s->Cr, s->thd_new, MG_R(1.0), s->e);
+    if (s->grav) {   /* + g_r(theta): the joint rows of h((theta, 0), 0) */
+        int i;
+        memcpy(s->gq, s->th_new, sizeof(mg_real) * (size_t)N);
+        arg[0] = s->gq; arg[1] = s->gz; res[0] = s->gh;
+        if ((st = mg_call(&m->bias, arg, res, s->miw, s->mw))) return st;
+        for (i = 0; i < N; ++i) s->e[i] += s->gh[i];
+    }
     if (!mg_all_finite(s->e, N) || !mg_all_finite(s->thd_new, N) ||
         !mg_all_finite(s->pr, s->no))
         return MG_E_DIVERGED;

@@ -114,6 +114,23 @@ def model(robot: Robot) -> _Model:
     return _Model(robot)
 
 
+def rest(robot: Robot, theta0) -> np.ndarray:
+    """The state q a run starts in at rest: [theta0; q_e] with q_e the static equilibrium
+    under gravity (modelgen.planar.equilibrium, the Python solve; docs/theory.md 1.9),
+    q_e = 0 without gravity."""
+    th0 = np.asarray(theta0, float).ravel()
+    if robot.gravity is None or robot.n_elastic == 0:
+        return np.concatenate([th0, np.zeros(robot.n_q - th0.size)])
+    from modelgen.planar.equilibrium import equilibrium
+    return equilibrium(robot, th0).q
+
+
+def gravity_torque(md: "_Model", th) -> np.ndarray:
+    """The rigid robot's gravity torque: the joint rows of h((theta, 0), 0)."""
+    q = np.concatenate([th, np.zeros(md.n - md.N)])
+    return md.dyn(q, np.zeros(md.n))[1][:md.N]
+
+
 def _chol(M):
     try:
         return cho_factor(M)
@@ -177,7 +194,8 @@ class ModifiedTip:
         self.th_ref = th0.copy()
         w = 0.1 * self.lambda_                       # docs/runtime.md: omega_n = lambda / 10
         self.kp, self.kd = (w * w, 2 * w) if null_gains is None else map(float, null_gains)
-        self.q = np.concatenate([th0, np.zeros(n - N)])
+        # the full model starts at rest in its static equilibrium (the modal one at 0)
+        self.q = (np.concatenate([th0, np.zeros(n - N)]) if modal else rest(robot, th0))
         self.v = np.zeros(n)
         self.k = 0
         self._cache = None       # (F, u, W, p) at the current state with y_{k}
@@ -399,6 +417,8 @@ class RigidInverse:
                 A, pd_d)
             _, _, _, Mrr, Crr = md.rigid(th, thd)
             tau = Mrr @ thdd + Crr @ thd
+            if md.robot.gravity is not None:
+                tau = tau + gravity_torque(md, th)
             self.k += 1
             self.th_prev = th
             return tau, th, thd, p_r
@@ -415,6 +435,8 @@ class RigidInverse:
         _, _, Jrdthd, Mrr, Crr = md.rigid(th, thd)
         thdd = lu_solve(lu, pdd_d - Jrdthd)
         tau = Mrr @ thdd + Crr @ thd
+        if md.robot.gravity is not None:       # the rigid inverse compensates gravity
+            tau = tau + gravity_torque(md, th)
         self.k += 1
         self.th_prev = th
         return tau, th, thd, p_r
@@ -508,7 +530,7 @@ class PDLoop:
             raise RuntimeFailure("MG_E_ARG", "need Ts > 0, tau_max >= 0, quantum >= 0")
         self.Ts, self.tau_max, self.quantum = float(Ts), float(tau_max), float(quantum)
         self.D = md.D_plant if D is None else np.asarray(D, float)
-        self.q = np.concatenate([_vec(theta0, N, "theta0"), np.zeros(n - N)])
+        self.q = rest(robot, _vec(theta0, N, "theta0"))
         self.v = np.zeros(n)
         self.B = np.vstack([np.eye(N), np.zeros((n - N, N))])
         self.omega_slow = self.slow_speed(self.q)
@@ -768,7 +790,7 @@ class InnerOuter:
         self.D = np.asarray(D_ff, float)
         self.K = md.K
         self.B = np.vstack([np.eye(self.N), np.zeros((self.ne, self.N))])
-        self.z = np.r_[np.asarray(theta0, float), np.zeros(self.ne), np.zeros(self.n)]
+        self.z = np.r_[rest(robot, theta0), np.zeros(self.n)]
         self.P = np.zeros((self.n + self.ne,) * 2)
         self.k, self.yprev, self.failures = 0, None, 0
 

@@ -20,9 +20,10 @@ from modelgen.resources import RUNTIME
 # and the one-call manoeuvre; the rigid URDF arms the computed-torque loops.
 PLANAR_RUNTIME = dict(
     headers=("mg_model.h", "mg_status.h", "mg_work.h", "mg_linalg.h", "mg_svd.h",
-             "mg_sdre.h", "mg_mtip.h", "mg_rigid.h", "mg_ff.h", "mg_loop.h", "mg_sim.h"),
+             "mg_sdre.h", "mg_mtip.h", "mg_rigid.h", "mg_ff.h", "mg_loop.h", "mg_sim.h",
+             "mg_equil.h"),
     sources=("mg_linalg.c", "mg_svd.c", "mg_sdre.c", "mg_mtip.c", "mg_rigid.c", "mg_ff.c",
-             "mg_loop.c", "mg_sim.c"))
+             "mg_loop.c", "mg_sim.c", "mg_equil.c"))
 SPATIAL_RUNTIME = dict(
     headers=("mg_model.h", "mg_rigid_model.h", "mg_status.h", "mg_work.h", "mg_linalg.h",
              "mg_ctl.h"),

@@ -583,7 +583,7 @@ def build_description(ident: str, sources: list[str]) -> str:
 
 # ------------------------------------------------------------------ sources and build
 
-PLANAR_RT = {"plant": ("mg_linalg.c", "mg_loop.c"),
+PLANAR_RT = {"plant": ("mg_linalg.c", "mg_loop.c", "mg_equil.c"),
              "feedforward": ffreg.SOURCES,
              "closed-loop": ffreg.SOURCES + ("mg_loop.c",),
              "rigid-plant": ("mg_linalg.c",)}

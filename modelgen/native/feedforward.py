@@ -113,7 +113,8 @@ for _m in METHODS.values():   # the optimal feedforward's parameters belong to i
                            if p not in _m.why_not})
 
 # every runtime_c source the table (mg_ff.c) links, in link order
-SOURCES = ("mg_linalg.c", "mg_svd.c", "mg_sdre.c", "mg_mtip.c", "mg_rigid.c", "mg_ff.c")
+SOURCES = ("mg_linalg.c", "mg_svd.c", "mg_sdre.c", "mg_mtip.c", "mg_rigid.c", "mg_ff.c",
+           "mg_equil.c")
 
 
 def resolve(method: str, given: dict, model: str = "full") -> dict:

@@ -17,8 +17,7 @@ from modelgen.native.build import build_with_runtime
 from modelgen.native.cabi import (FFArgs, LoopParams, StatusError, WorkSize, _Model, ptr,
                                   status_names)
 
-SOURCES = ffreg.SOURCES + ("mg_loop.c", "mg_sim.c", "mg_replay.c", "mg_eigbatch.c", "mg_batch.c",
-                           "mg_equil.c")
+SOURCES = ffreg.SOURCES + ("mg_loop.c", "mg_sim.c", "mg_replay.c", "mg_eigbatch.c", "mg_batch.c")
 
 _P = ctypes.POINTER(ctypes.c_double)
 

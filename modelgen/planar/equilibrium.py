@@ -157,3 +157,29 @@ def _gravity_jacobian(robot: Robot) -> ca.Function:
     from modelgen.planar.chain import derive
     dv = derive(robot)
     return ca.Function("dg", [dv.q], [ca.jacobian(dv.gravity, dv.q)])
+
+
+def ik_at_rest(robot: Robot, p, theta, tol: float = 1e-12, max_iter: int = 30
+               ) -> np.ndarray:
+    """Joint angles whose static equilibrium puts the output at p: p(theta, q_e*(theta))
+    = p (the rigid IK `theta` corrected for the sag; n_out = N). Newton's method with
+    central differences of the equilibrium's output, at most max_iter steps."""
+    theta = np.asarray(theta, float).copy()
+    p = np.asarray(p, float).ravel()
+    N = robot.n_joints
+    if robot.gravity is None or robot.n_elastic == 0 or robot.n_out != N:
+        return theta
+    for _ in range(max_iter):
+        r = equilibrium(robot, theta).output - p
+        if np.abs(r).max() <= tol * max(1.0, np.abs(p).max()):
+            return theta
+        J = np.zeros((N, N))
+        for j in range(N):
+            d = np.zeros(N)
+            d[j] = 1e-6
+            J[:, j] = (equilibrium(robot, theta + d).output
+                       - equilibrium(robot, theta - d).output) / 2e-6
+        theta = theta - np.linalg.solve(J, r)
+    raise EquilibriumError(f"robot {robot.name!r}: no joint angles hold the output at "
+                           f"{p.tolist()} at rest (Newton did not converge in {max_iter} "
+                           "steps)")

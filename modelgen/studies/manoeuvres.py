@@ -206,6 +206,11 @@ MANOEUVRES: dict[str, Manoeuvre] = {m.name: m for m in (
     Manoeuvre("single-link-slew", 1,
               lambda Ts: quintic([0.0], [1.5], 1.5, 2.5, Ts, "single-link-slew", 1.0),
               "tip angle 0 -> 1.5 rad, quintic 1.5 s, T = 2.5 s", "single-link"),
+    Manoeuvre("vertical-reach", 2,
+              lambda Ts: quintic([0.9, -0.5], [0.6, 0.7], 1.5, 2.5, Ts, "vertical-reach",
+                                 1.0),
+              "tip [0.9, -0.5] -> [0.6, 0.7] m against gravity, quintic 1.5 s, T = 2.5 s",
+              "vertical-2link"),
 )}
 
 
