@@ -6,5 +6,5 @@
 #   single_link_REAL              double or float (the real type of mg_model.h)
 include("${CMAKE_CURRENT_LIST_DIR}/single_linkTargets.cmake")
 set(single_link_MODELGEN_VERSION "0.1.0")
-set(single_link_MODEL_DIGEST "e6bb1cf121dc628ac88275a41f75fed3f6c4590f59bfe1c1ddbee4695fc2bfa6")
+set(single_link_MODEL_DIGEST "7b7865ce4d9416f7e2a89330cffeb7ed4b7fce2c79a71b9167e790deffe46bb9")
 set(single_link_REAL "double")

@@ -33,7 +33,7 @@ extern "C" {
 #define SINGLE_LINK_MODELGEN_VERSION_MINOR 1
 #define SINGLE_LINK_MODELGEN_VERSION_PATCH 0
 #define SINGLE_LINK_MODEL_NAME "single-link"
-#define SINGLE_LINK_MODEL_DIGEST "e6bb1cf121dc628ac88275a41f75fed3f6c4590f59bfe1c1ddbee4695fc2bfa6"
+#define SINGLE_LINK_MODEL_DIGEST "7b7865ce4d9416f7e2a89330cffeb7ed4b7fce2c79a71b9167e790deffe46bb9"
 
 extern const int single_link_arm_modes[SINGLE_LINK_N_JOINTS];
 extern const mg_real single_link_armature[SINGLE_LINK_N_JOINTS];

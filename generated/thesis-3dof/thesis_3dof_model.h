@@ -33,7 +33,7 @@ extern "C" {
 #define THESIS_3DOF_MODELGEN_VERSION_MINOR 1
 #define THESIS_3DOF_MODELGEN_VERSION_PATCH 0
 #define THESIS_3DOF_MODEL_NAME "thesis-3dof"
-#define THESIS_3DOF_MODEL_DIGEST "f7d08ef264f02f09e7f9aa095e2ea6be1355b707e8096b26c0916552c558104f"
+#define THESIS_3DOF_MODEL_DIGEST "2082e76a06310e9d8ce22233d1e7b0534fa7a63cde49dde612aaa0a8e86fdbeb"
 
 extern const int thesis_3dof_arm_modes[THESIS_3DOF_N_JOINTS];
 extern const mg_real thesis_3dof_armature[THESIS_3DOF_N_JOINTS];
