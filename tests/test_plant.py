@@ -194,7 +194,7 @@ def test_accuracy_against_fine_rk4(name, manoeuvre):
           f"{l2:.1e} relative; 2 sub-steps {dev2:.2e} (ratio {dev1 / dev2:.2f}, order 3: 8)")
     assert ref_err < 0.01 * dev2                       # the reference is exact here
     assert 5 < dev1 / dev2 < 12                        # third order
-    assert l2 < 1e-3                                   # the 0.1 % of L2
+    assert l2 < 1e-3                                   # the plant's accuracy target: 0.1 % of L2
     assert dev1 < 1e-4 * linf                          # far below the tracking error
 
 

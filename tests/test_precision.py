@@ -107,7 +107,7 @@ def test_float_line_manoeuvre_matches_double():
     run = H.run(case, H.TARGETS["x86-64-float"], H.workdir("test-precision-x86"))
     c = H.compare(case, ref, run)
     assert 0 < c["tau_ff_max_rel"] <= 2 * 16 * ROBOT.n_q * U * cond, (c, cond)
-    # the tip errors of the loop: float within 1 % of double (the target)
+    # the tip errors of the loop: float within 1 % of double (the float build's target)
     assert max(c["L2_rel_diff"]) <= 0.01, c
 
 

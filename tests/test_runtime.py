@@ -1,5 +1,5 @@
 """The C runtimes against independent numpy/scipy implementations, sample by sample,
-and the closed-loop results the issue asks for (modified tip far better than rigid)."""
+and the closed-loop results the thesis reports (modified tip far better than rigid)."""
 import numpy as np
 import pytest
 import scipy.linalg as sla

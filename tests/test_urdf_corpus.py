@@ -61,7 +61,7 @@ def test_no_serial_arm_is_refused_without_a_physical_reason(arms):
         a[0] for a in arms}
     for rel, _, status, detail, _ in arms:
         assert status != "refused" or not detail.startswith("UNEXPLAINED"), (rel, detail)
-    # the arms of the issue: kuka (massless base with inertia), xarm6 (triangle inequality)
+    # the arms once refused: kuka (massless base with inertia), xarm6 (triangle inequality)
     st = {rel: status for rel, _, status, _, _ in arms}
     assert st["kuka_iiwa/model.urdf"] == "accepted"
     assert st["xarm/xarm6_robot.urdf"] == "accepted with --balance-inertia"

@@ -240,7 +240,7 @@ class ModifiedTip:
 
     # --- the right-hand side and W at one state
     def _eval(self, q, v, y, want_W=False):
-        md, N, n = self.md, self.md.N, self.md.n
+        N, n = self.md.N, self.md.n
         M, C, h, Jmu, JdS, p = self._terms(q, v)
         c = _chol(M)
         K, D, lambda_ = self.K, self.D, self.lambda_

@@ -1,7 +1,6 @@
 """Compile generated C (and the runtimes) with the system compiler."""
 from __future__ import annotations
 
-import ctypes
 import hashlib
 import os
 import shutil

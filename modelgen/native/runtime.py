@@ -14,7 +14,7 @@ import numpy as np
 from modelgen.description.spec import Robot
 from modelgen.native import feedforward as ffreg
 from modelgen.native.build import build_with_runtime
-from modelgen.native.cabi import (FFArgs, LoopParams, StatusError, WorkSize, _Model, ptr,
+from modelgen.native.cabi import (LoopParams, StatusError, WorkSize, _Model, ptr,
                                   status_names)
 
 SOURCES = ffreg.SOURCES + ("mg_loop.c", "mg_sim.c", "mg_replay.c", "mg_eigbatch.c", "mg_batch.c")

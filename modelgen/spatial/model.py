@@ -28,10 +28,8 @@ bit for bit.
 """
 from __future__ import annotations
 
-import tempfile
 from dataclasses import dataclass
 from functools import lru_cache
-from pathlib import Path
 
 import casadi as ca
 import numpy as np

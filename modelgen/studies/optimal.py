@@ -437,7 +437,6 @@ def _solve_nlp(nlp: _NLP, p_d: np.ndarray, x_init: np.ndarray, u_prev: np.ndarra
                w_rate: float, w0: np.ndarray) -> dict:
     """One IPOPT solve: desired tip p_d at the Ni + 1 samples (the first one is not
     weighted: x_0 is given). The raw result and IPOPT's statistics."""
-    import casadi as ca
     pc, Ni = nlp.pc, nlp.Ni
     par = np.concatenate([x_init, u_prev, [w_rate], np.asarray(p_d[1:Ni + 1], float).ravel()])
     t0 = time.perf_counter()

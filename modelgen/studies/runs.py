@@ -8,11 +8,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from modelgen.description.spec import Robot
+
 
 @dataclass
 class Result:
     robot: Robot
-    settings: Settings
+    settings: object          # the run's studies.simulate.Settings
     traj: object
     theta0: np.ndarray
     out: dict

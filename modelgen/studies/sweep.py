@@ -154,7 +154,6 @@ def _tip_norms(t, p_d, p, idx) -> tuple[float, float, float]:
 
 def run_point(p: dict, lay: Layout) -> dict:
     """One row: the point's inputs, the run's metrics, status, message, wall times."""
-    from modelgen.native.feedforward import METHODS, PARAMS
     from modelgen.studies import simulate
     t0 = time.perf_counter()
     row = {k: p.get(k) for k in ("point", "chunk", "seed", "robot", "manoeuvre")}

@@ -26,7 +26,6 @@ import math
 import time
 from dataclasses import dataclass, field
 
-import numpy as np
 
 from modelgen.description.inputs import RENAMED, RUN_INPUTS
 from modelgen.native.feedforward import METHODS, PARAMS
