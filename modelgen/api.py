@@ -88,6 +88,11 @@ def load(robot: str | Path, *, modes: int | None = None, rigid: bool = False,
                          "description or a URDF file")
     robot = str(robot)
     fmt = formats.find(robot)
+    if fmt.model == "flexible-spatial":
+        fmt.load(robot)            # its own errors first, naming file and key
+        raise SpecError(robot, "", "a three-dimensional arm with flexible links (URDF + "
+                        "[[flexible]]): read by modelgen.description.flexurdf and modelled "
+                        "by modelgen.spatial.flexible; no command takes it yet")
     if fmt.model == "spatial":
         for flag, val in (("--modes", modes), ("--rigid", rigid or None)):
             if val is not None:

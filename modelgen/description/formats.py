@@ -11,13 +11,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
-from modelgen.description import spec, urdf
+from modelgen.description import flexurdf, spec, urdf
 
 
 @dataclass(frozen=True)
 class Format:
     name: str
-    model: str                      # "planar" | "spatial"
+    model: str                      # "planar" | "spatial" | "flexible-spatial"
     claims: Callable[[str], bool]
     load: Callable
     options: tuple[str, ...]        # the format-specific load options it accepts
@@ -61,6 +61,8 @@ def _load_toml(ref):
 FORMATS: tuple[Format, ...] = (
     Format("urdf", "spatial", _looks_like_urdf, urdf.load,
            ("end", "lock", "name", "balance_inertia")),
+    Format("flexible-urdf", "flexible-spatial", flexurdf.is_flexurdf, flexurdf.load,
+           ("end", "name")),
     Format("toml", "planar", lambda ref: True, _load_toml, ()),
 )
 

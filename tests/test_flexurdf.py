@@ -1,0 +1,328 @@
+"""Three-dimensional arms with flexible links (issue 20, first increment): the URDF + TOML
+description (modelgen.description.flexurdf) and the assumed-mode model
+(modelgen.spatial.flexible), against Pinocchio, the rigid URDF model, exact beam
+formulas and finite differences."""
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from modelgen.description import flexurdf, formats, urdf
+from modelgen.description.spec import SpecError
+from modelgen.spatial import flexible as fx
+from modelgen.spatial import model as rigid_model
+
+ROOT = Path(__file__).resolve().parent.parent
+EXAMPLE = ROOT / "examples" / "flexarm" / "arm.toml"
+
+# one revolute joint (about z) carrying a beam; the end frame at the beam's end
+CANTILEVER = """<robot name="cant">
+  <link name="base"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="beam"/>
+    <origin xyz="0 0 0.1" rpy="0.3 -0.2 0.1"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <link name="beam"><inertial><mass value="1"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>
+  <joint name="tipj" type="fixed"><parent link="beam"/><child link="tip"/>
+    <origin xyz="{tip}" rpy="0 0 0"/></joint>
+  <link name="tip"/>
+</robot>"""
+
+
+def _write(tmp_path, toml, urdf_text=None, name="arm.toml"):
+    if urdf_text is not None:
+        (tmp_path / "arm.urdf").write_text(urdf_text)
+    p = tmp_path / name
+    p.write_text(toml)
+    return p
+
+
+def _beam_toml(axis="[1, 0, 0]", length=0.8, extra="", modes="{ bending = 2, torsion = 1 }",
+               EI="[300.0, 700.0]", GJ="GJ = 150.0", gravity=""):
+    return f"""urdf = "arm.urdf"
+end = "tip"
+{gravity}
+[[flexible]]
+link = "beam"
+axis = {axis}
+length = {length}
+EI = {EI}
+{GJ}
+mass_per_length = 0.9
+polar_inertia = 2e-3
+modes = {modes}
+{extra}
+"""
+
+
+def _cantilever(tmp_path, axis=(1.0, 0.0, 0.0), length=0.8, **kw):
+    a = np.array(axis, float)
+    tip = length * a / np.linalg.norm(a)
+    p = _write(tmp_path, _beam_toml(axis=list(axis), length=length, **kw),
+               CANTILEVER.format(tip=" ".join(repr(float(v)) for v in tip)))
+    return flexurdf.load(p)
+
+
+# ------------------------------------------------------------------ the description
+
+def test_example_is_claimed_and_read():
+    assert formats.find(str(EXAMPLE)).name == "flexible-urdf"
+    # the bundled planar TOML descriptions stay with the planar format
+    assert formats.find("single-link").name == "toml"
+    arm = flexurdf.load(EXAMPLE)
+    assert arm.n_joints == 6 and arm.n_modes == 5
+    assert arm.gravity == (0.0, 0.0, -9.81)
+    assert any("URDF inertial is ignored" in n for n in arm.notes)
+    assert any("EA is read but not used" in n for n in arm.notes)
+
+
+@pytest.mark.parametrize("change, key, words", [
+    ({"axis": "[0, 0, 0]"}, "flexible[0].axis", "zero vector"),
+    ({"GJ": ""}, "flexible[0].GJ", "missing required field"),
+    ({"EI": "[300.0]"}, "flexible[0].EI", "2 numbers"),
+    ({"EI": "[300.0, 0.0]"}, "flexible[0].EI", "> 0"),
+    ({"length": 0.5}, "flexible[0].length", "length * axis"),
+    ({"extra": "stifness = 3"}, "flexible[0].stifness", "unknown key"),
+    ({"modes": "{ bending = 2, twist = 1 }"}, "flexible[0].modes.twist", "unknown key"),
+    ({"extra": 'basis = "spline"'}, "flexible[0].basis", "polynomial, eigen"),
+    ({"gravity": "[gravity]\ng = 9.81\ndirection = [0, 0, 0]"}, "gravity.direction",
+     "zero vector"),
+])
+def test_bad_input_names_file_and_key(tmp_path, change, key, words):
+    kw = dict(change)
+    tip_len = 0.8
+    p = _write(tmp_path, _beam_toml(**kw), CANTILEVER.format(tip=f"{tip_len} 0 0"))
+    with pytest.raises(SpecError) as e:
+        flexurdf.load(p)
+    assert e.value.source == str(p) and e.value.key == key, str(e.value)
+    assert words in str(e.value)
+
+
+def test_child_joint_not_at_the_end_and_base_link(tmp_path):
+    two = CANTILEVER.replace('<link name="tip"/>', """<link name="tip"/>
+  <joint name="j2" type="revolute"><parent link="tip"/><child link="l2"/>
+    <origin xyz="0.1 0 0"/><axis xyz="0 1 0"/>
+    <limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <link name="l2"><inertial><mass value="1"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>""")
+    toml = _beam_toml().replace('end = "tip"', 'end = "l2"')
+    p = _write(tmp_path, toml, two.format(tip="0.8 0 0"))
+    with pytest.raises(SpecError) as e:
+        flexurdf.load(p)
+    assert e.value.key == "flexible[0].length" and "j2" in str(e.value)
+    p = _write(tmp_path, _beam_toml().replace('link = "beam"', 'link = "base"'),
+               CANTILEVER.format(tip="0.8 0 0"))
+    with pytest.raises(SpecError) as e:
+        flexurdf.load(p)
+    assert e.value.key == "flexible[0].link" and "is the base" in str(e.value)
+    p = _write(tmp_path, 'urdf = "nope.urdf"\n[[flexible]]\nlink = "beam"\n')
+    with pytest.raises(SpecError) as e:
+        flexurdf.load(p)
+    assert e.value.key == "urdf" and "no such file" in str(e.value)
+    p = _write(tmp_path, 'urdf = "arm.urdf"\ncolour = 3\n', CANTILEVER.format(tip="0.8 0 0"))
+    with pytest.raises(SpecError) as e:
+        flexurdf.load(p)
+    assert e.value.key == "colour" and "unknown key" in str(e.value)
+
+
+def test_commands_refuse_it_with_exit_2(tmp_path):
+    """No command takes these arms yet: a clear refusal, exit 2 (and the file's own
+    errors first, naming the key)."""
+    env = {"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"}
+    r = subprocess.run([sys.executable, "-m", "modelgen.cli", "modes", str(EXAMPLE)],
+                       capture_output=True, text=True, env=env)
+    assert r.returncode == 2, r.stderr
+    assert "no command takes it yet" in r.stderr
+    p = _write(tmp_path, _beam_toml(axis="[0, 0, 0]"), CANTILEVER.format(tip="0.8 0 0"))
+    r = subprocess.run([sys.executable, "-m", "modelgen.cli", "modes", str(p)],
+                       capture_output=True, text=True, env=env)
+    assert r.returncode == 2 and "flexible[0].axis" in r.stderr, r.stderr
+
+
+# ------------------------------------------------------------------ the model
+
+def _vee(S):
+    return np.array([S[2, 1], S[0, 2], S[1, 0]])
+
+
+@pytest.fixture(scope="module")
+def example_rigid(tmp_path_factory):
+    """The example with no modes and the URDF arm of the same mass distribution."""
+    d = tmp_path_factory.mktemp("rigid")
+    text = EXAMPLE.read_text().replace("modes = { bending = 2, torsion = 1 }",
+                                       "modes = { bending = 0, torsion = 0 }")
+    (d / "arm.urdf").write_text((EXAMPLE.parent / "arm.urdf").read_text())
+    (d / "arm.toml").write_text(text)
+    arm = flexurdf.load(d / "arm.toml")
+    equiv = fx.equivalent_rigid_urdf(arm, (EXAMPLE.parent / "arm.urdf").read_text())
+    return arm, equiv
+
+
+def test_no_modes_equals_the_rigid_urdf_arm_and_pinocchio(example_rigid):
+    pin = pytest.importorskip("pinocchio")
+    arm, equiv = example_rigid
+    F = fx.functions(arm)
+    ra = urdf.loads(equiv, end="tool0", gravity=arm.gravity)
+    R = rigid_model.evaluate(ra)
+    pm = pin.buildModelFromXML(equiv)
+    pd = pm.createData()
+    fid = pm.getFrameId("tool0")
+    rng = np.random.default_rng(20)
+    for _ in range(4):
+        q = rng.uniform(-math.pi, math.pi, 6)
+        qd = rng.uniform(-2, 2, 6)
+        M = np.array(F["mass"](q))
+        nle = np.array(F["nle"](q, qd)).ravel()
+        p, Rot = (np.array(v) for v in F["fk"](q))
+        J = np.array(F["jac"](q))
+        # the repository's rigid URDF model
+        np.testing.assert_allclose(M, R.mass(q), rtol=0, atol=1e-9 * np.abs(M).max())
+        np.testing.assert_allclose(nle, R.nle(q, qd), rtol=0, atol=1e-9 * np.abs(nle).max())
+        # Pinocchio
+        Mp = pin.crba(pm, pd, q)
+        Mp = np.triu(Mp) + np.triu(Mp, 1).T
+        np.testing.assert_allclose(M, Mp, rtol=0, atol=1e-9 * np.abs(M).max())
+        np.testing.assert_allclose(nle, pin.nonLinearEffects(pm, pd, q, qd), rtol=0,
+                                   atol=1e-9 * np.abs(nle).max())
+        pin.framesForwardKinematics(pm, pd, q)
+        np.testing.assert_allclose(p.ravel(), pd.oMf[fid].translation, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(Rot, pd.oMf[fid].rotation, rtol=0, atol=1e-12)
+        Jp = pin.computeFrameJacobian(pm, pd, q, fid, pin.LOCAL_WORLD_ALIGNED)
+        np.testing.assert_allclose(J, Jp, rtol=0, atol=1e-12 * np.abs(Jp).max())
+
+
+def test_with_modes_at_rest_the_joint_block_is_the_rigid_arm(example_rigid):
+    """With modes but x_e = 0, xd_e = 0 the joint rows of M and of h + g are the rigid
+    arm's (the quadrature of the beam's rigid mass is exact)."""
+    arm0, equiv = example_rigid
+    arm = flexurdf.load(EXAMPLE)
+    F, F0 = fx.functions(arm), fx.functions(arm0)
+    rng = np.random.default_rng(3)
+    q, qd = rng.uniform(-2, 2, 6), rng.uniform(-1, 1, 6)
+    x, xd = np.r_[q, np.zeros(5)], np.r_[qd, np.zeros(5)]
+    M = np.array(F["mass"](x))
+    np.testing.assert_allclose(M[:6, :6], np.array(F0["mass"](q)), rtol=0, atol=1e-12 * M.max())
+    nle = np.array(F["nle"](x, xd)).ravel()
+    np.testing.assert_allclose(nle[:6], np.array(F0["nle"](q, qd)).ravel(), rtol=0,
+                               atol=1e-12 * np.abs(nle).max())
+
+
+def _static(arm, wrench):
+    """Linear static deflection of the end frame under an end wrench [f; tau] (world)
+    with the joint held: K_ee x_e = (J^T W)_e, end motion J_e x_e."""
+    import casadi as ca
+    d = fx.derive(arm)
+    nj = arm.n_joints
+    x0 = np.zeros(nj + arm.n_modes)
+    J = np.array(ca.Function("J", [d.x], [d.J])(x0))
+    xe = np.linalg.solve(d.K[nj:, nj:], (J.T @ wrench)[nj:])
+    return J[:, nj:] @ xe, J, np.array(ca.Function("R", [d.x], [d.R])(x0))
+
+
+@pytest.mark.parametrize("axis", [(1.0, 0.0, 0.0), (0.0, 0.6, 0.8)])
+def test_static_cantilever_against_beam_formulas(tmp_path, axis):
+    arm = _cantilever(tmp_path, axis=axis)
+    b = arm.beams[0]
+    L, (EIy, EIz), GJ = b.length, b.EI, b.GJ
+    Fr = np.array(b.frame)
+    # the beam's axes in the world: the end frame has the link's axes at x = 0
+    _, _, RE = _static(arm, np.zeros(6))
+    e1, e2, e3 = (RE @ Fr[k] for k in range(3))
+    P, T = 3.0, 0.7
+    cases = [
+        # wrench, expected end displacement, expected end rotation (world vectors)
+        (np.r_[P * e2, 0, 0, 0], P * L**3 / (3 * EIy) * e2, P * L**2 / (2 * EIy) * e3),
+        (np.r_[P * e3, 0, 0, 0], P * L**3 / (3 * EIz) * e3, -P * L**2 / (2 * EIz) * e2),
+        (np.r_[P * e1, 0, 0, 0], 0 * e1, 0 * e1),              # inextensible
+        (np.r_[0, 0, 0, T * e1], 0 * e1, T * L / GJ * e1),
+        (np.r_[0, 0, 0, T * e3], T * L**2 / (2 * EIy) * e2, T * L / EIy * e3),
+        (np.r_[0, 0, 0, T * e2], -T * L**2 / (2 * EIz) * e3, T * L / EIz * e2),
+    ]
+    for W, du, dth in cases:
+        motion, _, _ = _static(arm, W)
+        scale = max(np.abs(du).max(), np.abs(dth).max(), 1e-6)
+        np.testing.assert_allclose(motion[:3], du, rtol=0, atol=1e-10 * scale)
+        np.testing.assert_allclose(motion[3:], dth, rtol=0, atol=1e-10 * scale)
+
+
+def test_clamped_frequencies_converge_from_above(tmp_path):
+    """Locked joint: the first bending frequency in each plane and the first torsion
+    frequency against the exact clamped-free values, from above as modes are added."""
+    errs = []
+    for nb, nt in ((2, 1), (4, 3)):
+        arm = _cantilever(tmp_path, modes=f"{{ bending = {nb}, torsion = {nt} }}")
+        b = arm.beams[0]
+        import casadi as ca
+        d = fx.derive(arm)
+        M = np.array(ca.Function("M", [d.x], [d.M])(np.zeros(1 + b.n_modes)))[1:, 1:]
+        K = d.K[1:, 1:]
+        L, mu, Ip = b.length, b.mass_per_length, b.polar_inertia
+        beta = 1.8751040687119611
+        exact = {"y": beta**2 * math.sqrt(b.EI[0] / (mu * L**4)),
+                 "z": beta**2 * math.sqrt(b.EI[1] / (mu * L**4)),
+                 "t": math.pi / 2 * math.sqrt(b.GJ / (Ip * L**2))}
+        blocks = {"y": slice(0, nb), "z": slice(nb, 2 * nb), "t": slice(2 * nb, 2 * nb + nt)}
+        e = {}
+        for k, s in blocks.items():
+            w = np.sqrt(np.min(np.linalg.eigvals(np.linalg.solve(M[s, s], K[s, s])).real))
+            e[k] = w / exact[k] - 1.0
+            assert e[k] > -1e-12, (k, e[k])
+        errs.append(e)
+    for k in ("y", "z", "t"):
+        assert errs[1][k] < errs[0][k]
+    assert max(errs[1].values()) < 1e-3, errs[1]
+
+
+def test_bias_and_jacobian_against_finite_differences():
+    """bias = C(x, xd) xd with C the Christoffel matrix of M by central differences,
+    M-dot - 2C skew-symmetric; J against central differences of fk; gravity against
+    differences of the potential."""
+    arm = flexurdf.load(EXAMPLE)
+    F = fx.functions(arm)
+    n = arm.n_joints + arm.n_modes
+    rng = np.random.default_rng(7)
+    x = np.r_[rng.uniform(-2, 2, 6), rng.uniform(-0.02, 0.02, 5)]
+    xd = np.r_[rng.uniform(-1, 1, 6), rng.uniform(-0.3, 0.3, 5)]
+    h = 1e-5
+    dM = []
+    for k in range(n):
+        e = np.zeros(n)
+        e[k] = h
+        dM.append((np.array(F["mass"](x + e)) - np.array(F["mass"](x - e))) / (2 * h))
+    dM = np.array(dM)                                 # dM[k] = dM/dx_k
+    Mdot = np.einsum("kij,k->ij", dM, xd)
+    C = 0.5 * (np.einsum("kij,k->ij", dM, xd) + np.einsum("jik,k->ij", dM, xd)
+               - np.einsum("ijk,k->ij", dM, xd))
+    bias = np.array(F["bias"](x, xd)).ravel()
+    scale = np.abs(Mdot).max() * np.abs(xd).max()
+    # central differences: h^2 |M'''| ~ 1e-10 relative, round-off 1e-16/h ~ 1e-11
+    np.testing.assert_allclose(C @ xd, bias, rtol=0, atol=1e-7 * scale)
+    S = Mdot - 2 * C
+    np.testing.assert_allclose(S, -S.T, rtol=0, atol=1e-7 * scale)
+    p0, R0 = (np.array(v) for v in F["fk"](x))
+    J = np.array(F["jac"](x))
+    Jfd = np.zeros((6, n))
+    for k in range(n):
+        # step scaled by the column (a torsion mode turns the end by ~24 rad per unit):
+        # truncation h^2 |J_k|^3 / 6 stays ~1e-10 |J_k|, round-off 1e-16 / h
+        hk = 1e-5 / max(1.0, np.abs(J[:, k]).max())
+        e = np.zeros(n)
+        e[k] = hk
+        pp, Rp = (np.array(v) for v in F["fk"](x + e))
+        pm, Rm = (np.array(v) for v in F["fk"](x - e))
+        Jfd[:3, k] = ((pp - pm) / (2 * hk)).ravel()
+        Jfd[3:, k] = _vee((Rp - Rm) / (2 * hk) @ R0.T)
+    np.testing.assert_allclose(J, Jfd, rtol=0, atol=1e-8 * np.abs(J).max())
+    # gravity: the potential of the lumped elements
+    g = np.array(F["gravity_torque"](x)).ravel()
+    assert np.abs(g).max() > 1.0
+    import casadi as ca
+    xs, elems, _, _ = fx.derive_elements(arm)
+    V = ca.Function("V", [xs], [sum(-e.m * ca.dot(ca.DM(arm.gravity), e.r) for e in elems)])
+    hs = [1e-5 / max(1.0, np.abs(J[:, k]).max()) for k in range(n)]   # as for J
+    gfd = np.array([(float(V(x + hs[k] * np.eye(n)[k])) - float(V(x - hs[k] * np.eye(n)[k])))
+                    / (2 * hs[k]) for k in range(n)])
+    np.testing.assert_allclose(g, gfd, rtol=0, atol=1e-8 * np.abs(g).max())
