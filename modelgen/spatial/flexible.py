@@ -291,7 +291,7 @@ def derive(arm: FlexArm) -> Derivation:
     off = nj
     for b in arm.beams:
         sh = shapes(b)
-        nb, nt = b.bending, b.torsion
+        nb = b.bending
         blk = np.zeros((b.n_modes, b.n_modes))
         blk[:nb, :nb] = b.EI[0] * sh.Kb
         blk[nb:2 * nb, nb:2 * nb] = b.EI[1] * sh.Kb
