@@ -34,7 +34,10 @@
 #define COUNT_ON() CALLGRIND_TOGGLE_COLLECT
 #define COUNT_OFF(name) do { CALLGRIND_TOGGLE_COLLECT; CALLGRIND_DUMP_STATS_AT(name); } while (0)
 #else
-#define STEPS 2500
+#ifndef MG_BENCH_STEPS /* overridable for large models (the line manoeuvre's first steps) */
+#define MG_BENCH_STEPS 2500
+#endif
+#define STEPS MG_BENCH_STEPS
 #define REPEATS 7
 #define COUNT_ON() ((void)0)
 #define COUNT_OFF(name) ((void)0)
