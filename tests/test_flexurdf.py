@@ -326,3 +326,28 @@ def test_bias_and_jacobian_against_finite_differences():
     gfd = np.array([(float(V(x + hs[k] * np.eye(n)[k])) - float(V(x - hs[k] * np.eye(n)[k])))
                     / (2 * hs[k]) for k in range(n)])
     np.testing.assert_allclose(g, gfd, rtol=0, atol=1e-8 * np.abs(g).max())
+
+
+def test_eigen_basis_is_the_clamped_free_eigenfunctions(tmp_path):
+    """The eigen basis: one bending mode per plane and one torsion mode give the exact
+    clamped-free frequencies (the quadrature of cosh/sin over 24 Gauss points is exact
+    to round-off), the second ones within 1e-9 with two modes; the mass matrix of the
+    modes is the identity (mass-orthonormal) and K is diagonal."""
+    import casadi as ca
+    arm = _cantilever(tmp_path, modes="{ bending = 2, torsion = 2 }",
+                      extra='basis = "eigen"')
+    b = arm.beams[0]
+    d = fx.derive(arm)
+    M = np.array(ca.Function("M", [d.x], [d.M])(np.zeros(1 + b.n_modes)))[1:, 1:]
+    K = d.K[1:, 1:]
+    L, mu, Ip = b.length, b.mass_per_length, b.polar_inertia
+    np.testing.assert_allclose(M, np.eye(6), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(K, np.diag(np.diag(K)), rtol=0, atol=1e-9 * K.max())
+    betas = (1.8751040687119611, 4.6940911329741745)
+    for plane, EI in ((0, b.EI[0]), (1, b.EI[1])):
+        for i, beta in enumerate(betas):
+            w = math.sqrt(K[2 * plane + i, 2 * plane + i])
+            assert abs(w / (beta**2 * math.sqrt(EI / (mu * L**4))) - 1) < 1e-9
+    for k in (1, 2):
+        w = math.sqrt(K[3 + k, 3 + k])
+        assert abs(w / ((2 * k - 1) * math.pi / 2 * math.sqrt(b.GJ / (Ip * L**2))) - 1) < 1e-9
