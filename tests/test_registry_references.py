@@ -42,3 +42,22 @@ def test_c_row_matches_the_registered_reference(setup, method):
     got = np.hstack([c["tau_ff"], c["theta_d"], c["thetad_d"]])
     scale = np.abs(out).max(axis=0) + 1e-300
     assert (np.abs(got - out) / scale).max() < 1e-8
+
+
+def test_c_defaults_are_the_registry_defaults(setup):
+    """mg_ff_defaults() (runtime_c/mg_ff.c, for C callers) and the registry's defaults
+    (the run-input table, for every front end) are one set of numbers: compared through
+    the compiled library, so a default changed in one place fails here."""
+    import math
+
+    from modelgen.description.inputs import RUN_INPUTS
+    from modelgen.native.cabi import FFArgs
+    _, _, rt, _ = setup
+    f = rt.lib.mg_ff_defaults
+    f.restype, f.argtypes = FFArgs, []
+    a = f()
+    params = [p for p in ffreg.PARAMS.values() if p.c_arg]
+    assert {p.c_field for p in params} | {"Ts"} == {n for n, _ in FFArgs._fields_} - {"theta_star"}
+    for p in params:
+        assert math.isclose(getattr(a, p.c_field), p.default, rel_tol=0, abs_tol=0), p.name
+    assert a.Ts == RUN_INPUTS["Ts"].default and not a.theta_star
