@@ -10,7 +10,6 @@ Run with -s to see the Table 6.5 comparison.
 from __future__ import annotations
 
 import csv
-import time
 from functools import lru_cache
 
 import casadi as ca
@@ -294,14 +293,11 @@ def test_describe_damping():
     assert st.describe_damping(r, D) == "custom D_ff"
 
 
-def test_map_41x41_timing_and_files(tmp_path):
+def test_map_41x41_and_files(tmp_path):
+    # speed is measured in benchmarks/stability_map.py, not asserted here
     r = robot()
     g = np.linspace(-3, 3, 41)
-    t0 = time.perf_counter()
     m = st.stability_map(r, LAM, D_ff(0.005), g, g)
-    dt = time.perf_counter() - t0
-    print(f"\n41 x 41 map with bisection: {dt:.2f} s")
-    assert dt < 30
     assert m.mu_max.shape == (41, 41)
     # agrees with the single-configuration scan
     for i, j in ((5, 7), (30, 12), (28, 40)):
