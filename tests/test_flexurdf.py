@@ -351,3 +351,54 @@ def test_eigen_basis_is_the_clamped_free_eigenfunctions(tmp_path):
     for k in (1, 2):
         w = math.sqrt(K[3 + k, 3 + k])
         assert abs(w / ((2 * k - 1) * math.pi / 2 * math.sqrt(b.GJ / (Ip * L**2))) - 1) < 1e-9
+
+
+def test_energy_is_conserved_in_free_undamped_motion_in_gravity(tmp_path):
+    """Two joints, the second one carried by the beam's end, tilted first axis, gravity:
+    the total energy 1/2 xd^T M xd + V + 1/2 x^T K x of free undamped motion drifts by
+    RK4's truncation only (halving dt divides the drift by > 10); a missing or wrong term in
+    bias or gravity_torque would leave an O(1) drift that does not shrink."""
+    import casadi as ca
+    two = CANTILEVER.replace('<link name="tip"/>', """<link name="tip"/>
+  <joint name="j2" type="revolute"><parent link="tip"/><child link="l2"/>
+    <origin xyz="0 0 0"/><axis xyz="0 1 0"/>
+    <limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <link name="l2"><inertial><origin xyz="0.1 0.02 -0.03"/><mass value="0.4"/>
+    <inertia ixx="0.002" ixy="0" ixz="0" iyy="0.003" iyz="0" izz="0.002"/></inertial></link>""")
+    toml = _beam_toml(gravity="[gravity]\ng = 9.81\ndirection = [0, 0, -1]").replace(
+        'end = "tip"', 'end = "l2"')
+    arm = flexurdf.load(_write(tmp_path, toml, two.format(tip="0.8 0 0")))
+    F = fx.functions(arm)
+    d = fx.derive(arm)
+    xs, elems, _, _ = fx.derive_elements(arm)
+    V = ca.Function("V", [xs], [sum(-e.m * ca.dot(ca.DM(arm.gravity), e.r) for e in elems)])
+    K = d.K
+    n = 2 + arm.n_modes
+
+    def f(z):
+        x, xd = z[:n], z[n:]
+        rhs = -np.array(F["nle"](x, xd)).ravel() - K @ x
+        return np.r_[xd, np.linalg.solve(np.array(F["mass"](x)), rhs)]
+
+    def energy(z):
+        x, xd = z[:n], z[n:]
+        return 0.5 * xd @ np.array(F["mass"](x)) @ xd + float(V(x)) + 0.5 * x @ K @ x
+
+    z0 = np.r_[0.4, -0.7, 0.01, -0.005, 0.008, 0.004, 0.02, 1.5, -2.0, 0.3, 0.2, -0.4, 0.1,
+               1.0]
+    drift = []
+    for dt in (1e-4, 5e-5):
+        z = z0.copy()
+        E0 = energy(z)
+        for _ in range(int(round(0.02 / dt))):
+            k1 = f(z)
+            k2 = f(z + 0.5 * dt * k1)
+            k3 = f(z + 0.5 * dt * k2)
+            k4 = f(z + dt * k3)
+            z = z + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        drift.append(abs(energy(z) - E0) / abs(E0))
+    # the fastest mode is ~1083 rad/s: RK4 loses (dt w)^6/144 of an oscillator's energy
+    # per step, 200 x 0.108^6/144 = 2.2e-6 at dt = 1e-4 (measured 2.1e-6) and at most
+    # 400 x 0.054^6/144 = 7e-8 at 5e-5 (measured 1.5e-9)
+    assert drift[1] < 1e-6, drift
+    assert drift[0] / drift[1] > 10, drift
