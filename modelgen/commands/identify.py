@@ -20,7 +20,10 @@ DESCRIPTION = (
     "frequencies through eigenvalue sensitivities). Prints the estimates with standard "
     "errors, 95 % intervals, correlations and the singular values of the scaled "
     "sensitivity matrix; writes the fitted description to --out only when the fit "
-    "converged and every key is identifiable (else exit 1, nothing written).")
+    "converged and every key is identifiable (else exit 1, nothing written). A URDF arm "
+    "takes --fit inertial [friction]: its base inertial parameters (and the joints' "
+    "viscous and Coulomb friction) from one CSV record by linear least squares on the "
+    "joint-torque regressor; --out then lists them as [[base_parameter]] tables.")
 
 
 def add_arguments(p) -> None:
