@@ -391,3 +391,8 @@ def test_inner_outer_refuses_gravity():
     from modelgen.studies.simulate import Settings, run
     with pytest.raises(ValueError, match="inner-outer.*gravity"):
         run(spec.load("vertical-2link"), "vertical-reach", Settings(ff="inner-outer"))
+
+
+def test_stability_refuses_gravity():
+    r = _cli("stability", "vertical-2link", "--config", "0", "0")
+    assert r.returncode == 2 and "gravity" in r.stderr

@@ -521,6 +521,10 @@ def solve(robot, p_d: np.ndarray, theta0, Ts: float, w_rate: float = 1e-6,
                          f"collocation intervals in one NLP (at most {MAX_INTERVALS}); "
                          "use --window")
     x_init = np.concatenate([np.asarray(theta0, float).ravel(), np.zeros(2 * n - N)])
+    if getattr(robot, "gravity", None) is not None and robot.n_elastic:
+        # at rest under gravity: the static equilibrium (docs/theory.md section 1.9)
+        from modelgen.planar.equilibrium import equilibrium
+        x_init[:n] = equilibrium(robot, x_init[:N]).q
     if guess is None:
         guess = {"theta": np.repeat(x_init[None, :N], Kn, 0), "thetad": np.zeros((Kn, N)),
                  "tau": np.zeros((Kn, N))}

@@ -161,7 +161,7 @@ def run(robot: Robot, manoeuvre: str, s: Settings, rt: Runtime | None = None) ->
     branch = None if guess is not None else getattr(traj, "branch", 1.0)
     theta0 = kinematics.ik(robot, traj.p[0], branch=branch, guess=guess)
     if robot.gravity is not None and s.model == "full" and s.ff in ("modified-tip",
-                                                                    "inner-outer"):
+                                                                    "optimal"):
         # under gravity the run starts at rest in the static equilibrium (the runtimes'
         # init): the joint angles whose sagging arm puts the tip at p_d(0), so that it
         # starts without an offset or a transient (docs/theory.md section 1.9)
