@@ -92,7 +92,8 @@ def main():
             subprocess.run([cc, *STRICT, "-O2", "-DMG_COUNT_INSTRUCTIONS",
                             f'-DMODEL_HEADER="{m}_model.h"', f"-DMODEL={m}_model",
                             "-I", str(rt), "-I", str(gen), "-o", str(exe),
-                            str(instructions.DRIVER), *[str(rt / s) for s in SOURCES], *objs,
+                            str(instructions.DRIVER),
+                            *[str(rt / s) for s in SOURCES if (rt / s).is_file()], *objs,
                             "-lm"], check=True)
             cg = tmp / f"cg-{tag}-{label}"
             for f in tmp.glob(f"{cg.name}.*"):

@@ -43,7 +43,7 @@ ROBOTS = {"thesis-3dof": "line", "single-link": "single-link-slew",
 STEPS = 500                                         # bench_runtime.c's STEPS when counting
 CALLS = {"SDRE solve": 100, "model bundle": 100}    # its COUNT_CALLS
 RUNTIME_SOURCES = ("mg_linalg.c", "mg_svd.c", "mg_sdre.c", "mg_mtip.c", "mg_rigid.c",
-                   "mg_loop.c")
+                   "mg_loop.c", "mg_equil.c")
 
 
 def compiler_id(cc: str) -> str:
