@@ -92,7 +92,7 @@ def load(robot: str | Path, *, modes: int | None = None, rigid: bool = False,
         fmt.load(robot)            # its own errors first, naming file and key
         raise SpecError(robot, "", "a three-dimensional arm with flexible links (URDF + "
                         "[[flexible]]): read by modelgen.description.flexurdf and modelled "
-                        "by modelgen.spatial.flexible; no command takes it yet")
+                        "by modelgen.spatial.flexible; only `modelgen modes` takes it yet")
     if fmt.model == "spatial":
         for flag, val in (("--modes", modes), ("--rigid", rigid or None)):
             if val is not None:

@@ -132,10 +132,10 @@ def test_commands_refuse_it_with_exit_2(tmp_path):
     """No command takes these arms yet: a clear refusal, exit 2 (and the file's own
     errors first, naming the key)."""
     env = {"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"}
-    r = subprocess.run([sys.executable, "-m", "modelgen.cli", "modes", str(EXAMPLE)],
+    r = subprocess.run([sys.executable, "-m", "modelgen.cli", "derive", str(EXAMPLE)],
                        capture_output=True, text=True, env=env)
     assert r.returncode == 2, r.stderr
-    assert "no command takes it yet" in r.stderr
+    assert "only `modelgen modes` takes it yet" in r.stderr
     p = _write(tmp_path, _beam_toml(axis="[0, 0, 0]"), CANTILEVER.format(tip="0.8 0 0"))
     r = subprocess.run([sys.executable, "-m", "modelgen.cli", "modes", str(p)],
                        capture_output=True, text=True, env=env)
@@ -402,3 +402,43 @@ def test_energy_is_conserved_in_free_undamped_motion_in_gravity(tmp_path):
     # 400 x 0.054^6/144 = 7e-8 at 5e-5 (measured 1.5e-9)
     assert drift[1] < 1e-6, drift
     assert drift[0] / drift[1] > 10, drift
+
+
+def test_modes_command_against_the_exact_clamped_tip_body_frequencies(tmp_path):
+    """modelgen modes (joints locked, no gravity) on a beam carrying a rigid body at its
+    end (centroid on the end, principal axes the beam's): the planes and the twist
+    decouple, and each lowest frequency is the exact clamped beam's with that tip body
+    (bending: modelgen.checks.exact's frequency equation with the tip mass and its
+    inertia about the bending axis; twist: beta tan beta = rho Ip L / J_tip)."""
+    import json
+    from scipy.optimize import brentq
+    from modelgen.checks.exact import clamped_mass_frequencies
+    Mt, Ixx, Iyy, Izz = 0.5, 4e-3, 3e-3, 2e-3
+    body = CANTILEVER.replace('<link name="tip"/>', f"""<link name="tip"/>
+  <joint name="j2" type="revolute"><parent link="tip"/><child link="l2"/>
+    <origin xyz="0 0 0"/><axis xyz="0 1 0"/>
+    <limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <link name="l2"><inertial><origin xyz="0 0 0"/><mass value="{Mt}"/>
+    <inertia ixx="{Ixx}" ixy="0" ixz="0" iyy="{Iyy}" iyz="0" izz="{Izz}"/></inertial>
+  </link>""")
+    toml = _beam_toml(modes="{ bending = 6, torsion = 5 }").replace('end = "tip"',
+                                                                     'end = "l2"')
+    p = _write(tmp_path, toml, body.format(tip="0.8 0 0"))
+    env = {"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"}
+    r = subprocess.run([sys.executable, "-m", "modelgen.cli", "modes", str(p), "--config",
+                        "0.3", "0", "--json"], capture_output=True, text=True, env=env)
+    assert r.returncode == 0, r.stderr
+    omega = np.array(json.loads(r.stdout)["omega"])
+    L, mu, Ip, EIy, EIz, GJ = 0.8, 0.9, 2e-3, 300.0, 700.0, 150.0
+    wy = clamped_mass_frequencies(L, mu, EIy, Mt, Izz, 1)[0]
+    wz = clamped_mass_frequencies(L, mu, EIz, Mt, Iyy, 1)[0]
+    bt = brentq(lambda b: b * math.tan(b) - Ip * L / Ixx, 1e-9, math.pi / 2 - 1e-9)
+    wt = bt * math.sqrt(GJ / (Ip * L**2))
+    for w in (wy, wz, wt):
+        near = omega[np.argmin(np.abs(omega - w))]
+        # Rayleigh-Ritz with s^2..s^7 (s..s^5 for the twist): from above, measured
+        # 3e-13, 9e-13 (bending), 1e-14 (twist); -1e-12: the root finder's round-off
+        assert -1e-12 <= near / w - 1 < 1e-8, (near, w)
+    r = subprocess.run([sys.executable, "-m", "modelgen.cli", "modes", str(p), "--joints",
+                        "free"], capture_output=True, text=True, env=env)
+    assert r.returncode == 2 and "--joints free" in r.stderr, r.stderr

@@ -26,6 +26,9 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     from modelgen import api
     from modelgen.commands.common import check_out
+    from modelgen.description import formats
+    if str(args.robot).strip() and formats.find(args.robot).model == "flexible-spatial":
+        return _flexible_arm(args)
     r = robot(args, urdf_ok=False)
     if args.out is not None and not args.animate:
         raise InputError("--out: belongs to --animate (the folder for the animation); the "
@@ -49,6 +52,42 @@ def run(args) -> int:
             files = animate.modes(res, tmp)
         if not args.json:
             print(f"wrote {', '.join(f.name for f in files)} to {args.out}")
+    return 0
+
+
+def _flexible_arm(args) -> int:
+    """A URDF arm with beams (docs/flexible_urdf.md): joints locked, about the static
+    equilibrium of the elastic coordinates (modelgen.spatial.flexible.frequencies)."""
+    import numpy as np
+    from modelgen.description import flexurdf
+    from modelgen.spatial import flexible
+    for opt, given in (("--modes", args.modes), ("--rigid", args.rigid or None),
+                       ("--lock", args.lock), ("--balance-inertia", args.balance_inertia or None),
+                       ("--animate", args.animate or None), ("--out", args.out)):
+        if given is not None:
+            raise InputError(f"{opt}: not available for URDF arms with flexible links yet")
+    if args.joints == "free":
+        raise InputError("--joints free: not available for URDF arms with flexible links "
+                         "yet (their modes are computed with the joints locked)")
+    arm = flexurdf.load(args.robot, end=args.end, name=args.name)
+    q = np.zeros(arm.n_joints) if args.config is None else np.array(args.config, float)
+    if q.size != arm.n_joints:
+        raise InputError(f"--config: {arm.name} has {arm.n_joints} joints, got {q.size} "
+                         "angles")
+    omega, xe = flexible.frequencies(arm, q)
+    if args.json:
+        print(json.dumps({"robot": arm.name, "joints": "locked", "config": q.tolist(),
+                          "omega": omega.tolist(), "hz": (omega / (2 * np.pi)).tolist(),
+                          "equilibrium": xe.tolist(), "notes": list(arm.notes)}, indent=2))
+        return 0
+    print(f"{arm.name}: natural frequencies, joints locked, theta = {q.tolist()} rad")
+    print(f"  {'mode':>4} {'rad/s':>14} {'Hz':>12}")
+    for i, v in enumerate(omega, 1):
+        print(f"  {i:>4} {v:>14.6f} {v / 6.283185307179586:>12.6f}")
+    for n in arm.notes:
+        print(f"  note: {n}")
+    print("  about the static equilibrium in gravity, without geometric stiffening "
+          "(docs/flexible_urdf.md); assumed modes converge from above")
     return 0
 
 

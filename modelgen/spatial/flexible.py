@@ -353,3 +353,38 @@ def equivalent_rigid_urdf(arm: FlexArm, text: str) -> str:
         ET.SubElement(inn, "inertia", ixx=repr(float(I[0, 0])), ixy=repr(float(I[0, 1])), ixz=repr(float(I[0, 2])),
                       iyy=repr(float(I[1, 1])), iyz=repr(float(I[1, 2])), izz=repr(float(I[2, 2])))
     return ET.tostring(root, encoding="unicode")
+
+
+def frequencies(arm: FlexArm, q, max_iter: int = 50):
+    """Natural frequencies (rad/s, ascending) with the joints locked at q, about the
+    static equilibrium of the elastic coordinates in gravity (Newton on
+    K_ee x_e + g_e(q, x_e) = 0), stiffness K_ee + d g_e / d x_e (the gravity term of the
+    deformed kinematics; no geometric stiffening: the beams are inextensible and their
+    foreshortening is not modelled yet). Returns (omega, x_e at the equilibrium).
+    Raises ValueError when the equilibrium is not found (numerical failure)."""
+    d = derive(arm)
+    nj, ne = d.n_joints, d.n_modes
+    q = np.asarray(q, float).ravel()
+    xe = ca.SX.sym("xe", ne)
+    sub = ca.vertcat(ca.DM(q), xe)
+    g_e = ca.substitute(d.g[nj:], d.x, sub)
+    M_e = ca.substitute(d.M[nj:, nj:], d.x, sub)
+    Kee = d.K[nj:, nj:]
+    res = ca.Function("res", [xe], [ca.mtimes(ca.DM(Kee), xe) + g_e,
+                                     ca.DM(Kee) + ca.jacobian(g_e, xe), M_e])
+    x = np.zeros(ne)
+    for _ in range(max_iter):
+        r, Kt, _ = (np.array(v) for v in res(x))
+        step = np.linalg.solve(Kt, r.ravel())
+        x = x - step
+        if np.abs(step).max() <= 1e-13 * max(1.0, np.abs(x).max()):
+            break
+    else:
+        raise ValueError(f"{arm.source}: no static equilibrium of the elastic coordinates "
+                         f"at q = {q.tolist()} within {max_iter} Newton steps")
+    _, Kt, M = (np.array(v) for v in res(x))
+    Kt = 0.5 * (Kt + Kt.T)
+    Lc = np.linalg.cholesky(0.5 * (M + M.T))
+    Li = np.linalg.inv(Lc)
+    lam = np.sort(np.linalg.eigvalsh(Li @ Kt @ Li.T))
+    return np.sqrt(np.clip(lam, 0.0, None)), x
