@@ -442,3 +442,35 @@ def test_modes_command_against_the_exact_clamped_tip_body_frequencies(tmp_path):
     r = subprocess.run([sys.executable, "-m", "modelgen.cli", "modes", str(p), "--joints",
                         "free"], capture_output=True, text=True, env=env)
     assert r.returncode == 2 and "--joints free" in r.stderr, r.stderr
+
+
+def test_gravity_sag_of_a_horizontal_cantilever_with_a_tip_body(tmp_path):
+    """flexible.frequencies' equilibrium in gravity: a horizontal beam (EI_z resisting the
+    vertical deflection) with a tip mass sags by the exact Euler-Bernoulli
+    mu g L^4 / (8 EI) + Mt g L^3 / (3 EI) (the quartic and cubic lie in the span of three
+    polynomial modes; the beam's points move linearly in the modes, so the equilibrium
+    is the linear one) and does not bend sideways or twist."""
+    import casadi as ca
+    Mt = 0.5
+    body = CANTILEVER.replace('rpy="0.3 -0.2 0.1"', 'rpy="0 0 0"').replace(
+        '<link name="tip"/>', f"""<link name="tip"/>
+  <joint name="j2" type="revolute"><parent link="tip"/><child link="l2"/>
+    <origin xyz="0 0 0"/><axis xyz="0 1 0"/>
+    <limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <link name="l2"><inertial><origin xyz="0 0 0"/><mass value="{Mt}"/>
+    <inertia ixx="1e-3" ixy="0" ixz="0" iyy="1e-3" iyz="0" izz="1e-3"/></inertial>
+  </link>""")
+    toml = _beam_toml(modes="{ bending = 3, torsion = 1 }",
+                      gravity="[gravity]\ng = 9.81\ndirection = [0, 0, -1]").replace(
+        'end = "tip"', 'end = "l2"')
+    arm = flexurdf.load(_write(tmp_path, toml, body.format(tip="0.8 0 0")))
+    q = np.array([0.7, 0.0])
+    omega, xe = fx.frequencies(arm, q)
+    d = fx.derive(arm)
+    fk = ca.Function("fk", [d.x], [d.p])
+    p_sag = np.array(fk(np.r_[q, xe])).ravel()
+    p_rigid = np.array(fk(np.r_[q, np.zeros(arm.n_modes)])).ravel()
+    L, mu, EIz, g = 0.8, 0.9, 700.0, 9.81
+    exact = mu * g * L**4 / (8 * EIz) + Mt * g * L**3 / (3 * EIz)
+    np.testing.assert_allclose(p_sag - p_rigid, [0, 0, -exact], rtol=0, atol=1e-10 * exact)
+    assert np.all(omega > 0)
