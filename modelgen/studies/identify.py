@@ -1034,8 +1034,10 @@ def identify(robot: Robot, records, keys, *, tol: float = 1e-10, max_iter: int =
 
 
 def _rel(prm: Param, p: float) -> float:
-    """The scale of a relative change of a key (its value; its scale when it is 0)."""
-    return p if p else prm.scale
+    """The scale of a change of a key in the identifiability analysis: its value for a
+    key fitted in log form (relative changes), its fixed scale for one fitted in scaled
+    form (a friction coefficient near 0 is not thereby unidentifiable)."""
+    return p if prm.log else prm.scale
 
 
 def _project_out(Jz: np.ndarray, Jx: np.ndarray) -> np.ndarray:
