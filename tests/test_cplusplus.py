@@ -63,7 +63,8 @@ def test_cpp_program_links_the_runtimes(tmp_path, cc):
     if not cxx:
         pytest.skip("no C++ compiler")
     objs = []
-    for src in [*(RUNTIME / s for s in SOURCES), RUNTIME / "mg_batch.c",
+    runtime = dict.fromkeys((*SOURCES, "mg_batch.c"))   # each once: SOURCES may hold it
+    for src in [*(RUNTIME / s for s in runtime),
                 GEN / "thesis_3dof_casadi.c", GEN / "thesis_3dof_model.c"]:
         o = tmp_path / (src.stem + ".o")
         subprocess.run([cc, *STRICT, "-O1", "-I", str(RUNTIME), "-I", str(GEN), "-c", "-o",
