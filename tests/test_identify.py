@@ -312,3 +312,37 @@ def test_friction_keys_round_trip_in_the_fitted_description():
         idf.parse_key(robot, "actuator.bandwidth")
     with pytest.raises(idf.IdentifyError, match="shape the curve"):
         idf.parse_key(robot, "body.1.friction.velocity")
+
+
+# ------------------------------------------------------------------ refused before the fit
+
+@pytest.mark.parametrize("where, message", [
+    ("out-under-file", "--out "), ("out-proc", "--out /proc/f.toml"),
+    ("report-proc", "--report /proc/rep")])
+def test_cli_outputs_checked_before_the_fit(tmp_path, capsys, monkeypatch, where, message):
+    from modelgen.cli import main
+    called = []
+    monkeypatch.setattr(idf, "identify", lambda *a, **k: called.append(1))
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    out = {"out-under-file": str(afile / "f.toml"), "out-proc": "/proc/f.toml"}.get(
+        where, str(tmp_path / "fitted.toml"))
+    extra = ["--report", "/proc/rep"] if where == "report-proc" else []
+    rc = main(["identify", "single-link", "--data", str(_hammer(tmp_path)), "--fit",
+               "body.1.arm.EI", "--out", out, *extra])
+    err = capsys.readouterr().err
+    assert rc == 2 and not called
+    assert message in err and ".modelgen-probe" not in err and "tmp" not in err.split(message)[0]
+    assert not (tmp_path / "fitted.toml").exists()
+
+
+def test_cli_more_keys_than_data_values_refused_no_nan(tmp_path, capsys):
+    from modelgen.cli import main
+    out = tmp_path / "fitted.toml"
+    rc = main(["identify", "single-link", "--data", str(_hammer(tmp_path)), "--fit",
+               "body.1.arm.EI", "body.1.arm.mass", "body.1.armature", "--out", str(out)])
+    cap = capsys.readouterr()
+    assert rc == 2, cap.err
+    assert "--fit: 3 keys but the data give only 2 values" in cap.err
+    assert "nan" not in (cap.out + cap.err).lower()
+    assert not out.exists()

@@ -56,10 +56,10 @@ def run(args) -> int:
     out = Path(args.out)
     if out.suffix != ".toml":
         raise InputError(f"--out {args.out}: the fitted description must be a .toml file")
-    if out.exists() and out.is_dir():
-        raise InputError(f"--out {args.out}: is a directory")
-    if args.report and Path(args.report).exists() and not Path(args.report).is_dir():
-        raise InputError(f"--report {args.report}: exists and is not a directory")
+    from modelgen.emit.folder import check_dest
+    out = check_dest(args.out, "--out", "file")       # before any fit: option and value named
+    if args.report:
+        check_dest(args.report, "--report", "folder")
     r = robot(args)
     for f in args.data:
         if not Path(f).is_file():

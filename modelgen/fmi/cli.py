@@ -131,6 +131,10 @@ def run(args, robot, ff_given: dict, input_error, sim=None) -> int:
     check_period(Ts)
     params = {}
     if args.kind != "plant":
+        try:
+            sim.check_ff(robot, ff)
+        except ValueError as e:
+            raise input_error(str(e)) from None
         from modelgen.native import feedforward as ffreg
         try:
             params = ffreg.resolve(ff, ff_given, model)

@@ -894,6 +894,11 @@ def identify(robot: Robot, records, keys, *, tol: float = 1e-10, max_iter: int =
     if not isinstance(interval, int) or interval < 1:
         raise IdentifyError(f"interval must be a positive integer, got {interval!r}")
     n = len(params)
+    m = sum(int(r.frequencies.size) for r in freq) + sum(
+        int(r.theta.size) + (0 if r.tip is None else int(np.asarray(r.tip).size))
+        for r in series)
+    if n > m:        # more unknowns than residuals: nothing to fit, refused before IPOPT
+        raise IdentifyError(f"--fit: {n} keys but the data give only {m} values")
     z0 = np.array([prm.z(prm.value) for prm in params]) if start is None else \
         np.array([prm.z(float(s)) for prm, s in zip(params, start)])
 
@@ -1267,7 +1272,8 @@ def table(result: Result) -> str:
     if len(result.keys) > 1:
         lines.append("  correlation:")
         for k, row in zip(result.keys, result.correlation):
-            lines.append(f"    {k:<26} " + " ".join(f"{x:>7.3f}" for x in row))
+            lines.append(f"    {k:<26} " + " ".join(
+                f"{x:>7.3f}" if np.isfinite(x) else f"{'-':>7}" for x in row))
     lines.append("  singular values of the scaled sensitivity matrix: "
                  + ", ".join(f"{v:.3g}" for v in result.singular_values))
     for d in result.inseparable:

@@ -127,6 +127,21 @@ def _trajectory(robot: Robot, manoeuvre: str, Ts: float):
     return traj
 
 
+def check_ff(robot: Robot, ff: str | None) -> None:
+    """The feedforward method's refusals for this robot (ValueError), shared by `simulate`
+    and `fmu` so that both refuse the same combinations with the same message."""
+    if ff == "inner-outer" and robot.n_out < robot.n_joints:
+        raise ValueError(f"--ff inner-outer: {robot.name} has more joints ({robot.n_joints}) "
+                         f"than outputs ({robot.n_out}); the SDRE inner-outer inverse is "
+                         f"defined for as many outputs as joints only (docs/runtime.md, "
+                         f"'Redundant robots'): use --ff modified-tip or --ff rigid")
+    if ff == "inner-outer" and robot.gravity is not None:
+        raise ValueError(f"--ff inner-outer: {robot.name} has [gravity]; the SDRE "
+                         "inner-outer inverse's state-dependent factorisation has no "
+                         "gravity term (docs/theory.md section 1.9): use --ff modified-tip "
+                         "or --ff rigid")
+
+
 def run(robot: Robot, manoeuvre: str, s: Settings, rt: Runtime | None = None) -> Result:
     values = s.resolved()
     if s.theta_star is not None and s.model != "modal":
@@ -134,20 +149,11 @@ def run(robot: Robot, manoeuvre: str, s: Settings, rt: Runtime | None = None) ->
     # everything that can be refused is checked before the runtime is compiled
     plant = _plant(robot, s)
     kinematics.check_invertible(robot)
-    if s.ff == "inner-outer" and robot.n_out < robot.n_joints:
-        raise ValueError(f"--ff inner-outer: {robot.name} has more joints ({robot.n_joints}) "
-                         f"than outputs ({robot.n_out}); the SDRE inner-outer inverse is "
-                         f"defined for as many outputs as joints only (docs/runtime.md, "
-                         f"'Redundant robots'): use --ff modified-tip or --ff rigid")
+    check_ff(robot, s.ff)
     if s.model == "modal" and robot.gravity is not None:
         raise ValueError(f"--model modal: {robot.name} has [gravity]; the modal model's "
                          "modes and rigid part carry no gravity (docs/theory.md section "
                          "1.9): use --model full")
-    if s.ff == "inner-outer" and robot.gravity is not None:
-        raise ValueError(f"--ff inner-outer: {robot.name} has [gravity]; the SDRE "
-                         "inner-outer inverse's state-dependent factorisation has no "
-                         "gravity term (docs/theory.md section 1.9): use --ff modified-tip "
-                         "or --ff rigid")
     guess = None
     if s.theta0 is not None:
         guess = np.asarray(s.theta0, float).ravel()
