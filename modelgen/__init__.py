@@ -13,10 +13,11 @@ __version__ = "0.1.0"
 # the names of modelgen.api that `modelgen` itself offers
 API = ("load", "build", "Model", "simulate", "modes", "stability", "identify",
        "IdentificationResult", "SimulationResult", "ControlResult", "ModesResult", "StabilityResult",
-       "StabilityMapResult", "InputError", "SpecError", "BuildError")
+       "StabilityMapResult", "InputError", "SpecError", "BuildError", "FitFailed", "OutputError")
 
 if TYPE_CHECKING:            # for type checkers: the same names, statically
-    from modelgen.api import (BuildError, ControlResult, IdentificationResult, InputError,
+    from modelgen.api import (BuildError, ControlResult, FitFailed, IdentificationResult,
+                              InputError, OutputError,
                               Model, ModesResult,
                               SimulationResult, SpecError, StabilityMapResult,
                               StabilityResult, build, identify, load, modes, simulate,

@@ -28,18 +28,29 @@ import numpy as np
 from modelgen.description import inputs, spec
 from modelgen.description.spec import Robot, SpecError
 from modelgen.description.urdf import RigidArm
+from modelgen.emit.folder import OutputError
 from modelgen.native.build import BuildError
 
 if TYPE_CHECKING:                      # optional: pandas and matplotlib are imported lazily
+    from modelgen.studies.identify import FitFailed
     import pandas
     from matplotlib.figure import Figure
 
 __all__ = ["load", "build", "Model", "simulate", "modes", "stability", "identify",
            "IdentificationResult", "SimulationResult", "ControlResult", "ModesResult", "StabilityResult",
-           "StabilityMapResult", "InputError", "SpecError", "BuildError"]
+           "StabilityMapResult", "InputError", "SpecError", "BuildError", "FitFailed", "OutputError"]
 
 Description = Union[Robot, RigidArm]
 RobotRef = Union[str, Path, Robot, RigidArm]
+
+
+def __getattr__(name: str):
+    # FitFailed (identify's fit did not converge, a RuntimeError) lives with the fit;
+    # imported on first use so that `import modelgen.api` does not load CasADi
+    if name == "FitFailed":
+        from modelgen.studies.identify import FitFailed
+        return FitFailed
+    raise AttributeError(f"module 'modelgen.api' has no attribute {name!r}")
 
 
 class InputError(inputs.InputError, ValueError):
@@ -98,6 +109,8 @@ def load(robot: str | Path, *, modes: int | None = None, rigid: bool = False,
             if val is not None:
                 raise SpecError(robot, flag, "does not apply to a rigid "
                                 f"{fmt.name.upper()} arm (it has no elastic coordinates)")
+        if isinstance(lock, str):
+            lock = [lock]                  # one joint name, not its letters
         kw = {"end": end, "lock": tuple(lock or ())}
         if balance_inertia:
             kw["balance_inertia"] = True
@@ -143,17 +156,28 @@ def vector(values, n: int, option: str, what: str) -> list[float] | None:
     naming the option (the CLI's check of --kp, --config, --theta0, ...)."""
     if values is None:
         return None
+    _real(values, option, f"{n} {what} (shape ({n},))")
     try:
         a = np.asarray(values, dtype=float)
     except (TypeError, ValueError):
         raise InputError(f"{option}: needs {n} {what}, got {values!r}") from None
-    a = a.reshape(-1) if a.ndim <= 1 else a
-    if a.ndim != 1 or a.size != n:
+    a = a.reshape(-1) if a.ndim == 0 else a
+    if a.ndim != 1:
+        raise InputError(f"{option}: needs {n} {what} (shape ({n},)), got shape {a.shape}")
+    if a.size != n:
         shown = " ".join(f"{v:g}" for v in a.ravel())
         raise InputError(f"{option}: needs {n} {what}, got {a.size} ({shown})")
     if not np.all(np.isfinite(a)):
         raise InputError(f"{option}: must be finite numbers, got {a.tolist()}")
     return a.tolist()
+
+
+def _real(values, option: str, expected: str) -> None:
+    """Refuse a complex or boolean array (numpy would cast it to float silently)."""
+    kind = np.asarray(values).dtype.kind if not isinstance(values, (str, bytes)) else "U"
+    if kind in "bc":
+        name = "complex" if kind == "c" else "boolean"
+        raise InputError(f"{option}: needs real numbers, {expected}; got a {name} array")
 
 
 def number(value, option: str, *, lo: float = -math.inf, positive: bool = False) -> float:
@@ -255,6 +279,8 @@ class Model:
         spec_ = self._args[slot]
         arrays, B, first = [], None, None
         for a_spec, x in zip(spec_, args):
+            _real(x, f"{what}: {a_spec.name}",
+                  f"shape ({a_spec.size},) or (B, {a_spec.size}) [{a_spec.unit}]")
             try:
                 a = np.asarray(x, dtype=float)
             except (TypeError, ValueError):
@@ -280,6 +306,12 @@ class Model:
                 bad = np.argwhere(~np.isfinite(a))
                 raise InputError(f"{what}: {a_spec.name} has a non-finite entry at index "
                                  f"{tuple(int(i) for i in bad[0])}")
+            if a_spec.name == "q":
+                angles = a[..., :self.n_joints]
+                if angles.size and np.abs(angles).max() > inputs.ANGLE_MAX:
+                    raise InputError(f"{what}: q holds a joint angle of "
+                                     f"{float(np.abs(angles).max()):g} rad, not a joint "
+                                     f"configuration (|theta| <= {inputs.ANGLE_MAX:g})")
             arrays.append(a)
         return arrays, B
 
@@ -290,13 +322,19 @@ class Model:
         arrays, B = self._inputs(slot, what, args)
         if not self.c.has(slot):
             raise InputError(f"{what}: the model {self.robot.name} has no {slot} function")
-        if B is None:
-            return self.c.call(slot, *arrays)
         if B == 0:
             shapes = self.c.shapes[slot]
             out = [np.empty((0,) + tuple(s)) for s in shapes]
             return out[0] if len(out) == 1 else tuple(out)
-        return self.c.batch(slot, *[np.ascontiguousarray(a) for a in arrays])
+        out = self.c.call(slot, *arrays) if B is None else \
+            self.c.batch(slot, *[np.ascontiguousarray(a) for a in arrays])
+        for o in (out if isinstance(out, tuple) else (out,)):
+            if not np.all(np.isfinite(o)):
+                sizes = ", ".join(f"max |{s.name}| = {float(np.abs(a).max()) if a.size else 0:g}"
+                                  f" {s.unit}" for s, a in zip(self._args[slot], arrays))
+                raise InputError(f"{what}: the result is not finite for these inputs "
+                                 f"({sizes}): an input is too large for double precision")
+        return out
 
     def mass(self, q) -> np.ndarray:
         """M(q), the mass matrix [kg m^2 and mixed SI]: (n_q, n_q), or (B, n_q, n_q)
@@ -524,6 +562,9 @@ class SimulationResult(_Result):
         from modelgen.studies import animate
         from modelgen.studies.output import staged
         out = _out_dir(out)
+        fps, speed = number(fps, "fps"), number(speed, "speed")
+        if exaggeration is not None:
+            exaggeration = number(exaggeration, "exaggeration")
         _value_errors(animate.plan, self.t, self.q, self.robot, exaggeration, fps, speed)
         with staged(out) as tmp:
             files = animate.simulation(self.raw, tmp, exaggeration=exaggeration, fps=fps,
@@ -636,7 +677,7 @@ class ModesResult(_Result):
         from modelgen.studies import animate
         from modelgen.studies.output import staged
         out = _out_dir(out)
-        fps = number(fps, "fps", positive=True)
+        fps = _value_errors(animate.check_fps, number(fps, "fps"))
         with staged(out) as tmp:
             files = animate.modes(self, tmp, fps=fps, mp4=mp4)
         return [out / f.name for f in files]
@@ -976,6 +1017,7 @@ def stability(robot: RobotRef, config=None, *, grid: int | None = None,
     from modelgen.planar.bodies import damping
     from modelgen.studies import stability as stab
     r = _planar(robot, "stability")
+    _value_errors(stab.check_supported, r)
     v = _value_errors(resolve, "modified-tip", _ff_params(params))
     D = damping(r, d=v["damping"], zeta=v["zeta"], joint_damping=v["joint_damping"])
     lambda_ = v["lambda"]
@@ -1027,8 +1069,18 @@ def identify(robot: RobotRef, data, keys: Sequence[str], **options) -> "Identifi
         >>> mg.identify("clamped-beam", [], ["body.1.arm.EI"])
         Traceback (most recent call last):
         ...
-        modelgen.studies.identify.IdentifyError: --data: no records
+        modelgen.api.InputError: --data: no records
+
+    Bad input raises InputError; a fit that does not converge raises FitFailed.
     """
+    from modelgen.studies import identify as ident
+    try:
+        return _identify(robot, data, keys, **options)
+    except ident.IdentifyError as e:
+        raise InputError(str(e)) from None
+
+
+def _identify(robot, data, keys, **options) -> "IdentificationResult":
     from modelgen.studies import identify as ident
     r = _planar(robot, "identify")
     if isinstance(data, (str, Path)):

@@ -235,6 +235,8 @@ def _cli_error(*args):
     (("generate", "thesis-3dof", "--end", "tip", "--out", "x"),
      lambda: mg.load("thesis-3dof", end="tip")),
     (("generate", "no-such-robot", "--out", "x"), lambda: mg.load("no-such-robot")),
+    (("stability", "vertical-2link", "--config", "0.3", "0.3"),
+     lambda: mg.stability("vertical-2link", config=[0.3, 0.3])),
 ])
 def test_api_errors_have_the_cli_messages(cli, call):
     want = _cli_error(*cli)
@@ -313,3 +315,94 @@ def test_simulate_inputs_are_the_commands_options():
     scopes = sp.get_default("option_scopes")
     assert {k: (opt, scope, d) for k, opt, scope, d in api.simulate_inputs()} == scopes
     assert [k for k, *_ in api.simulate_inputs()] == list(scopes)
+
+
+# ------------------------------------------------------------------ review of the API's edges
+
+def test_huge_finite_inputs_are_refused_never_nan(planar):
+    m, z, N = planar, np.zeros(planar.n_q), planar.n_joints
+    with pytest.raises(mg.InputError, match=r"mass\(q\): q holds a joint angle of 1e\+300 rad"):
+        m.mass(np.full(m.n_q, 1e300))
+    big_qe = z.copy()
+    big_qe[N:] = 1e300                 # elastic coordinates [m]: no angle bound, result inf
+    with pytest.raises(mg.InputError, match=r"mass\(q\): the result is not finite"):
+        m.mass(big_qe)
+    with pytest.raises(mg.InputError, match=r"bias\(q, qd\): the result is not finite.*"
+                       r"max \|qd\| = 1e\+200"):
+        m.bias(z, np.full(m.n_q, 1e200))
+    with pytest.raises(mg.InputError, match=r"fd\(q, qd, tau\): the result is not finite.*"
+                       r"max \|tau\| = 1e\+308"):
+        m.fd(z, z, np.full(N, 1e308))
+    with pytest.raises(mg.InputError, match="not finite"):      # a batch, one bad row
+        m.bias(np.zeros((2, m.n_q)), np.array([np.zeros(m.n_q), np.full(m.n_q, 1e200)]))
+    q = z.copy()
+    q[:N] = 1000.0                     # the bound itself is a configuration
+    M = m.mass(q)
+    assert np.all(np.isfinite(M)) and np.allclose(M, M.T)
+
+
+def test_complex_and_boolean_arrays_are_refused(planar):
+    q = np.zeros(planar.n_q, dtype=complex)
+    q[1] = 1j
+    with pytest.raises(mg.InputError, match=r"mass\(q\): q: needs real numbers, shape "
+                       r"\(7,\) or \(B, 7\) \[rad and m\]; got a complex array"):
+        planar.mass(q)
+    with pytest.raises(mg.InputError, match="got a boolean array"):
+        planar.bias(np.zeros(planar.n_q), np.zeros(planar.n_q, dtype=bool))
+    with pytest.raises(mg.InputError, match=r"--config: needs real numbers, 3 joint angles "
+                       r"\[rad\] \(shape \(3,\)\); got a complex array"):
+        mg.modes("thesis-3dof", config=[0, 1j, 0])
+    with pytest.raises(mg.InputError, match="--config: .*boolean"):
+        mg.modes("thesis-3dof", config=[True, False, True])
+
+
+def test_wrong_shape_vectors_name_the_expected_shape():
+    with pytest.raises(mg.InputError) as e:
+        mg.modes("thesis-3dof", config=np.zeros((1, 3)))
+    assert str(e.value) == "--config: needs 3 joint angles [rad] (shape (3,)), got shape (1, 3)"
+    with pytest.raises(mg.InputError) as e:
+        mg.simulate("single-link", "single-link-slew", kp=np.array([[50.0]]))
+    assert str(e.value) == ("--kp: needs 1 position gains [N m/rad] (shape (1,)), "
+                            "got shape (1, 1)")
+
+
+def test_lock_takes_one_joint_name_as_a_string():
+    one = mg.load("dd-arm", lock="joint2")
+    assert one.joint_names == mg.load("dd-arm", lock=["joint2"]).joint_names
+    assert one.joint_names == ("joint1", "joint3")
+
+
+def test_identify_errors_are_input_errors_and_failures_are_exported():
+    with pytest.raises(mg.InputError, match="--data: no records"):
+        mg.identify("clamped-beam", [], ["body.1.arm.EI"])
+    from modelgen.emit.folder import OutputError
+    from modelgen.studies.identify import FitFailed
+    assert mg.FitFailed is FitFailed and issubclass(mg.FitFailed, RuntimeError)
+    assert mg.OutputError is OutputError
+    assert {"FitFailed", "OutputError"} <= set(mg.API) and \
+        {"FitFailed", "OutputError"} <= set(api.__all__)
+    text = (ROOT / "docs" / "python.md").read_text()
+    assert "mg.FitFailed" in text and "mg.OutputError" in text
+
+
+def test_animation_arguments_one_check_same_wording(tmp_path):
+    sim = mg.simulate("single-link", "single-link-slew")
+    with pytest.raises(mg.InputError, match="exaggeration: not a number: 'big'"):
+        sim.animate(tmp_path / "a", exaggeration="big")
+    res = mg.modes("clamped-beam", joints="locked")
+    msgs = []
+    for r in (sim, res):
+        with pytest.raises(mg.InputError) as e:
+            r.animate(tmp_path / "b", fps=1000)
+        msgs.append(str(e.value))
+    assert msgs == ["fps 1000: choose between 1 and 100 frames per second"] * 2
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+def test_docs_state_the_load_options_the_code_takes():
+    from modelgen.description import spec
+    text = (ROOT / "docs" / "python.md").read_text()
+    assert f"(1 … {spec.MAX_MODES}," in text and "`balance_inertia=True`" in text
+    mg.load("thesis-3dof", modes=spec.MAX_MODES)
+    with pytest.raises(mg.InputError, match=f"between 1 and {spec.MAX_MODES}"):
+        mg.load("thesis-3dof", modes=spec.MAX_MODES + 1)

@@ -36,11 +36,7 @@ def run(args) -> int:
     from modelgen.studies import stability as stability_study
     from modelgen.studies.output import staged
     r = robot(args, urdf_ok=False)
-    if getattr(r, "gravity", None) is not None:
-        raise InputError(f"{r.name} has [gravity]: the zero-dynamics analysis linearises "
-                         "at q_e = 0 without the gravity and geometric stiffness of the "
-                         "sagged equilibrium, which is not implemented (docs/theory.md "
-                         "section 1.9)")
+    stability_study.check_supported(r)
     params = {k: v for k, v in ff_given(args).items() if v is not None}
     if args.config is not None:
         res = api.stability(r, args.config, grid=args.grid, theta2=args.theta2,

@@ -282,10 +282,16 @@ class Plan:
     speed: float
 
 
-def plan(t: np.ndarray, Q: np.ndarray, robot: Robot, exaggeration: float | None = None,
-         fps: float = 25.0, speed: float = 0.5) -> Plan:
+def check_fps(fps: float) -> float:
+    """Frames per second of every animation: 1 ... 100."""
     if not (1.0 <= fps <= 100.0):
         raise ValueError(f"fps {fps:g}: choose between 1 and 100 frames per second")
+    return fps
+
+
+def plan(t: np.ndarray, Q: np.ndarray, robot: Robot, exaggeration: float | None = None,
+         fps: float = 25.0, speed: float = 0.5) -> Plan:
+    check_fps(fps)
     if not (0.01 <= speed <= 100.0):
         raise ValueError(f"speed {speed:g}: choose between 0.01 and 100 (1: real time)")
     if exaggeration is not None and not (1.0 <= exaggeration <= 1e6):

@@ -70,6 +70,17 @@ from pathlib import Path
 import numpy as np
 
 from modelgen.planar.kinematics import check_invertible, null_space_gains
+
+
+def check_supported(r) -> None:
+    """Refuse a robot the zero-dynamics analysis does not cover (the one check of
+    `modelgen stability` and modelgen.api.stability): a description with [gravity]."""
+    from modelgen.description.inputs import InputError
+    if getattr(r, "gravity", None) is not None:
+        raise InputError(f"{r.name} has [gravity]: the zero-dynamics analysis linearises "
+                         "at q_e = 0 without the gravity and geometric stiffness of the "
+                         "sagged equilibrium, which is not implemented (docs/theory.md "
+                         "section 1.9)")
 from modelgen.description.spec import Robot
 
 REL_MARGIN = 1e-9     # Hurwitz margin, relative to max(1, spectral radius)
