@@ -137,3 +137,28 @@ def test_read_series_columns(tmp_path):
     f.write_text("t,tau1,tau2,tau3,theta1,theta2,theta3\n0,0,0,0,0,0,x\n")
     with pytest.raises(idf.IdentifyError, match="line 2: not a number"):
         idf.read_series(f, robot)
+
+
+def test_runs_refuse_friction_and_actuator_they_do_not_model(tmp_path):
+    """friction and [actuator] are identify's only: simulate, stream, fmu and export refuse
+    a description with them (exit 2, naming the keys) instead of running without them,
+    before anything is built or written."""
+    import subprocess
+    import sys
+    src = spec.ROBOTS_DIR.joinpath("single-link.toml").read_text()
+    src = src.replace('arm = { length = 0.978',
+                      'friction = { viscous = 0.05 }\narm = { length = 0.978')
+    f = tmp_path / "fr.toml"
+    f.write_text(src + "\n[actuator]\nbandwidth = 300.0\n")
+    spec.load(str(f))                       # the description itself is valid
+    out = tmp_path / "out"
+    for argv in (["simulate", str(f), "--manoeuvre", "single-link-slew", "--out", str(out)],
+                 ["stream", str(f), "--theta0", "0.1"],
+                 ["fmu", str(f), "--kind", "plant", "--out", str(tmp_path / "p.fmu")],
+                 ["export", str(f), "--casadi", str(tmp_path / "m.casadi")]):
+        r = subprocess.run([sys.executable, "-m", "modelgen.cli", *argv], capture_output=True,
+                           text=True, stdin=subprocess.DEVNULL, timeout=120)
+        assert r.returncode == 2, (argv, r.stderr)
+        assert "body.1.friction, [actuator]" in r.stderr and "identify" in r.stderr, r.stderr
+        assert "Traceback" not in r.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fr.toml"]

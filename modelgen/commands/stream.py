@@ -37,6 +37,8 @@ def run(args) -> int:
     from modelgen.native.feedforward import resolve
     from modelgen.studies.stream import run_stream
     r = robot(args, urdf_ok=False)
+    from modelgen.studies.simulate import check_plant_effects
+    check_plant_effects(r, "stream")
     N = r.n_joints
     args.theta0 = vector(args.theta0, N, "--theta0", "joint angles [rad]")
     args.start = vector(args.start, r.n_out, "--start", f"{r.output} coordinates")

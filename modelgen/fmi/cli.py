@@ -129,6 +129,11 @@ def run(args, robot, ff_given: dict, input_error, sim=None) -> int:
     Ts = args.Ts if args.Ts is not None else (2e-3 if spatial else 1e-3)
     from modelgen.description.inputs import check_period
     check_period(Ts)
+    if not spatial:
+        try:
+            sim.check_plant_effects(robot, "fmu")
+        except ValueError as e:
+            raise input_error(str(e)) from None
     params = {}
     if args.kind != "plant":
         try:

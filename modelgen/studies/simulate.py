@@ -142,12 +142,32 @@ def check_ff(robot: Robot, ff: str | None) -> None:
                          "or --ff rigid")
 
 
+def check_plant_effects(robot, what: str) -> None:
+    """Joint friction (`[[body]] friction`) and the drives (`[actuator]`) are read by
+    `modelgen identify` only: the C plant, the inverses, the FMUs and the exported ODE do
+    not model them yet, so a run on such a description is refused rather than silently
+    run without them (ValueError, shared by simulate, stream, fmu and export)."""
+    bodies = getattr(robot, "bodies", ())
+    parts = [f"body.{i + 1}.friction" for i, b in enumerate(bodies)
+             if getattr(b, "friction", None) is not None]
+    if getattr(robot, "actuator", None) is not None:
+        parts.append("[actuator]")
+    if parts:
+        raise ValueError(f"{what}: {robot.name} has {', '.join(parts)}; joint friction and "
+                         "the actuator model are used by `modelgen identify` only, the "
+                         "simulated plant, the inverses, the FMUs and the export do not "
+                         "model them yet (docs/identification.md): remove them to run it")
+
+
 def run(robot: Robot, manoeuvre: str, s: Settings, rt: Runtime | None = None) -> Result:
     values = s.resolved()
     if s.theta_star is not None and s.model != "modal":
         raise ValueError("--theta-star applies to --model modal only")
     # everything that can be refused is checked before the runtime is compiled
+    check_plant_effects(robot, "simulate")
     plant = _plant(robot, s)
+    if plant is not None:
+        check_plant_effects(plant, "--plant")
     kinematics.check_invertible(robot)
     check_ff(robot, s.ff)
     if s.model == "modal" and robot.gravity is not None:
