@@ -297,6 +297,32 @@ stiffening = "foreshortening"
     assert r.returncode == 2
 
 
+def test_equilibrium_command_warns_outside_the_validity_range(tmp_path):
+    """docs/theory.md section 8.1: beyond a tip deflection of 10 % of the link the model is
+    outside its validity range; a too-soft copy of vertical-2link (EI = 2) is warned about
+    on stderr and flagged in --json, the bundled one is not."""
+    import json
+    import re
+    src = (spec.ROBOTS_DIR / "vertical-2link.toml").read_text()
+    soft = tmp_path / "soft.toml"
+    soft.write_text(re.sub(r"EI = [0-9.eE+-]+", "EI = 2.0", src))
+    r = _cli("equilibrium", str(soft))
+    assert r.returncode == 0, r.stderr
+    assert "warning" in r.stderr and "section 8.1" in r.stderr and "10%" in r.stderr
+    j = json.loads(_cli("equilibrium", str(soft), "--json").stdout)
+    # independent: the reported deflection against the arm's length from the file
+    assert abs(j["tip_deflection"][0]) / 0.60 > 0.10 and j["outside_validity"] is True
+    ok = _cli("equilibrium", "vertical-2link", "--json")
+    assert "warning" not in ok.stderr and json.loads(ok.stdout)["outside_validity"] is False
+
+
+def test_equilibrium_command_rigid_has_no_elastic_lines():
+    r = _cli("equilibrium", "vertical-2link", "--rigid")
+    assert r.returncode == 0, r.stderr
+    assert "q_e" not in r.stdout and "tip deflection" not in r.stdout
+    assert "tau" in r.stdout
+
+
 # ------------------------------------------------------------------ the C equilibrium
 
 def _with_gravity(r, direction=(0.0, -1.0)):

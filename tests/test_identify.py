@@ -346,3 +346,22 @@ def test_cli_more_keys_than_data_values_refused_no_nan(tmp_path, capsys):
     assert "--fit: 3 keys but the data give only 2 values" in cap.err
     assert "nan" not in (cap.out + cap.err).lower()
     assert not out.exists()
+
+
+@pytest.mark.parametrize("robot_name, text, message, absent", [
+    ("single-link", "t,tau1,theta1\n0,0,0\n0.001,0,0\n0.0026,0,0\n0.003,0,0\n",
+     "t must be uniformly sampled (steps from 0.0004", "np.float64"),
+    ("single-link", "t,tau1,theta1\n0,0,0\n0.002,0,0\n0.001,0,0\n",
+     "(0.002 then 0.001)", "np.float64"),
+    ("dd-arm", "t,tau1\n0,0\n", "(header must be t,tau1,tau2,tau3,theta1,theta2,theta3)",
+     "[,]"),
+])
+def test_cli_csv_messages_plain(tmp_path, capsys, robot_name, text, message, absent):
+    from modelgen.cli import main
+    data = tmp_path / "log.csv"
+    data.write_text(text)
+    fit = "inertial" if robot_name == "dd-arm" else "body.1.arm.EI"
+    rc = main(["identify", robot_name, "--data", str(data), "--fit", fit,
+               "--out", str(tmp_path / "f.toml")])
+    err = capsys.readouterr().err
+    assert rc == 2 and message in err and absent not in err, err

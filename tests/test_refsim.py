@@ -175,6 +175,15 @@ def test_csv_errors(tmp_path, text, msg):
     assert str(f) in str(e.value)
 
 
+def test_csv_off_grid_message_plain_numbers(tmp_path):
+    """A numpy Ts (e.g. from a computed period) is printed as a plain number."""
+    f = tmp_path / "bad.csv"
+    f.write_text("t,p1\n0,0\n0.1,1\n0.25,1\n0.3,2\n")
+    with pytest.raises(ValueError, match="Ts = 0.1 s") as e:
+        man.from_csv(f, np.float64(0.1))
+    assert "np.float64" not in str(e.value)
+
+
 def test_csv_wrong_n_out_and_missing(tmp_path):
     f = tmp_path / "a.csv"
     f.write_text("t,p1\n0,0\n0.1,0\n0.2,0\n0.3,0\n")

@@ -7,6 +7,10 @@ import json
 from modelgen.commands.common import robot, robot_args
 from modelgen.description.inputs import vector
 
+# docs/theory.md section 8.1: beyond a tip deflection of about 10 % of the link the
+# moderate-deflection model is off the nonlinear beam by more than 10 %
+VALIDITY = 0.10
+
 HELP = "static elastic equilibrium under gravity at a configuration"
 DESCRIPTION = ("The elastic deflection q_e with K q_e + g_e(theta, q_e) = 0 at the joint "
                "angles --config (Newton's method on the potential energy, bounded), the "
@@ -21,7 +25,8 @@ def add_arguments(p) -> None:
     p.add_argument("--config", type=angle, nargs="+", metavar="THETA",
                    help="joint angles [rad], one per joint (default: all 0)")
     p.add_argument("--json", action="store_true",
-                   help="machine-readable output: q, tau, output, tip_deflection")
+                   help="machine-readable output: q, tau, output, tip_deflection, "
+                   "outside_validity")
 
 
 def run(args) -> int:
@@ -32,9 +37,21 @@ def run(args) -> int:
     config = vector(args.config, r.n_joints, "--config", "joint angles [rad]")
     theta = np.zeros(r.n_joints) if config is None else np.asarray(config, float)
     e = equilibrium(r, theta)
+    from modelgen.planar.bodies import body_integrals
+    lengths = [b.arm.length for b, bi in zip(r.bodies, body_integrals(r)) if bi.n_modes]
+    ratio = [abs(float(w)) / L for w, L in zip(e.tip_deflection, lengths)]
+    outside = any(x > VALIDITY for x in ratio)
+    if outside:
+        import sys
+        worst = max(range(len(ratio)), key=ratio.__getitem__)
+        print(f"modelgen: warning: {r.name}: the tip deflection of flexible arm {worst + 1} "
+              f"is {ratio[worst]:.0%} of its length ({e.tip_deflection[worst] * 1e3:.4g} mm on "
+              f"{lengths[worst]:g} m), beyond the {VALIDITY:.0%} that docs/theory.md section "
+              "8.1 gives as the moderate-deflection model's validity range (the error grows "
+              "about as the square of w/L): the result is outside it", file=sys.stderr)
     if args.json:
-        print(json.dumps({"robot": r.name, "config": theta.tolist(), **e.as_dict()},
-                         indent=2))
+        print(json.dumps({"robot": r.name, "config": theta.tolist(), **e.as_dict(),
+                          "outside_validity": outside}, indent=2))
         return 0
     N = r.n_joints
     where = (f"under gravity (g = {r.gravity.g:g} m/s^2 along {list(r.gravity.direction)})"
@@ -42,9 +59,11 @@ def run(args) -> int:
     print(f"{r.name}: static equilibrium {where}, theta = {theta.tolist()} rad")
     print(f"  converged in {e.iterations} Newton steps, residual {e.residual:.2g} "
           "(relative to the undeformed arm's gravity load)")
-    print("  q_e      " + " ".join(f"{v: .6e}" for v in e.q[N:]))
+    if r.n_q > N:                   # a rigid model has no elastic coordinates
+        print("  q_e      " + " ".join(f"{v: .6e}" for v in e.q[N:]))
     print("  tau      " + " ".join(f"{v: .6f}" for v in e.tau) + "  N m")
     print("  output   " + " ".join(f"{v: .6f}" for v in e.output))
-    print("  tip deflection of each flexible arm (transverse, in its own frame): "
-          + ", ".join(f"{v * 1e3:.4f} mm" for v in e.tip_deflection))
+    if len(e.tip_deflection):
+        print("  tip deflection of each flexible arm (transverse, in its own frame): "
+              + ", ".join(f"{v * 1e3:.4f} mm" for v in e.tip_deflection))
     return 0

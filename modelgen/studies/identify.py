@@ -460,7 +460,7 @@ def read_series(path, robot: Robot) -> SeriesRecord:
     missing = [c for c in req if c not in header]
     if missing:
         raise IdentifyError(f"{src}: missing column(s) {', '.join(missing)} (header must be "
-                            f"{','.join(req)}[,{','.join(opt)}])")
+                            f"{','.join(req)}" + (f"[,{','.join(opt)}]" if opt else "") + ")")
     extra = [c for c in header if c not in req + opt]
     if extra:
         raise IdentifyError(f"{src}: unknown column {extra[0]!r} (allowed: "
@@ -496,10 +496,10 @@ def read_series(path, robot: Robot) -> SeriesRecord:
     if np.any(dt <= 0):
         k = int(np.argmax(dt <= 0))
         raise IdentifyError(f"{src}: t is not increasing at line {k + 3} "
-                            f"({t[k]!r} then {t[k + 1]!r})")
+                            f"({float(t[k])!r} then {float(t[k + 1])!r})")
     if np.max(np.abs(dt - dt.mean())) > 1e-6 * dt.mean():
-        raise IdentifyError(f"{src}: t must be uniformly sampled (steps from {dt.min()!r} "
-                            f"to {dt.max()!r} s)")
+        raise IdentifyError(f"{src}: t must be uniformly sampled (steps from {float(dt.min())!r} "
+                            f"to {float(dt.max())!r} s)")
     N = robot.n_joints
     tau = np.stack([col[f"tau{i + 1}"] for i in range(N)], axis=1)
     theta = np.stack([col[f"theta{i + 1}"] for i in range(N)], axis=1)

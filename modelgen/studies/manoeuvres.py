@@ -360,7 +360,7 @@ def from_csv(path, Ts: float, n_out: int | None = None, rtol: float = 1e-6,
     if np.any(dev > rtol * Ts):
         k = int(np.argmax(dev > rtol * Ts))
         raise ValueError(f"{src}: line {lines[k]}, column 1 (t): t = {float(t[k])!r} is off "
-                         f"the uniform grid t_0 + k*Ts = {float(grid[k])!r} (Ts = {Ts!r} s, sample "
+                         f"the uniform grid t_0 + k*Ts = {float(grid[k])!r} (Ts = {float(Ts)!r} s, sample "
                          f"k = {k}); resample the file at Ts (no resampling is done)")
     p = data[:, 1:1 + n]
     if full:
