@@ -29,7 +29,7 @@ from modelgen.description import spec
 from modelgen.description.spec import SpecError
 
 TOP = {"name", "description", "rigid", "body", "payload", "end_effector", "damping",
-       "analysis"}
+       "analysis", "gravity", "model"}
 TABLE_KEYS = {
     "": TOP,
     "body": {"hub", "arm", "tip", "armature"},
@@ -40,6 +40,8 @@ TABLE_KEYS = {
     "end_effector": {"body", "x", "output"},
     "damping": {"d", "zeta", "joint"},
     "analysis": {"joints"},
+    "gravity": {"g", "direction"},
+    "model": {"stiffening"},
 }
 ALL_KEYS = sorted(set().union(*TABLE_KEYS.values()))
 # required leaves (deleting one is an error named at it)
