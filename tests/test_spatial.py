@@ -206,4 +206,6 @@ def test_review_document():
     arm = urdf.load("dd-arm")
     md = report_spatial.render(arm)
     assert "| 3 | joint3 | revolute | +x |" in md and "M: crba" in md
-    assert "\\begin{tabular}" in report_spatial.render(arm, "tex")
+    tex = report_spatial.render(arm, "tex")      # a whole LaTeX article, tables as longtable
+    assert tex.startswith("\\documentclass") and "\\begin{longtable}" in tex
+    assert tex.rstrip().endswith("\\end{document}")
