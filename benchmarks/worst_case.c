@@ -98,7 +98,7 @@ int main(int argc, char **argv) {
         mg_worksize ws;
         if (!ff) { fprintf(stderr, "no method %s\n", methods[j]); return 1; }
         a.theta_star = ths;
-        if (j == 1 || j == 3) { a.d = 0; a.zeta = MG_R(0.5); }
+        if (j == 1 || j == 3) { a.damping = 0; a.zeta = MG_R(0.5); }
         ws = ff->work_size(m);
         if (ws.n_real > RW || ws.n_int > IW) { fprintf(stderr, "workspace\n"); return 1; }
         for (k = 0; k < K; ++k) t_min[k] = 1e300;

@@ -2,9 +2,9 @@
  *
  * Built per model by `modelgen stream` (-DMODEL_HEADER="<m>_model.h" -DMODEL=<m>_model).
  * argv: METHOD key=value... theta0=a,b,... where METHOD is a row of the feedforward table
- * (mg_ff.h) and the keys are the fields of mg_ff_args (mu, lambda, Ts, d, zeta,
+ * (mg_ff.h) and the keys are the fields of mg_ff_args (mu, lambda, Ts, damping, zeta,
  * joint_damping, sigma_min, delta; defaults mg_ff_defaults()), plus theta_star=... for the
- * modal rows (default theta0).
+ * modal rows (default theta0). The former key d is refused with its new name, damping.
  * Each input line: p_d, pd_d, pdd_d (n_out numbers each; spaces or commas; '#' comments).
  * Each output line: tau_ff[N] theta_d[N] thetad_d[N] p_ff[n_out], or on a bad sample
  * a message on stderr naming the line (the controller would hold its last torque).
@@ -41,9 +41,9 @@ static int parse_list(const char *s, mg_real *x, int n) {
 /* key=value into the argument struct; 0 on success */
 static int parse_arg(const char *kv, mg_ff_args *a, mg_real *th0, int *have_th0, mg_real *ths,
                      int *have_ths, int N) {
-    static const char *const keys[] = {"mu", "lambda", "Ts", "d", "zeta", "joint_damping",
+    static const char *const keys[] = {"mu", "lambda", "Ts", "damping", "zeta", "joint_damping",
                                        "sigma_min", "delta"};
-    mg_real *const vals[] = {&a->mu, &a->lambda, &a->Ts, &a->d, &a->zeta, &a->joint_damping,
+    mg_real *const vals[] = {&a->mu, &a->lambda, &a->Ts, &a->damping, &a->zeta, &a->joint_damping,
                             &a->sigma_min, &a->delta};
     const char *eq = strchr(kv, '=');
     size_t k, len;
@@ -115,12 +115,17 @@ int main(int argc, char **argv) {
         fprintf(stderr, "\n");
         return 2;
     }
-    for (i = 2; i < argc; ++i)
+    for (i = 2; i < argc; ++i) {
+        if (strncmp(argv[i], "d=", 2) == 0) {
+            fprintf(stderr, "bad argument '%s': the key d is renamed damping\n", argv[i]);
+            return 2;
+        }
         if (parse_arg(argv[i], &a, th0, &have_th0, ths, &have_ths, N)) {
             fprintf(stderr, "bad argument '%s' (key=value, lists of %d for theta0/theta_star)\n",
                     argv[i], N);
             return 2;
         }
+    }
     if (!have_th0) { fprintf(stderr, "theta0=... (%d joint angles) is required\n", N); return 2; }
     if (have_ths) a.theta_star = ths;
     ws = ff->work_size(m);

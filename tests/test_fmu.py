@@ -719,7 +719,7 @@ def test_directional_derivatives_of_the_urdf_plant_and_in_co_simulation(tmp_path
     """dd-arm (FMI 3): der(qd) from the rigid fd_derivs, p and R from the 6 x n Jacobian
     (dR = [J_w dq]x R) against central differences (measured 2e-12 of max |J|); a
     co-simulation instance after 50 steps gives the model-exchange instance's derivatives
-    at the same states and inputs bit for bit; body_scale != 1 is refused with the reason."""
+    at the same states and inputs bit for bit; mass_scale != 1 is refused with the reason."""
     from fmpy.fmi1 import FMICallException
     arm = urdf.load("dd-arm")
     path = tmp_path / "dd.fmu"
@@ -744,7 +744,7 @@ def test_directional_derivatives_of_the_urdf_plant_and_in_co_simulation(tmp_path
     me.setContinuousStates((ctypes.c_double * len(x))(*x), len(x))
     me.setFloat64(taus, [0.5, -0.2, 0.1])
     assert me.getDirectionalDerivative(unk, states + taus, list(seedv)) == d_cs
-    cs.setFloat64([vr["body_scale[1]"]], [2.0])
+    cs.setFloat64([vr["mass_scale[1]"]], [2.0])
     with pytest.raises(FMICallException):
         cs.getDirectionalDerivative(unk, states, [1.0] * len(states))
     for m in (cs, me):

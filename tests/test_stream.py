@@ -56,3 +56,30 @@ def test_bad_lines_are_reported_by_number_and_skipped():
     assert "line 3: expected 9 numbers (p, pd, pdd), got 10" in err
     assert "line 4:" in err and "not a number" in err
     assert "line 5: non-finite input" in err
+
+
+def test_the_stream_filter_reads_damping_and_refuses_the_old_key_d():
+    """The filter's keys are mg_ff_args' fields: `damping=` sets the elastic damping (the
+    output equals the runtime's with that damping, and differs from the default's); the
+    former key `d=` is refused (exit 2) with its new name."""
+    from modelgen.studies.stream import build_stream
+    r = spec.load("thesis-3dof")
+    tr = manoeuvres.get("line", r)
+    th0 = kinematics.ik(r, tr.p[0], branch=-1)
+    k = 40
+    lines = "".join(" ".join(repr(float(v)) for v in np.r_[tr.p[i], tr.pd[i], tr.pdd[i]]) + "\n"
+                    for i in range(k))
+    exe = str(build_stream(r))
+    th = "theta0=" + ",".join(repr(float(t)) for t in th0)
+    bad = subprocess.run([exe, "modified-tip", "d=0.2", th], input=lines, capture_output=True,
+                         text=True, timeout=60)
+    assert bad.returncode == 2 and "the key d is renamed damping" in bad.stderr
+    out = subprocess.run([exe, "modified-tip", "damping=0.2", th], input=lines,
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    got = np.array([[float(x) for x in ln.split()] for ln in out.stdout.splitlines()])[:, :3]
+    c = {d: Runtime(r).simulate((tr.p[:k], tr.pd[:k], tr.pdd[:k]), ff="modified-tip",
+                                theta0=th0, params=ffreg.resolve("modified-tip", {"damping": d}),
+                                loop=False)["tau_ff"] for d in (0.2, 0.03)}
+    np.testing.assert_allclose(got, c[0.2], rtol=1e-13, atol=1e-13)
+    assert np.abs(c[0.2] - c[0.03]).max() > 1e-6

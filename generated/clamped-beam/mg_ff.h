@@ -38,7 +38,7 @@ typedef struct {
     mg_real mu;            /* modified tip: fraction of the elastic tip motion kept, (0, 1] */
     mg_real lambda;        /* output filter y = pdd + lambda pd [1/s], > 0 */
     mg_real Ts;            /* sample period [s], > 0 */
-    mg_real d;             /* feedforward damping D_ee = d K_ee [s] ... */
+    mg_real damping;       /* feedforward damping D_ee = damping K_ee [s] ... */
     mg_real zeta;          /* ... or, when > 0, the modal D_ee = 2 zeta sqrt(K_ee) */
     mg_real joint_damping; /* D_rr = joint_damping I [N m s/rad] */
     mg_real sigma_min;     /* inner-outer: d's singular values are raised to this */
@@ -63,7 +63,7 @@ typedef struct {
                 mg_real *tau, mg_real *theta_d, mg_real *thetad_d, mg_real *p_ff);
 } mg_ff_method;
 
-/* The thesis' values: mu 0.75, lambda 30, Ts 1e-3, d 0.03, zeta 0, joint_damping 0.01,
+/* The thesis' values: mu 0.75, lambda 30, Ts 1e-3, damping 0.03, zeta 0, joint_damping 0.01,
  * sigma_min 0.05, delta 1e-6, theta_star NULL. */
 mg_ff_args mg_ff_defaults(void);
 int mg_ff_count(void);

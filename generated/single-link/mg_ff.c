@@ -28,7 +28,7 @@ static int ff_damping(const mg_model *m, const mg_ff_args *a, mg_real *rwork, si
     if (own.n_real + extra > n_real) return MG_E_WORKSPACE;
     *n_own = own.n_real;
     *D = rwork + own.n_real;
-    return mg_damping(m, a->d, a->zeta, a->joint_damping, *D, *D + n * n, 2 * n * n + n);
+    return mg_damping(m, a->damping, a->zeta, a->joint_damping, *D, *D + n * n, 2 * n * n + n);
 }
 
 static int init_mtip(mg_ff_state *s, const mg_model *m, const mg_ff_args *a,
@@ -60,7 +60,7 @@ static int init_io(mg_ff_state *s, const mg_model *m, const mg_ff_args *a,
 
 static mg_mtip_modal_params modal_params(const mg_ff_args *a, const mg_real *theta0) {
     mg_mtip_modal_params p;
-    p.mu = a->mu; p.lambda = a->lambda; p.Ts = a->Ts; p.d = a->d; p.zeta = a->zeta;
+    p.mu = a->mu; p.lambda = a->lambda; p.Ts = a->Ts; p.d = a->damping; p.zeta = a->zeta;
     p.joint_damping = a->joint_damping;
     p.theta_star = a->theta_star ? a->theta_star : theta0;
     return p;
@@ -121,8 +121,9 @@ static const mg_ff_method METHODS[] = {
 
 mg_ff_args mg_ff_defaults(void) {
     mg_ff_args a;
-    a.mu = MG_R(0.75); a.lambda = MG_R(30.0); a.Ts = MG_R(1e-3); a.d = MG_R(0.03); a.zeta = MG_R(0.0);
-    a.joint_damping = MG_R(0.01); a.sigma_min = MG_R(0.05); a.delta = MG_R(1e-6); a.theta_star = NULL;
+    a.mu = MG_R(0.75); a.lambda = MG_R(30.0); a.Ts = MG_R(1e-3); a.damping = MG_R(0.03);
+    a.zeta = MG_R(0.0); a.joint_damping = MG_R(0.01); a.sigma_min = MG_R(0.05);
+    a.delta = MG_R(1e-6); a.theta_star = NULL;
     return a;
 }
 

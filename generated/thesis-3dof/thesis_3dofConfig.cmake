@@ -6,5 +6,5 @@
 #   thesis_3dof_REAL              double or float (the real type of mg_model.h)
 include("${CMAKE_CURRENT_LIST_DIR}/thesis_3dofTargets.cmake")
 set(thesis_3dof_MODELGEN_VERSION "0.1.0")
-set(thesis_3dof_MODEL_DIGEST "2082e76a06310e9d8ce22233d1e7b0534fa7a63cde49dde612aaa0a8e86fdbeb")
+set(thesis_3dof_MODEL_DIGEST "6199d86a49df68b40b0eaf50819b645ef8b140e01ff40c581d01b53cbd4b4e0e")
 set(thesis_3dof_REAL "double")

@@ -33,7 +33,7 @@ extern "C" {
 #define THESIS_3DOF_MODELGEN_VERSION_MINOR 1
 #define THESIS_3DOF_MODELGEN_VERSION_PATCH 0
 #define THESIS_3DOF_MODEL_NAME "thesis-3dof"
-#define THESIS_3DOF_MODEL_DIGEST "2082e76a06310e9d8ce22233d1e7b0534fa7a63cde49dde612aaa0a8e86fdbeb"
+#define THESIS_3DOF_MODEL_DIGEST "6199d86a49df68b40b0eaf50819b645ef8b140e01ff40c581d01b53cbd4b4e0e"
 
 extern const int thesis_3dof_arm_modes[THESIS_3DOF_N_JOINTS];
 extern const mg_real thesis_3dof_armature[THESIS_3DOF_N_JOINTS];

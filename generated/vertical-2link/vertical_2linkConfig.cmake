@@ -6,5 +6,5 @@
 #   vertical_2link_REAL              double or float (the real type of mg_model.h)
 include("${CMAKE_CURRENT_LIST_DIR}/vertical_2linkTargets.cmake")
 set(vertical_2link_MODELGEN_VERSION "0.1.0")
-set(vertical_2link_MODEL_DIGEST "0f198117b316f8b00d78684d51332de2a2cb14c31f8ca75d73759fef59711ac5")
+set(vertical_2link_MODEL_DIGEST "2b703d1b5deb77d168a690616d1239fae014fb38fe212a1947eedc5a72028d54")
 set(vertical_2link_REAL "double")

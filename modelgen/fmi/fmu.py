@@ -291,8 +291,9 @@ def variables(mi: ModelInfo, kind: str, opts: dict) -> Builder:
               description="plant damping D = damping_scale x the description's D "
                           "(tunable during the simulation)")
     if kind == "rigid-plant":
-        b.block("BSCALE", _vec("body_scale", N), causality="parameter", variability="tunable",
-                starts=opts.get("body_scale") or [1.0] * N, lo=1e-6, hi=1e6, unit="1",
+        ms = RUN_INPUTS["mass_scale"]
+        b.block("MSCALE", _vec(ms.name, N), causality="parameter", variability="tunable",
+                starts=opts.get("mass_scale") or [1.0] * N, lo=ms.lo, hi=ms.hi, unit="1",
                 descs=[f"inertia factor of the body moved by {j} (mass, first and second "
                        "moments; a payload change; tunable)" for j in jn])
     if kind in ("feedforward", "closed-loop"):
@@ -649,7 +650,7 @@ def identifier(mi: ModelInfo, kind: str) -> str:
 def build(robot, kind: str, out, fmi: int = 2, *, ff: str = "modified-tip",
           model: str = "full", params: dict | None = None, theta0=None, theta_star=None,
           Ts: float | None = None, nsub: int = 0, kp=None, kd=None, tau_max: float = 0.0,
-          quantum: float = 0.0, damping_scale: float = 1.0, body_scale=None,
+          quantum: float = 0.0, damping_scale: float = 1.0, mass_scale=None,
           stop: float | None = None, manoeuvre: Manoeuvre | None = None,
           extra=("-O2",)) -> dict:
     """Write the FMU to `out` (atomically) and return facts about it (identifier, size,
@@ -670,9 +671,13 @@ def build(robot, kind: str, out, fmi: int = 2, *, ff: str = "modified-tip",
         kind = "rigid-plant"
     N = mi.N
     for nm, vec in (("--theta0", theta0), ("--theta-star", theta_star), ("--kp", kp),
-                    ("--kd", kd), ("--body-scale", body_scale)):
+                    ("--kd", kd), ("--mass-scale", mass_scale)):
         if vec is not None and (len(vec) != N or not all(math.isfinite(x) for x in vec)):
             raise FMUError(f"{nm}: needs {N} finite values, got {list(vec)}")
+    for x in mass_scale or ():
+        if not RUN_INPUTS["mass_scale"].contains(x):
+            raise FMUError(f"--mass-scale: {x!r} is outside "
+                           f"{RUN_INPUTS['mass_scale'].range_text()}")
     Ts = Ts if Ts is not None else (2e-3 if mi.spatial else 1e-3)
     from modelgen.description.inputs import InputError, check_period
     try:
@@ -703,7 +708,7 @@ def build(robot, kind: str, out, fmi: int = 2, *, ff: str = "modified-tip",
     p_start = tip_at(robot, theta0) if kind in ("feedforward", "closed-loop") else None
     opts = dict(theta0=theta0, p_start=p_start, theta_star=theta_star, Ts=Ts, nsub=nsub, kp=kp, kd=kd,
                 tau_max=tau_max, quantum=quantum, damping_scale=damping_scale,
-                body_scale=body_scale, ff=ff, model=model, params=values,
+                mass_scale=mass_scale, ff=ff, model=model, params=values,
                 manoeuvre=manoeuvre)
     b = variables(mi, kind, opts)
     ident = identifier(mi, kind)

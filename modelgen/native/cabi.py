@@ -262,7 +262,7 @@ class WorkSize(ctypes.Structure):
 
 class FFArgs(ctypes.Structure):
     """mg_ff_args (mg_ff.h): the parameters of every feedforward method."""
-    _fields_ = [(k, ctypes.c_double) for k in ("mu", "lambda", "Ts", "d", "zeta",
+    _fields_ = [(k, ctypes.c_double) for k in ("mu", "lambda", "Ts", "damping", "zeta",
                                                  "joint_damping", "sigma_min", "delta")] + [
         ("theta_star", _P)]
 

@@ -35,9 +35,8 @@ def _param(name: str, c_field: str | None = None, c_arg: bool = True) -> Param:
                  c_field=c_field or name, c_arg=c_arg)
 
 
-# mg_ff_args spells the elastic damping d (the thesis' symbol in D_ee = d K_ee)
 PARAMS: dict[str, Param] = {p.name: p for p in (
-    _param("mu"), _param("lambda"), _param("damping", "d"), _param("zeta"),
+    _param("mu"), _param("lambda"), _param("damping"), _param("zeta"),
     _param("joint_damping"), _param("sigma_min"), _param("delta"),
     # the optimal (offline, noncausal) feedforward, modelgen/studies/optimal.py
     *(_param(n, c_arg=False) for n in ("preview", "post", "rate_weight", "window",

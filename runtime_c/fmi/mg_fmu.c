@@ -172,7 +172,7 @@ static int rigid_rhs(mgf_inst *s, const double *z, double *f) {
     int n = MGF_NQ, i, st;
     const double *arg[3];
     double *res[1];
-    const double *sc = s->v + MGF_O_BSCALE, *tau = s->v + MGF_O_TAU_IN;
+    const double *sc = s->v + MGF_O_MSCALE, *tau = s->v + MGF_O_TAU_IN;
     if (!mg_all_finite(z, 2 * n)) return MG_E_DIVERGED;
     arg[0] = z; arg[1] = sc; res[0] = s->M;
     if ((st = mg_call(&m->mass_s, arg, res, s->miw, s->mw))) return st;
@@ -479,7 +479,7 @@ int mgf_exit_init(mgf_inst *s) {
         }
         for (i = 0; i < MGF_N_FFPARAMS; ++i)
             *(double *)((char *)&a + mgf_ffparams[i].offset) = s->v[mgf_ffparams[i].vr];
-        if (a.zeta > 0) a.d = 0.0; /* the registry's rule: modal zeta replaces d K_ee */
+        if (a.zeta > 0) a.damping = 0.0; /* the registry's rule: modal zeta replaces damping K_ee */
         a.Ts = s->v[MGF_O_TS];
         for (i = 0; i < MGF_NJ; ++i) s->theta_star[i] = s->v[MGF_O_THETA_STAR + i];
         a.theta_star = modal ? s->theta_star : NULL;
@@ -1047,7 +1047,7 @@ void *mgf_state_deserialize(mgf_inst *s, const unsigned char *buf, size_t n) {
  * whose linear term is -M^-1 D qd, M^-1 D qd = (fd(-qd) - fd(qd)) / 2 exactly, so
  * qdd_c = (c + 1)/2 fd(qd) - (c - 1)/2 fd(-qd) and its Jacobians are the same combination
  * of fd_derivs at qd and at -qd (the qd block with the sign of the chain rule). The URDF
- * plant's fd_derivs is of the unscaled arm: with a body_scale != 1 the derivatives are
+ * plant's fd_derivs is of the unscaled arm: with a mass_scale != 1 the derivatives are
  * refused (nothing in the generated code gives them exactly). */
 
 #if MGF_HAS_ME
@@ -1118,9 +1118,9 @@ int mgf_directional(mgf_inst *s, const char *fn, const unsigned *unk, size_t nu,
     }
 #if MGF_KIND == MGF_RIGID_PLANT
     for (i = 0; i < N; ++i)
-        if (s->v[MGF_O_BSCALE + i] != 1.0) {
-            mgf_error(s, fn, "body_scale[%d] = %g: the derivatives are fd_derivs' of the unscaled "
-                      "arm (body_scale 1)", i + 1, s->v[MGF_O_BSCALE + i]);
+        if (s->v[MGF_O_MSCALE + i] != 1.0) {
+            mgf_error(s, fn, "mass_scale[%d] = %g: the derivatives are fd_derivs' of the unscaled "
+                      "arm (mass_scale 1)", i + 1, s->v[MGF_O_MSCALE + i]);
             return MGF_ERROR;
         }
 #else

@@ -1007,7 +1007,7 @@ static void ep_simulate(const model_ref *mr) {
     name = meth->name;
     io = strncmp(name, "inner-outer", 11) == 0;
     mtip = strncmp(name, "modified-tip", 12) == 0;
-    fa.mu = rrange(0.1, 1); fa.lambda = rlog(0, 2.5); fa.Ts = Ts; fa.d = 0.03; fa.zeta = 0;
+    fa.mu = rrange(0.1, 1); fa.lambda = rlog(0, 2.5); fa.Ts = Ts; fa.damping = 0.03; fa.zeta = 0;
     fa.joint_damping = 0.01; fa.theta_star = ts; fa.sigma_min = 0.05; fa.delta = 1e-6;
     lp.Kp = Kp; lp.Kd = Kd; lp.Ts = Ts; lp.tau_max = 0; lp.quantum = 0;
     lp.noise = 0; lp.seed = 0;
