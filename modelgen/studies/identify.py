@@ -627,32 +627,89 @@ class SeriesModel:
         Kn = stiffness(robot)
         lam = np.linalg.eigvals(np.linalg.solve(Mn, Kn)).real if n > N else np.zeros(1)
         self.omega_max = float(np.sqrt(max(lam.max(), 0.0)))
+        self._steps: dict = {}
 
-    def interval(self, S: int, h: float, with_tip: bool) -> ca.Function:
-        """(x, U (N x S), z) -> (x after S samples, outputs at the S sample starts)."""
+    def _outputs(self, kinds: tuple) -> ca.Function:
+        """(x, u, z) -> the measured columns at a sample start, in `kinds` order:
+        theta (the joint angles), tip (the description's end-effector output)."""
+        x, u = ca.SX.sym("x", self.nx), ca.SX.sym("u", self.N)
+        z = ca.SX.sym("z", self.z.numel())
+        q = x[:self.n]
+        ys = []
+        for k in kinds:
+            if k == "theta":
+                ys.append(q[:self.N])
+            elif k == "tip":
+                ys.append(self.out_tip(x))
+            else:
+                raise ValueError(k)
+        return ca.Function("y", [x, u, z], [ca.vertcat(*ys)])
+
+    def steps(self, h: float, kinds: tuple):
+        """The one-sample functions (compiled when COMPILE is on; kept per (h, kinds)):
+        phi (x, u, z) -> (x after one sample, y at its start); step (x, Sx, Sz, u, z) ->
+        the same with the forward sensitivities Sx = dx/dx0, Sz = dx/dz carried through
+        (and those of y: Cy Sx, Cy Sz + dy/dz); y1 (x, u, z) -> (y, dy/dx, dy/dz)."""
+        key = (h, kinds)
+        if key in self._steps:
+            return self._steps[key]
         nsub = max(1, int(math.ceil(h * self.omega_max / 1.0)))
         hs = h / nsub
-        x0 = ca.SX.sym("x0", self.nx)
-        U = ca.SX.sym("U", self.N, S)
-        z = self.z
-        x, ys = x0, []
-        for k in range(S):
-            y = self.out_theta(x)
-            if with_tip:
-                y = ca.vertcat(y, self.out_tip(x))
-            ys.append(y)
-            u = U[:, k]
-            for _ in range(nsub):
-                k1 = self.f(x, u, z)
-                k2 = self.f(x + hs / 2 * k1, u, z)
-                k3 = self.f(x + hs / 2 * k2, u, z)
-                k4 = self.f(x + hs * k3, u, z)
-                x = x + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        return ca.Function("F", [x0, U, z], [x, ca.horzcat(*ys)])
+        nx, nz = self.nx, self.z.numel()
+        x, u, z = ca.SX.sym("x", nx), ca.SX.sym("u", self.N), ca.SX.sym("z", nz)
+        y = self._outputs(kinds)(x, u, z)
+        xe = x
+        for _ in range(nsub):
+            k1 = self.f(xe, u, z)
+            k2 = self.f(xe + hs / 2 * k1, u, z)
+            k3 = self.f(xe + hs / 2 * k2, u, z)
+            k4 = self.f(xe + hs * k3, u, z)
+            xe = xe + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        Sx, Sz = ca.SX.sym("Sx", nx, nx), ca.SX.sym("Sz", nx, nz)
+        Ax, Az = ca.jacobian(xe, x), ca.jacobian(xe, z)
+        Cx, Cz = ca.jacobian(y, x), ca.jacobian(y, z)
+        phi = ca.Function("mg_idf_phi", [x, u, z], [xe, y])
+        step = ca.Function("mg_idf_step", [x, Sx, Sz, u, z],
+                           [xe, Ax @ Sx, Ax @ Sz + Az, y, Cx @ Sx, Cx @ Sz + Cz])
+        y1 = ca.Function("mg_idf_y", [x, u, z], [y, Cx, Cz])
+        out = tuple(_compiled(f) for f in (phi, step, y1))
+        self._steps[key] = out
+        return out
+
+    def interval(self, s: int, h: float, kinds: tuple, deriv: bool) -> ca.Function:
+        """Over s samples from x0 with the inputs U (N x s): (x0, U, z) -> (x after s
+        samples, Y (ny x s) at the sample starts) and, with deriv, A = dx/dx0, B = dx/dz,
+        YX (ny x nx s) and YZ (ny x nz s), the outputs' sensitivities per sample."""
+        phi, step, _ = self.steps(h, kinds)
+        nx, nz = self.nx, self.z.numel()
+        x0, U, z = ca.MX.sym("x0", nx), ca.MX.sym("U", self.N, s), ca.MX.sym("z", nz)
+        Z = ca.repmat(z, 1, s)
+        if not deriv:
+            X, Y = phi.mapaccum("acc", s)(x0, U, Z)
+            return ca.Function("F", [x0, U, z], [X[:, -1], Y])
+        X, SX_, SZ, Y, YX, YZ = step.mapaccum("acc", s, 3)(
+            x0, ca.DM.eye(nx), ca.DM.zeros(nx, nz), U, Z)
+        return ca.Function("G", [x0, U, z], [X[:, -1], Y, SX_[:, -nx:], SZ[:, -nz:], YX, YZ])
+
+
+COMPILE = True     # the one-sample functions as C (CasADi's code generator, -O1, cached)
+
+
+def _compiled(f: ca.Function) -> ca.Function:
+    """f compiled into the build cache (the same machinery as `modelgen optimal`'s
+    pieces), or f itself (CasADi's virtual machine, same values) when COMPILE is off,
+    the function is too large or there is no working compiler."""
+    if not COMPILE:
+        return f
+    from modelgen.studies.optimal import _compiled as compiled
+    g = compiled(f)
+    return f if g is None else g
 
 
 class _SeriesProblem:
-    """One record's multiple-shooting pieces: node variables, continuity, residuals."""
+    """One record's multiple-shooting pieces: the nodes (one state per interval start and
+    one at the last sample), the continuity defects and the weighted output residuals,
+    evaluated for all intervals at once (the interval function mapped over them)."""
 
     def __init__(self, model: SeriesModel, rec: SeriesRecord, S: int):
         N, n = model.N, model.n
@@ -663,17 +720,34 @@ class _SeriesProblem:
             u = np.vstack([u[:1], u[:-1]])
         self.rec, self.model = rec, model
         self.with_tip = rec.tip is not None
+        self.kinds = ("theta",) + (("tip",) if self.with_tip else ())
         Y = rec.theta if rec.tip is None else np.hstack([rec.theta, rec.tip])
         self.sigma = np.array([max(noise_level(Y[:, j]), 1e-9 * (1 + np.ptp(Y[:, j])))
                                for j in range(Y.shape[1])])
         self.Y = Y
+        self.ny = Y.shape[1]
         self.S = S
         nint, rem = divmod(K - 1, S)
         self.blocks = [S] * nint + ([rem] if rem else [])
-        self.F = {s: model.interval(s, h, self.with_tip) for s in set(self.blocks)}
+        self.nodes = len(self.blocks) + 1
         self.u = u
-        self._jac: dict = {}
         self.starts = np.cumsum([0] + self.blocks)[:-1]
+        self.K = K
+        # the interval groups: the nint full intervals mapped, the remainder alone
+        self.groups = []
+        if nint:
+            F, G = (model.interval(S, h, self.kinds, d) for d in (False, True))
+            self.groups.append((np.arange(nint), S, F.map(nint), G.map(nint),
+                                ca.DM(u[:nint * S].T)))
+        if rem:
+            k0 = nint * S
+            self.groups.append((np.array([nint]), rem, model.interval(rem, h, self.kinds,
+                                                                         False),
+                                model.interval(rem, h, self.kinds, True),
+                                ca.DM(u[k0:k0 + rem].T)))
+        self._G1 = {s: model.interval(s, h, self.kinds, True) for s in set(self.blocks)}
+        self.y1 = model.steps(h, self.kinds)[2]
+        self.wt = 1.0 / self.sigma
         # initial guess of the nodes: measured angles, their central-difference rates
         w = np.gradient(rec.theta, h, axis=0)
         self.guess = []
@@ -684,75 +758,78 @@ class _SeriesProblem:
                 x[2 * n:] = u[k]
             self.guess.append(x)
 
-    def build(self, z):
-        """Node symbols (nx x nodes), the continuity constraints and weighted residuals."""
-        nodes = len(self.blocks) + 1
-        X = ca.MX.sym("X", self.model.nx, nodes)
-        g, res = [], []
-        full = [j for j, s in enumerate(self.blocks) if s == self.S]
-        if full:
-            nf = len(full)
-            F = self.F[self.S].map(nf)
-            U = ca.DM(self.u[:nf * self.S].T)
-            xn, Yb = F(X[:, :nf], U, z)
-            g.append(ca.vec(xn - X[:, 1:nf + 1]))
-            res.append(ca.vec((Yb - ca.DM(self.Y[:nf * self.S].T)) / ca.DM(self.sigma)))
-        if len(full) < len(self.blocks):
-            j, k0, s = len(self.blocks) - 1, self.starts[-1], self.blocks[-1]
-            xn, Yb = self.F[s](X[:, j], ca.DM(self.u[k0:k0 + s].T), z)
-            g.append(xn - X[:, j + 1])
-            res.append(ca.vec((Yb - ca.DM(self.Y[k0:k0 + s].T)) / ca.DM(self.sigma)))
-        yl = self.model.out_theta(X[:, -1])
-        if self.with_tip:
-            yl = ca.vertcat(yl, self.model.out_tip(X[:, -1]))
-        res.append((yl - ca.DM(self.Y[-1])) / ca.DM(self.sigma))
-        return ca.vec(X), ca.vertcat(*g), ca.vertcat(*res)
+    def evaluate(self, X: np.ndarray, z: np.ndarray, deriv: bool) -> dict:
+        """At the nodes X (nx x nodes) and keys z: the weighted residuals r (sample-major,
+        K ny), the continuity defects g (nx per interval) and, with deriv, per node the
+        residual Jacobians C (in the node's state) and D (in z), per interval A and B (the
+        defect's Jacobians in its start node and in z)."""
+        nx, nz, ny = self.model.nx, z.size, self.ny
+        r = np.empty(self.K * ny)
+        g = np.empty(nx * (self.nodes - 1))
+        out = {"r": r, "g": g}
+        if deriv:
+            A = np.empty((self.nodes - 1, nx, nx))
+            B = np.empty((self.nodes - 1, nx, nz))
+            C = [None] * self.nodes
+            D = [None] * self.nodes
+        zc = ca.DM(z)
+        for js, s, F, G, U in self.groups:
+            m = js.size
+            res = (G if deriv else F)(ca.DM(X[:, js]), U, zc)
+            xn = np.array(res[0]).reshape(nx, m)
+            Yb = np.array(res[1]).reshape(ny, m, s).transpose(1, 2, 0)      # (m, s, ny)
+            k0 = self.starts[js[0]]
+            meas = self.Y[k0:k0 + m * s].reshape(m, s, ny)
+            r[k0 * ny:(k0 + m * s) * ny] = ((Yb - meas) * self.wt).ravel()
+            g[js[0] * nx:(js[-1] + 1) * nx] = (xn - X[:, js + 1]).T.ravel()
+            if deriv:
+                A[js] = np.array(res[2]).reshape(nx, m, nx).transpose(1, 0, 2)
+                B[js] = np.array(res[3]).reshape(nx, m, nz).transpose(1, 0, 2)
+                wt = np.tile(self.wt, s)[None, :, None]
+                Cg = np.array(res[4]).reshape(ny, m, s, nx).transpose(1, 2, 0, 3).reshape(
+                    m, s * ny, nx) * wt
+                Dg = np.array(res[5]).reshape(ny, m, s, nz).transpose(1, 2, 0, 3).reshape(
+                    m, s * ny, nz) * wt
+                for i, j in enumerate(js):
+                    C[j], D[j] = Cg[i], Dg[i]
+        yl, Cl, Dl = (np.array(a, dtype=float) for a in
+                      self.y1(X[:, -1], self.u[-1], zc))
+        r[(self.K - 1) * ny:] = (yl.ravel() - self.Y[-1]) * self.wt
+        if deriv:
+            C[-1] = Cl.reshape(ny, nx) * self.wt[:, None]
+            D[-1] = Dl.reshape(ny, nz) * self.wt[:, None]
+            out.update(A=A, B=B, C=C, D=D)
+        return out
 
     def sensitivities(self, x0: np.ndarray, z: np.ndarray):
         """Weighted residuals and their Jacobians in z and x0 by forward propagation
         (single shooting from x0: the multiple-shooting solution is continuous)."""
-        nx, nz = self.model.nx, z.size
-        r, Jz, Jx = [], [], []
-        x = x0
+        nx, nz, ny = self.model.nx, z.size, self.ny
+        r, Jz, Jx, traj = [], [], [], []
+        x = np.asarray(x0, float)
         Sx, Sz = np.eye(nx), np.zeros((nx, nz))
-        jac = self._jac
-        traj = []
+        zc = ca.DM(z)
         for k0, s in zip(self.starts, self.blocks):
-            if s not in jac:
-                xs, Us, zs = ca.MX.sym("x", nx), ca.MX.sym("U", self.model.N, s), \
-                    ca.MX.sym("z", nz)
-                xn, Yb = self.F[s](xs, Us, zs)
-                Yv = ca.vec(Yb)
-                jac[s] = ca.Function("J", [xs, Us, zs],
-                                     [xn, Yv, ca.jacobian(xn, xs), ca.jacobian(xn, zs),
-                                      ca.jacobian(Yv, xs), ca.jacobian(Yv, zs)])
-            xn, Yv, A, B, C, D = (np.array(a, dtype=float) for a in
-                                  jac[s](x, self.u[k0:k0 + s].T, z))
-            w = np.tile(1.0 / self.sigma, s)
-            meas = self.Y[k0:k0 + s].reshape(-1)
-            r.append((Yv.ravel() - meas) * w)
+            res = self._G1[s](x, ca.DM(self.u[k0:k0 + s].T), zc)
+            xn, Yb, A, B, YX, YZ = (np.array(a, dtype=float) for a in res)
+            C = YX.reshape(ny, s, nx).transpose(1, 0, 2).reshape(s * ny, nx)
+            D = YZ.reshape(ny, s, nz).transpose(1, 0, 2).reshape(s * ny, nz)
+            w = np.tile(self.wt, s)
+            Yv = Yb.T.reshape(-1)
+            r.append((Yv - self.Y[k0:k0 + s].reshape(-1)) * w)
             Jx.append(w[:, None] * (C @ Sx))
             Jz.append(w[:, None] * (C @ Sz + D))
-            traj.append(Yv.reshape(s, -1))
+            traj.append(Yb.T)
             Sx, Sz = A @ Sx, A @ Sz + B
             x = xn.ravel()
-        yl = np.array(self.model.out_theta(x), dtype=float).ravel()
-        Cl = np.zeros((yl.size, nx))
-        Cl[:self.model.N, :self.model.N] = np.eye(self.model.N)
-        if self.with_tip:
-            ft = ca.Function("t", [self.model.x], [self.model.out_tip(self.model.x),
-                                                   ca.jacobian(self.model.out_tip(
-                                                       self.model.x), self.model.x)])
-            yt, Ct = (np.array(a, dtype=float) for a in ft(x))
-            yl = np.concatenate([yl, yt.ravel()])
-            Cl = np.vstack([Cl, Ct])
-        w = 1.0 / self.sigma
+        yl, Cl, Dl = (np.array(a, dtype=float) for a in self.y1(x, self.u[-1], zc))
+        yl = yl.ravel()
+        w = self.wt
         r.append((yl - self.Y[-1]) * w)
         Jx.append(w[:, None] * (Cl @ Sx))
-        Jz.append(w[:, None] * (Cl @ Sz))
+        Jz.append(w[:, None] * (Cl @ Sz + Dl))
         traj.append(yl[None, :])
-        return (np.concatenate(r), np.vstack(Jz), np.vstack(Jx),
-                np.vstack(traj))
+        return (np.concatenate(r), np.vstack(Jz), np.vstack(Jx), np.vstack(traj))
 
 
 # ------------------------------------------------------------------ the fit
@@ -807,49 +884,178 @@ def _json_float(x):
     return x if math.isfinite(x) else None
 
 
-class _LeastSquares(ca.Callback):
-    """z -> 1/2 |r(z)|^2 as a CasADi Callback: its Jacobian is the gradient J^T r (J from
-    the eigenvalue sensitivities), and the gradient's Jacobian the Gauss-Newton Hessian
-    J^T J, so IPOPT runs with exact first derivatives and the Gauss-Newton second ones."""
+class _Pattern:
+    """A fixed sparsity pattern built from blocks of (row, col) indices (duplicates are
+    summed; with triu only the upper triangle is kept), and the map from the blocks'
+    values, concatenated in the same order, to its nonzeros."""
 
-    def __init__(self, name, fn, n, level=0):
+    def __init__(self, nrow: int, ncol: int, rows, cols, triu: bool = False):
+        rows = np.concatenate([np.asarray(r, np.int64).ravel() for r in rows] or [[]])
+        cols = np.concatenate([np.asarray(c, np.int64).ravel() for c in cols] or [[]])
+        ok = rows <= cols if triu else np.ones(rows.size, bool)
+        key = cols * nrow + rows
+        uniq = np.unique(key[ok])
+        self.slot = np.where(ok, np.searchsorted(uniq, key), uniq.size)
+        self.nnz = uniq.size
+        colind = np.searchsorted(uniq // nrow, np.arange(ncol + 1))
+        self.sp = ca.Sparsity(nrow, ncol, colind.tolist(), (uniq % nrow).tolist())
+
+    def values(self, parts) -> np.ndarray:
+        v = np.concatenate([np.asarray(p, float).ravel() for p in parts] or [[]])
+        return np.bincount(self.slot, weights=v, minlength=self.nnz + 1)[:self.nnz]
+
+
+def _block(r0, c0, nr: int, nc: int):
+    """Row and column indices of dense nr x nc blocks at (r0[i], c0[i]), C order."""
+    r0, c0 = np.atleast_1d(r0), np.atleast_1d(c0)
+    R = r0[:, None, None] + np.arange(nr)[None, :, None]
+    C = c0[:, None, None] + np.arange(nc)[None, None, :]
+    R, C = np.broadcast_arrays(R, C)
+    return R.ravel(), C.ravel()
+
+
+class _Evaluator:
+    """The identification NLP in w = [z; nodes of record 1; ...]: the stacked weighted
+    residuals r(w) (frequencies, then each record sample by sample), the continuity
+    defects g(w), and at a point their exact first derivatives: the gradient J^T r of
+    f = 1/2 |r|^2, the sparse Jacobian of g and the Gauss-Newton Hessian J^T J (upper
+    triangle) assembled block by block from the intervals' sensitivities. Values are
+    kept for the last few points (IPOPT asks for f, g and their derivatives at the same
+    points)."""
+
+    def __init__(self, n: int, freq_fn, problems):
+        self.n, self.freq_fn, self.problems = n, freq_fn, problems
+        self.xoff, self.goff = [], []
+        nw, ng = n, 0
+        for pb in problems:
+            self.xoff.append(nw)
+            self.goff.append(ng)
+            nw += pb.model.nx * pb.nodes
+            ng += pb.model.nx * (pb.nodes - 1)
+        self.nw, self.ng = nw, ng
+        jr, jc, hr, hc = [], [], [], []
+        R, C = _block(0, 0, n, n)
+        hr.append(R), hc.append(C)
+        for pb, xo, go in zip(problems, self.xoff, self.goff):
+            nx, J = pb.model.nx, pb.nodes - 1
+            j = np.arange(J)
+            for r0, c0, nc in ((go + j * nx, np.zeros(J, np.int64), n),
+                               (go + j * nx, xo + j * nx, nx)):
+                R, C = _block(r0, c0, nx, nc)
+                jr.append(R), jc.append(C)
+            jr.append((go + j[:, None] * nx + np.arange(nx)).ravel())
+            jc.append((xo + (j[:, None] + 1) * nx + np.arange(nx)).ravel())
+            k = np.arange(pb.nodes)
+            for r0, c0, nr in ((np.zeros(k.size, np.int64), xo + k * nx, n),
+                               (xo + k * nx, xo + k * nx, nx)):
+                R, C = _block(r0, c0, nr, nx)
+                hr.append(R), hc.append(C)
+        self.jac_g = _Pattern(ng, nw, jr, jc)
+        self.hess = _Pattern(nw, nw, hr, hc, triu=True)
+        self._memo: dict = {}
+
+    def _split(self, w):
+        z = w[:self.n]
+        return z, [w[xo:xo + pb.model.nx * pb.nodes].reshape(pb.nodes, pb.model.nx).T
+                   for pb, xo in zip(self.problems, self.xoff)]
+
+    def at(self, w: np.ndarray, deriv: bool) -> dict:
+        key = w.tobytes()
+        hit = self._memo.get(key)
+        if hit is not None and (hit["deriv"] or not deriv):
+            return hit
+        if len(self._memo) > 8:
+            self._memo.clear()
+        with np.errstate(over="ignore", invalid="ignore"):   # a trial step that overflows
+            res = self._at(w, deriv)                         # is refused by IPOPT
+        self._memo[key] = res
+        return res
+
+    def _at(self, w: np.ndarray, deriv: bool) -> dict:
+        z, Xs = self._split(w)
+        r_f, J_f, _ = self.freq_fn(z)
+        outs = [pb.evaluate(X, z, deriv) for pb, X in zip(self.problems, Xs)]
+        r = np.concatenate([r_f] + [o["r"] for o in outs])
+        g = np.concatenate([o["g"] for o in outs] or [np.zeros(0)])
+        res = {"deriv": deriv, "f": 0.5 * float(r @ r), "g": g}
+        if deriv:
+            grad = np.zeros(self.nw)
+            grad[:self.n] = J_f.T @ r_f
+            Hzz = J_f.T @ J_f
+            jparts, hparts = [], []
+            for pb, o, xo in zip(self.problems, outs, self.xoff):
+                nx, ny = pb.model.nx, pb.ny
+                jparts += [o["B"], o["A"], -np.ones((pb.nodes - 1, nx))]
+                HzX, HXX = [], []
+                rows = list(pb.starts * ny) + [(pb.K - 1) * ny]
+                lens = [s * ny for s in pb.blocks] + [ny]
+                for k, (C, D) in enumerate(zip(o["C"], o["D"])):
+                    rk = o["r"][rows[k]:rows[k] + lens[k]]
+                    grad[:self.n] += D.T @ rk
+                    grad[xo + k * nx:xo + (k + 1) * nx] = C.T @ rk
+                    Hzz += D.T @ D
+                    HzX.append(D.T @ C)
+                    HXX.append(C.T @ C)
+                hparts += [np.array(HzX), np.array(HXX)]
+            res.update(grad=grad, jac_g=self.jac_g.values(jparts),
+                       hess=self.hess.values([Hzz] + hparts))
+        return res
+
+
+class _NlpFunction(ca.Callback):
+    """One function of the NLP for IPOPT, evaluated by an _Evaluator: f (w) -> 1/2 |r|^2
+    (its Jacobian: grad (w, f) -> J^T r), g (w) -> the defects (its Jacobian, sparse:
+    jac_g (w, g)), hess (w, lam_f) -> lam_f J^T J (upper triangle, sparse)."""
+
+    def __init__(self, name: str, ev: _Evaluator, kind: str):
         ca.Callback.__init__(self)
-        self.fn, self.n, self.level = fn, n, level
-        self._next = None
+        self.ev, self.kind = ev, kind
+        self._keep = []
         self.construct(name, {"enable_fd": False})
 
     def get_n_in(self):
-        return 1 + self.level
+        return 1 if self.kind in ("f", "g") else 2
 
     def get_n_out(self):
-        return 1 if self.level < 2 else 2
+        return 1
 
     def get_sparsity_in(self, i):
         if i == 0:
-            return ca.Sparsity.dense(self.n, 1)
-        return ca.Sparsity.dense(1, 1) if i == 1 else ca.Sparsity.dense(1, self.n)
+            return ca.Sparsity.dense(self.ev.nw, 1)
+        return ca.Sparsity.dense(self.ev.ng if self.kind == "jac_g" else 1, 1)
 
     def get_sparsity_out(self, i):
-        if self.level == 0:
-            return ca.Sparsity.dense(1, 1)
-        if self.level == 1:
-            return ca.Sparsity.dense(1, self.n)
-        return ca.Sparsity.dense(self.n, self.n) if i == 0 else ca.Sparsity.dense(self.n, 1)
+        ev = self.ev
+        return {"f": ca.Sparsity.dense(1, 1), "g": ca.Sparsity.dense(ev.ng, 1),
+                "grad": ca.Sparsity.dense(1, ev.nw), "jac_g": ev.jac_g.sp,
+                "hess": ev.hess.sp}[self.kind]
 
     def eval(self, args):
-        r, J = self.fn(np.array(args[0]).ravel())
-        if self.level == 0:
-            return [ca.DM(0.5 * float(r @ r))]
-        if self.level == 1:
-            return [ca.DM((J.T @ r).reshape(1, -1))]
-        return [ca.DM(J.T @ J), ca.DM.zeros(self.n, 1)]
+        w = np.array(args[0], dtype=float).ravel()
+        v = self.ev.at(w, self.kind not in ("f", "g"))
+        if self.kind == "f":
+            return [ca.DM(v["f"])]
+        if self.kind == "g":
+            return [ca.DM(v["g"])]
+        if self.kind == "grad":
+            return [ca.DM(v["grad"].reshape(1, -1))]
+        if self.kind == "jac_g":
+            return [ca.DM(self.ev.jac_g.sp, v["jac_g"])]
+        return [ca.DM(self.ev.hess.sp, float(args[1]) * v["hess"])]
 
     def has_jacobian(self):
-        return self.level < 2
+        return self.kind in ("f", "g")
 
     def get_jacobian(self, name, inames, onames, opts):
-        self._next = _LeastSquares(name, self.fn, self.n, self.level + 1)
-        return self._next
+        cb = _NlpFunction(name, self.ev, "grad" if self.kind == "f" else "jac_g")
+        self._keep.append(cb)
+        return cb
+
+    def has_jac_sparsity(self, oind, iind):
+        return self.kind == "g"
+
+    def get_jac_sparsity(self, oind, iind, symmetric):
+        return self.ev.jac_g.sp
 
 
 def identify(robot: Robot, records, keys, *, tol: float = 1e-10, max_iter: int = 200,
@@ -968,72 +1174,44 @@ def identify(robot: Robot, records, keys, *, tol: float = 1e-10, max_iter: int =
         return _result(robot, params, z0, x0_guess, all_sensitivities, freq, weights,
                        problems, "Not_Identifiable", 0, False)
 
-    memo: dict = {}
-
-    def cached(z):          # IPOPT asks for f, J^T r and J^T J at the same points
-        k = z.tobytes()
-        if k not in memo:
-            if len(memo) > 8:
-                memo.clear()
-            r, J, _ = freq_fn(z)
-            memo[k] = (r, J)
-        return memo[k]
-
-    zs = ca.MX.sym("z", n)
-    f = 0
-    if freq:
-        cb = _LeastSquares("freq_fit", cached, n)
-        f = cb(zs)
-    w, w0, g, rs = [zs], [z0], [], []
-    for pb in problems:
-        X, gj, rj = pb.build(zs)
-        w.append(X)
-        w0 += pb.guess
-        g.append(gj)
-        rs.append(rj)
-    wv = ca.vertcat(*w)
-    nw = wv.numel()
-    nx_total = nw - n
-    lb = [prm.z_bounds[0] for prm in params] + [-np.inf] * nx_total
-    ub = [prm.z_bounds[1] for prm in params] + [np.inf] * nx_total
+    ev = _Evaluator(n, freq_fn, problems)
+    w0 = np.concatenate([z0] + [np.concatenate(pb.guess) for pb in problems])
+    lb = [prm.z_bounds[0] for prm in params] + [-np.inf] * (ev.nw - n)
+    ub = [prm.z_bounds[1] for prm in params] + [np.inf] * (ev.nw - n)
+    wv = ca.MX.sym("w", ev.nw)
+    fcb = _NlpFunction("identify_f", ev, "f")
+    nlp = {"x": wv, "f": fcb(wv)}
+    keep = [fcb]                      # CasADi holds callbacks by reference only
+    if ev.ng:
+        gcb = _NlpFunction("identify_g", ev, "g")
+        nlp["g"] = gcb(wv)
+        keep.append(gcb)
+    # the Gauss-Newton Hessian of the Lagrangian, J^T J of the stacked residuals (the
+    # constraints' curvature dropped): positive semidefinite, cheap, and the right
+    # model of a small-residual least-squares problem
+    hcb = _NlpFunction("identify_h", ev, "hess")
+    keep.append(hcb)
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", ev.ng)
+    hess = ca.Function("nlp_hess_l", [wv, ca.MX.sym("p", 0), lam_f, lam_g], [hcb(wv, lam_f)],
+                       ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
     opts = {"ipopt.tol": tol, "ipopt.max_iter": max_iter, "ipopt.print_level": 0,
             "print_time": False, "ipopt.sb": "yes", "ipopt.acceptable_iter": 0,
-            "show_eval_warnings": False}   # a trial step that overflows: IPOPT backs off
-    if rs:
-        # the Gauss-Newton Hessian of the Lagrangian, J^T J of the stacked residuals
-        # (the constraints' curvature dropped): positive semidefinite, cheap, and the
-        # right model of a small-residual least-squares problem
-        r_all = ca.vertcat(*rs)
-        f = f + 0.5 * ca.dot(r_all, r_all)
-        J = ca.jacobian(r_all, wv)
-        lam_f = ca.MX.sym("lam_f")
-        lam_g = ca.MX.sym("lam_g", sum(a.numel() for a in g))
-        pp = ca.MX.sym("p", 0)
-        H = J.T @ J
-        if freq:
-            gn = _LeastSquares("freq_fit", cached, n, level=2)
-            Hf = gn(zs, 0, ca.MX.zeros(1, n))[0]
-            H = H + ca.diagcat(Hf, ca.MX(nx_total, nx_total))
-        opts["hess_lag"] = ca.Function("nlp_hess_l", [wv, pp, lam_f, lam_g],
-                                       [ca.triu(lam_f * H)],
-                                       ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
-    nlp = {"x": wv, "f": f}
-    if g:
-        nlp["g"] = ca.vertcat(*g)
+            "show_eval_warnings": False,   # a trial step that overflows: IPOPT backs off
+            "hess_lag": hess}
     solver = ca.nlpsol("identify", "ipopt", nlp, opts)
-    args = {"x0": np.concatenate(w0), "lbx": lb, "ubx": ub}
-    if g:
+    args = {"x0": w0, "lbx": lb, "ubx": ub}
+    if ev.ng:
         args["lbg"] = args["ubg"] = 0
     sol = solver(**args)
+    del keep
     stats = solver.stats()
     status = stats.get("return_status", "unknown")
     converged = bool(stats.get("success")) and status == "Solve_Succeeded"
     wsol = np.array(sol["x"]).ravel()
-    z = wsol[:n]
-    x0s, off = [], n
-    for pb in problems:
-        x0s.append(wsol[off:off + smodel.nx])
-        off += smodel.nx * (len(pb.blocks) + 1)
+    # IPOPT may end a bound's relaxation (1e-8) outside it: the estimate is the bound
+    z = np.array([min(max(zi, prm.z_bounds[0]), prm.z_bounds[1])
+                  for zi, prm in zip(wsol[:n], params)])
+    x0s = [wsol[off:off + pb.model.nx] for pb, off in zip(problems, ev.xoff)]
     return _result(robot, params, z, x0s, all_sensitivities, freq, weights, problems,
                    status, int(stats.get("iter_count", -1)), converged)
 
