@@ -162,3 +162,60 @@ def test_runs_refuse_friction_and_actuator_they_do_not_model(tmp_path):
         assert "body.1.friction, [actuator]" in r.stderr and "identify" in r.stderr, r.stderr
         assert "Traceback" not in r.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fr.toml"]
+
+
+def test_compiled_assembly_matches_the_vm_and_finite_differences(tmp_path):
+    """The NLP's derivatives as IPOPT gets them (the gradient, the sparse defect Jacobian,
+    the Gauss-Newton Hessian assembled from the interval sensitivities) against central
+    differences of the objective and the defects, and the compiled one-sample functions
+    against CasADi's VM, on a short record with friction and the actuator lag."""
+    robot = _with_drives(tmp_path, viscous=0.05, coulomb=0.1, bandwidth=200.0)
+    keys = ["body.1.arm.EI", "body.1.friction.viscous", "actuator.bandwidth"]
+    params = idf.parse_keys(robot, keys)
+    t = np.arange(0, 0.045 + Ts / 2, Ts)
+    tau = 0.3 + 0.8 * np.sin(2 * np.pi * 5 * t)
+    rng = np.random.default_rng(3)
+    rec = idf.SeriesRecord(t, tau[:, None], 0.01 * rng.standard_normal((t.size, 1)), None, "x")
+    model = idf.SeriesModel(robot, params)
+    pb = idf._SeriesProblem(model, rec, 20)          # two full intervals and one of 5
+    assert pb.blocks == [20, 20, 5]
+    ev = idf._Evaluator(len(params), lambda z: (np.zeros(0), np.zeros((0, z.size)), []), [pb])
+    w = np.concatenate([rng.uniform(-0.2, 0.2, len(params))]
+                       + [g + 0.01 * rng.standard_normal(g.size) for g in pb.guess])
+    d = ev.at(w, True)
+    sp = ev.jac_g.sp
+    Jg = np.zeros((ev.ng, ev.nw))
+    rows, cols = sp.get_triplet()
+    Jg[rows, cols] = d["jac_g"]
+    H = np.zeros((ev.nw, ev.nw))
+    rows, cols = ev.hess.sp.get_triplet()
+    H[rows, cols] = d["hess"]
+
+    def residuals(v):
+        z, (X,) = ev._split(v)
+        return pb.evaluate(X, z, False)["r"]
+    eps = 1e-6
+    Jr = np.zeros((residuals(w).size, ev.nw))
+    for i in range(ev.nw):
+        e = np.zeros(ev.nw)
+        e[i] = eps * max(1.0, abs(w[i]))
+        Jr[:, i] = (residuals(w + e) - residuals(w - e)) / (2 * e[i])
+        Jg_fd = (ev.at(w + e, False)["g"] - ev.at(w - e, False)["g"]) / (2 * e[i])
+        np.testing.assert_allclose(Jg[:, i], Jg_fd, rtol=1e-5, atol=1e-6 * (1 + np.abs(Jg).max()))
+    r = residuals(w)
+    np.testing.assert_allclose(d["grad"], Jr.T @ r, rtol=1e-5, atol=1e-6 * np.abs(Jr.T @ r).max())
+    np.testing.assert_allclose(H, np.triu(Jr.T @ Jr), rtol=1e-5,
+                               atol=1e-6 * np.abs(Jr.T @ Jr).max())
+    # the compiled one-sample functions give CasADi's VM values
+    idf.COMPILE = False
+    try:
+        vm = idf.SeriesModel(robot, params).steps(Ts, ("theta",))
+    finally:
+        idf.COMPILE = True
+    cc = model.steps(Ts, ("theta",))
+    assert [f.class_name() for f in cc] == ["External"] * 3      # compiled C
+    assert [f.class_name() for f in vm] == ["SXFunction"] * 3
+    args = [w[len(params) + 5:len(params) + 5 + model.nx], np.eye(model.nx),
+            np.zeros((model.nx, len(params))), [0.4], w[:len(params)]]
+    for a, b in zip(vm[1](*args), cc[1](*args)):
+        np.testing.assert_allclose(np.array(a), np.array(b), rtol=1e-13, atol=1e-13)
