@@ -897,3 +897,51 @@ def test_libcosim_runs_the_closed_loop_to_the_end(ref, ctl_fmus):
     for n in ("tau_ff", "tau"):
         y = np.stack([series[f"{n}[{k + 1}]"] for k in range(3)], 1)
         assert _rel(y[1:], out[n][:K - 1]) <= REL, n
+
+
+@pytest.mark.parametrize("ver", [2, 3])
+def test_gravity_plant_starts_at_rest_in_the_equilibrium(tmp_path, capsys, ver):
+    """vertical-2link ([gravity]): the plant FMU (built by the CLI at theta0) starts in the
+    static equilibrium `modelgen equilibrium --json` gives (q, and the torque inputs' start
+    values are its holding torques), and under those torques it stays there, in model
+    exchange (FMPy's CVode, rtol 1e-10) and in co-simulation. Tolerances: the C Newton
+    (mg_equil.h, |F| <= (n_q + 16) eps S) and the Python one (|F| <= 1e-12 of the load)
+    each leave q_e within their residual / the smallest stiffness eigenvalue of the
+    solution; at rest the integrator's error is relative to |q| (CVode's rtol, the ROS34PW2
+    plant's round-off), and the sag itself (mm) is 10^5 times larger than either."""
+    import json
+    from modelgen.cli import main
+    from modelgen.planar.equilibrium import equilibrium, stiffness_at
+    th0 = [-0.5, 0.8]
+    assert main(["equilibrium", "vertical-2link", "--config", *map(str, th0), "--json"]) == 0
+    js = json.loads(capsys.readouterr().out)
+    r = spec.load("vertical-2link")
+    N, nq = r.n_joints, r.n_q
+    q_js, tau_js, p_js = (np.array(js[k]) for k in ("q", "tau", "output"))
+    eq = equilibrium(r, th0)
+    assert np.abs(eq.q - q_js).max() == 0.0     # the CLI prints the Python solution
+    H = stiffness_at(r, eq.q)[N:, N:]
+    S = np.abs(H @ eq.q[N:]).max()              # the size of the terms that cancel
+    tol_q = 2 * (1e-12 + (nq + 16) * np.finfo(float).eps) * S / eq.min_stiffness
+    path = tmp_path / f"v2plant{ver}.fmu"
+    assert main(["fmu", "vertical-2link", "--kind", "plant", "--fmi", str(ver),
+                 "--theta0", *map(str, th0), "--out", str(path)]) == 0
+    capsys.readouterr()
+    md = fmpy.read_model_description(str(path))
+    start = {v.name: float(v.start) for v in md.modelVariables if v.start is not None}
+    assert [start[f"tau[{i + 1}]"] for i in range(N)] == pytest.approx(tau_js, rel=1e-14)
+    names = [f"q[{i + 1}]" for i in range(nq)] + [f"p[{j + 1}]" for j in range(r.n_out)]
+    sag = np.abs(q_js[N:]).max()
+    assert sag > 1e5 * tol_q                     # the old start q_e = 0 fails by far
+    for kind, extra in (("ModelExchange", dict(solver="CVode", relative_tolerance=1e-10)),
+                        ("CoSimulation", {})):
+        rr = fmpy.simulate_fmu(str(path), fmi_type=kind, stop_time=0.5, output_interval=1e-3,
+                               output=names, **extra)
+        q = _stack(rr, "q", nq)
+        p = _stack(rr, "p", r.n_out)
+        assert np.abs(q[0] - q_js).max() <= tol_q, kind
+        assert np.abs(p[0] - p_js).max() <= tol_q * 10, kind
+        # held at its holding torques it stays at rest: within the integration tolerance
+        tol_t = 1e-10 * 10 * np.abs(q_js).max() + tol_q
+        assert np.abs(q - q_js).max() <= tol_t, (kind, np.abs(q - q_js).max(), tol_t)
+        assert np.abs(p - p_js).max() <= 10 * tol_t, kind

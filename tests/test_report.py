@@ -327,3 +327,106 @@ def test_urdf_arm_latex_is_a_compilable_escaped_document(name, tmp_path):
         assert r"joint\_1\^{}\#\&x" in tex and r"base\_\#link\%\~{}" in tex
     _tex_parses(tex)
     _tex_compiles(tex, tmp_path)
+
+
+# ------------------------------------------------------------------ gravity and stiffening
+
+def _angled_stiffened(tmp_path):
+    """single-link (one mode) in gravity at an angle, with foreshortening: a stiffened
+    model small enough to render in seconds."""
+    src = load("single-link").source
+    text = open(src).read().replace('name = "single-link"', 'name = "angled-link"') \
+        .replace("modes = 2", "modes = 1")
+    text += '\n[gravity]\ng = 9.81\ndirection = [0.6, -0.8]\n\n[model]\nstiffening = "foreshortening"\n'
+    p = tmp_path / "angled-link.toml"
+    p.write_text(text)
+    return load(str(p))
+
+
+def _gravity_lines(md):
+    block = md[md.index("### V_g and g at the undeformed configuration"):]
+    block = block[block.index("```") + 4:]
+    return block[:block.index("```")].strip().splitlines()
+
+
+@pytest.mark.parametrize("which", ["vertical-2link", "angled"])
+def test_gravity_terms_against_the_independent_model(docs, tmp_path, which):
+    """derive prints V_g, the structure of g(q) and the constants that enter it: the printed
+    V_g(theta, 0) and g_i(theta, 0) evaluated at random angles equal the independent
+    quadrature model's potential and gravity force (checks/numref.py: particles, m g . r)
+    to the 12 printed digits; 'depends on' equals the coordinates whose central
+    difference of numref's g_i is nonzero; the G_1j of the P bases add up to the robot's
+    mass; and with stiffening the H(l) printed for each arm equals numref's quadrature."""
+    import sympy as sp
+    from modelgen.checks.numref import NumericModel, make_shapes
+    r = load("vertical-2link") if which == "vertical-2link" else _angled_stiffened(tmp_path)
+    md = docs["vertical-2link", "md"] if which == "vertical-2link" else report.render(r, "md")
+    dx, dy = r.gravity.direction
+    assert f"gravity g = 9.81 m/s^2 along [{report._fmt(dx)}, {report._fmt(dy)}]" in md
+    assert "no gravity" not in md
+    nm = NumericModel(r)
+    N, n = r.n_joints, r.n_q
+    th = sp.symbols(" ".join(f"θ{i + 1}" for i in range(N)))
+    th = th if isinstance(th, tuple) else (th,)
+    lines = _gravity_lines(md)
+    assert len(lines) == 1 + n
+    funcs = [sp.lambdify(th, sp.sympify(ln.split(" = ", 1)[1], locals={str(s): s for s in th}))
+             for ln in lines]
+    rng = np.random.default_rng(3)
+    for _ in range(4):
+        q = np.zeros(n)
+        q[:N] = rng.uniform(-np.pi, np.pi, N)
+        ref = np.concatenate([[nm.potential_energy(q)], nm.gravity_force(q)])
+        got = np.array([float(f(*q[:N])) for f in funcs])
+        assert np.abs(got - ref).max() <= 1e-10 * np.abs(ref).max()
+    # which coordinates each g_i depends on, by central differences of numref's g
+    tab = _table_after(md, "### Which coordinates each entry of g depends on")
+    coords = report.coordinates(r)
+    dmax = np.zeros((n, n))
+    for _ in range(3):
+        q = np.concatenate([rng.uniform(-np.pi, np.pi, N), rng.uniform(-0.05, 0.05, n - N)])
+        for k in range(n):
+            e = np.zeros(n)
+            e[k] = 1e-5
+            dmax[:, k] = np.maximum(dmax[:, k], np.abs(nm.gravity_force(q + e) -
+                                                       nm.gravity_force(q - e)) / 2e-5)
+    for i, row in enumerate(tab[2:]):
+        listed = {s.strip() for s in row[1].split(",")}
+        expect = {coords[k].md for k in range(n) if dmax[i, k] > 1e-6 * dmax.max()}
+        assert listed == expect, (row[0], listed, expect)
+    # the mass moments of V_g: the P bases carry every part's mass
+    gt = _table_after(md, "## Gravity")
+    total = sum(float(row[3]) for row in gt[2:] if row[2].startswith("P ="))
+    parts = [p for b in r.bodies for p in (b.hub, b.tip) if p is not None] + \
+        [b.arm for b in r.bodies if b.arm is not None] + \
+        ([r.payload] if r.payload is not None else [])
+    assert total == pytest.approx(sum(p.mass for p in parts), rel=1e-11)
+    if which == "vertical-2link":
+        # by hand from the description: the joint-1 and joint-2 moments of the links
+        b1, b2, pl = r.bodies[0], r.bodies[1], r.payload
+        L1 = b1.hub.length + b1.arm.length + b1.tip.length
+        m1 = b1.hub.mass * b1.hub.com + b1.arm.mass * (b1.hub.length + b1.arm.length / 2) + \
+            b1.tip.mass * (b1.hub.length + b1.arm.length + b1.tip.com)
+        a2 = b2.hub.length + b2.arm.length
+        m2 = b2.hub.mass * b2.hub.com + b2.arm.mass * (b2.hub.length + b2.arm.length / 2) + \
+            pl.mass * (a2 + pl.com)
+        outer = b2.hub.mass + b2.arm.mass + pl.mass
+        g = r.gravity.g
+        assert lines[0] == (f"V_g(θ, 0) = {report._fmt(g * (m1 + outer * L1))}*sin(θ1) + "
+                            f"{report._fmt(g * m2)}*sin(θ1 + θ2)")
+        assert "## Geometric stiffening" not in md
+    else:
+        sec = md[md.index("## Geometric stiffening (foreshortening)"):]
+        arm = r.bodies[0].arm
+        H = make_shapes(arm, r.arm_modes[0]).shortening(arm.length)[0]
+        tabH = _md_tables(sec)[0]
+        got = np.array([[float(c) for c in row[1:]] for row in tabH[2:]])
+        assert np.abs(got - H).max() <= 1e-11 * np.abs(H).max()
+        assert "c4 = -1/2 q1_1 q1_1 R(β) e1" in md      # the segment's stiffening bases
+
+
+def test_gravity_latex_compiles(docs, tmp_path):
+    tex = docs["vertical-2link", "tex"]
+    assert r"\section{Gravity}" in tex and r"V_g(\theta, 0)" in tex
+    _tex_parses(tex)
+    _tex_compiles(tex, tmp_path)

@@ -201,8 +201,9 @@ def variables(mi: ModelInfo, kind: str, opts: dict) -> Builder:
     ang = ["rad"] * N
     if kind in ("plant", "rigid-plant"):
         b.block("TAU_IN", _vec("tau", N), causality="input", variability="continuous",
-                starts=[0.0] * N, unit="N.m",
-                descs=[f"joint torque of {j} (held over each co-simulation period)" for j in jn])
+                starts=opts.get("tau_start") or [0.0] * N, unit="N.m",
+                descs=[f"joint torque of {j} (held over each co-simulation period; start: "
+                       "the holding torque at theta0)" for j in jn])
         b.block("P", _vec("p", no), causality="output", variability="continuous",
                 units=list(mi.out_units), descs=[f"tip {lbl}" for lbl in mi.out_labels])
         if kind == "rigid-plant":
@@ -274,7 +275,8 @@ def variables(mi: ModelInfo, kind: str, opts: dict) -> Builder:
     th0 = list(opts["theta0"])
     b.block("THETA0", _vec("theta0", N), causality="parameter", variability="fixed",
             starts=th0, units=ang, lo=-1e3, hi=1e3,
-            descs=[f"start angle of {j} (elastic coordinates and rates start at 0)" for j in jn])
+            descs=[f"start angle of {j} (at rest: elastic coordinates in the static "
+                   "equilibrium under gravity, 0 without)" for j in jn])
     b.one("TS", "Ts", causality="parameter", variability="fixed", start=opts["Ts"], unit="s",
           lo=RUN_INPUTS["Ts"].lo, hi=RUN_INPUTS["Ts"].hi, description="controller / zero-order-hold period: every "
           "communication step is a whole number of periods")
@@ -634,13 +636,25 @@ def regular_theta0(n: int) -> list[float]:
     return [0.0] + [REGULAR_BEND] * (n - 1)
 
 
+def rest_at(robot, theta) -> tuple[list[float], list[float]]:
+    """The planar model at rest at joint angles theta: its tip output and the joint
+    torques that hold it, in the static equilibrium under gravity (q_e = 0 and zero
+    torques without [gravity]), where the FMUs' runtimes start (mg_equil.h)."""
+    if getattr(robot, "gravity", None) is None:
+        from modelgen.planar.functions import functions
+        fk = {g.slot: g.fn for g in functions(robot)}["fk"]
+        q = list(theta) + [0.0] * (robot.n_q - robot.n_joints)
+        return [float(x) for x in list(fk(q).full().ravel())], [0.0] * robot.n_joints
+    from modelgen.planar.equilibrium import equilibrium
+    eq = equilibrium(robot, theta)
+    return [float(x) for x in eq.output], [float(x) for x in eq.tau]
+
+
 def tip_at(robot, theta) -> list[float]:
-    """The planar model's tip output at q = (theta, 0): the desired-tip inputs' start
-    values, so that an FMU with its inputs unconnected holds still."""
-    from modelgen.planar.functions import functions
-    fk = {g.slot: g.fn for g in functions(robot)}["fk"]
-    q = list(theta) + [0.0] * (robot.n_q - robot.n_joints)
-    return [float(x) for x in list(fk(q).full().ravel())]
+    """The planar model's tip output at rest at theta (q = (theta, 0) without gravity,
+    the static equilibrium with it): the desired-tip inputs' start values, so that an FMU
+    with its inputs unconnected holds still."""
+    return rest_at(robot, theta)[0]
 
 
 def identifier(mi: ModelInfo, kind: str) -> str:
@@ -706,7 +720,10 @@ def build(robot, kind: str, out, fmi: int = 2, *, ff: str = "modified-tip",
     if theta0 is None:
         theta0 = regular_theta0(N) if kind in ("feedforward", "closed-loop") else [0.0] * N
     p_start = tip_at(robot, theta0) if kind in ("feedforward", "closed-loop") else None
-    opts = dict(theta0=theta0, p_start=p_start, theta_star=theta_star, Ts=Ts, nsub=nsub, kp=kp, kd=kd,
+    # the plant's torque inputs start at the holding torques at theta0 (zero without
+    # gravity), so that an unconnected plant stays at rest in its start state
+    tau_start = rest_at(robot, theta0)[1] if kind == "plant" else None
+    opts = dict(theta0=theta0, p_start=p_start, tau_start=tau_start, theta_star=theta_star, Ts=Ts, nsub=nsub, kp=kp, kd=kd,
                 tau_max=tau_max, quantum=quantum, damping_scale=damping_scale,
                 mass_scale=mass_scale, ff=ff, model=model, params=values,
                 manoeuvre=manoeuvre)

@@ -441,6 +441,68 @@ def mass_entries(robot: Robot) -> tuple[MassEntry, ...]:
     return tuple(out)
 
 
+
+@dataclass
+class GravityTerms:
+    """g(q) = dV_g/dq of a model with [gravity]: which coordinates each g_i depends on
+    (structural, confirmed numerically like M's), and V_g and g at the undeformed
+    configuration q = (theta, 0) as sympy expressions checked against CasADi (None where
+    the simplification failed its check)."""
+    deps: tuple               # per coordinate i: coordinate indices g_i depends on
+    cancelled: tuple          # per i: structural dependences whose derivative vanishes
+    V0: sp.Expr | None        # V_g(theta, 0)
+    g0: tuple                 # g_i(theta, 0), sp.Expr or None
+
+
+@lru_cache(maxsize=16)
+def gravity_terms(robot: Robot, points: int = _DEP_POINTS, seed: int = 0) -> GravityTerms:
+    dv = derive(robot)
+    n, N = dv.n, robot.n_joints
+    Jg = ca.jacobian(dv.gravity, dv.q)
+    rows, cols = Jg.sparsity().get_triplet()
+    struct: dict = {}
+    for r_, c_ in zip(rows, cols):
+        struct.setdefault(r_, set()).add(c_)
+    f = ca.Function("dg", [dv.q], [ca.densify(Jg), ca.densify(dv.gravity)])
+    dmax, gmax = np.zeros((n, n)), 0.0
+    for pt in _random_points(robot, points, seed):
+        d_, g_ = f(pt)
+        dmax = np.maximum(dmax, np.abs(np.array(d_.full())))
+        gmax = max(gmax, float(np.max(np.abs(np.array(g_.full())))))
+    tol = _DEP_TOL * max(gmax, 1.0)
+    deps = tuple(tuple(sorted(k for k in struct.get(i, ()) if dmax[i, k] > tol))
+                 for i in range(n))
+    canc = tuple(tuple(sorted(k for k in struct.get(i, ()) if dmax[i, k] <= tol))
+                 for i in range(n))
+    # V_g and g at q_e = 0: functions of the joint angles only, small enough to print
+    coords = coordinates(robot)
+    syms, _ = _symbols(coords)
+    sub = ca.vertcat(dv.q[:N], ca.SX.zeros(n - N))
+    exprs = ca.substitute([dv.potential] + [dv.gravity[i] for i in range(n)], [dv.q], [sub])
+    fv = ca.Function("Vg0", [dv.q], [ca.vertcat(*exprs)])
+    pts = _random_points(robot, 4, seed=1)
+    pts[:, N:] = 0.0
+    vals = [np.array(fv(p).full()).ravel() for p in pts]
+    try:
+        conv = to_sympy(exprs, dv.q, syms)
+    except _Unsupported:
+        conv = [None] * len(exprs)
+    out = []
+    for k, c in enumerate(conv):
+        e = None
+        if c is not None:
+            try:
+                e = simplify_trig(c)
+                fn = sp.lambdify(syms, e, "math")
+                scale = max(1.0, max(float(np.max(np.abs(v))) for v in vals))
+                if not all(abs(float(fn(*p)) - v[k]) <= 1e-9 * scale for p, v in zip(pts, vals)):
+                    e = None
+            except Exception:   # best effort, like mass_entries
+                e = None
+        out.append(e)
+    return GravityTerms(deps, canc, out[0], tuple(out[1:]))
+
+
 @dataclass
 class OpCount:
     slot: str
@@ -605,6 +667,10 @@ def render(robot: Robot, fmt: str = "md") -> str:
     _coordinates(d, robot, coords)
     _shape_functions(d, robot)
     _segments(d, robot, dv, coords)
+    if robot.gravity is not None:
+        _gravity(d, robot, dv, coords)
+    if robot.stiffening != "none" and not robot.rigid and robot.n_elastic:
+        _stiffening(d, robot)
     deps = mass_dependencies(robot)
     _dependencies(d, robot, coords, deps)
     if robot.n_q <= SMALL:
@@ -629,9 +695,21 @@ def _title(d: _Doc, r: Robot):
         f"{r.n_joints} joint(s), {r.n_elastic} elastic coordinate(s): n_q = {r.n_q}, "
         f"output '{r.output}' ({r.n_out} component(s))"
         + ("; rigid robot (every arm rigid, no elastic coordinates)" if r.rigid else ""),
-        "no gravity (planar, horizontal); SI units throughout; inertias are about each "
+        _gravity_line(r) + "; SI units throughout; inertias are about each "
         "part's connecting face, com is the distance from that face to the centroid",
     ])
+
+
+def _gravity_line(r: Robot) -> str:
+    if r.gravity is None:
+        text = "no gravity (planar, horizontal)"
+    else:
+        dx, dy = r.gravity.direction
+        text = (f"gravity g = {_fmt(r.gravity.g)} m/s^2 along [{_fmt(dx)}, {_fmt(dy)}] (x "
+                "along theta = 0 of joint 1; section Gravity)")
+    if r.stiffening != "none" and not r.rigid:
+        text += f"; geometric stiffening: {r.stiffening} (section Geometric stiffening)"
+    return text
 
 
 def _parameters(d: _Doc, r: Robot):
@@ -864,8 +942,9 @@ def _segments(d: _Doc, r: Robot, dv: Derivation, coords):
               r"matrix ($\dot M - 2C$ skew-symmetric). The armatures are added to the diagonal of "
               r"$M$ afterwards.")
     layout = segment_layout(r)
-    if len(layout) != len(dv.segments) or any(len(s.bases) != 2 + li.modes
-                                              for s, li in zip(dv.segments, layout)):
+    if len(layout) != len(dv.segments) or any(
+            len(s.bases) != 2 + li.modes + len(_fs_pairs(r, li))
+            for s, li in zip(dv.segments, layout)):
         layout = None
     syms, names = _symbols(coords)
     for si, seg in enumerate(dv.segments):
@@ -884,10 +963,7 @@ def _segments(d: _Doc, r: Robot, dv: Derivation, coords):
         if li is not None:
             P = (f"o{li.body}", f"o_{{{li.body}}}") if li.kind == "hub" else \
                 (f"e{li.body}", f"e_{{{li.body}}}")
-            labels = [("P", "P"), ("R(β) e1", r"R(\beta)e_1")] + \
-                [(f"{coords[_elastic_index(r, li.body, m)].md} R(β) e2",
-                  rf"{coords[_elastic_index(r, li.body, m)].tex}\,R(\beta)e_2")
-                 for m in range(1, li.modes + 1)]
+            labels = [("P", "P")] + _basis_labels(r, li, _fs_pairs(r, li), coords)[1:]
             d.p(_math(f"P = {P[0]}", f"P = {P[1]}"), ", ",
                 _math(f"β = {beta[0]}", rf"\beta = {beta[1]}"), "; bases: ",
                 *sum(([_math(f"c{j + 1} = {a}", f"c_{{{j + 1}}} = {b}"), ", "]
@@ -896,6 +972,162 @@ def _segments(d: _Doc, r: Robot, dv: Derivation, coords):
             d.p(_math(f"β = {beta[0]}", rf"\beta = {beta[1]}"))
         lab = [_math(f"c{j + 1}", f"c_{{{j + 1}}}") for j in range(nb)]
         d.matrix(lab, lab, seg.G, corner="G")
+
+
+def _basis_labels(r: Robot, li, fs_pairs, coords):
+    """(md, tex) labels of a segment's bases c_j: P, R(beta) e1, q R(beta) e2 per mode and
+    the foreshortening bases -gamma q_r q_s R(beta) e1 (gamma 1/2 when r = s, else 1)."""
+    P = (f"o{li.body}", f"o_{{{li.body}}}") if li.kind == "hub" else \
+        (f"e{li.body}", f"e_{{{li.body}}}")
+    labels = [(f"P = {P[0]}", f"P = {P[1]}"), ("R(β) e1", r"R(\beta)e_1")]
+    labels += [(f"{coords[_elastic_index(r, li.body, m)].md} R(β) e2",
+                rf"{coords[_elastic_index(r, li.body, m)].tex}\,R(\beta)e_2")
+               for m in range(1, li.modes + 1)]
+    for a, b in fs_pairs:
+        ca_, cb_ = (coords[_elastic_index(r, li.body, m + 1)] for m in (a, b))
+        g = "1/2 " if a == b else ""
+        gt = r"\tfrac12 " if a == b else ""
+        labels.append((f"-{g}{ca_.md} {cb_.md} R(β) e1",
+                       rf"-{gt}{ca_.tex}{cb_.tex}\,R(\beta)e_1"))
+    return labels
+
+
+def _fs_pairs(r: Robot, li) -> tuple:
+    if li is None or li.kind != "hub" or not li.modes or r.stiffening == "none" or r.rigid:
+        return ()
+    return shapes.foreshortening(r.bodies[li.body - 1].arm).pairs
+
+
+def _gravity(d: _Doc, r: Robot, dv: Derivation, coords):
+    d.h(2, "Gravity")
+    dx, dy = r.gravity.direction
+    d.para(
+        f"Uniform gravity of g = {_fmt(r.gravity.g)} m/s² along d = [{_fmt(dx)}, {_fmt(dy)}] "
+        "(base frame, x along θ = 0 of joint 1) acts on every rigid part, the beams' "
+        "distributed mass and their deflection. Its potential is V_g(q) = −g d·∫r dm "
+        "= −Σ_segments Σ_j G_1j (g d · c_j(q)): with f_1 = 1 the first row of each segment's "
+        "Gram matrix holds the mass moment of every basis, so the constants below are all "
+        "of V_g. The generalised force g(q) = ∂V_g/∂q (CasADi's reverse derivative of V_g) is "
+        "part of h: h = C q̇ + g(q), in the bundle, fd, every inverse and the plant; at rest "
+        "B τ = g(q) + K q (modelgen equilibrium).",
+        rf"Uniform gravity of $g = {_tex_fmt(r.gravity.g)}$ m/s$^2$ along "
+        rf"$d = [{_tex_fmt(dx)}, {_tex_fmt(dy)}]$ (base frame, $x$ along $\theta = 0$ of "
+        r"joint 1) acts on every rigid part, the beams' distributed mass and their "
+        r"deflection. Its potential is $V_g(q) = -g\,d\cdot\int r\,dm = "
+        r"-\sum_{\mathrm{seg}}\sum_j G_{1j}\,(g\,d\cdot c_j(q))$: with $f_1 = 1$ the first "
+        r"row of each segment's Gram matrix holds the mass moment of every basis, so the "
+        r"constants below are all of $V_g$. The generalised force "
+        r"$g(q) = \partial V_g/\partial q$ (CasADi's reverse derivative of $V_g$) is part of "
+        r"$h$: $h = C\dot q + g(q)$, in the bundle, fd, every inverse and the plant; at rest "
+        r"$B\tau = g(q) + Kq$ (\texttt{modelgen equilibrium}).")
+    layout = segment_layout(r)
+    if len(layout) != len(dv.segments):
+        layout = [None] * len(dv.segments)
+    rows = []
+    for si, (seg, li) in enumerate(zip(dv.segments, layout)):
+        labels = _basis_labels(r, li, _fs_pairs(r, li), coords) if li is not None else None
+        if labels is not None and len(labels) != len(seg.bases):
+            labels = None
+        for j in range(len(seg.bases)):
+            if not seg.G[0, j]:
+                continue
+            lab = labels[j] if labels else (f"c{j + 1}", f"c_{{{j + 1}}}")
+            rows.append([str(si + 1), _math(f"c{j + 1}", f"c_{{{j + 1}}}"),
+                         _math(lab[0], lab[1]), num(float(seg.G[0, j]))])
+    d.table(["segment", "basis", Raw("c_j(q)", "$c_j(q)$"),
+             Raw("G_1j = ∫f_j dm", r"$G_{1j} = \int f_j\,dm$")], rows, "llll" if not d.md
+            else "llll")
+    gt = gravity_terms(r)
+    d.h(3, "Which coordinates each entry of g depends on")
+    d.para("From the jacobian sparsity of g with respect to q, confirmed numerically as for M "
+           "(a structural dependence whose derivative vanishes at every sample is listed as "
+           "cancelling).",
+           r"From the jacobian sparsity of $g$ with respect to $q$, confirmed numerically as "
+           r"for $M$ (a structural dependence whose derivative vanishes at every sample is "
+           r"listed as cancelling).")
+    rows = [[c.label, coord_set(coords, gt.deps[i]),
+             coord_set(coords, gt.cancelled[i]) if gt.cancelled[i] else Raw("-", "--")]
+            for i, c in enumerate(coords)]
+    d.table([Raw("g_i", "$g_i$"), "depends on", "occurs but cancels"], rows,
+            "lp{8cm}p{4cm}" if not d.md else "lll")
+    N = r.n_joints
+    d.h(3, "V_g and g at the undeformed configuration" if d.md else
+        "Gravity at the undeformed configuration")
+    d.para(f"At q = (θ, 0), checked against CasADi at 4 random joint configurations; "
+           f"{DIGITS} significant digits. The elastic rows are the gravity loads on the "
+           "undeformed arms (the static sag is K_ee q_e ≈ −g_e there).",
+           r"At $q = (\theta, 0)$, checked against CasADi at 4 random joint configurations; "
+           rf"{DIGITS} significant digits. The elastic rows are the gravity loads on the "
+           r"undeformed arms (the static sag is $K_{ee} q_e \approx -g_e$ there).")
+    _, names = _symbols(coords)
+    pairs = [("V_g", "V_g", gt.V0)] + [(f"g[{c.md}]", f"g_{{{c.tex}}}", e)
+                                        for c, e in zip(coords, gt.g0)]
+    if d.md:
+        d.code([f"{a}(θ, 0) = " + (sym_str(e) if e is not None else
+                                    "(simplification failed its check)")
+                for a, _, e in pairs])
+    else:
+        lines = []
+        for _, b, e in pairs:
+            lhs = rf"{b}(\theta, 0)"
+            if e is None:
+                lines.append(rf"{lhs} &= \text{{(simplification failed its check)}}")
+            else:
+                lines += _tex_lines(lhs, e, names)
+        d.display(lines)
+    del N
+
+
+def _tex_lines(lhs: str, e: sp.Expr, names: dict, width: int = 110) -> list[str]:
+    """`lhs &= e` as align* rows of at most about `width` characters of terms each."""
+    terms = [sym_tex(t, names) for t in e.as_ordered_terms()] \
+        if isinstance(e, sp.Add) else [sym_tex(e, names)]
+    chunk, cur = [], ""
+    for n_t, t in enumerate(terms):
+        piece = t if n_t == 0 or t.startswith("-") else "+ " + t
+        if cur and len(cur) + len(piece) > width:
+            chunk.append(cur)
+            cur = ""
+        cur = (cur + " " + piece).strip()
+    chunk.append(cur)
+    return [f"{lhs} &= {chunk[0]}"] + [rf"&\quad {c}" for c in chunk[1:]]
+
+
+def _stiffening(d: _Doc, r: Robot):
+    d.h(2, "Geometric stiffening (foreshortening)")
+    d.para("The second-order axial shortening of each flexible arm: a point at x from the arm "
+           "root moves back along the arm by w(x) = ½ q_eᵀ H(x) q_e, "
+           "H(x) = ∫_0^x ψ'(ξ) ψ'(ξ)ᵀ dξ, so that an axial load (centrifugal, gravity) "
+           "changes the bending stiffness. In the segments it enters as the bases "
+           "c = −γ q_r q_s R(β) e1 (γ = ½ for r = s, 1 otherwise) with f = H_rs(x); the end "
+           "of the arm moves by −½ q_eᵀ H(l) q_e along it. Exact integrals of the polynomial "
+           "basis (sympy, rational):",
+           r"The second-order axial shortening of each flexible arm: a point at $x$ from the "
+           r"arm root moves back along the arm by $w(x) = \tfrac12 q_e^\top H(x) q_e$, "
+           r"$H(x) = \int_0^x \psi'(\xi)\psi'(\xi)^\top d\xi$, so that an axial load "
+           r"(centrifugal, gravity) changes the bending stiffness. In the segments it enters "
+           r"as the bases $c = -\gamma\, q_r q_s R(\beta) e_1$ ($\gamma = \tfrac12$ for "
+           r"$r = s$, 1 otherwise) with $f = H_{rs}(x)$; the end of the arm moves by "
+           r"$-\tfrac12 q_e^\top H(l) q_e$ along it. Exact integrals of the polynomial basis "
+           r"(sympy, rational):")
+    for n, b in enumerate(r.bodies, 1):
+        if b.arm is None or not r.arm_modes[n - 1]:
+            continue
+        fs = shapes.foreshortening(b.arm)
+        k = r.arm_modes[n - 1]
+        d.h(3, f"Arm of body {n}")
+        lab = [_psi(i) for i in range(1, k + 1)]
+        d.para("H(l):", "$H(l)$:")
+        d.matrix(lab, lab, fs.H_l)
+        pl = [_math(f"H{a + 1}{b_ + 1}", f"H_{{{a + 1}{b_ + 1}}}") for a, b_ in fs.pairs]
+        rows = [[pl[p], num(fs.SH[p]), num(fs.SxH[p])] +
+                [num(fs.PsiH[t, p]) for t in range(k)] for p in range(len(fs.pairs))]
+        d.table([Raw("pair", "pair"), _math("∫H dm", r"\int H\,dm"),
+                 _math("∫x H dm", r"\int xH\,dm")] +
+                [_math(f"∫ψ{t + 1} H dm", rf"\int\psi_{{{t + 1}}}H\,dm") for t in range(k)],
+                rows)
+        d.para("∫H Hᵀ dm over the pairs:", r"$\int H H^\top dm$ over the pairs:")
+        d.matrix(pl, pl, fs.HH)
 
 
 def _elastic_index(r: Robot, body: int, mode: int) -> int:

@@ -13,6 +13,9 @@
 #include <string.h>
 #include "mg_fmu.h"
 #include "mg_fmu_config.h"
+#if MGF_KIND == MGF_PLANT || MGF_KIND == MGF_CLOSED_LOOP
+#include "mg_equil.h"
+#endif
 #include "mg_linalg.h"
 #include "mg_status.h"
 #include "mg_work.h"
@@ -363,12 +366,31 @@ int mgf_reset(mgf_inst *s) {
     return MGF_OK;
 }
 
-/* the outputs and states before the first step, from the start values */
-static int initial_values(mgf_inst *s) {
+/* the outputs and states before the first step, from the start values: at rest in the
+ * static equilibrium under gravity at theta0 (mg_equil.h; q_e = 0 without gravity), as
+ * mg_loop_init and mg_mtip_init start. loop_ready: the co-simulation loop is initialised
+ * and holds that state; otherwise it is solved here in the runtime workspace, unused then
+ * (before exitInitializationMode, and always in model exchange) */
+#if MGF_KIND == MGF_PLANT || MGF_KIND == MGF_CLOSED_LOOP
+static int rest_state(mgf_inst *s, double *q, int loop_ready) {
+    mg_worksize eq = mg_equilibrium_work_size(&s->mod);
+    if (loop_ready) return mg_loop_state(&s->lo, q, NULL);
+    if (eq.n_real + MGF_NJ > s->n_rw || eq.n_int > s->n_iw) return MG_E_WORKSPACE;
+    return mg_equilibrium(&s->mod, s->v + MGF_O_THETA0, q, s->rw + eq.n_real, NULL, s->rw,
+                          eq.n_real, s->iw, eq.n_int);
+}
+#endif
+
+static int initial_values(mgf_inst *s, int loop_ready) {
     int i, st = MG_OK;
 #if MGF_KIND == MGF_PLANT || MGF_KIND == MGF_RIGID_PLANT
     for (i = 0; i < 2 * MGF_NQ; ++i) s->v[MGF_O_Q + i] = 0.0;
     for (i = 0; i < MGF_NJ; ++i) s->v[MGF_O_Q + i] = s->v[MGF_O_THETA0 + i];
+#if MGF_KIND == MGF_PLANT
+    if ((st = rest_state(s, s->v + MGF_O_Q, loop_ready))) return st;
+#else
+    (void)loop_ready;
+#endif
     s->dirty = 1;
     st = derivatives(s);
 #else
@@ -382,6 +404,7 @@ static int initial_values(mgf_inst *s) {
     }
     for (i = 0; i < MGF_NOUT; ++i) s->v[MGF_O_P_FF + i] = 0.0;
 #if MGF_KIND == MGF_CLOSED_LOOP
+    if ((st = rest_state(s, q, loop_ready))) return st;
     for (i = 0; i < MGF_NJ; ++i) {
         s->v[MGF_O_TH + i] = q[i];
         s->v[MGF_O_THD + i] = 0.0;
@@ -389,6 +412,8 @@ static int initial_values(mgf_inst *s) {
     }
     for (i = 0; i < MGF_NQ; ++i) { s->v[MGF_O_Q + i] = q[i]; s->v[MGF_O_QD + i] = 0.0; }
     st = tip(s, q);
+#else
+    (void)loop_ready;
 #endif
 #endif
     return st;
@@ -490,7 +515,7 @@ int mgf_exit_init(mgf_inst *s) {
         info(s, "feedforward %s initialised", row);
     }
 #endif
-    if ((st = initial_values(s))) return runtime_error(s, fn, "the initial outputs", st);
+    if ((st = initial_values(s, !s->me))) return runtime_error(s, fn, "the initial outputs", st);
     s->state = s->me ? MGF_S_EVENT : MGF_S_STEP;
     return MGF_OK;
 }
@@ -516,7 +541,7 @@ int mgf_get(mgf_inst *s, const char *fn, char type, const unsigned *vr, size_t n
             return MGF_ERROR;
         }
     if (s->state == MGF_S_INIT) {
-        int st = initial_values(s);
+        int st = initial_values(s, 0);
         if (st) {
             mgf_error(s, fn, "the initial outputs: %s", mg_status_str(st));
             return MGF_ERROR;
@@ -726,9 +751,11 @@ int mgf_set_states(mgf_inst *s, const double *x, size_t nx) {
 
 int mgf_get_states(mgf_inst *s, double *x, size_t nx) {
 #if MGF_HAS_ME
+    int st;
     if (!me_check(s, "getContinuousStates", MGF_S_ANY & ~MGF_S_INSTANTIATED, x, nx))
         return MGF_ERROR;
-    if (s->state == MGF_S_INIT) initial_values(s);
+    if (s->state == MGF_S_INIT && (st = initial_values(s, 0)))
+        return runtime_error(s, "getContinuousStates", "the initial states", st);
     memcpy(x, s->v + MGF_O_Q, sizeof(double) * nx);
     return MGF_OK;
 #else
@@ -743,7 +770,8 @@ int mgf_get_derivatives(mgf_inst *s, double *dx, size_t nx) {
     int st;
     if (!me_check(s, "getDerivatives", MGF_S_ANY & ~MGF_S_INSTANTIATED, dx, nx))
         return MGF_ERROR;
-    if (s->state == MGF_S_INIT) initial_values(s);
+    if (s->state == MGF_S_INIT && (st = initial_values(s, 0)))
+        return runtime_error(s, "getDerivatives", "the initial states", st);
     if ((st = derivatives(s))) {
         mgf_error(s, "getDerivatives", "at t = %.17g: %s (mg_status %d)", s->time,
                   mg_status_str(st), st);
@@ -1110,7 +1138,7 @@ int mgf_directional(mgf_inst *s, const char *fn, const unsigned *unk, size_t nu,
             return MGF_ERROR;
         }
     }
-    if (s->state == MGF_S_INIT && (st = initial_values(s)))
+    if (s->state == MGF_S_INIT && (st = initial_values(s, 0)))
         return runtime_error(s, fn, "the initial outputs", st);
     if (!mg_all_finite(s->v + MGF_O_Q, 2 * n) || !mg_all_finite(s->v + MGF_O_TAU_IN, N)) {
         mgf_error(s, fn, "a state or input is not finite");
