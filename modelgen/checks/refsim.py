@@ -793,11 +793,21 @@ class InnerOuter:
         self.z = np.r_[rest(robot, theta0), np.zeros(self.n)]
         self.P = np.zeros((self.n + self.ne,) * 2)
         self.k, self.yprev, self.failures = 0, None, 0
+        self.grav = robot.gravity is not None
+        if self.grav:     # g(q) = h(q, 0) and its exact Jacobian (CasADi), full model
+            qs = ca.SX.sym("q", self.n)
+            g = md.f["bias"](qs, ca.DM.zeros(self.n))
+            self._g = ca.Function("g", [qs], [g, ca.jacobian(g, qs)])
 
     def terms(self, z):
         q, v = z[:self.n], z[self.n:]
         M, C, h, J, Jd, p = self.md.full(q, v)
         return M, C, J, Jd, p
+
+    def gravity(self, q):
+        """g(q) and dg/dq in the inverse's coordinates (overridden by a modal model)."""
+        g, dg = self._g(q)
+        return np.array(g).ravel(), np.array(dg)
 
     def _eval(self, z, y, new_P):
         n, N, ne = self.n, self.N, self.ne
@@ -805,10 +815,20 @@ class InnerOuter:
         M, C, J, Jd, p = self.terms(z)
         Mi = np.linalg.inv(M)
         G = Mi @ self.B
-        X3, X1 = Mi @ (C + self.D), Mi @ self.K
+        Kt, xe, tau0, Q, g = self.K, q[N:], np.zeros(N), np.zeros((ne, N)), 0.0
+        if self.grav:
+            # docs/theory.md 4.4: r = K q + g = B tau0 + Kt[:, e] xe with Kt = K + dg/dq,
+            # and d xe/dt = v_e + Q v_theta with [B, Kt[:, e]] (., Q) = Kt[:, theta]
+            g, dg = self.gravity(q)
+            Kt = self.K + dg
+            Z = np.hstack([self.B, Kt[:, N:]])
+            sol = np.linalg.solve(Z, np.c_[self.K @ q + g, Kt[:, :N]])
+            tau0, xe, Q = sol[:N, 0], sol[N:, 0], sol[N:, 1:]
+        X3, X1 = Mi @ (C + self.D), Mi @ Kt
         A = np.zeros((n + ne, n + ne))
         A[:n, :n], A[:n, n:] = -X3, -X1[:, N:]
         A[n:, N:n] = np.eye(ne)
+        A[n:, :N] = Q
         b = np.vstack([G, np.zeros((ne, N))])
         Cx = np.hstack([-J @ X3 + Jd + self.lambda_ * J, -J @ X1[:, N:]])
         dinv, clamped = clamped_inverse(J @ G, self.smin)
@@ -820,17 +840,18 @@ class InnerOuter:
                 P, _ = care0(At, Bt, self.delta)
             except RuntimeFailure:
                 self.failures += 1
-        x = np.r_[v, q[N:]]
+        x = np.r_[v, xe]
         chat = Cx @ x + Bt.T @ P @ x
         xb = np.linalg.solve(At, -Bt @ y)
         yhat = Bt.T @ P @ xb + y
-        u = dinv @ (yhat - chat)
-        vdot = -Mi @ (C @ v + self.D @ v + self.K @ q) + G @ u
+        u = tau0 + dinv @ (yhat - chat)
+        vdot = -Mi @ (C @ v + g + self.D @ v + self.K @ q) + G @ u
         Acl = At - Bt @ Bt.T @ P
         W = np.zeros((2 * n, 2 * n))
         W[:n, n:] = np.eye(n)
         W[n:, n:] = Acl[:n, :n]
         W[n:, N:n] = Acl[:n, n:]
+        W[n:, :N] = Acl[:n, n:] @ Q
         return np.r_[v, vdot], u, W, P, p
 
     def step(self, p_d, pd_d, pdd_d):

@@ -135,11 +135,6 @@ def check_ff(robot: Robot, ff: str | None) -> None:
                          f"than outputs ({robot.n_out}); the SDRE inner-outer inverse is "
                          f"defined for as many outputs as joints only (docs/runtime.md, "
                          f"'Redundant robots'): use --ff modified-tip or --ff rigid")
-    if ff == "inner-outer" and robot.gravity is not None:
-        raise ValueError(f"--ff inner-outer: {robot.name} has [gravity]; the SDRE "
-                         "inner-outer inverse's state-dependent factorisation has no "
-                         "gravity term (docs/theory.md section 1.9): use --ff modified-tip "
-                         "or --ff rigid")
 
 
 def check_plant_effects(robot, what: str) -> None:
@@ -170,10 +165,6 @@ def run(robot: Robot, manoeuvre: str, s: Settings, rt: Runtime | None = None) ->
         check_plant_effects(plant, "--plant")
     kinematics.check_invertible(robot)
     check_ff(robot, s.ff)
-    if s.model == "modal" and robot.gravity is not None:
-        raise ValueError(f"--model modal: {robot.name} has [gravity]; the modal model's "
-                         "modes and rigid part carry no gravity (docs/theory.md section "
-                         "1.9): use --model full")
     guess = None
     if s.theta0 is not None:
         guess = np.asarray(s.theta0, float).ravel()
@@ -186,8 +177,7 @@ def run(robot: Robot, manoeuvre: str, s: Settings, rt: Runtime | None = None) ->
     # manoeuvre's suggested branch; the modal default theta* the end's nearest the start
     branch = None if guess is not None else getattr(traj, "branch", 1.0)
     theta0 = kinematics.ik(robot, traj.p[0], branch=branch, guess=guess)
-    if robot.gravity is not None and s.model == "full" and s.ff in ("modified-tip",
-                                                                    "optimal"):
+    if robot.gravity is not None and s.ff in ("modified-tip", "inner-outer", "optimal"):
         # under gravity the run starts at rest in the static equilibrium (the runtimes'
         # init): the joint angles whose sagging arm puts the tip at p_d(0), so that it
         # starts without an offset or a transient (docs/theory.md section 1.9)
