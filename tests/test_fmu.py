@@ -470,30 +470,6 @@ def test_missing_out_folder_refused_before_compiling(tmp_path, capsys, monkeypat
     assert list(tmp_path.iterdir()) == []
 
 
-@pytest.mark.parametrize("kind", ["feedforward", "closed-loop"])
-def test_inner_outer_with_gravity_refused_like_simulate(tmp_path, capsys, monkeypatch, kind):
-    """fmu refuses --ff inner-outer on a [gravity] robot before building, with the message
-    `modelgen simulate` gives for the same combination (one shared check)."""
-    from modelgen.cli import main
-    from modelgen.fmi import fmu as fmu_mod
-
-    def no_build(*a, **k):
-        raise AssertionError("built an FMU that simulate refuses")
-
-    monkeypatch.setattr(fmu_mod, "build", no_build)
-    out = tmp_path / "v.fmu"
-    assert main(["fmu", "vertical-2link", "--kind", kind, "--ff", "inner-outer",
-                 "--out", str(out)]) == 2
-    err = capsys.readouterr().err
-    assert main(["simulate", "vertical-2link", "--manoeuvre", "vertical-reach", "--ff",
-                 "inner-outer", "--out", str(tmp_path / "sim")]) == 2
-    sim_err = capsys.readouterr().err
-    assert "--ff inner-outer: vertical-2link has [gravity]" in err
-    assert "use --ff modified-tip or --ff rigid" in err
-    assert err == sim_err
-    assert list(tmp_path.iterdir()) == []
-
-
 # ------------------------------------------------------------------ other importers' habits
 
 DRIVER = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-g"]

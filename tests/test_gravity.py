@@ -413,12 +413,6 @@ def test_runs_start_at_rest_in_the_equilibrium():
     assert np.allclose(tau, g_r, rtol=1e-12)
 
 
-def test_inner_outer_refuses_gravity():
-    from modelgen.studies.simulate import Settings, run
-    with pytest.raises(ValueError, match="inner-outer.*gravity"):
-        run(spec.load("vertical-2link"), "vertical-reach", Settings(ff="inner-outer"))
-
-
 def test_stability_refuses_gravity():
     r = _cli("stability", "vertical-2link", "--config", "0", "0")
     assert r.returncode == 2 and "gravity" in r.stderr

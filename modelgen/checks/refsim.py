@@ -194,8 +194,16 @@ class ModifiedTip:
         self.th_ref = th0.copy()
         w = 0.1 * self.lambda_                       # docs/runtime.md: omega_n = lambda / 10
         self.kp, self.kd = (w * w, 2 * w) if null_gains is None else map(float, null_gains)
-        # the full model starts at rest in its static equilibrium (the modal one at 0)
-        self.q = (np.concatenate([th0, np.zeros(n - N)]) if modal else rest(robot, th0))
+        # the full model starts at rest in its static equilibrium, the modal one at 0, or
+        # under gravity at eta_0 = E^-1 q*(theta0), the same equilibrium (theory.md 3.5)
+        if not modal:
+            self.q = rest(robot, th0)
+        elif robot.gravity is None:
+            self.q = np.concatenate([th0, np.zeros(n - N)])
+        else:
+            qs = rest(robot, th0)
+            ee = np.linalg.solve(self.Qe, qs[N:])
+            self.q = np.r_[th0 - self.Phi @ ee, ee]
         self.v = np.zeros(n)
         self.k = 0
         self._cache = None       # (F, u, W, p) at the current state with y_{k}
@@ -205,7 +213,7 @@ class ModifiedTip:
         import scipy.linalg as sla
         md, N, n = self.md, self.md.N, self.md.n
         ts = _vec(modal["theta_star"], N, "theta_star")
-        M0, _ = md.dyn(np.r_[ts, np.zeros(n - N)], np.zeros(n))
+        M0, _ = md.dyn(rest(robot, ts), np.zeros(n))     # about theta*'s (sagged) rest
         w, V = sla.eigh(md.K, M0)
         V = V[:, N:]                              # the N rigid (zero) modes come first
         self.Phi, self.Qe, self.Om2 = V[:N], V[N:], w[N:]
@@ -235,8 +243,13 @@ class ModifiedTip:
         M = sla.block_diag(Mr, np.eye(ne))
         C = sla.block_diag(Cr, np.zeros((ne, ne)))
         mix = lambda A: np.hstack([A[:, :N], A[:, :N] @ self.Phi + self.mu * A[:, N:] @ self.Qe])
-        p = md.fk(np.r_[q[:N] + self.Phi @ q[N:], self.Qe @ q[N:]])
-        return M, C, C @ v, mix(J), mix(Jd), p
+        qE = np.r_[q[:N] + self.Phi @ q[N:], self.Qe @ q[N:]]
+        p = md.fk(qE)
+        h = C @ v
+        if self.md.robot.gravity is not None:     # g_m = E^T g(E eta)
+            E = np.block([[np.eye(N), self.Phi], [np.zeros((ne, N)), self.Qe]])
+            h = h + E.T @ md.dyn(qE, np.zeros(n))[1]
+        return M, C, h, mix(J), mix(Jd), p
 
     # --- the right-hand side and W at one state
     def _eval(self, q, v, y, want_W=False):

@@ -1,0 +1,182 @@
+"""The inner-outer inverse and the modal model under gravity (docs/theory.md sections 3.5
+and 4.4): the C runtimes against the independent numpy references (refsim, and a modal
+inner-outer reference written here), held still at rest in the sagged equilibrium, and
+tracking the bundled vertical-2link's manoeuvre."""
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+
+from modelgen.checks import refsim
+from modelgen.description import spec
+from modelgen.native.runtime import Runtime
+from modelgen.planar import kinematics
+from modelgen.planar.bodies import damping
+from modelgen.planar.equilibrium import equilibrium, ik_at_rest
+from modelgen.planar.functions import functions
+from modelgen.studies import manoeuvres
+
+V2 = spec.load("vertical-2link")
+LAM, TS = 30.0, 1e-3
+IO = {"lambda": LAM, "damping": 0.03, "joint_damping": 0.01}
+MODAL = {"lambda": LAM, "damping": 0.0, "zeta": 0.5, "joint_damping": 0.01, "mu": 0.75}
+KEYS = ("tau_ff", "theta_d", "thetad_d", "p_ff")
+
+
+@pytest.fixture(scope="module")
+def rt():
+    return Runtime(V2)
+
+
+@pytest.fixture(scope="module")
+def reach():
+    tr = manoeuvres.get("vertical-reach", V2)
+    th = kinematics.ik(V2, tr.p[0], branch=getattr(tr, "branch", 1.0))
+    th0 = ik_at_rest(V2, tr.p[0], th)
+    ths = kinematics.ik(V2, tr.p[-1], branch=getattr(tr, "branch", 1.0), guess=th0)
+    return tr, th0, ths
+
+
+def _agree(c, out, tol=1e-7):
+    """Relative to each column's peak, as tests/test_sdre.py's gravity-free comparisons."""
+    for i, key in enumerate(KEYS):
+        b = np.array([o[i] for o in out])
+        err = (np.abs(c[key] - b) / (np.abs(b).max(axis=0) + 1e-300)).max()
+        assert err < tol, (key, err)
+
+
+def test_inner_outer_matches_reference(rt, reach):
+    tr, th0, _ = reach
+    K = 300
+    c = rt.simulate((tr.p[:K], tr.pd[:K], tr.pdd[:K]), ff="inner-outer", theta0=th0,
+                    params=IO, loop=False)
+    ref = refsim.InnerOuter(V2, LAM, damping(V2, d=0.03, joint_damping=0.01), th0, TS)
+    _agree(c, [ref.step(tr.p[k], tr.pd[k], tr.pdd[k]) for k in range(K)])
+
+
+def _stiff_beam():
+    """A single flexible link in gravity with geometric stiffening (angle output, so
+    that the inner-outer inverse applies), sagging 4 % of its length held horizontal."""
+    d = {"name": "io-stiff-beam",
+         "body": [{"hub": {"length": 0.05, "mass": 0.5, "inertia": 1e-3, "com": 0.02},
+                   "armature": 0.02,
+                   "arm": {"length": 0.8, "mass": 0.3, "EI": 12.0, "modes": 3},
+                   "tip": {"length": 0.02, "mass": 0.2, "inertia": 5e-5, "com": 0.01}}],
+         "gravity": {"g": 9.81, "direction": [0, -1]},
+         "model": {"stiffening": "foreshortening"}}
+    return spec.parse(copy.deepcopy(d), "<io stiff beam>")
+
+
+def test_inner_outer_with_stiffening_matches_reference():
+    """Gravity and geometric stiffening (the tangent stiffness carries the geometric
+    stiffness): a quintic swing of 0.4 rad from below the horizontal."""
+    r = _stiff_beam()
+    assert r.n_out == 1 and r.n_joints == 1
+    t = np.arange(0, 0.6 + TS / 2, TS)
+    s = np.clip(t / 0.5, 0, 1)
+    p0 = -0.3
+    p = p0 + 0.4 * (10 * s**3 - 15 * s**4 + 6 * s**5)
+    pd = 0.4 * (30 * s**2 - 60 * s**3 + 30 * s**4) / 0.5
+    pdd = 0.4 * (60 * s - 180 * s**2 + 120 * s**3) / 0.25
+    P = [a[:, None] for a in (p, pd, pdd)]
+    th0 = ik_at_rest(r, np.array([p0]), np.array([p0]))
+    e = equilibrium(r, th0)
+    assert np.abs(e.tip_deflection).max() > 0.02 * 0.8      # a real sag
+    c = Runtime(r).simulate(P, ff="inner-outer", theta0=th0, params=IO, loop=False)
+    ref = refsim.InnerOuter(r, LAM, damping(r, d=0.03, joint_damping=0.01), th0, TS)
+    out = [ref.step(P[0][k], P[1][k], P[2][k]) for k in range(t.size)]
+    _agree(c, out)
+    assert abs(c["p_ff"][-1, 0] - p[-1]) < 1e-3            # and it reaches the target
+
+
+class ModalGravityIO(refsim.InnerOuter):
+    """The numpy inner-outer inverse on docs/theory.md 3.5's modal model with gravity:
+    modes of (K, M(q*(theta*))) by scipy's eigh, g_m = E^T g(E eta) with the Jacobian
+    E^T dg/dq E (CasADi), started at eta_0 = E^-1 q*(theta0)."""
+
+    def __init__(self, robot, zeta, rigid, theta_star, theta0):
+        super().__init__(robot, LAM, np.zeros((robot.n_q,) * 2), theta0, TS)
+        N, n = self.N, self.n
+        self.f = {g.slot: g.fn for g in functions(robot)}
+        qs = equilibrium(robot, theta_star).q
+        w, V = sla.eigh(self.md.K, np.array(self.f["mass"](qs)))
+        self.Phi, self.Qe, Om2 = V[:N, N:], V[N:, N:], w[N:]
+        self.E = np.block([[np.eye(N), self.Phi], [np.zeros((n - N, N)), self.Qe]])
+        self.K = np.diag(np.r_[np.zeros(N), Om2])
+        self.D = np.diag(np.r_[rigid * np.ones(N), 2 * zeta * np.sqrt(Om2)])
+        self.B = np.vstack([np.eye(N), self.Phi.T])
+        q0 = equilibrium(robot, theta0).q
+        self.z = np.r_[np.linalg.solve(self.E, q0), np.zeros(n)]
+
+    def gravity(self, eta):
+        g, dg = self._g(self.E @ eta)
+        return self.E.T @ np.array(g).ravel(), self.E.T @ np.array(dg) @ self.E
+
+    def terms(self, z):
+        N, n, f = self.N, self.n, self.f
+        er, v = z[:N], z[n:]
+        qf, vf = np.r_[er, np.zeros(n - N)], np.r_[v[:N], np.zeros(n - N)]
+        M = sla.block_diag(np.array(f["rigid_mass"](er)), np.eye(n - N))
+        C = sla.block_diag(np.array(f["rigid_coriolis"](er, v[:N])), np.zeros((n - N,) * 2))
+        J, Jd = np.array(f["jac"](qf)), np.array(f["jdot"](qf, vf))
+        Jm = np.hstack([J[:, :N], J[:, :N] @ self.Phi + J[:, N:] @ self.Qe])
+        Jdm = np.hstack([Jd[:, :N], Jd[:, :N] @ self.Phi + Jd[:, N:] @ self.Qe])
+        return M, C, Jm, Jdm, np.array(f["fk"](self.E @ z[:n])).ravel()
+
+    def step(self, p_d, pd_d, pdd_d):
+        u, _, _, p = super().step(p_d, pd_d, pdd_d)
+        T = self.E[:self.N]
+        return u, T @ self.z[:self.n], T @ self.z[self.n:], p
+
+
+def test_modal_inverses_match_reference(rt, reach):
+    tr, th0, ths = reach
+    K = 300
+    S = (tr.p[:K], tr.pd[:K], tr.pdd[:K])
+    c = rt.simulate(S, ff="inner-outer-modal", theta0=th0, params=MODAL, theta_star=ths,
+                    loop=False)
+    ref = ModalGravityIO(V2, 0.5, 0.01, ths, th0)
+    _agree(c, [ref.step(tr.p[k], tr.pd[k], tr.pdd[k]) for k in range(K)])
+    c = rt.simulate(S, ff="modified-tip-modal", theta0=th0, params=MODAL, theta_star=ths,
+                    loop=False)
+    ref = refsim.ModifiedTip(V2, 0.75, LAM, None, th0, TS, modal=dict(
+        theta_star=ths, d=0.0, zeta=0.5, joint_damping=0.01))
+    _agree(c, [ref.step(tr.p[k], tr.pd[k], tr.pdd[k]) for k in range(K)])
+
+
+@pytest.mark.parametrize("ff", ["inner-outer", "inner-outer-modal", "modified-tip-modal"])
+def test_held_still_at_rest(rt, ff):
+    """Held still at a sagged pose, each inverse gives the holding torque of the Python
+    equilibrium (independent of the C solve) and neither it nor the PD loop's plant moves."""
+    K = 400
+    p_hold = np.array([0.9, -0.5])
+    th0 = ik_at_rest(V2, p_hold, kinematics.ik(V2, p_hold, branch=1.0))
+    e = equilibrium(V2, th0)
+    assert np.abs(e.q[2:]).max() > 1e-4 and np.abs(e.tau).max() > 1.0
+    samples = (np.tile(p_hold, (K, 1)), np.zeros((K, 2)), np.zeros((K, 2)))
+    ts = th0 + np.array([0.4, -0.3])       # modal: modes frozen elsewhere
+    out = rt.simulate(samples, ff=ff, theta0=th0, params=MODAL if "modal" in ff else IO,
+                      theta_star=ts, Kp=[60.0, 20.0], Kd=[6.0, 1.5])
+    assert np.abs(out["tau_ff"] - e.tau).max() < 1e-9 * np.abs(e.tau).max()
+    assert np.abs(out["theta_d"] - th0).max() < 1e-12
+    assert np.abs(out["thetad_d"]).max() < 1e-10
+    assert np.abs(out["q"] - e.q).max() < 1e-10
+    assert np.abs(out["p_ff"] - p_hold).max() < 1e-11
+    assert np.abs(out["p_tip"] - p_hold).max() < 1e-10
+
+
+@pytest.mark.parametrize("model", ["full", "modal"])
+def test_inner_outer_tracks_the_vertical_reach(rt, model):
+    """vertical-2link, vertical-reach, the loop's gains of the README: the inner-outer
+    feedforward's own tip within 1 mm; in the PD loop within 2.5 cm (the same arm
+    without gravity gives 1.7 cm full and 0.9 cm modal: the torque glitches where the
+    SDRE's rank changes, section 4.2, not gravity; the modified tip gives 0.13 cm)."""
+    from modelgen.studies.simulate import Settings, run
+    res = run(V2, "vertical-reach", Settings(ff="inner-outer", model=model, kp=[60, 20],
+                                             kd=[6, 1.5]), rt)
+    assert np.all(res.ff_metrics["Linf"] < 1e-3)
+    assert np.all(res.cl_metrics["Linf"] < 2.5e-2)
+    assert np.all(np.abs(res.cl_metrics["final"]) < 1e-3)
