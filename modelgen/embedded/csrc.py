@@ -176,3 +176,37 @@ int main(void) {
     return 0;
 }
 """
+
+# The static equilibrium (mg_equil.h) at each of MG_E_K joint configurations in the
+# build's real type: per configuration "E k status iterations q... tau..." (q and tau as
+# they are after the call: on error the sentinel 7 the program filled them with).
+EQUIL_C = r"""
+#include <stdio.h>
+#include "mg_equil.h"
+#include MG_H_MODEL_HEADER
+#include "mg_e_data.h"
+
+static mg_real rw[MG_E_RW];
+static mg_int iw[MG_E_IW];
+
+int main(void) {
+    const mg_model *m = &MG_H_MODEL;
+    mg_worksize ws = mg_equilibrium_work_size(m);
+    mg_real q[MG_E_NQ], tau[MG_E_N];
+    long k;
+    int i, s, it;
+    if (ws.n_real > MG_E_RW || ws.n_int > MG_E_IW) { printf("ERROR work\n"); return 3; }
+    for (k = 0; k < MG_E_K; ++k) {
+        for (i = 0; i < MG_E_NQ; ++i) q[i] = MG_R(7.0);
+        for (i = 0; i < MG_E_N; ++i) tau[i] = MG_R(7.0);
+        it = -1;
+        s = mg_equilibrium(m, mg_e_theta + k * MG_E_N, q, tau, &it, rw, MG_E_RW, iw, MG_E_IW);
+        printf("E %ld %d %d", k, s, it);
+        for (i = 0; i < MG_E_NQ; ++i) printf(" %.*g", MG_H_DIGITS, (double)q[i]);
+        for (i = 0; i < MG_E_N; ++i) printf(" %.*g", MG_H_DIGITS, (double)tau[i]);
+        printf("\n");
+    }
+    printf("DONE\n");
+    return 0;
+}
+"""

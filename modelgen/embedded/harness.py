@@ -102,14 +102,19 @@ class Case:
 
 
 def line_case(robot, ff: str = "modified-tip", Ts: float = 1e-3, n: int | None = None,
-              loop: bool = True, manoeuvre: str = "line") -> Case:
-    """The bundled line manoeuvre (modelgen simulate ROBOT line --ff FF), its first n
-    samples when n is given."""
-    s = sim.Settings(ff=ff, Ts=Ts)
+              loop: bool = True, manoeuvre: str = "line", kp=None, kd=None) -> Case:
+    """The bundled line manoeuvre (modelgen simulate ROBOT line --ff FF [--kp --kd]), or
+    another bundled `manoeuvre`, its first n samples when n is given. Under [gravity] the
+    start is simulate's: the angles whose sagging arm puts the tip at p_d(0) (the runtimes
+    start at rest in the static equilibrium)."""
+    s = sim.Settings(ff=ff, Ts=Ts, kp=kp, kd=kd)
     values = s.resolved()
     traj = sim.trajectory(robot, manoeuvre, Ts)
     kp, kd = sim.gains(robot, s)
     theta0 = kinematics.ik(robot, traj.p[0], branch=getattr(traj, "branch", 1.0))
+    if getattr(robot, "gravity", None) is not None and ff == "modified-tip":
+        from modelgen.planar.equilibrium import ik_at_rest
+        theta0 = ik_at_rest(robot, traj.p[0], theta0)
     fa, _ = ffreg.c_args(values, Ts)
     args = {k: float(getattr(fa, k)) for k, _ in fa._fields_ if k != "theta_star"}
     k = slice(0, n)
@@ -262,6 +267,66 @@ def selftest(robot, target: Target, work: Path, timeout: float = 600) -> str:
         raise RuntimeError(f"{target.name}: self-test failed (status {res.returncode}):\n"
                            f"{res.stdout[-3000:]}{res.stderr[-1000:]}")
     return res.stdout
+
+
+def equilibrium_run(robot, thetas, target: Target, work: Path, timeout: float = 600) -> list:
+    """mg_equilibrium (mg_equil.h) of the model in the target's real type at each row of
+    `thetas`, built for and run on the target: per row a dict with status, iterations, q
+    and tau (on error q and tau hold the program's sentinel 7: untouched by the call)."""
+    missing = target.missing()
+    if missing:
+        raise Unavailable(f"{target.name}: {', '.join(missing)} not installed")
+    work.mkdir(parents=True, exist_ok=True)
+    th = np.atleast_2d(np.asarray(thetas, float))
+    N, nq = robot.n_joints, robot.n_q
+    gen = _c_sources(robot, target.real, work / "gen")
+    # mg_equilibrium_work_size: 4 n_q + 5 (n_e + 1) + 2 (n_e^2 + 1) + the bias function's
+    # workspace; a generous static bound (the program checks it against the real size)
+    ne = robot.n_elastic
+    n_real = 4 * nq + 5 * (ne + 1) + 2 * (ne * ne + 1) + 20000
+    data = [f"#define MG_H_MODEL {robot.cname}_model", f"#define MG_E_K {th.shape[0]}L",
+            f"#define MG_E_N {N}", f"#define MG_E_NQ {nq}",
+            f"#define MG_E_RW {n_real}", f"#define MG_E_IW 4096",
+            f"#define MG_H_DIGITS {9 if target.real == 'float' else 17}",
+            _carr("mg_e_theta", th, target.real)]
+    (work / "mg_e_data.h").write_text("\n".join(data) + "\n")
+    (work / "mg_e_main.c").write_text(csrc.EQUIL_C)
+    srcs = [str(RUNTIME / s) for s in ("mg_equil.c", "mg_linalg.c")] + \
+        [str(gen / f"{robot.cname}_casadi.c"), str(gen / f"{robot.cname}_model.c"),
+         str(work / "mg_e_main.c")]
+    flags = [*STRICT, *target.flags]
+    if target.real == "float":
+        flags += ["-DMG_REAL_FLOAT", *_FLOAT_WARN]
+    if target.bare:
+        (work / "mg_h_startup.c").write_text(csrc.STARTUP_C)
+        (work / "mg_h_link.ld").write_text(csrc.LINKER_LD)
+        srcs.append(str(work / "mg_h_startup.c"))
+        flags += ["-T", str(work / "mg_h_link.ld")]
+    exe = work / f"mg_e_{target.name}.elf"
+    cmd = [target.cc, *flags, f"-DMG_H_MODEL_HEADER=\"{robot.cname}_model.h\"", "-I",
+           str(gen), "-I", str(RUNTIME), "-I", str(work), "-o", str(exe), *srcs, "-lm"]
+    res = _run(cmd)
+    if res.returncode or res.stderr.strip():
+        raise RuntimeError(f"equilibrium build for {target.name} failed:\n{res.stderr[-4000:]}")
+    if target.qemu is None:
+        cmd = [str(exe)]
+    elif target.bare:
+        cmd = [*target.qemu, "-nographic", "-monitor", "none", "-serial", "null",
+               "-semihosting-config", "enable=on,target=native", "-kernel", str(exe)]
+    else:
+        cmd = [*target.qemu, str(exe)]
+    res = _run(cmd, timeout=timeout)
+    if res.returncode or "DONE" not in res.stdout:
+        raise RuntimeError(f"{target.name}: the equilibrium program failed (status "
+                           f"{res.returncode}):\n{res.stdout[-2000:]}{res.stderr[-1000:]}")
+    out = []
+    for line in res.stdout.splitlines():
+        parts = line.split()
+        if parts and parts[0] == "E":
+            v = [float(x) for x in parts[4:]]
+            out.append(dict(status=int(parts[2]), iterations=int(parts[3]),
+                            q=np.array(v[:nq]), tau=np.array(v[nq:nq + N])))
+    return out
 
 
 def _marker(target: Target, exe: Path) -> int:
