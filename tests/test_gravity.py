@@ -413,6 +413,8 @@ def test_runs_start_at_rest_in_the_equilibrium():
     assert np.allclose(tau, g_r, rtol=1e-12)
 
 
-def test_stability_refuses_gravity():
-    r = _cli("stability", "vertical-2link", "--config", "0", "0")
-    assert r.returncode == 2 and "gravity" in r.stderr
+def test_stability_with_gravity_runs():
+    """`modelgen stability` on a [gravity] robot: about the sagged equilibrium
+    (tests/test_gravity_inverses.py checks the numbers against an independent model)."""
+    r = _cli("stability", "vertical-2link", "--config", "0.3", "-0.5")
+    assert r.returncode == 0 and "mu_max = 0.989" in r.stdout, r.stderr

@@ -180,3 +180,91 @@ def test_inner_outer_tracks_the_vertical_reach(rt, model):
     assert np.all(res.ff_metrics["Linf"] < 1e-3)
     assert np.all(res.cl_metrics["Linf"] < 2.5e-2)
     assert np.all(np.abs(res.cl_metrics["final"]) < 1e-3)
+
+
+# ------------------------------------------------------------------ stability with gravity
+
+def _fd_inverse_spectrum(r, th, mu, D):
+    """Eigenvalues of the modified-tip inverse (docs/theory.md 3.4, y = 0) linearised at
+    rest in the sagged equilibrium, from the independent model (checks/numref.py: its own
+    M, h with gravity, J, K), its own equilibrium (scipy fsolve on K q_e + g_e = 0) and
+    central differences of the whole 2 n_q right-hand side; the N eigenvalues of the
+    joint angles (integrators, about 0) are dropped."""
+    from modelgen.checks.numref import NumericModel
+    ref = NumericModel(r)
+    N, n = r.n_joints, r.n_q
+    K = ref.K
+    Fe = lambda e: K[N:, N:] @ e + ref.gravity_force(np.r_[th, e])[N:]
+    qe = np.zeros(n - N)
+    for _ in range(8):             # Newton, central-difference Jacobian
+        Je = np.array([(Fe(qe + h) - Fe(qe - h)) / 2e-7 for h in 1e-7 * np.eye(n - N)]).T
+        qe = qe - np.linalg.solve(Je, Fe(qe))
+    assert np.abs(Fe(qe)).max() < 1e-12 * np.abs(ref.gravity_force(np.r_[th, qe])).max()
+    S = np.r_[np.ones(N), np.full(n - N, mu)]
+    Bm = np.vstack([np.eye(N), np.zeros((n - N, N))])
+
+    def F(z):
+        q, v = z[:n], z[n:]
+        M = ref.mass(q)
+        a0 = -np.linalg.solve(M, ref.bias(q, v) + D @ v + K @ q)
+        G = np.linalg.solve(M, Bm)
+        Jmu = ref.jac(q) * S
+        # y = 0; Jdot_mu v is quadratic in v: no part of the linearisation at v = 0
+        u = np.linalg.solve(Jmu @ G, -LAM * Jmu @ v - Jmu @ a0)
+        return np.r_[v, a0 + G @ u]
+
+    z0 = np.r_[th, qe, np.zeros(n)]
+    A = np.zeros((2 * n, 2 * n))
+    for j in range(2 * n):
+        h = 1e-6 if j < N else (1e-7 if j < n else 1e-5)
+        dz = np.zeros(2 * n)
+        dz[j] = h
+        A[:, j] = (F(z0 + dz) - F(z0 - dz)) / (2 * h)
+    ev = np.linalg.eigvals(A)
+    ev = ev[np.argsort(np.abs(ev))][N:]
+    return ev[np.lexsort((ev.imag, ev.real))]
+
+
+def _d_ff(r):
+    from modelgen.checks.numref import NumericModel
+    K = NumericModel(r).K
+    D = 0.03 * K
+    D[:r.n_joints, :r.n_joints] = 0.01 * np.eye(r.n_joints)
+    return D
+
+
+@pytest.mark.parametrize("stiff", [False, True])
+def test_zero_dynamics_with_gravity_against_independent_linearisation(stiff):
+    """Ã_μ about the sagged equilibrium (docs/theory.md 3.3) against central differences
+    of an independent model's inverse: the spectra at μ = 0.75 at three configurations,
+    and μ_max: stable just below it, unstable just above, by the independent spectrum."""
+    import dataclasses
+    from modelgen.studies import stability
+    r = (dataclasses.replace(V2, stiffening="foreshortening", name="vertical-2link-s")
+         if stiff else V2)
+    D = _d_ff(r)
+    for th in ([0.3, -0.5], [-1.2, 1.0], [0.9, 0.6]):
+        th = np.array(th)
+        ev = stability.eigenvalues(r, th, 0.75, LAM, D)
+        ref = _fd_inverse_spectrum(r, th, 0.75, D)
+        rho = np.abs(ref).max()
+        assert ev.size == ref.size == r.n_q + r.n_elastic
+        assert np.abs(ev - ref).max() < 1e-9 * rho, (th, ev, ref)   # 3e-12 measured
+    th = np.array([0.3, -0.5])
+    scan = stability.mu_max(r, th, LAM, D)
+    assert 0.5 < scan.mu_max < 1.0
+    for mu, stable in ((scan.mu_max - 2e-3, True), (scan.mu_max + 2e-3, False)):
+        assert (_fd_inverse_spectrum(r, th, mu, D).real.max() < 0) == stable, mu
+
+
+def test_mu_max_tends_to_the_gravity_free_one_as_g_vanishes():
+    import dataclasses
+    from modelgen.studies import stability
+    th = np.array([0.3, -0.5])
+    D = _d_ff(V2)
+    free = stability.mu_max(dataclasses.replace(V2, gravity=None, name="v2-free"), th, LAM, D)
+    mus = [stability.mu_max(dataclasses.replace(V2, gravity=spec.Gravity(g, (0.0, -1.0)),
+                                                name=f"v2-g{g:g}"), th, LAM, D).mu_max
+           for g in (9.81, 1e-3)]
+    assert abs(mus[1] - free.mu_max) <= 2e-4          # the bisection's tolerance
+    assert abs(mus[0] - free.mu_max) > 1e-3           # gravity does move it

@@ -337,7 +337,7 @@ def _coupled():
 
 def _reduced_spectrum(r, th, mu, D):
     mdl = st._model(r)
-    M, J = st._eval_rest(mdl, np.atleast_2d(th))
+    M, J, _ = st._eval_rest(mdl, np.atleast_2d(th))
     rd = st._freeze(mdl, M, J, D).red
     ne = mdl.ne
     Mt = rd.Mee[0] - mu * rd.MR[0]

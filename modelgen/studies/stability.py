@@ -57,6 +57,11 @@ singular, and where J_θ is ill-conditioned (cond > `REDUCE_COND`), the pair is 
 on the full Ã_μ, so the decisions are the full Ã_μ's unless an eigenvalue's rounding
 error exceeds GUARD · ρ (tests/test_stability.py compares maps and μ_max with the full
 path). Redundant robots and states away from rest always use the full Ã_μ.
+
+With [gravity], "at rest" is the sagged equilibrium q* = (θ, q_e*(θ)) and x = (v, q̃_e)
+with q̃_e the deviation from the equilibrium of the current θ (docs/theory.md 3.3 and
+4.4): K_t = K + ∂g/∂q(q*) replaces K (Q = M⁻¹K_t,:e), q̃_e' = v_e + Qg v_θ with Qg =
+K_t,ee⁻¹ K_t,eθ, M and J at q*; always decided on the full Ã_μ.
 """
 from __future__ import annotations
 
@@ -74,13 +79,10 @@ from modelgen.planar.kinematics import check_invertible, null_space_gains
 
 def check_supported(r) -> None:
     """Refuse a robot the zero-dynamics analysis does not cover (the one check of
-    `modelgen stability` and modelgen.api.stability): a description with [gravity]."""
-    from modelgen.description.inputs import InputError
-    if getattr(r, "gravity", None) is not None:
-        raise InputError(f"{r.name} has [gravity]: the zero-dynamics analysis linearises "
-                         "at q_e = 0 without the gravity and geometric stiffness of the "
-                         "sagged equilibrium, which is not implemented (docs/theory.md "
-                         "section 1.9)")
+    `modelgen stability` and modelgen.api.stability). Every planar description is
+    covered now: with [gravity] the analysis linearises about the sagged equilibrium
+    (docs/theory.md section 3.3, "Gravity"), so nothing is refused here."""
+    return None
 from modelgen.description.spec import Robot
 
 REL_MARGIN = 1e-9     # Hurwitz margin, relative to max(1, spectral radius)
@@ -99,6 +101,7 @@ class _Model:
     N: int
     n: int
     ne: int
+    robot: object = None    # with [gravity]: the description (its rest is the sagged one)
 
 
 @lru_cache(maxsize=16)
@@ -108,15 +111,29 @@ def _model(robot: Robot) -> _Model:
     check_invertible(robot)     # fewer joints moving the output than it has: no inverse
     from modelgen.planar.bodies import stiffness   # here: the symbolic layers load on use
     return _Model({g.slot: g.fn for g in functions(robot)}, stiffness(robot), N, n,
-                  n - N)
+                  n - N, robot if robot.gravity is not None else None)
+
+
+def _rest_gravity(mdl: _Model, thetas: np.ndarray):
+    """With gravity: the sagged rest q* (B, n) of each θ (modelgen.planar.equilibrium)
+    and the tangent stiffness K_t = K + ∂g/∂q there (B, n, n)."""
+    from modelgen.planar.equilibrium import equilibrium, stiffness_at
+    qs = np.array([equilibrium(mdl.robot, th).q for th in thetas])
+    return qs, np.array([stiffness_at(mdl.robot, q) for q in qs])
 
 
 def _eval_rest(mdl: _Model, thetas: np.ndarray):
-    """M (B, n, n) and J (B, m, n) at q = (θ, 0) for a batch of θ (B, N)."""
+    """M (B, n, n) and J (B, m, n) at rest for a batch of θ (B, N), and the tangent
+    stiffness K_t (B, n, n; None without gravity): at q = (θ, 0), or with gravity at the
+    sagged equilibrium q* = (θ, q_e*(θ))."""
     thetas = np.atleast_2d(np.asarray(thetas, dtype=float))
     B, n = thetas.shape[0], mdl.n
     Q = np.zeros((n, B))
     Q[:mdl.N] = thetas.T
+    Kt = None
+    if mdl.robot is not None:
+        qs, Kt = _rest_gravity(mdl, thetas)
+        Q = qs.T.copy()
     fm, fj = mdl.fns["mass"], mdl.fns["jac"]
     if B == 1:
         M = np.array(fm(Q))[None]
@@ -124,7 +141,7 @@ def _eval_rest(mdl: _Model, thetas: np.ndarray):
     else:
         M = np.array(_mapped(fm, B)(Q)).reshape(n, B, n).transpose(1, 0, 2)
         J = np.array(_mapped(fj, B)(Q)).reshape(-1, B, n).transpose(1, 0, 2)
-    return M, J
+    return M, J, Kt
 
 
 _MAPS: dict = {}
@@ -145,16 +162,18 @@ class _Frozen:
     """Per-configuration matrices that do not depend on μ (batch axis first)."""
     G: np.ndarray       # M⁻¹B                        (B, n, N)
     P: np.ndarray       # M⁻¹(D + C)                  (B, n, n)
-    Q: np.ndarray       # M⁻¹K_e                      (B, n, n_e)
+    Q: np.ndarray       # M⁻¹K_e (gravity: M⁻¹K_t,:e)  (B, n, n_e)
     J: np.ndarray       # J                           (B, N, n)
     Jd: np.ndarray      # J̇ (matrix)                  (B, N, n)
     N: int
     ne: int
     red: "_Reduced | None" = None   # at rest, square: the zero dynamics' own matrices
+    Qg: "np.ndarray | None" = None  # gravity: K_t,ee⁻¹ K_t,eθ (B, n_e, N)
 
     def take(self, idx):
         return _Frozen(self.G[idx], self.P[idx], self.Q[idx], self.J[idx], self.Jd[idx],
-                       self.N, self.ne, None if self.red is None else self.red.take(idx))
+                       self.N, self.ne, None if self.red is None else self.red.take(idx),
+                       None if self.Qg is None else self.Qg[idx])
 
 
 @dataclass
@@ -201,16 +220,26 @@ def _reduce(mdl: _Model, M, J, D_ff, G) -> _Reduced:
                     mdl.K[N:, N:])
 
 
-def _freeze(mdl: _Model, M, J, D_ff, Ccor=None, Jdot=None, reduce=True) -> _Frozen:
+def _freeze(mdl: _Model, M, J, D_ff, Ccor=None, Jdot=None, reduce=True,
+            Kt=None) -> _Frozen:
     D_ff = np.asarray(D_ff, dtype=float)
     if D_ff.shape != (mdl.n, mdl.n):
         raise ValueError(f"D_ff must be {mdl.n} x {mdl.n}, got {D_ff.shape}")
     Dc = D_ff[None] if Ccor is None else D_ff[None] + Ccor
     Minv = np.linalg.inv(M)
-    G = Minv[:, :, :mdl.N]
+    N = mdl.N
+    G = Minv[:, :, :N]
     P = Minv @ Dc
-    Q = Minv @ mdl.K[:, mdl.N:]
     Jd = np.zeros_like(J) if Jdot is None else np.broadcast_to(Jdot, J.shape)
+    if Kt is not None:
+        # gravity (docs/theory.md 3.3): x = (v, q~_e), q~_e the deviation from the
+        # equilibrium of the current θ; K_t,:e in place of K_e and q~_e' = v_e + Qg v_θ.
+        # Always on the full Ã_μ (the reduced zero dynamics assume q̇_e = v_e).
+        Q = Minv @ Kt[:, :, N:]
+        Qg = (np.linalg.solve(Kt[:, N:, N:], Kt[:, N:, :N]) if mdl.ne
+              else np.zeros((len(M), 0, N)))
+        return _Frozen(G, P, Q, J, Jd, N, mdl.ne, None, Qg)
+    Q = Minv @ mdl.K[:, N:]
     red = None
     if reduce and Ccor is None and Jdot is None and J.shape[1] == mdl.N and mdl.ne > 0:
         red = _reduce(mdl, M, J, D_ff, G)
@@ -239,6 +268,8 @@ def _atilde(fz: _Frozen, mu: np.ndarray, lambda_: float):
     At[:, :n, :n] = -fz.P
     At[:, :n, n:] = -fz.Q
     At[:, n:, N:n] = np.eye(ne)
+    if fz.Qg is not None:
+        At[:, n:, :N] = fz.Qg
     At[:, :n, :] -= fz.G @ X
     ok &= np.isfinite(At).all(axis=(1, 2))
     return At, ok
@@ -296,6 +327,8 @@ def _atilde_redundant(fz: _Frozen, mu: np.ndarray, lambda_: float):
     A[:, :n, n:n + ne] = -P @ fz.Q[idx]
     A[:, :n, n + ne:] = -kp * Gb @ Gi @ Z
     A[:, n:n + ne, N:n] = np.eye(ne)
+    if fz.Qg is not None:
+        A[:, n:n + ne, :N] = fz.Qg[idx]
     A[:, n + ne:, :N] = np.swapaxes(Z, 1, 2)
     At[idx] = A
     ok[idx] = good & np.isfinite(A).all(axis=(1, 2))
@@ -423,12 +456,18 @@ def _state(robot: Robot, theta, qe, v):
 def _frozen_at(robot, theta, D_ff, qe=None, v=None) -> _Frozen:
     mdl, q, v = _state(robot, theta, qe, v)
     f = mdl.fns
+    Kt = None
+    if mdl.robot is not None:     # gravity: at the sagged rest unless q_e is given
+        if qe is None:
+            q = _rest_gravity(mdl, q[None, :mdl.N])[0][0]
+        from modelgen.planar.equilibrium import stiffness_at
+        Kt = stiffness_at(robot, q)[None]
     M = np.array(f["mass"](q))[None]
     J = np.array(f["jac"](q))[None]
     at_rest = not v.any()
     Ccor = None if at_rest else np.array(f["coriolis"](q, v))[None]
     Jdot = None if at_rest else np.array(f["jdot"](q, v))[None]
-    return _freeze(mdl, M, J, D_ff, Ccor, Jdot)
+    return _freeze(mdl, M, J, D_ff, Ccor, Jdot, Kt=Kt)
 
 
 def zero_dynamics_matrix(robot: Robot, theta, mu: float, lambda_: float, D_ff,
@@ -646,8 +685,8 @@ def stability_map(robot: Robot, lambda_: float, D_ff, theta2_grid, theta3_grid,
     ivs = []
     for r0 in range(0, t2.size, rows):
         sl = slice(r0 * t3.size, min(t2.size, r0 + rows) * t3.size)
-        M, J = _eval_rest(mdl, th[sl])
-        fz = _freeze(mdl, M, J, D_ff)
+        M, J, Kt = _eval_rest(mdl, th[sl])
+        fz = _freeze(mdl, M, J, D_ff, Kt=Kt)
         if fz.red is not None:
             fz.red.eig = eig
         ivs += _scan_batch(fz, lambda_, mus, tol, reduced)
@@ -739,7 +778,8 @@ def rest_stability(robot: Robot, thetas, mu: float, lambda_: float, D_ff,
     key = (id(robot), thetas.tobytes(), D_ff.tobytes())
     hit = _REST.get(key)
     if hit is None or hit[0] is not robot:
-        if terms is not None:
+        Kt = None
+        if terms is not None and getattr(robot, "gravity", None) is None:
             # M, J, K from a compiled model (no symbolic derivation: a warm run)
             check_invertible(robot)
             M, J, K = terms(thetas)
@@ -747,10 +787,10 @@ def rest_stability(robot: Robot, thetas, mu: float, lambda_: float, D_ff,
             mdl = _Model({}, np.asarray(K, float), N, n, n - N)
         else:
             mdl = _model(robot)
-            M, J = _eval_rest(mdl, thetas)
+            M, J, Kt = _eval_rest(mdl, thetas)
         if len(_REST) > 64:
             _REST.clear()
-        hit = _REST[key] = (robot, _freeze(mdl, M, J, D_ff))
+        hit = _REST[key] = (robot, _freeze(mdl, M, J, D_ff, Kt=Kt))
     fz = hit[1]
     if fz.red is not None:
         fz.red.eig = eig
