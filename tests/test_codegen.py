@@ -150,3 +150,21 @@ def test_interrupted_write_leaves_old_output(tmp_path, monkeypatch):
     monkeypatch.setattr(os, "fsync", real_fsync)
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
     assert sorted(p.name for p in tmp_path.iterdir() if not p.name.endswith("-lock")) == ["out"]
+
+
+def test_selftest_wraps_the_angle_rows_the_output_registry_names(rendered, monkeypatch):
+    """The IK round trip of the self-test compares the output rows that
+    description/outputs.py marks as angles modulo 2 pi, and only those: single-link's
+    `angle` output has its row 0 wrapped; with the registry saying it has no angle row
+    the wrap is gone (the template reads the registry, it does not list output types)."""
+    import dataclasses
+    from modelgen.description.outputs import OUTPUTS
+    wrap = "if (k == NO - 1) d = atan2(sin(d), cos(d));"
+    assert wrap in rendered["single-link"]["single_link_selftest.c"].decode()
+    assert wrap in rendered["thesis-3dof"]["thesis_3dof_selftest.c"].decode()   # pose: row 2
+    monkeypatch.setitem(OUTPUTS, "angle", dataclasses.replace(OUTPUTS["angle"], angles=()))
+    src = codegen.render(spec.load("single-link"))["single_link_selftest.c"].decode()
+    assert "rigid IK round trip" in src and "atan2(sin(d), cos(d))" not in src
+    monkeypatch.setitem(OUTPUTS, "pose", dataclasses.replace(OUTPUTS["pose"], angles=(0, 2)))
+    src = codegen.render(spec.load("thesis-3dof"))["thesis_3dof_selftest.c"].decode()
+    assert "if (k == NO - 3 || k == NO - 1) d = atan2(sin(d), cos(d));" in src

@@ -45,6 +45,25 @@ def test_float_casadi_has_no_double_literal_or_call(float_files):
     assert "#define casadi_real double" in dbl and "MG_REAL_FLOAT" not in dbl
 
 
+def test_float_selftest_is_mg_real_throughout_with_the_float_choices(float_files):
+    """The self-test template is precision-aware: in float its code has no double (but
+    the two casts that print in double), no unwrapped literal and no libm call outside
+    the mg_ wrappers, and it takes the float step and tolerances of selftest_context
+    (nothing is rewritten after rendering)."""
+    from modelgen.emit.precision import selftest_context
+    code = _code(float_files[f"{ROBOT.cname}_selftest.c"].decode())
+    assert re.findall(r"\bdouble\b", code) == ["double"] * 2
+    assert code.count("(double)err, (double)tol") == 1
+    bare = _FLOAT_LIT.findall(re.sub(r"MG_R\([^)]*\)", "", code))
+    assert not bare, f"floating literals outside MG_R(): {bare[:5]}"
+    assert not re.search(r"(?<![\w.])(sin|cos|sqrt|fabs|exp|atan2|pow)\(", code)
+    ctx = selftest_context("float")
+    assert f"h = MG_R({ctx['fd_h']})" in code and f"wh > MG_R({ctx['fd_wh']})" in code
+    assert "MG_R(1e-12) * (MG_EPS / MG_R(2.220446049250313e-16))" in code
+    with pytest.raises(ValueError, match="--real"):
+        selftest_context("half")
+
+
 def test_float_build_warning_free_and_guarded(tmp_path, float_files):
     d = tmp_path / "gen"
     d.mkdir()

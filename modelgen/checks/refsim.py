@@ -31,6 +31,7 @@ from scipy.linalg import LinAlgError, cho_factor, cho_solve, lu_factor, lu_solve
 from modelgen.planar.bodies import damping, stiffness
 from modelgen.planar import kinematics
 from modelgen.planar.kinematics import Unreachable, has_closed_form
+from modelgen.description.outputs import OUTPUTS
 from modelgen.description.spec import Robot
 from modelgen.planar.functions import functions
 from modelgen.checks.metrics import metrics  # noqa: F401  (re-exported)
@@ -383,7 +384,7 @@ class RigidInverse:
         self.th_prev = th0.copy()
         self.k = 0
         if self.red:
-            self.angle_row = {"pose": 2, "angle": 0}.get(robot.output)
+            self.angles = list(OUTPUTS[robot.output].angles)   # wrapped rows
             th, thd = ca.SX.sym("th", md.N), ca.SX.sym("thd", md.N)
             self._jdot = ca.Function("jrdot", [th, thd],
                                      [ca.jtimes(md.f["rigid_jac"](th), th, thd)])
@@ -394,8 +395,7 @@ class RigidInverse:
 
         def residual(th):
             e = p_d - md.rigid(th, np.zeros(md.N))[0]
-            if self.angle_row is not None:
-                e[self.angle_row] = (e[self.angle_row] + np.pi) % (2 * np.pi) - np.pi
+            e[self.angles] = (e[self.angles] + np.pi) % (2 * np.pi) - np.pi
             return e
         for _ in range(30):
             e = residual(th)

@@ -11,7 +11,7 @@ import casadi as ca
 import jinja2
 import numpy as np
 
-from modelgen.emit.precision import casadi_float, guard
+from modelgen.emit.precision import as_real, casadi_float, guard
 from modelgen.resources import TEMPLATES
 
 
@@ -76,11 +76,13 @@ def ctext(s) -> str:
 
 
 def environment(real: str = "double") -> jinja2.Environment:
-    """The templates; real "float" writes float literals (carray) for mg_real arrays."""
+    """The templates; real "float" writes float literals (carray) for mg_real arrays and
+    turns double C into mg_real C inside `{% filter as_real %}`."""
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(TEMPLATES)),
                              undefined=jinja2.StrictUndefined, keep_trailing_newline=True,
                              trim_blocks=True, lstrip_blocks=True)
     env.filters["carray"] = (lambda a: _carray(a, "f")) if real == "float" else _carray
+    env.filters["as_real"] = as_real(real)
     env.filters["cstring"] = cstring
     env.filters["ctext"] = ctext
     return env

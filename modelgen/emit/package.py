@@ -13,6 +13,7 @@ from __future__ import annotations
 import hashlib
 
 from modelgen.emit.folder import MANIFEST, manifest
+from modelgen.emit.precision import selftest_context
 from modelgen.resources import RUNTIME
 
 # What each kind of model's runtimes need (runtime_c; README's runtime table): the
@@ -78,22 +79,21 @@ def render(env, ctx: dict) -> dict[str, bytes]:
     return out
 
 
-def complete(files: dict[str, bytes], env, ctx: dict, kind: str, model_c: str, templates,
-             selftest_float) -> dict[str, bytes]:
+def complete(files: dict[str, bytes], env, ctx: dict, kind: str, model_c: str,
+             templates) -> dict[str, bytes]:
     """The rest of a model folder once `files` holds the CasADi sources: the runtime
     sources (the folder builds lib<m>.a on its own), <m>_model.c from `model_c`, then the
     header and build files from `templates` ((template, name) pairs, rendered with the
-    package context: the header states the digest of the sources before it), the self-test
-    rewritten by `selftest_float` for a float folder, the package files and the manifest."""
+    package context: the header states the digest of the sources before it; the self-test
+    reads `real` and emit.precision.selftest_context), the package files and the
+    manifest."""
     m, real = ctx["m"], ctx["real"]
     files.update(runtime_files(kind))
+    ctx.update(selftest_context(real))
     files[f"{m}_model.c"] = env.get_template(model_c).render(**ctx).encode()
     ctx.update(context(m, kind, files, ctx["version"], real))
     for tpl, name in templates:
         files[name] = env.get_template(tpl).render(**ctx).encode()
-    if real == "float":
-        st = f"{m}_selftest.c"
-        files[st] = selftest_float(files[st].decode()).encode()
     files.update(render(env, ctx))
     files[MANIFEST] = manifest(files)
     return files

@@ -10,10 +10,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from modelgen import __version__
+from modelgen.description.outputs import OUTPUTS
 from modelgen.description.spec import Robot, SpecError
 from modelgen.emit.common import environment, casadi_sources
 from modelgen.emit.folder import write
-from modelgen.emit.precision import selftest_float
 from modelgen.emit import package
 from modelgen.planar.chain import derive
 from modelgen.planar.functions import FUNCTIONS, SplitFunction, functions
@@ -140,11 +140,12 @@ def render(robot: Robot, real: str = "double") -> dict[str, bytes]:
                present={g.slot: g for g in fns}, K=dv.K, D=dv.D, version=__version__,
                armature=[b.armature for b in robot.bodies], sizes=sizes, split=split,
                wrappers={s: _wrapper(g) for s, g in split.items()},
-               sz={k: max(v[k] for v in sizes.values()) for k in _SIZES}, real=real)
+               sz={k: max(v[k] for v in sizes.values()) for k in _SIZES}, real=real,
+               angle_rows=OUTPUTS[robot.output].angles)
     return package.complete(files, environment(real), ctx, "planar", "model.c.j2",
                             (("model.h.j2", f"{m}_model.h"),
                              ("selftest.c.j2", f"{m}_selftest.c"), ("Makefile.j2", "Makefile"),
-                             ("CMakeLists.txt.j2", "CMakeLists.txt")), selftest_float)
+                             ("CMakeLists.txt.j2", "CMakeLists.txt")))
 
 
 def generate(robot: Robot, dest: Path, force: bool = False,

@@ -6,8 +6,10 @@ transforms, applied outside comments, string and character literals:
 - CasADi's C (`casadi_real` float): every floating literal gets the `f` suffix and every
   libm call its float version (sin -> sinf ...), so nothing is evaluated in double by
   accident (the code is -Wdouble-promotion -Wfloat-conversion clean);
-- runtime-style C (the self-test): `double` -> `mg_real`, literals -> `MG_R(x)`, libm
-  calls -> the `mg_` wrappers of runtime_c/mg_model.h, DBL_EPSILON -> MG_EPS.
+- runtime-style C (the self-tests, inside the templates' `{% filter as_real %}`):
+  `double` -> `mg_real`, literals -> `MG_R(x)`, libm calls -> the `mg_` wrappers of
+  runtime_c/mg_model.h, DBL_EPSILON -> MG_EPS; what else differs in a float self-test
+  (steps, fixed tolerances) is in `selftest_context`, which the templates read.
 
 A float folder's headers refuse to compile without -DMG_REAL_FLOAT (its Makefile and
 CMakeLists pass it), so a float model cannot be linked against double runtimes.
@@ -98,50 +100,40 @@ def to_mg_real(src: str) -> str:
     return _code_map(src, fix)
 
 
-# The self-test's fixed tolerances and finite-difference steps are tuned for double: in
-# float, a fixed tolerance X becomes X * (FLT_EPSILON / DBL_EPSILON), and the step h
-# (1e-6) and its bound on omega h (1e-4) grow by (FLT_EPSILON / DBL_EPSILON)^(1/3) = 815,
-# which keeps the balance of truncation (~h^2) against rounding (~u/h) of the double
-# choice.
-_U_RATIO = "(MG_EPS / MG_R(2.220446049250313e-16))"
-_FIXED_TOL = re.compile(r"(report\(\"[^\"]*\", \w+, )MG_R\(([0-9.eE+-]+)\)\)")
-
-
-def selftest_float(src: str) -> str:
-    """The rendered double self-test, in float: arithmetic in mg_real with u = MG_EPS."""
-    t = to_mg_real(src)
-    t, n = _FIXED_TOL.subn(lambda m: f"{m.group(1)}MG_R({m.group(2)}) * {_U_RATIO})", t)
-    t = t.replace('"FAIL", err, tol);', '"FAIL", (double)err, (double)tol);')
-    t = t.replace("h = MG_R(1e-6)", "h = MG_R(8e-4)").replace('h <= 1e-6"', 'h <= 8e-4"')
-    t = t.replace("wh > MG_R(1e-4)", "wh > MG_R(8e-2)").replace(
-        "h *= MG_R(1e-4) / wh", "h *= MG_R(8e-2) / wh")
-    return t
-
-
+# The self-tests' precision-dependent choices, read by the templates (selftest.c.j2,
+# rigid_selftest.c.j2 and fd_selftest.c.j2 they include; `real` is in their context). A
+# template is written in double C inside `{% filter as_real %}` (to_mg_real for float,
+# nothing for double); the numbers below are what differs beyond the arithmetic type.
+#
+# Fixed tolerances and finite-difference steps are tuned for double: in float, a fixed
+# tolerance X becomes X * (FLT_EPSILON / DBL_EPSILON) (`tol`), and the step h (1e-6) and
+# its bound on omega h (1e-4) grow by (FLT_EPSILON / DBL_EPSILON)^(1/3) = 815, which keeps
+# the balance of truncation (~h^2) against rounding (~u/h) of the double choice.
+#
 # The rigid self-test's central-difference checks (h against the Lagrangian identity, J
-# against the pose) use a fixed step eps = 1e-6 and a fixed tolerance 1e-7. Their error is
-# truncation ~ eps^2 plus rounding ~ u / eps; with eps scaled by r^(1/3), r = FLT_EPSILON /
+# against the pose) use the same step h and a fixed tolerance 1e-7. Their error is
+# truncation ~ h^2 plus rounding ~ u / h; with h scaled by r^(1/3), r = FLT_EPSILON /
 # DBL_EPSILON = 2^29, both terms grow by r^(2/3) = 2^(58/3) = 6.6e5, and so does the
-# tolerance (1e-7 -> 0.066 of the terms' size). Every other fixed tolerance is a sum of
-# roundings and scales by r (as in the planar self-test).
-_R23 = "MG_R(6.6e5)"
-_FD_REPORT = re.compile(r"(report\(\"[^\"]*\", (?:eH|eJl|eJa), MG_R\([0-9.eE+-]+\)) \* "
-                        + re.escape(_U_RATIO) + r"\)")
+# tolerance (`tol_fd`: 1e-7 -> 0.066 of the terms' size). Its "not zero" guards (`tiny`,
+# 1e-300) are 1e-30 in float, where 1e-300 is 0.
+_U_RATIO = "(MG_EPS / 2.220446049250313e-16)"
+_R23 = "6.6e5"
 
 
-def rigid_selftest_float(src: str) -> str:
-    """The rendered double rigid self-test (templates/rigid_selftest.c.j2), in float."""
-    t = selftest_float(src)
-    t, n_fd = _FD_REPORT.subn(lambda m: f"{m.group(1)} * {_R23})", t)
-    t = t.replace("eps = MG_R(1e-6);", "eps = MG_R(8e-4);")
-    t = t.replace("MG_R(1e-300)", "MG_R(1e-30)")   # "not zero" guards: 1e-300 is 0 in float
-    # mass_s, nle_s at s = 1: bit-identical in double, but in float a constant CasADi folded
-    # in double (m c) is rounded once where the scaled graph rounds m, c and s m c: a few
-    # u per term, carried through the n bodies' sums like the nominal one (checks.spatial
-    # SCALED_ULPS): 16 n u of the terms' size
-    old = 'report("mass_s, nle_s at s = 1 equal mass, nle exactly", eS1, 0);'
-    assert old in t, "rigid self-test template changed"
-    t = t.replace(old, 'report("mass_s, nle_s at s = 1 = mass, nle (16 n u rel.)", eS1, '
-                       '16 * N * MG_EPS);')
-    assert n_fd == 3 and "eps = MG_R(8e-4);" in t, "rigid self-test template changed"
-    return t
+def selftest_context(real: str) -> dict:
+    """The template variables of the self-tests for `real` ("double" or "float")."""
+    if real not in REALS:
+        raise ValueError(f"--real {real}: choose from {', '.join(REALS)}")
+    if real == "double":
+        return dict(fd_h="1e-6", fd_wh="1e-4", fd_trunc="1.7e-9", tiny="1e-300",
+                    print_cast="", u_name="DBL_EPSILON",
+                    tol=lambda x: x, tol_fd=lambda x: x)
+    # (8e-2)^2 / 6 = 1.1e-3: the truncation bound that the longer step allows
+    return dict(fd_h="8e-4", fd_wh="8e-2", fd_trunc="1.1e-3", tiny="1e-30",
+                print_cast="(double)", u_name="MG_EPS = FLT_EPSILON",
+                tol=lambda x: f"{x} * {_U_RATIO}", tol_fd=lambda x: f"{x} * {_R23}")
+
+
+def as_real(real: str):
+    """The `as_real` filter of the templates: double C as it is, or in mg_real."""
+    return to_mg_real if real == "float" else (lambda s: s)

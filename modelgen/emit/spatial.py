@@ -9,7 +9,6 @@ from modelgen.description.urdf import RigidArm
 from modelgen.emit.common import casadi_sources, environment
 from modelgen.emit.folder import write
 from modelgen.emit import package
-from modelgen.emit.precision import rigid_selftest_float
 from modelgen.spatial.model import SLOTS, chain, functions
 
 
@@ -30,7 +29,7 @@ def render(arm: RigidArm, mass: str = "crba", inverse: str = "rnea",
                             (("rigid_model.h.j2", f"{m}_model.h"),
                              ("rigid_selftest.c.j2", f"{m}_selftest.c"),
                              ("rigid_Makefile.j2", "Makefile"),
-                             ("CMakeLists.txt.j2", "CMakeLists.txt")), rigid_selftest_float)
+                             ("CMakeLists.txt.j2", "CMakeLists.txt")))
 
 
 def generate(arm: RigidArm, dest: Path, force: bool = False, real: str = "double") -> dict:
