@@ -29,7 +29,13 @@ static void layout(mg_mtip *s, const mg_model *m, mg_arena *a) {
     s->Wqn = mg_take(a, n * n); s->Wvn = mg_take(a, n * n);
     s->mw = mg_take(a, (size_t)m->sz_w + 1); s->jdq = mg_take(a, no);
     s->qf = mg_take(a, n); s->vf = mg_take(a, n); s->Mr = mg_take(a, N * N);
-    s->Cr = mg_take(a, N * N); s->ev = mg_take(a, 3 * n * n + n);
+    s->Cr = mg_take(a, N * N);
+    {   /* the modes' scratch at init (3 n^2 + n), the gravity terms' at run time */
+        size_t ev = 3 * n * n + n, gv = n * n + 5 * n + N + ne * N;
+        s->ev = mg_take(a, ev > gv ? ev : gv);
+        s->gK = s->ev; s->gr = s->gK + n * n; s->gb = s->gr + n; s->gq = s->gb + n;
+        s->gz = s->gq + n; s->gm = s->gz + n; s->gt = s->gm + n; s->gQ = s->gt + N;
+    }
     s->Phi = mg_take(a, N * ne); s->Qe = mg_take(a, ne * ne); s->Om2 = mg_take(a, ne);
     s->B = mg_take(a, n * N); s->Km = mg_take(a, n * n);
     {   /* inner-outer */
@@ -71,6 +77,89 @@ static void project(mg_mtip *s, mg_real *X) {
     mg_gemm(no, n, n, MG_R(1.0), s->J, X, MG_R(0.0), s->T);
     for (j = 0; j < n; ++j) mg_lu_solve(N, s->dm, s->piv_d, s->T + no * j);
     mg_gemm(n, n, N, -MG_R(1.0), s->G, s->T, MG_R(1.0), X);
+}
+
+/* Gravity in the inverse's coordinates (docs/theory.md section 4.4): g = h(q, 0) of the
+ * full model, the bias at rest; modal: g_m(eta) = E^T g(E eta), the full model's gravity
+ * force at q = E eta projected on the modes. Into out (n; not s->gb, s->gq). */
+static int grav_force(mg_mtip *s, const mg_real *q, mg_real *out) {
+    const mg_model *m = s->m;
+    int n = s->n, N = s->N, ne = s->ne, i, j, st;
+    const mg_real *arg[2];
+    mg_real *res[1];
+    if (!s->modal) {
+        arg[0] = q; arg[1] = s->gz; res[0] = out;
+        if ((st = mg_call(&m->bias, arg, res, s->miw, s->mw))) return st;
+        return mg_all_finite(out, n) ? MG_OK : MG_E_DIVERGED;
+    }
+    for (i = 0; i < N; ++i) s->gq[i] = q[i];
+    mg_gemv(N, ne, MG_R(1.0), s->Phi, q + N, MG_R(1.0), s->gq);
+    mg_gemv(ne, ne, MG_R(1.0), s->Qe, q + N, MG_R(0.0), s->gq + N);
+    arg[0] = s->gq; arg[1] = s->gz; res[0] = s->gb;
+    if ((st = mg_call(&m->bias, arg, res, s->miw, s->mw))) return st;
+    for (i = 0; i < N; ++i) out[i] = s->gb[i];              /* E^T = [I 0; Phi^T Qe^T] */
+    for (j = 0; j < ne; ++j) {
+        mg_real acc = 0;
+        for (i = 0; i < N; ++i) acc += s->Phi[i + N * j] * s->gb[i];
+        for (i = 0; i < ne; ++i) acc += s->Qe[i + ne * j] * s->gb[N + i];
+        out[N + j] = acc;
+    }
+    return mg_all_finite(out, n) ? MG_OK : MG_E_DIVERGED;
+}
+
+/* The tangent stiffness s->gK = K + dg/dq at q (central differences of grav_force, step
+ * eps^(1/3) max(|q_j|, scale): 1 rad for the joints, s->qe_scale for the elastic
+ * coordinates) and the residual s->gr = K q + g(q). */
+static int grav_tangent(mg_mtip *s, const mg_real *q) {
+    int n = s->n, N = s->N, i, j, st;
+    const mg_real *K = s->modal ? s->Km : s->m->K;
+    mg_real *x = s->t1;    /* free while the inverse's terms are assembled */
+    if ((st = grav_force(s, q, s->gr))) return st;
+    mg_gemv(n, n, MG_R(1.0), K, q, MG_R(1.0), s->gr);
+    memcpy(x, q, sizeof(mg_real) * n);
+    for (j = 0; j < n; ++j) {
+        mg_real xj = x[j], d, *c = s->gK + n * j;
+        d = MG_R(6.0554544523933395e-06) *                 /* eps^(1/3) */
+            mg_fmax(mg_fabs(xj), j < N ? MG_R(1.0) : s->qe_scale);
+        x[j] = xj + d;
+        d = x[j] - xj;
+        st = grav_force(s, x, c);
+        x[j] = xj - d;
+        if (!st) st = grav_force(s, x, s->gm);
+        x[j] = xj;
+        if (st) return st;
+        for (i = 0; i < n; ++i) c[i] = K[i + n * j] + (c[i] - s->gm[i]) / (MG_R(2.0) * d);
+    }
+    return MG_OK;
+}
+
+/* At init: does the model have gravity (its bias at rest nonzero at theta0 or at a second,
+ * generic configuration; a model without gravity gives exact zeros), and the deflection
+ * scale |g_e| / max K_ee of its finite differences. The full model's bias is used. */
+static int grav_probe(mg_mtip *t, const mg_real *theta0) {
+    const mg_model *m = t->m;
+    int n = t->n, N = t->N, i, k, st;
+    mg_real gmax = 0, kmax = 0;
+    const mg_real *arg[2];
+    mg_real *res[1];
+    t->grav = 0; t->qe_scale = MG_R(1.0);
+    for (i = 0; i < n; ++i) t->gz[i] = MG_R(0.0);
+    if (!m->bias.eval) return MG_OK;
+    for (k = 0; k < 2; ++k) {
+        for (i = 0; i < n; ++i)
+            t->gq[i] = i < N ? theta0[i] + (mg_real)k * MG_R(0.37) * (mg_real)(i + 1)
+                             : (mg_real)k * MG_R(1e-3);
+        arg[0] = t->gq; arg[1] = t->gz; res[0] = t->gb;
+        if ((st = mg_call(&m->bias, arg, res, t->miw, t->mw))) return st;
+        if (!mg_all_finite(t->gb, n)) return MG_E_MODEL;
+        for (i = 0; i < n; ++i) {
+            if (t->gb[i] != MG_R(0.0)) t->grav = 1;
+            if (i >= N && mg_fabs(t->gb[i]) > gmax) gmax = mg_fabs(t->gb[i]);
+        }
+    }
+    for (i = N; i < n; ++i) if (m->K[i + n * i] > kmax) kmax = m->K[i + n * i];
+    if (gmax > 0 && kmax > 0) t->qe_scale = gmax / kmax;
+    return MG_OK;
 }
 
 /* The model terms at z, in the coordinates of the inverse: M, h = C v (without damping),
@@ -116,6 +205,10 @@ static int terms(mg_mtip *s, const mg_real *z, mg_real *p, int want_C) {
     for (i = N; i < n; ++i) s->M[i + n * i] = MG_R(1.0);
     mg_gemv(N, N, MG_R(1.0), s->Cr, v, MG_R(0.0), s->h);
     for (i = N; i < n; ++i) s->h[i] = MG_R(0.0);
+    if (s->grav) {   /* h = C v + g_m(eta) */
+        if ((st = grav_force(s, q, s->gm))) return st;
+        for (i = 0; i < n; ++i) s->h[i] += s->gm[i];
+    }
     /* J_mu = [J_r, J_r Phi + mu J_e Qe], Jdot_mu likewise */
     memcpy(s->J, s->T, sizeof(mg_real) * no * N);
     memcpy(s->Jd, s->X2, sizeof(mg_real) * no * N);
@@ -300,7 +393,30 @@ static int rhs_io(mg_mtip *s, const mg_real *z, const mg_real *y, mg_real *F, mg
     if ((st = invert_mass(s))) return st;
     for (i = 0; i < n * n; ++i) s->X2[i] = s->C[i] + s->D[i];
     mg_gemm(n, n, n, MG_R(1.0), s->Minv, s->X2, MG_R(0.0), s->X3);   /* M^-1 (C + D) */
-    mg_gemm(n, n, n, MG_R(1.0), s->Minv, K, MG_R(0.0), s->X1);       /* M^-1 K */
+    for (i = 0; i < ne; ++i) s->xv[n + i] = q[N + i];
+    if (s->grav) {
+        /* gravity (docs/theory.md section 4.4): with the tangent stiffness K_t = K + dg/dq
+           and r = K q + g, [B, K_t,:e] (tau_0; x_e) = r gives the input offset tau_0 and
+           the deviation x_e with K q + g - B tau_0 = K_t,:e x_e exactly (B = [I; 0], or
+           the modal [I; Phi^T]); d x_e/dt = v_e + Q v_theta with [B, K_t,:e] (.; Q) =
+           K_t,:theta (Q = -d q_e^0 / d theta) */
+        if ((st = grav_tangent(s, q))) return st;
+        for (j = 0; j < n; ++j)
+            for (i = 0; i < n; ++i)
+                s->X2[i + n * j] = j < N ? s->B[i + n * j] : s->gK[i + n * j];
+        if ((st = mg_lu(n, s->X2, s->piv_x))) return st;
+        memcpy(s->gm, s->gr, sizeof(mg_real) * n);
+        mg_lu_solve(n, s->X2, s->piv_x, s->gm);
+        for (i = 0; i < N; ++i) s->gt[i] = s->gm[i];
+        for (i = 0; i < ne; ++i) s->xv[n + i] = s->gm[N + i];
+        for (j = 0; j < N; ++j) {
+            memcpy(s->gm, s->gK + n * j, sizeof(mg_real) * n);
+            mg_lu_solve(n, s->X2, s->piv_x, s->gm);
+            for (i = 0; i < ne; ++i) s->gQ[i + ne * j] = s->gm[N + i];
+        }
+        K = s->gK;
+    }
+    mg_gemm(n, n, n, MG_R(1.0), s->Minv, K, MG_R(0.0), s->X1);       /* M^-1 K (K_t) */
     /* A, b, C(x) on x = (v, q_e) (docs/theory.md section 3.3) */
     for (i = 0; i < nx * nx; ++i) s->Ax[i] = MG_R(0.0);
     for (i = 0; i < nx * N; ++i) s->bx[i] = MG_R(0.0);
@@ -310,6 +426,9 @@ static int rhs_io(mg_mtip *s, const mg_real *z, const mg_real *y, mg_real *F, mg
         for (i = 0; i < n; ++i) s->Ax[i + nx * (n + j)] = -s->X1[i + n * (N + j)];
         s->Ax[(n + j) + nx * (N + j)] = MG_R(1.0);
     }
+    if (s->grav)
+        for (j = 0; j < N; ++j)
+            for (i = 0; i < ne; ++i) s->Ax[(n + i) + nx * j] = s->gQ[i + ne * j];
     for (j = 0; j < N; ++j)
         for (i = 0; i < n; ++i) s->bx[i + nx * j] = s->G[i + n * j];
     mg_gemm(no, n, n, -MG_R(1.0), s->J, s->X3, MG_R(0.0), s->T);     /* -J M^-1 (C + D) */
@@ -341,7 +460,6 @@ static int rhs_io(mg_mtip *s, const mg_real *z, const mg_real *y, mg_real *F, mg
     }
     /* c^ = C x + Bt^T P x;  static inner inverse A~ xb = -Bt y, y^ = Bt^T P xb + y */
     for (i = 0; i < n; ++i) s->xv[i] = v[i];
-    for (i = 0; i < ne; ++i) s->xv[n + i] = q[N + i];
     memcpy(s->Alu, s->Atl, sizeof(mg_real) * nx * nx);
     if ((st = mg_lu(nx, s->Alu, s->piv_x))) return st;
     mg_gemv(nx, N, -MG_R(1.0), s->Bt, y, MG_R(0.0), s->xb);
@@ -359,7 +477,9 @@ static int rhs_io(mg_mtip *s, const mg_real *z, const mg_real *y, mg_real *F, mg
         s->a0[i] = acc;
     }
     mg_gemv(N, N, MG_R(1.0), s->dinv, s->a0, MG_R(0.0), u);
+    if (s->grav) for (i = 0; i < N; ++i) u[i] += s->gt[i];     /* u = tau_0 + u~ */
     /* vdot = -M^-1 (h + D v + K q) + M^-1 B u */
+    K = s->modal ? s->Km : s->m->K;
     for (i = 0; i < n; ++i) s->t1[i] = s->h[i];
     mg_gemv(n, n, MG_R(1.0), s->D, v, MG_R(1.0), s->t1);
     mg_gemv(n, n, MG_R(1.0), K, q, MG_R(1.0), s->t1);
@@ -381,6 +501,14 @@ static int rhs_io(mg_mtip *s, const mg_real *z, const mg_real *y, mg_real *F, mg
                 Wv[i + n * j] = s->Alu[i + nx * j];
                 Wq[i + n * j] = j < N ? MG_R(0.0) : s->Alu[i + nx * (n + j - N)];
             }
+        if (s->grav)   /* x_e depends on theta too: d x_e / d theta = Q */
+            for (j = 0; j < N; ++j)
+                for (i = 0; i < n; ++i) {
+                    mg_real acc = 0;
+                    int k;
+                    for (k = 0; k < ne; ++k) acc += s->Alu[i + nx * (n + k)] * s->gQ[k + ne * j];
+                    Wq[i + n * j] = acc;
+                }
         if (!mg_all_finite(Wq, n * n) || !mg_all_finite(Wv, n * n)) return MG_E_DIVERGED;
     }
     if (!mg_all_finite(F, 2 * n) || !mg_all_finite(u, N)) return MG_E_DIVERGED;
@@ -509,19 +637,20 @@ int mg_mtip_init(mg_mtip *s, const mg_model *m, const mg_mtip_params *p,
         return st;
     memcpy(t.D, p->D, sizeof(mg_real) * t.n * t.n);
     if ((st = rest_state(&t, m, theta0, rwork, iwork))) return st;
+    if ((st = grav_probe(&t, theta0))) return st;
     *s = t;
     return MG_OK;
 }
 
-/* Joints-free modes of M(q*) at q* = (theta_star, 0): K v = w^2 M v via L^-1 K L^-T. The
- * n_e largest are the elastic modes [Phi; Qe], M-orthonormal. */
-static int modes(mg_mtip *t, const mg_real *theta_star) {
+/* Joints-free modes of M(q*) at q* (theta_star's static equilibrium; (theta_star, 0)
+ * without gravity, in t->qf): K v = w^2 M v via L^-1 K L^-T. The n_e largest are the
+ * elastic modes [Phi; Qe], M-orthonormal. */
+static int modes(mg_mtip *t) {
     const mg_model *m = t->m;
     int n = t->n, N = t->N, ne = t->ne, i, j, r, st;
     mg_real *L = t->ev, *A = t->ev + n * n, *V = t->ev + 2 * n * n, *w = t->ev + 3 * n * n;
     const mg_real *arg[1];
     mg_real *res[1];
-    for (i = 0; i < n; ++i) t->qf[i] = i < N ? theta_star[i] : MG_R(0.0);
     arg[0] = t->qf; res[0] = L;
     if ((st = mg_call(&m->mass, arg, res, t->miw, t->mw))) return st;
     if ((st = mg_chol(n, L))) return st;
@@ -571,11 +700,32 @@ int mg_mtip_init_modal(mg_mtip *s, const mg_model *m, const mg_mtip_modal_params
     if ((st = init_common(&t, m, p->mu, p->lambda, p->Ts, theta0, rwork, n_real, iwork,
                           n_int)))
         return st;
-    /* gravity: the modal model (3.7) has none, so a model that sags at rest is refused */
-    if ((st = rest_state(&t, m, theta0, rwork, iwork))) return st;
-    for (i = t.N; i < t.n; ++i) if (t.z[i] != MG_R(0.0)) return MG_E_ARG;
-    if ((st = modes(&t, p->theta_star))) return st;
     n = t.n; N = t.N;
+    /* gravity (docs/theory.md section 3.5): the modes of M at theta_star's sagged
+       equilibrium, the start eta_0 = E^-1 q*(theta0) at rest in the full model's
+       equilibrium, and g_m(eta) = E^T g(E eta) in h (terms) */
+    if ((st = grav_probe(&t, theta0))) return st;
+    for (i = 0; i < n; ++i) t.qf[i] = i < N ? p->theta_star[i] : MG_R(0.0);
+    if (t.grav) {
+        mg_real *qs = t.X1;
+        if ((st = rest_state(&t, m, p->theta_star, rwork, iwork))) return st;
+        memcpy(t.qf, t.z, sizeof(mg_real) * n);
+        for (i = 0; i < 2 * n; ++i) t.z[i] = MG_R(0.0);
+        memcpy(t.z, theta0, sizeof(mg_real) * N);
+        if ((st = rest_state(&t, m, theta0, rwork, iwork))) return st;
+        memcpy(qs, t.z, sizeof(mg_real) * n);      /* q*(theta0), kept in X1 over modes */
+        if ((st = modes(&t))) return st;
+        if (t.ne) {   /* eta_e = Qe^-1 q_e*, eta_r = theta0 - Phi eta_e */
+            memcpy(t.X2, t.Qe, sizeof(mg_real) * t.ne * t.ne);
+            if ((st = mg_lu(t.ne, t.X2, t.piv_x))) return st;
+            memcpy(t.z + N, qs + N, sizeof(mg_real) * t.ne);
+            mg_lu_solve(t.ne, t.X2, t.piv_x, t.z + N);
+            mg_gemv(N, t.ne, -MG_R(1.0), t.Phi, t.z + N, MG_R(1.0), t.z);
+        }
+    } else if ((st = modes(&t))) {
+        return st;
+    }
+    for (i = 0; i < n; ++i) t.gz[i] = MG_R(0.0);   /* modes() used ev */
     t.modal = 1;
     for (i = 0; i < n * n; ++i) { t.D[i] = MG_R(0.0); t.Km[i] = MG_R(0.0); }
     for (i = 0; i < N; ++i) t.D[i + n * i] = p->joint_damping;
@@ -625,12 +775,6 @@ int mg_io_init(mg_mtip *s, const mg_model *m, const mg_io_params *p, const mg_re
 #endif
     mp.mu = MG_R(1.0); mp.lambda = p->lambda; mp.D = p->D; mp.Ts = p->Ts;
     if ((st = mg_mtip_init(s, m, &mp, theta0, rwork, n_real, iwork, n_int))) return st;
-    {   /* gravity: the state-dependent factorisation (docs/theory.md section 4) has no
-           gravity term, so a model that sags at rest is refused */
-        int i;
-        for (i = s->N; i < s->n; ++i)
-            if (s->z[i] != MG_R(0.0)) { s->m = 0; return MG_E_ARG; }
-    }
     if ((st = io_setup(s, p))) { s->m = 0; return st; }
     return MG_OK;
 }

@@ -73,6 +73,13 @@ typedef struct {
     mg_real *S, *k1, *k2, *z2, *F2, *zn, *Fn, *un, *pn, *Wqn, *Wvn, *mw, *jdq, *qf, *vf, *Mr,
         *Cr, *ev;
     mg_int *piv_d, *piv_S, *miw;
+    /* gravity (a model whose bias at rest is not zero; docs/theory.md section 4.4): the
+       tangent stiffness K + dg/dq (gK, n x n), the residual K q + g (gr), the gravity force
+       (gb), the inverse's input offset tau_0 (gt), dq_e^0/dtheta (gQ, n_e x N), scratch
+       (gq, gm, gz = 0); all inside ev (no workspace of their own) */
+    int grav;
+    mg_real qe_scale;
+    mg_real *gK, *gr, *gb, *gt, *gq, *gz, *gm, *gQ;
     /* redundant robots (n_out < N; docs/runtime.md "Redundant robots"): joint
        accelerations nearest z = -kd_ns thetad - kp_ns (theta - th_ref) that give the
        output's; T maps the coordinates to theta (N x n: [I 0], modal [I Phi]). The

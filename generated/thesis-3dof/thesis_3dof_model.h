@@ -33,7 +33,7 @@ extern "C" {
 #define THESIS_3DOF_MODELGEN_VERSION_MINOR 1
 #define THESIS_3DOF_MODELGEN_VERSION_PATCH 0
 #define THESIS_3DOF_MODEL_NAME "thesis-3dof"
-#define THESIS_3DOF_MODEL_DIGEST "6199d86a49df68b40b0eaf50819b645ef8b140e01ff40c581d01b53cbd4b4e0e"
+#define THESIS_3DOF_MODEL_DIGEST "bd1d6cf890efb77fb647a07f6a7257dbe12eff7ad5c1e40a80a5d1ba361904fd"
 
 extern const int thesis_3dof_arm_modes[THESIS_3DOF_N_JOINTS];
 extern const mg_real thesis_3dof_armature[THESIS_3DOF_N_JOINTS];
