@@ -33,7 +33,7 @@ extern "C" {
 #define CLAMPED_BEAM_MODELGEN_VERSION_MINOR 1
 #define CLAMPED_BEAM_MODELGEN_VERSION_PATCH 0
 #define CLAMPED_BEAM_MODEL_NAME "clamped-beam"
-#define CLAMPED_BEAM_MODEL_DIGEST "71ec1b5245a51760745a726345507a208efe393d44ab26f71ed9d04d9ec9305e"
+#define CLAMPED_BEAM_MODEL_DIGEST "90c565c1275b9fecfb0353e5ff7c17b381c1c2cc41f9861c94c400279f0bd859"
 
 extern const int clamped_beam_arm_modes[CLAMPED_BEAM_N_JOINTS];
 extern const mg_real clamped_beam_armature[CLAMPED_BEAM_N_JOINTS];

@@ -6,5 +6,5 @@
 #   single_link_REAL              double or float (the real type of mg_model.h)
 include("${CMAKE_CURRENT_LIST_DIR}/single_linkTargets.cmake")
 set(single_link_MODELGEN_VERSION "0.1.0")
-set(single_link_MODEL_DIGEST "9195ab213e69746a2f703bb6892bc281619e341c93597b7fdd0a86dac681b3fb")
+set(single_link_MODEL_DIGEST "ac4fb446cbbfe3bf37a47457c29dcc818498dd8295b3009da3ee9090d9b68461")
 set(single_link_REAL "double")

@@ -33,7 +33,7 @@ extern "C" {
 #define SINGLE_LINK_MODELGEN_VERSION_MINOR 1
 #define SINGLE_LINK_MODELGEN_VERSION_PATCH 0
 #define SINGLE_LINK_MODEL_NAME "single-link"
-#define SINGLE_LINK_MODEL_DIGEST "9195ab213e69746a2f703bb6892bc281619e341c93597b7fdd0a86dac681b3fb"
+#define SINGLE_LINK_MODEL_DIGEST "ac4fb446cbbfe3bf37a47457c29dcc818498dd8295b3009da3ee9090d9b68461"
 
 extern const int single_link_arm_modes[SINGLE_LINK_N_JOINTS];
 extern const mg_real single_link_armature[SINGLE_LINK_N_JOINTS];

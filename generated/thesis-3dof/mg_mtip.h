@@ -94,12 +94,17 @@ int mg_mtip_init(mg_mtip *s, const mg_model *m, const mg_mtip_params *p,
                  const mg_real *theta0, mg_real *rwork, size_t n_real, mg_int *iwork,
                  size_t n_int);
 /* The modal variant: elastic modes of M(theta_star, 0) frozen, chosen at run time.
- * The step's theta_d = eta_r + Phi eta_e; p_ff = p(E eta) of the full model. */
+ * The step's theta_d = eta_r + Phi eta_e; p_ff = p(E eta) of the full model. With gravity
+ * (docs/theory.md section 3.5): modes of M at theta_star's sagged equilibrium, the gravity
+ * force E^T g(E eta), the start eta_0 = E^-1 q*(theta0) at rest in the equilibrium. */
 int mg_mtip_init_modal(mg_mtip *s, const mg_model *m, const mg_mtip_modal_params *p,
                        const mg_real *theta0, mg_real *rwork, size_t n_real, mg_int *iwork,
                        size_t n_int);
 /* The inner-outer inverse, full model (damping matrix p->D) or modal (modes frozen at
- * mp->theta_star, damping from mp; mp->mu is ignored); stepped by mg_mtip_step.
+ * mp->theta_star, damping from mp; mp->mu is ignored); stepped by mg_mtip_step. With
+ * gravity it factorises about the equilibrium of the current configuration, the holding
+ * torque an input offset (docs/theory.md section 4.4; 2 n_q more bias calls per right-hand
+ * side), and starts at rest in the static equilibrium.
  * Built with -DMG_REAL_FLOAT both return MG_E_PRECISION once the parameters are valid
  * (nothing initialised): its matrix A~ = A - Bt C has kappa_2 ~ 2.6e9 on thesis-3dof
  * (1.5e4 after row/column equilibration), far above 1/u = 1.7e7 of float, and its

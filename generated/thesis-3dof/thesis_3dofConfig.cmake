@@ -6,5 +6,5 @@
 #   thesis_3dof_REAL              double or float (the real type of mg_model.h)
 include("${CMAKE_CURRENT_LIST_DIR}/thesis_3dofTargets.cmake")
 set(thesis_3dof_MODELGEN_VERSION "0.1.0")
-set(thesis_3dof_MODEL_DIGEST "bd1d6cf890efb77fb647a07f6a7257dbe12eff7ad5c1e40a80a5d1ba361904fd")
+set(thesis_3dof_MODEL_DIGEST "d7452779d7bf16d538a8663feb215ccc032318c2fbdb045afc769491cc4f054f")
 set(thesis_3dof_REAL "double")

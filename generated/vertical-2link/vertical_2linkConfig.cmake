@@ -6,5 +6,5 @@
 #   vertical_2link_REAL              double or float (the real type of mg_model.h)
 include("${CMAKE_CURRENT_LIST_DIR}/vertical_2linkTargets.cmake")
 set(vertical_2link_MODELGEN_VERSION "0.1.0")
-set(vertical_2link_MODEL_DIGEST "53e2ed485aee7b5796d0f6fc20bf74d39c2cd771145241e83205f7970c7ca75c")
+set(vertical_2link_MODEL_DIGEST "b6dbd6fe7f39190ad46c23b775189a06bef3d89fdce026291521d91e55597f3b")
 set(vertical_2link_REAL "double")
