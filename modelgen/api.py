@@ -868,7 +868,7 @@ def _value_errors(fn, *a, **kw):
 def planar_simulation(r: Robot, **inputs):
     """Every check of `modelgen simulate` for a planar robot, before anything is built;
     returns the run's studies.simulate.Settings. `inputs`: keywords of simulate_inputs()."""
-    from modelgen.native.feedforward import METHODS, PARAMS
+    from modelgen.native.feedforward import DEFAULT as DEFAULT_FF, METHODS, PARAMS
     from modelgen.studies.simulate import Settings
     v = _inputs(inputs)
     other = _other_kind(v, PLANAR)
@@ -880,7 +880,7 @@ def planar_simulation(r: Robot, **inputs):
         from modelgen.studies.manoeuvres import MANOEUVRES
         raise InputError(f"--manoeuvre: required ({', '.join(MANOEUVRES)} or a CSV file of "
                          "tip samples)")
-    ff, model = v["ff"] or "modified-tip", v["model"]
+    ff, model = v["ff"] or DEFAULT_FF, v["model"]
     if ff not in METHODS:
         raise InputError(f"--ff: unknown feedforward {ff!r} (choose from {', '.join(METHODS)})")
     if model not in ("full", "modal"):

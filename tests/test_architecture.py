@@ -135,3 +135,24 @@ def test_no_module_is_imported_by_a_string():
            for f in sorted(PKG.rglob("*.py"))
            for i, line in enumerate(f.read_text().splitlines(), 1) if pat.search(line)]
     assert not bad, "\n".join(bad)
+
+
+def test_the_default_feedforward_is_named_once():
+    """`--ff`'s default is native/feedforward.py DEFAULT: no other module spells a method
+    name as a default (a keyword default, an `or` fallback, a dict .get fallback). The
+    independent reference (checks/refsim.py) keeps its own defaults on purpose."""
+    import re
+    from modelgen.native.feedforward import DEFAULT, METHODS
+    assert DEFAULT in METHODS
+    names = "|".join(re.escape(m) for m in METHODS)
+    pat = re.compile(rf"""(?:\b(?:ff|default)\s*(?::\s*str\s*)?=\s*|\bor\s+|\.get\(["']ff["'],\s*)["']({names})["']""")
+    bad = []
+    for f in sorted(PKG.rglob("*.py")):
+        rel = f.relative_to(PKG).as_posix()
+        if rel in ("native/feedforward.py", "checks/refsim.py"):
+            continue
+        for i, line in enumerate(f.read_text().splitlines(), 1):
+            code = line.split("#")[0]
+            if pat.search(code):
+                bad.append(f"{rel}:{i}: {line.strip()}")
+    assert not bad, "\n".join(bad)

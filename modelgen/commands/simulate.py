@@ -23,7 +23,7 @@ PLANAR, ARM, BOTH = "planar", "arm", "both"
 
 
 def add_arguments(p) -> None:
-    from modelgen.native.feedforward import METHODS
+    from modelgen.native.feedforward import DEFAULT as DEFAULT_FF, METHODS
     from modelgen.studies.manoeuvres import MANOEUVRES
     robot_args(p)
     scopes: dict = {}           # dest -> (option, PLANAR|ARM|BOTH, default)
@@ -39,7 +39,7 @@ def add_arguments(p) -> None:
              "(columns t then the output coordinates); rigid URDF arms: the joint "
              f"trajectory {', '.join(TRAJECTORIES)} (default {TRAJECTORIES[0]})")
     add(PLANAR, "--ff", choices=tuple(METHODS), default=None,
-        help=f"feedforward method (default modified-tip). {ff_help}")
+        help=f"feedforward method (default {DEFAULT_FF}). {ff_help}")
     add(PLANAR, "--model", choices=("full", "modal"), default="full",
         help="full model, or modes frozen at --theta-star")
     for a in ff_args(p):

@@ -34,7 +34,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from modelgen.native.feedforward import resolve
+    from modelgen.native.feedforward import DEFAULT as DEFAULT_FF, resolve
     from modelgen.studies.stream import run_stream
     r = robot(args, urdf_ok=False)
     from modelgen.studies.simulate import check_plant_effects
@@ -47,6 +47,6 @@ def run(args) -> int:
                          "start joint angles themselves")
     args.branch = -1.0 if args.branch is None else args.branch
     check_period(args.Ts)
-    args.ff = args.ff or "modified-tip"
+    args.ff = args.ff or DEFAULT_FF
     args.values = resolve(args.ff, ff_given(args))
     return run_stream(r, args)

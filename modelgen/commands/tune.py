@@ -17,14 +17,14 @@ DESCRIPTION = ("Chooses the feedforward's parameters to minimise the closed-loop
 
 
 def add_arguments(p) -> None:
-    from modelgen.native.feedforward import METHODS
+    from modelgen.native.feedforward import DEFAULT as DEFAULT_FF, METHODS
     from modelgen.studies.manoeuvres import MANOEUVRES
     p.add_argument("robot", metavar="ROBOT",
                    help="a bundled planar robot (modelgen list) or a TOML description")
     p.add_argument("--manoeuvre", required=True, metavar="NAME|CSV",
                    help=f"{', '.join(MANOEUVRES)}, or a CSV file of tip samples")
-    p.add_argument("--ff", choices=tuple(METHODS), default="modified-tip",
-                   help="feedforward method (default modified-tip)")
+    p.add_argument("--ff", choices=tuple(METHODS), default=DEFAULT_FF,
+                   help=f"feedforward method (default {DEFAULT_FF})")
     from modelgen.studies.tune import DEFAULT_TUNED
     p.add_argument("--params", nargs="+", action="extend", metavar="NAME",
                    help="parameters to tune (default: " + "; ".join(

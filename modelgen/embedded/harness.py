@@ -101,7 +101,7 @@ class Case:
     loop: bool = True
 
 
-def line_case(robot, ff: str = "modified-tip", Ts: float = 1e-3, n: int | None = None,
+def line_case(robot, ff: str = ffreg.DEFAULT, Ts: float = 1e-3, n: int | None = None,
               loop: bool = True, manoeuvre: str = "line", kp=None, kd=None) -> Case:
     """The bundled line manoeuvre (modelgen simulate ROBOT line --ff FF [--kp --kd]), or
     another bundled `manoeuvre`, its first n samples when n is given. Under [gravity] the
@@ -286,7 +286,7 @@ def equilibrium_run(robot, thetas, target: Target, work: Path, timeout: float = 
     n_real = 4 * nq + 5 * (ne + 1) + 2 * (ne * ne + 1) + 20000
     data = [f"#define MG_H_MODEL {robot.cname}_model", f"#define MG_E_K {th.shape[0]}L",
             f"#define MG_E_N {N}", f"#define MG_E_NQ {nq}",
-            f"#define MG_E_RW {n_real}", f"#define MG_E_IW 4096",
+            f"#define MG_E_RW {n_real}", "#define MG_E_IW 4096",
             f"#define MG_H_DIGITS {9 if target.real == 'float' else 17}",
             _carr("mg_e_theta", th, target.real)]
     (work / "mg_e_data.h").write_text("\n".join(data) + "\n")

@@ -138,7 +138,8 @@ def run(args, robot, ff_given: dict, input_error, sim=None) -> int:
     if not out.parent.is_dir():
         raise input_error(f"--out {args.out}: the folder {out.parent} does not exist "
                           "(create it first)")
-    ff = args.ff or "modified-tip"
+    from modelgen.native.feedforward import DEFAULT as DEFAULT_FF
+    ff = args.ff or DEFAULT_FF
     model = args.model or "full"
     Ts = args.Ts if args.Ts is not None else (2e-3 if spatial else 1e-3)
     from modelgen.description.inputs import check_period

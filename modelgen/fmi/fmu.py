@@ -309,7 +309,7 @@ def variables(mi: ModelInfo, kind: str, opts: dict) -> Builder:
                                        ("modal", "modes frozen at theta_star")]
         b.one("METHOD", "method", causality="parameter", variability="fixed",
               type="Enumeration", enum="FeedforwardMethod", lo=1, hi=len(methods),
-              start=1 + [m.name for m in methods].index(opts.get("ff", "modified-tip")),
+              start=1 + [m.name for m in methods].index(opts.get("ff", ffreg.DEFAULT)),
               description="feedforward method (the rows of runtime_c/mg_ff.c)")
         b.one("MODEL", "model", causality="parameter", variability="fixed", type="Enumeration",
               enum="FeedforwardModel", lo=1, hi=2,
@@ -661,7 +661,7 @@ def identifier(mi: ModelInfo, kind: str) -> str:
     return f"{mi.cname}_{kind.replace('-', '_')}"
 
 
-def build(robot, kind: str, out, fmi: int = 2, *, ff: str = "modified-tip",
+def build(robot, kind: str, out, fmi: int = 2, *, ff: str = ffreg.DEFAULT,
           model: str = "full", params: dict | None = None, theta0=None, theta_star=None,
           Ts: float | None = None, nsub: int = 0, kp=None, kd=None, tau_max: float = 0.0,
           quantum: float = 0.0, damping_scale: float = 1.0, mass_scale=None,

@@ -61,6 +61,8 @@ class Method:
     # computed offline over the whole manoeuvre in Python; its torques then drive the C
     # loop (runtime_c/mg_replay.c). No C row, not causal.
     offline: bool = False
+    # defined for as many outputs as joints only (no redundant robots): why, else ""
+    square_only: str = ""
 
     @property
     def causal(self) -> bool:
@@ -91,7 +93,9 @@ METHODS: dict[str, Method] = {m.name: m for m in (
            ("lambda",) + _DAMPING + ("sigma_min", "delta"),
            {"full": "inner-outer", "modal": "inner-outer-modal"},
            {"mu": "the inner-outer inverse tracks the true tip (mu = 1); --mu belongs to "
-                  "--ff modified-tip"}),
+                  "--ff modified-tip"},
+           square_only="the SDRE inner-outer inverse is defined for as many outputs as "
+                       "joints only"),
     Method("rigid", "inverse of the equivalent rigid robot (the baseline)", (),
            {"full": "rigid"},
            {p: "the rigid inverse has no parameters" for p in PARAMS}),
@@ -111,9 +115,26 @@ for _m in METHODS.values():   # the optimal feedforward's parameters belong to i
                                      "overlap")
                            if p not in _m.why_not})
 
+# the method a run uses when none is named (--ff's default everywhere: CLI, API, sweeps,
+# tune, FMUs)
+DEFAULT = "modified-tip"
+assert DEFAULT in METHODS
+
 # every runtime_c source the table (mg_ff.c) links, in link order
 SOURCES = ("mg_linalg.c", "mg_svd.c", "mg_sdre.c", "mg_mtip.c", "mg_rigid.c", "mg_ff.c",
            "mg_equil.c")
+
+
+def check_robot(method: str, robot) -> None:
+    """The method's refusals for this robot (ValueError naming --ff), read by every front
+    end that runs a method (simulate, stream, fmu)."""
+    m = METHODS[method]
+    if m.square_only and robot.n_out < robot.n_joints:
+        others = " or ".join(f"--ff {o.name}" for o in METHODS.values()
+                             if o.causal and not o.square_only)
+        raise ValueError(f"--ff {method}: {robot.name} has more joints ({robot.n_joints}) "
+                         f"than outputs ({robot.n_out}); {m.square_only} (docs/runtime.md, "
+                         f"'Redundant robots'): use {others}")
 
 
 def resolve(method: str, given: dict, model: str = "full") -> dict:

@@ -210,7 +210,7 @@ class Runtime:
             raise RuntimeError_(self.lib, "mg_rng_normals", st)
         return out
 
-    def simulate(self, samples, ff="modified-tip", theta0=None, params=None, Ts=1e-3,
+    def simulate(self, samples, ff=ffreg.DEFAULT, theta0=None, params=None, Ts=1e-3,
                  Kp=None, Kd=None, tau_max=0.0, quantum=0.0, loop=True, theta_star=None,
                  plant: Robot | None = None, noise=0.0, seed=0):
         """Run a manoeuvre; samples = (p_d, pd_d, pdd_d), each K x n_out. With `plant`

@@ -34,7 +34,7 @@ class Settings:
     """One simulate run. `params` holds the feedforward parameters the user gave (names of
     modelgen.native.feedforward.PARAMS; the others take their defaults, and one that does
     not apply to `ff` is refused by `run`)."""
-    ff: str = "modified-tip"
+    ff: str = ffreg.DEFAULT
     model: str = "full"          # full | modal (modes frozen at theta_star)
     params: dict = field(default_factory=dict)
     Ts: float = 1e-3
@@ -129,12 +129,10 @@ def _trajectory(robot: Robot, manoeuvre: str, Ts: float):
 
 def check_ff(robot: Robot, ff: str | None) -> None:
     """The feedforward method's refusals for this robot (ValueError), shared by `simulate`
-    and `fmu` so that both refuse the same combinations with the same message."""
-    if ff == "inner-outer" and robot.n_out < robot.n_joints:
-        raise ValueError(f"--ff inner-outer: {robot.name} has more joints ({robot.n_joints}) "
-                         f"than outputs ({robot.n_out}); the SDRE inner-outer inverse is "
-                         f"defined for as many outputs as joints only (docs/runtime.md, "
-                         f"'Redundant robots'): use --ff modified-tip or --ff rigid")
+    and `fmu` so that both refuse the same combinations with the same message (the
+    registry's rules, feedforward.check_robot)."""
+    if ff in ffreg.METHODS:
+        ffreg.check_robot(ff, robot)
 
 
 def check_plant_effects(robot, what: str) -> None:

@@ -25,10 +25,7 @@ def build_stream(robot: Robot) -> Path:
 def run_stream(robot: Robot, args) -> int:
     """args: ff, values (resolved feedforward parameters), Ts, theta0 or start + branch."""
     kinematics.check_invertible(robot)
-    if args.ff == "inner-outer" and robot.n_out < robot.n_joints:
-        raise ValueError(f"--ff inner-outer: {robot.name} has more joints than outputs; "
-                         f"the inner-outer inverse needs as many (docs/runtime.md, "
-                         f"'Redundant robots')")
+    ffreg.check_robot(args.ff, robot)
     if args.theta0 is not None:
         th0 = args.theta0
     else:

@@ -113,9 +113,9 @@ def layout(spec: Spec) -> Layout:
 def _settings(p: dict, robot):
     """simulate.Settings of a point: the feedforward parameters that apply to its method
     (the others are not passed), the gains scaled, the plant mismatch if any."""
-    from modelgen.native.feedforward import METHODS
+    from modelgen.native.feedforward import DEFAULT as DEFAULT_FF, METHODS
     from modelgen.studies.simulate import Settings, gains
-    ff = p.get("ff", "modified-tip")
+    ff = p.get("ff", DEFAULT_FF)
     params = {k: p[k] for k in METHODS[ff].params if k in p}
     s = Settings(ff=ff, model=p.get("model", "full"), params=params, Ts=p.get("Ts", 1e-3),
                  kp=p.get("kp"), kd=p.get("kd"), tau_max=p.get("tau_max", 0.0),
@@ -154,10 +154,11 @@ def _tip_norms(t, p_d, p, idx) -> tuple[float, float, float]:
 
 def run_point(p: dict, lay: Layout) -> dict:
     """One row: the point's inputs, the run's metrics, status, message, wall times."""
+    from modelgen.native.feedforward import DEFAULT as DEFAULT_FF
     from modelgen.studies import simulate
     t0 = time.perf_counter()
     row = {k: p.get(k) for k in ("point", "chunk", "seed", "robot", "manoeuvre")}
-    row["ff"] = p.get("ff", "modified-tip")
+    row["ff"] = p.get("ff", DEFAULT_FF)
     row["model"] = p.get("model", "full")
     row.update({k: p.get(k) for k in PLANT})
     row["Ts"] = p.get("Ts", 1e-3)

@@ -103,7 +103,7 @@ def _number(r):
 
 
 def _inputs() -> dict[str, Input]:
-    from modelgen.native.feedforward import METHODS, PARAMS
+    from modelgen.native.feedforward import DEFAULT as DEFAULT_FF, METHODS, PARAMS
 
     def method(v):
         if v not in METHODS:
@@ -117,7 +117,7 @@ def _inputs() -> dict[str, Input]:
 
     ins = [Input("robot", "str", "a bundled planar robot or a TOML description", _str),
            Input("manoeuvre", "str", "a bundled manoeuvre or a CSV file of tip samples", _str),
-           Input("ff", "str", "feedforward method", method, "modified-tip"),
+           Input("ff", "str", "feedforward method", method, DEFAULT_FF),
            Input("model", "str", "full or modal", model, "full")]
     # every numeric input: its row of the run-input table (name, unit, range, meaning)
     numeric = [*PARAMS, "Ts", "kp", "kd", "kp_scale", "kd_scale", "tau_max", "quantum",
