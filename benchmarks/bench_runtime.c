@@ -113,6 +113,7 @@ int main(int argc, char **argv) {
       } else {
         mg_loop_params lp; lp.Kp = Kp; lp.Kd = Kd; lp.Ts = 1e-3; lp.tau_max = 0; lp.quantum = 0;
         lp.noise = 0; lp.seed = 0;
+        lp.friction = NULL; lp.bandwidth = 0; lp.delay = 0;
         st = mg_loop_init(&lo, m, &lp, th0, rw2, RW, iw2, IW);
       }
       if (st) { fprintf(stderr, "%s init: %s\n", names[kind], mg_status_str(st)); return 1; }

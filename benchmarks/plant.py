@@ -96,6 +96,7 @@ int main(int argc, char **argv) {
     }
     lp.Kp = Kp; lp.Kd = Kd; lp.Ts = 1e-3; lp.tau_max = 0.0; lp.quantum = 0.0;
     lp.noise = 0.0; lp.seed = 0;
+    lp.friction = NULL; lp.bandwidth = 0.0; lp.delay = 0;
     if ((st = mg_loop_init(&lo, m, &lp, th0, rw, ws.n_real, iw, ws.n_int + 1))) return 10 + st;
     if ((st = mg_loop_set_integrator(&lo, integ, nsub))) return 20 + st;
     dt = malloc(sizeof(double) * (size_t)ticks);

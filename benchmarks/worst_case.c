@@ -142,6 +142,7 @@ int main(int argc, char **argv) {
         for (i = 0; i < N; ++i) { Kp[i] = 50; Kd[i] = 20; }
         lp.Kp = Kp; lp.Kd = Kd; lp.Ts = MG_R(1e-3); lp.tau_max = 0; lp.quantum = 0;
         lp.noise = 0; lp.seed = 0;
+        lp.friction = NULL; lp.bandwidth = 0; lp.delay = 0;
         if (ws.n_real > RW || ws.n_int > IW) return 1;
         for (k = 0; k < K; ++k) t_min[k] = 1e300;
         for (r = -1; r < REPEATS; ++r) {

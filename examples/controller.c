@@ -74,6 +74,7 @@ int main(void) {
     if (!st) st = mg_mtip_init(&ff, &M_MODEL, &fp, theta0, rw_ff, RW, iw_ff, IW);
     lp.Kp = Kp; lp.Kd = Kd; lp.Ts = TS; lp.tau_max = 0.0; lp.quantum = 0.0;
     lp.noise = 0.0; lp.seed = 0;
+    lp.friction = NULL; lp.bandwidth = 0.0; lp.delay = 0;
     if (!st) st = mg_loop_init(&robot, &M_MODEL, &lp, theta0, rw_loop, RW, iw_loop, IW);
     if (st) { fprintf(stderr, "init: %s\n", mg_status_str(st)); return 1; }
 

@@ -140,8 +140,9 @@ def test_read_series_columns(tmp_path):
 
 
 def test_runs_refuse_friction_and_actuator_they_do_not_model(tmp_path):
-    """friction and [actuator] are identify's only: simulate, stream, fmu and export refuse
-    a description with them (exit 2, naming the keys) instead of running without them,
+    """friction and [actuator] are modelled by identify, simulate's plant and export, and
+    ignored by the feedforward (stream; tests/test_friction_plant.py): the FMUs refuse a
+    description with them (exit 2, naming the keys) instead of running without them,
     before anything is built or written."""
     import subprocess
     import sys
@@ -151,11 +152,8 @@ def test_runs_refuse_friction_and_actuator_they_do_not_model(tmp_path):
     f = tmp_path / "fr.toml"
     f.write_text(src + "\n[actuator]\nbandwidth = 300.0\n")
     spec.load(str(f))                       # the description itself is valid
-    out = tmp_path / "out"
-    for argv in (["simulate", str(f), "--manoeuvre", "single-link-slew", "--out", str(out)],
-                 ["stream", str(f), "--theta0", "0.1"],
-                 ["fmu", str(f), "--kind", "plant", "--out", str(tmp_path / "p.fmu")],
-                 ["export", str(f), "--casadi", str(tmp_path / "m.casadi")]):
+    for argv in (["fmu", str(f), "--kind", "plant", "--out", str(tmp_path / "p.fmu")],
+                 ["fmu", str(f), "--kind", "feedforward", "--out", str(tmp_path / "f.fmu")]):
         r = subprocess.run([sys.executable, "-m", "modelgen.cli", *argv], capture_output=True,
                            text=True, stdin=subprocess.DEVNULL, timeout=120)
         assert r.returncode == 2, (argv, r.stderr)

@@ -6,5 +6,5 @@
 #   clamped_beam_REAL              double or float (the real type of mg_model.h)
 include("${CMAKE_CURRENT_LIST_DIR}/clamped_beamTargets.cmake")
 set(clamped_beam_MODELGEN_VERSION "0.1.0")
-set(clamped_beam_MODEL_DIGEST "90c565c1275b9fecfb0353e5ff7c17b381c1c2cc41f9861c94c400279f0bd859")
+set(clamped_beam_MODEL_DIGEST "69be7eef75f07e8974fb2334ba7f7adce8ea21e9e0fcaeb2de581a94e1ff69ca")
 set(clamped_beam_REAL "double")

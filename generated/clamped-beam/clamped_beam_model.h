@@ -33,7 +33,7 @@ extern "C" {
 #define CLAMPED_BEAM_MODELGEN_VERSION_MINOR 1
 #define CLAMPED_BEAM_MODELGEN_VERSION_PATCH 0
 #define CLAMPED_BEAM_MODEL_NAME "clamped-beam"
-#define CLAMPED_BEAM_MODEL_DIGEST "90c565c1275b9fecfb0353e5ff7c17b381c1c2cc41f9861c94c400279f0bd859"
+#define CLAMPED_BEAM_MODEL_DIGEST "69be7eef75f07e8974fb2334ba7f7adce8ea21e9e0fcaeb2de581a94e1ff69ca"
 
 extern const int clamped_beam_arm_modes[CLAMPED_BEAM_N_JOINTS];
 extern const mg_real clamped_beam_armature[CLAMPED_BEAM_N_JOINTS];

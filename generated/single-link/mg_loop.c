@@ -27,14 +27,16 @@ static const mg_real RB[4] = {MG_R(2.4212380706095346e-01), -MG_R(1.223250583904
 
 static void layout(mg_loop *s, const mg_model *m, mg_arena *a) {
     size_t n = (size_t)m->n_q, N = (size_t)m->n_joints, no = (size_t)m->n_out;
-    s->Kp = mg_take(a, N); s->Kd = mg_take(a, N); s->z = mg_take(a, 2 * n);
-    s->th_prev = mg_take(a, N); s->thm = mg_take(a, N); s->zs = mg_take(a, 2 * n); s->zt = mg_take(a, 2 * n);
-    s->ks = mg_take(a, 8 * n); s->c = mg_take(a, 2 * n); s->M = mg_take(a, n * n);
+    size_t nz = 2 * n + N; /* room for the lag's states, used with a bandwidth only */
+    s->Kp = mg_take(a, N); s->Kd = mg_take(a, N); s->z = mg_take(a, nz);
+    s->th_prev = mg_take(a, N); s->thm = mg_take(a, N); s->zs = mg_take(a, nz); s->zt = mg_take(a, nz);
+    s->ks = mg_take(a, 4 * nz); s->c = mg_take(a, nz); s->M = mg_take(a, n * n);
     s->Mn = mg_take(a, n * n); s->S = mg_take(a, n * n); s->h = mg_take(a, n);
     s->f = mg_take(a, n); s->tau = mg_take(a, N);
     s->mw = mg_take(a, (size_t)m->sz_w + 1); s->pw = mg_take(a, 4 * n * n + 2 * n);
     s->Jw = mg_take(a, no * n + no + no); s->miw = mg_take_int(a, (size_t)m->sz_iw + 1);
     s->rows = mg_take(a, 4 * n);
+    s->fx = mg_take(a, (MG_LOOP_FRICTION + 3) * N);
     /* at init only: the static equilibrium the plant starts in (mg_equil.h), and its
        torques; last, so that init finds it at the end of the used workspace */
     mg_take(a, mg_equilibrium_work_size(m).n_real + N);
@@ -81,7 +83,28 @@ mg_worksize mg_loop_work_size(const mg_model *m) {
     return ws;
 }
 
-/* M(q) into Mo and the force f = B tau - h(q, v) - D v - K q, so that M qdd = f */
+/* tanh(x) and its derivative 1 - tanh^2 from one exp of -2|x| (no overflow) */
+static mg_real tanh_d(mg_real x, mg_real *d) {
+    mg_real e = mg_exp(-MG_R(2.0) * (x < 0 ? -x : x)), t = (MG_R(1.0) - e) / (MG_R(1.0) + e);
+    if (d) *d = MG_R(4.0) * e / ((MG_R(1.0) + e) * (MG_R(1.0) + e));
+    return x < 0 ? -t : t;
+}
+
+mg_real mg_loop_friction(const mg_real *fr, mg_real w, mg_real *slope) {
+    mg_real b = fr[0], c = fr[1], st = fr[2], vs = fr[3], vel = fr[4], r = w / vs, dt;
+    mg_real e = mg_exp(-r * r), lev = c + (st - c) * e, t = tanh_d(w / vel, &dt);
+    if (slope) *slope = b + lev * dt / vel - MG_R(2.0) * (st - c) * e * r / vs * t;
+    return b * w + lev * t;
+}
+
+/* the joint torques the drives apply in the plant state z: the lag's states, else the
+   (delayed) command */
+static const mg_real *applied(const mg_loop *s, const mg_real *z) {
+    return s->bandwidth > 0 ? z + 2 * s->n : s->fx + (MG_LOOP_FRICTION + 1) * s->N;
+}
+
+/* M(q) into Mo and the force f = B tau - h(q, v) - D v - K q, so that M qdd = f
+   (tau: the applied torques less the joint friction) */
 static int plant_force(mg_loop *s, const mg_real *z, mg_real *Mo, mg_real *f) {
     const mg_model *m = s->m;
     int n = s->n, i, st;
@@ -94,8 +117,24 @@ static int plant_force(mg_loop *s, const mg_real *z, mg_real *Mo, mg_real *f) {
     if ((st = mg_call(&m->bias, arg, res, s->miw, s->mw))) return st;
     for (i = 0; i < n; ++i) f[i] = -s->h[i];
     kd_mv(s, -MG_R(1.0), z, z + n, f);
-    for (i = 0; i < s->N; ++i) f[i] += s->tau[i];
+    if (s->nz == 2 * n && !s->has_friction && !s->delay) {
+        for (i = 0; i < s->N; ++i) f[i] += s->tau[i];
+    } else {
+        const mg_real *ta = applied(s, z);
+        for (i = 0; i < s->N; ++i) {
+            f[i] += ta[i];
+            if (s->has_friction) f[i] -= mg_loop_friction(s->fx + MG_LOOP_FRICTION * i, z[n + i], NULL);
+        }
+    }
     return MG_OK;
+}
+
+/* y += alpha Df x: the joint friction's slopes at the step's start (W's friction part) */
+static void fr_mv(const mg_loop *s, mg_real alpha, const mg_real *x, mg_real *y) {
+    const mg_real *sl = s->fx + (MG_LOOP_FRICTION + 2) * s->N;
+    int i;
+    if (!s->has_friction) return;
+    for (i = 0; i < s->N; ++i) y[i] += alpha * sl[i] * x[i];
 }
 
 /* One ROS34PW2 step of length hs from zs, in place. W = [[0, I], [-Mn^-1 K, -Mn^-1 D]]
@@ -104,20 +143,32 @@ static int plant_force(mg_loop *s, const mg_real *z, mg_real *Mo, mg_real *f) {
  * (I - g hs W)(a, b) = (r_q, r_v) reduces to n x n: S b = Mn r_v - g hs K r_q,
  * a = r_q + g hs b, S = Mn + g hs D + (g hs)^2 K (symmetric positive definite), and
  * Mn r_v needs no inverse: with r = F(z_i) + hs W c, Mn r_v = Mn M(q_i)^-1 f(z_i)
- * - hs (K c_q + D c_v). */
+ * - hs (K c_q + D c_v).
+ * Joint friction adds its slopes Df at the step's start to W's D (S = Mn + g hs (D + Df)
+ * + ...: stable under a steep smooth Coulomb term); a lag's states tau_a get W's exact
+ * block -bandwidth I, their coupling into the accelerations left out of W (any W keeps
+ * the order): (1 + g hs bw) k = bw (u - tau_a,i - hs c_a). */
 static int ros_step(mg_loop *s, mg_real hs) {
     const mg_model *m = s->m;
-    int n = s->n, i, j, l, st;
+    int n = s->n, nz = s->nz, N = s->N, i, j, l, st;
     mg_real gh = RG * hs, *k[4];
-    for (i = 0; i < 4; ++i) k[i] = s->ks + 2 * n * i;
+    for (i = 0; i < 4; ++i) k[i] = s->ks + nz * i;
     if ((st = plant_force(s, s->zs, s->Mn, s->f))) return st;
     for (i = 0; i < n * n; ++i) s->S[i] = s->Mn[i] + gh * m->D[i] + gh * gh * m->K[i];
+    if (s->has_friction) {
+        mg_real *sl = s->fx + (MG_LOOP_FRICTION + 2) * N, d;
+        for (i = 0; i < N; ++i) {
+            mg_loop_friction(s->fx + MG_LOOP_FRICTION * i, s->zs[n + i], &d);
+            sl[i] = d > 0 ? d : MG_R(0.0); /* S stays positive definite */
+            s->S[i + n * i] += gh * sl[i];
+        }
+    }
     if ((st = mg_chol(n, s->S))) return st;
     for (i = 0; i < 4; ++i) {
         mg_real *a = k[i], *b = k[i] + n;
-        for (l = 0; l < 2 * n; ++l) { s->zt[l] = s->zs[l]; s->c[l] = MG_R(0.0); }
+        for (l = 0; l < nz; ++l) { s->zt[l] = s->zs[l]; s->c[l] = MG_R(0.0); }
         for (j = 0; j < i; ++j)
-            for (l = 0; l < 2 * n; ++l) {
+            for (l = 0; l < nz; ++l) {
                 s->zt[l] += hs * RA[i][j] * k[j][l];
                 s->c[l] += RGm[i][j] * k[j][l];
             }
@@ -129,14 +180,21 @@ static int ros_step(mg_loop *s, mg_real hs) {
             mg_chol_solve(n, s->M, s->f);                  /* qdd at the stage */
             mg_gemv(n, n, MG_R(1.0), s->Mn, s->f, MG_R(0.0), b);
             kd_mv(s, -hs, s->c, s->c + n, b);
+            fr_mv(s, -hs, s->c + n, b);
         }
         for (l = 0; l < n; ++l) a[l] = s->zt[n + l] + hs * s->c[n + l];   /* r_q */
         range_mv(n, m->K, s->rows, s->rows + n, -gh, a, b);
         mg_chol_solve(n, s->S, b);
         for (l = 0; l < n; ++l) a[l] += gh * b[l];
+        if (nz > 2 * n) {   /* the lag: W's block -bw I, exactly */
+            const mg_real *u = s->fx + (MG_LOOP_FRICTION + 1) * N, bw = s->bandwidth;
+            for (l = 0; l < N; ++l)
+                k[i][2 * n + l] = bw * (u[l] - s->zt[2 * n + l] - hs * s->c[2 * n + l]) /
+                                  (MG_R(1.0) + gh * bw);
+        }
     }
     for (i = 0; i < 4; ++i)
-        for (l = 0; l < 2 * n; ++l) s->zs[l] += hs * RB[i] * k[i][l];
+        for (l = 0; l < nz; ++l) s->zs[l] += hs * RB[i] * k[i][l];
     return MG_OK;
 }
 
@@ -155,14 +213,23 @@ static int plant_rhs(mg_loop *s, const mg_real *z, mg_real *f) {
     for (i = 0; i < n; ++i) f[n + i] = -s->h[i];
     mg_gemv(n, n, -MG_R(1.0), m->D, v, MG_R(1.0), f + n);
     mg_gemv(n, n, -MG_R(1.0), m->K, q, MG_R(1.0), f + n);
-    for (i = 0; i < N; ++i) f[n + i] += s->tau[i];
+    if (s->nz == 2 * n && !s->has_friction && !s->delay) {
+        for (i = 0; i < N; ++i) f[n + i] += s->tau[i];
+    } else {
+        const mg_real *ta = applied(s, z), *u = s->fx + (MG_LOOP_FRICTION + 1) * N;
+        for (i = 0; i < N; ++i) {
+            f[n + i] += ta[i];
+            if (s->has_friction) f[n + i] -= mg_loop_friction(s->fx + MG_LOOP_FRICTION * i, v[i], NULL);
+            if (s->nz > 2 * n) f[2 * n + i] = s->bandwidth * (u[i] - ta[i]);
+        }
+    }
     mg_chol_solve(n, s->M, f + n);
     for (i = 0; i < n; ++i) f[i] = v[i];
     return MG_OK;
 }
 
 static int rk4_step(mg_loop *s, mg_real hs) {
-    int n2 = 2 * s->n, i, st;
+    int n2 = s->nz, i, st;
     mg_real *k1 = s->ks, *k2 = k1 + n2, *k3 = k2 + n2, *k4 = k3 + n2;
     if ((st = plant_rhs(s, s->zs, k1))) return st;
     for (i = 0; i < n2; ++i) s->zt[i] = s->zs[i] + MG_R(0.5) * hs * k1[i];
@@ -260,6 +327,16 @@ int mg_loop_init(mg_loop *s, const mg_model *m, const mg_loop_params *p, const m
         !mg_all_finite(theta0, m->n_joints))
         return MG_E_NONFINITE;
     if (!(p->Ts > 0) || p->tau_max < 0 || p->quantum < 0 || p->noise < 0) return MG_E_ARG;
+    if (!mg_all_finite(&p->bandwidth, 1) ||
+        (p->friction && !mg_all_finite(p->friction, MG_LOOP_FRICTION * m->n_joints)))
+        return MG_E_NONFINITE;
+    if (p->bandwidth < 0 || (p->delay != 0 && p->delay != 1)) return MG_E_ARG;
+    if (p->friction)
+        for (i = 0; i < m->n_joints; ++i) {
+            const mg_real *fr = p->friction + MG_LOOP_FRICTION * i;
+            if (fr[0] < 0 || fr[1] < 0 || fr[2] < 0 || !(fr[3] > 0) || !(fr[4] > 0))
+                return MG_E_ARG;
+        }
     a.r = rwork; a.i = iwork; a.cap_r = n_real; a.cap_i = n_int; a.used_r = a.used_i = 0;
     memset(&t, 0, sizeof t);
     layout(&t, m, &a);
@@ -270,22 +347,31 @@ int mg_loop_init(mg_loop *s, const mg_model *m, const mg_loop_params *p, const m
     mg_rng_seed(&t.rng, p->seed);
     memcpy(t.Kp, p->Kp, sizeof(mg_real) * t.N);
     memcpy(t.Kd, p->Kd, sizeof(mg_real) * t.N);
-    for (i = 0; i < 2 * t.n; ++i) t.z[i] = MG_R(0.0);
+    t.bandwidth = p->bandwidth; t.delay = p->delay; t.has_friction = p->friction != NULL;
+    t.nz = 2 * t.n + (t.bandwidth > 0 ? t.N : 0);
+    for (i = 0; i < 2 * t.n + t.N; ++i) t.z[i] = MG_R(0.0);
+    for (i = 0; i < (MG_LOOP_FRICTION + 3) * t.N; ++i) t.fx[i] = MG_R(0.0);
+    if (p->friction) memcpy(t.fx, p->friction, sizeof(mg_real) * MG_LOOP_FRICTION * t.N);
     memcpy(t.z, theta0, sizeof(mg_real) * t.N);
-    {   /* at rest in the static equilibrium under gravity (q_e = 0 without gravity) */
+    {   /* at rest in the static equilibrium under gravity (q_e = 0 without gravity); the
+           drives (the lag's states, the delay's buffer) hold its torques */
         mg_worksize eq = mg_equilibrium_work_size(m);
         mg_real *er = rwork + (a.used_r - eq.n_real - (size_t)t.N);
         if ((st = mg_equilibrium(m, theta0, t.z, er + eq.n_real, NULL, er, eq.n_real,
                                  iwork + (a.used_i - eq.n_int), eq.n_int)))
             return st;
+        if (t.nz > 2 * t.n) memcpy(t.z + 2 * t.n, er + eq.n_real, sizeof(mg_real) * t.N);
+        memcpy(t.fx + MG_LOOP_FRICTION * t.N, er + eq.n_real, sizeof(mg_real) * t.N);
     }
     row_ranges(t.n, m->K, t.rows, t.rows + t.n);
     row_ranges(t.n, m->D, t.rows + 2 * t.n, t.rows + 3 * t.n);
     if ((st = plant_modes(&t, &rho, &wslow))) return st;
+    if (t.bandwidth > wslow) wslow = t.bandwidth; /* the lag's response resolved too */
     t.omega_slow = wslow;
     ns = mg_ceil(t.Ts * wslow / Y_SLOW);
     if (!(ns <= MG_LOOP_MAX_SUB)) return MG_E_ARG;
     t.nsub_ros = ns < 1 ? 1 : (int)ns;
+    if (t.bandwidth > rho) rho = t.bandwidth;
     ns = mg_ceil(t.Ts * rho / MG_R(0.5));        /* RK4: h rho <= 0.5, well inside its region */
     t.nsub_rk4 = ns <= MG_LOOP_MAX_SUB ? (ns < 1 ? 1 : (int)ns) : 0;  /* 0: unavailable */
     t.integrator = MG_LOOP_ROS34PW2;
@@ -308,6 +394,14 @@ int mg_loop_set_integrator(mg_loop *s, int integrator, int nsub) {
 
 int mg_loop_substeps(const mg_loop *s) {
     return s ? s->nsub : -1;
+}
+
+int mg_loop_applied(const mg_loop *s, mg_real *tau) {
+    if (!s || !s->m || !tau) return MG_E_ARG;
+    memcpy(tau, s->bandwidth > 0 ? s->z + 2 * s->n
+                                 : (s->delay ? s->fx + MG_LOOP_FRICTION * s->N : s->tau),
+           sizeof(mg_real) * s->N);
+    return MG_OK;
 }
 
 int mg_loop_state(const mg_loop *s, mg_real *q, mg_real *v) {
@@ -400,20 +494,25 @@ int mg_loop_step(mg_loop *s, const mg_real *tau_ff, const mg_real *theta_d,
         if ((st = mg_call(&m->fk, arg, res, s->miw, s->mw))) return st;
         if (!mg_all_finite(s->pw, m->n_out)) return MG_E_DIVERGED;
     }
+    {   /* the drive's input over this period: the command, or the last one (delay) */
+        mg_real *prev = s->fx + MG_LOOP_FRICTION * N, *u = prev + N;
+        memcpy(u, s->delay ? prev : s->tau, sizeof(mg_real) * N);
+    }
     /* sub-steps into zs; the state is committed only if every stage succeeded */
     hs = s->Ts / s->nsub;
-    memcpy(s->zs, s->z, sizeof(mg_real) * 2 * n);
+    memcpy(s->zs, s->z, sizeof(mg_real) * s->nz);
     for (j = 0; j < s->nsub; ++j) {
         st = s->integrator == MG_LOOP_RK4 ? rk4_step(s, hs) : ros_step(s, hs);
         if (st) return st;
     }
-    if (!mg_all_finite(s->zs, 2 * n)) return MG_E_DIVERGED;
+    if (!mg_all_finite(s->zs, s->nz)) return MG_E_DIVERGED;
     if (p_tip) memcpy(p_tip, s->pw, sizeof(mg_real) * m->n_out);
     if (q) memcpy(q, s->z, sizeof(mg_real) * n);
     memcpy(s->th_prev, s->thm, sizeof(mg_real) * N);
     s->rng = rng;
     memcpy(tau, s->tau, sizeof(mg_real) * N);
-    memcpy(s->z, s->zs, sizeof(mg_real) * 2 * n);
+    memcpy(s->z, s->zs, sizeof(mg_real) * s->nz);
+    if (s->delay) memcpy(s->fx + MG_LOOP_FRICTION * N, s->tau, sizeof(mg_real) * N);
     s->k += 1;
     return MG_OK;
 }

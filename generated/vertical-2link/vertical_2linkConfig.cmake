@@ -6,5 +6,5 @@
 #   vertical_2link_REAL              double or float (the real type of mg_model.h)
 include("${CMAKE_CURRENT_LIST_DIR}/vertical_2linkTargets.cmake")
 set(vertical_2link_MODELGEN_VERSION "0.1.0")
-set(vertical_2link_MODEL_DIGEST "b6dbd6fe7f39190ad46c23b775189a06bef3d89fdce026291521d91e55597f3b")
+set(vertical_2link_MODEL_DIGEST "08257f52a59c624576b3c351492f82f6b89eb3643b00418e9fed6ebe0ec0e413")
 set(vertical_2link_REAL "double")

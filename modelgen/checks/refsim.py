@@ -515,6 +515,16 @@ class PDLoop:
     measured rate is the backward difference of the measured angles (0 at the first
     tick). encoder_normals(seed, K * N) times sigma, reshaped K x N, is the sequence the
     C loop adds with noise = sigma and that seed.
+
+    The plant effects of the description (docs/runtime.md, "Friction, drive lag and
+    delay"), written here from that text: each body's `friction` subtracts
+    tau_f(w) = b w + (c + (s - c) exp(-(w/v_s)^2)) tanh(w/v) from its joint's torque (w
+    the joint rate); [actuator] bandwidth adds the applied torques tau_a as N more
+    states, tau_a' = bandwidth (u - tau_a), and [actuator] delay = 1 makes u the command
+    of the previous tick. The drives start holding the rest state's joint torques
+    h(q0, 0). W is the contract's: the friction slopes at the sub-step's start (clamped
+    at 0) added to D, the lag's own block -bandwidth I and no tau_a -> v coupling; the
+    stages are solved as full (2n + N) x (2n + N) systems.
     """
 
     # ROS34PW2 (Rang & Angermann 2005): stage i solves (I - g h W) k_i =
@@ -564,6 +574,37 @@ class PDLoop:
         self.th_m_prev = None
         self.k = 0
         self.noise = None if noise is None else np.asarray(noise, float).reshape(-1, N)
+        # the plant effects, from the description
+        self.friction = [b.friction for b in robot.bodies]
+        self.has_friction = any(f is not None for f in self.friction)
+        act = robot.actuator
+        self.bandwidth = float(act.bandwidth) if act else 0.0
+        self.delay = int(act.delay) if act else 0
+        hold = self.md.dyn(self.q, np.zeros(n))[1][:N]     # the joint torques at rest
+        self.ta = hold.copy()                                # the lag's states
+        self.u_prev = hold.copy()                            # the delay's buffer
+        if self.bandwidth > 0:   # the lag's response resolved: h bandwidth <= Y_SLOW
+            ns = math.ceil(self.Ts * max(self.omega_slow, self.bandwidth) / self.Y_SLOW)
+            self.n_sub_ros = max(1, ns)
+            ns = math.ceil(self.Ts * max(md.rate_bound(self.q), self.bandwidth) / 0.5)
+            self.n_sub_rk4 = max(1, ns) if ns <= self.MAX_SUB else None
+            if n_sub is None:
+                self.n_sub = self.n_sub_ros if integrator == "ros34pw2" else self.n_sub_rk4
+
+    def friction_torque(self, w):
+        """tau_f of every joint at the joint rates w, and its slopes d tau_f / dw."""
+        tf, sl = np.zeros(self.md.N), np.zeros(self.md.N)
+        for j, f in enumerate(self.friction):
+            if f is None:
+                continue
+            s = f.coulomb if f.stribeck is None else f.stribeck
+            e = np.exp(-(w[j] / f.stribeck_velocity) ** 2)
+            lev = f.coulomb + (s - f.coulomb) * e
+            th = np.tanh(w[j] / f.velocity)
+            tf[j] = f.viscous * w[j] + lev * th
+            sl[j] = (f.viscous + lev * (1 - th * th) / f.velocity
+                     - 2 * (s - f.coulomb) * e * w[j] / f.stribeck_velocity ** 2 * th)
+        return tf, sl
 
     def slow_speed(self, q0) -> float:
         """omega_slow: the largest |s| over the slow modes at q0 (joints free). Modes:
@@ -602,7 +643,44 @@ class PDLoop:
 
     def _acc(self, q, v, tau):
         M, h = self.md.dyn(q, v)
+        if self.has_friction:
+            tau = tau - self.friction_torque(v[:self.md.N])[0]
         return cho_solve(_chol(M), self.B @ tau - h - self.D @ v - self.md.K @ q)
+
+    def _rhs(self, z, u):
+        """dz/dt of the plant state z = [q; v] (+ tau_a with a lag) under the input u."""
+        n = self.md.n
+        if self.bandwidth > 0:
+            ta = z[2 * n:]
+            return np.concatenate([z[n:2 * n], self._acc(z[:n], z[n:2 * n], ta),
+                                   self.bandwidth * (u - ta)])
+        return np.concatenate([z[n:], self._acc(z[:n], z[n:], u)])
+
+    def _ros_step_fx(self, z, u, hs):
+        """One ROS34PW2 step of the plant with its effects: (2n + N) x (2n + N) stages."""
+        n, N, K = self.md.n, self.md.N, self.md.K
+        M, _ = self.md.dyn(z[:n], z[n:2 * n])
+        c = _chol(M)
+        D = self.D.copy()
+        if self.has_friction:
+            D[:N, :N] += np.diag(np.maximum(self.friction_torque(z[n:n + N])[1], 0.0))
+        nz = z.size
+        W = np.zeros((nz, nz))
+        W[:n, n:2 * n] = np.eye(n)
+        W[n:2 * n, :n] = -cho_solve(c, K)
+        W[n:2 * n, n:2 * n] = -cho_solve(c, D)
+        if nz > 2 * n:
+            W[2 * n:, 2 * n:] = -self.bandwidth * np.eye(N)
+        lu = lu_factor(np.eye(nz) - self.ROS_G * hs * W)
+        k = np.zeros((4, nz))
+        for i in range(4):
+            zi = z + hs * (self.ROS_A[i] @ k)
+            k[i] = lu_solve(lu, self._rhs(zi, u) + hs * (W @ (self.ROS_GIJ[i] @ k)))
+        return z + hs * (self.ROS_B @ k)
+
+    @property
+    def effects(self) -> bool:
+        return self.has_friction or self.bandwidth > 0 or self.delay > 0
 
     def _ros_step(self, q, v, tau, hs):
         """One ROS34PW2 step: the full 2n x 2n stage systems, W at (q, v)."""
@@ -651,6 +729,27 @@ class PDLoop:
         # n_sub equal sub-steps, tau held (ZOH)
         q, v = self.q, self.v
         hs = self.Ts / self.n_sub
+        if self.effects:
+            u = self.u_prev if self.delay else tau
+            z = np.concatenate([q, v] + ([self.ta] if self.bandwidth > 0 else []))
+            for _ in range(self.n_sub):
+                if self.integrator == "ros34pw2":
+                    z = self._ros_step_fx(z, u, hs)
+                    continue
+                k1 = self._rhs(z, u)
+                k2 = self._rhs(z + hs / 2 * k1, u)
+                k3 = self._rhs(z + hs / 2 * k2, u)
+                k4 = self._rhs(z + hs * k3, u)
+                z = z + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            if not np.all(np.isfinite(z)):
+                raise RuntimeFailure("MG_E_DIVERGED", f"plant state not finite at k = {self.k}")
+            n = self.md.n
+            self.q, self.v = z[:n], z[n:2 * n]
+            if self.bandwidth > 0:
+                self.ta = z[2 * n:]
+            self.u_prev = tau.copy()
+            self.k += 1
+            return rec
         for _ in range(self.n_sub):
             if self.integrator == "ros34pw2":
                 q, v = self._ros_step(q, v, tau, hs)

@@ -20,7 +20,5 @@ def run(args) -> int:
     from modelgen.studies import export
     export.check_target(args.casadi)        # bad FILE: exit 2 before any derivation
     r = robot(args)
-    from modelgen.studies.simulate import check_plant_effects
-    check_plant_effects(r, "export")
     print(export.describe(r, export.export(r, args.casadi)))
     return 0

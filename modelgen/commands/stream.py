@@ -37,8 +37,8 @@ def run(args) -> int:
     from modelgen.native.feedforward import DEFAULT as DEFAULT_FF, resolve
     from modelgen.studies.stream import run_stream
     r = robot(args, urdf_ok=False)
-    from modelgen.studies.simulate import check_plant_effects
-    check_plant_effects(r, "stream")
+    # the stream is the feedforward alone, which ignores joint friction and [actuator]
+    # (docs/runtime.md, "Friction, drive lag and delay"): nothing to refuse
     N = r.n_joints
     args.theta0 = vector(args.theta0, N, "--theta0", "joint angles [rad]")
     args.start = vector(args.start, r.n_out, "--start", f"{r.output} coordinates")

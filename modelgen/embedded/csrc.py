@@ -166,7 +166,7 @@ int main(void) {
         ws = mg_sim_work_size(m);
         if (ws.n_real > MG_H_RW || ws.n_int > MG_H_IW) { printf("ERROR simwork\n"); return 3; }
         lp.Kp = mg_h_kp; lp.Kd = mg_h_kd; lp.Ts = MG_H_TS; lp.tau_max = 0; lp.quantum = 0;
-        lp.noise = 0; lp.seed = 0;
+        lp.noise = 0; lp.seed = 0; lp.friction = NULL; lp.bandwidth = 0; lp.delay = 0;
         s = mg_simulate(m, ff, &a, &lp, mg_h_theta0, MG_H_K, mg_h_p, mg_h_pd, mg_h_pdd, tau_ff,
                         th_d, thd_d, p_ff, tau, p_tip, q, &done, rw, MG_H_RW, iw, MG_H_IW);
         if (s) { printf("ERROR simulate %ld %d\n", done, s); return 6; }

@@ -290,7 +290,8 @@ class LoopParams(ctypes.Structure):
     """mg_loop_params (mg_loop.h)."""
     _fields_ = [("Kp", _P), ("Kd", _P), ("Ts", ctypes.c_double), ("tau_max", ctypes.c_double),
                 ("quantum", ctypes.c_double), ("noise", ctypes.c_double),
-                ("seed", ctypes.c_uint64)]
+                ("seed", ctypes.c_uint64), ("friction", _P), ("bandwidth", ctypes.c_double),
+                ("delay", ctypes.c_int)]
 
 
 class Rng(ctypes.Structure):

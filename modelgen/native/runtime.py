@@ -43,6 +43,35 @@ def cached(robot: Robot, extra=("-O2",)) -> bool:
                               key=repr(robot), cached_only=True) is not None
 
 
+def plant_effects(robot) -> tuple[np.ndarray | None, float, int]:
+    """The plant effects of a description as mg_loop_params takes them (mg_loop.h):
+    MG_LOOP_FRICTION values per joint (viscous, coulomb, stribeck, stribeck_velocity,
+    velocity) or None when no body has `friction`, the [actuator] bandwidth and delay."""
+    bodies = getattr(robot, "bodies", ())
+    fr = None
+    if any(getattr(b, "friction", None) is not None for b in bodies):
+        fr = np.zeros((len(bodies), 5))
+        for j, b in enumerate(bodies):
+            f = b.friction
+            if f is not None:
+                fr[j] = (f.viscous, f.coulomb, f.coulomb if f.stribeck is None else f.stribeck,
+                         f.stribeck_velocity, f.velocity)
+            else:
+                fr[j] = (0.0, 0.0, 0.0, 1.0, 1.0)   # no friction on this joint
+        fr = np.ascontiguousarray(fr.ravel())
+    act = getattr(robot, "actuator", None)
+    return fr, float(act.bandwidth) if act else 0.0, int(act.delay) if act else 0
+
+
+def loop_params(plant, Kp, Kd, Ts, tau_max, quantum, noise, seed):
+    """mg_loop_params with the plant description's friction and drive; returns it with
+    the friction array it points into (keep it alive for the call)."""
+    fr, bw, delay = plant_effects(plant)
+    lp = LoopParams(ptr(Kp), ptr(Kd), Ts, tau_max, quantum, noise, _seed(seed),
+                    ptr(fr) if fr is not None else ctypes.cast(None, _P), bw, delay)
+    return lp, fr
+
+
 def _seed(seed) -> int:
     """A noise seed as mg_loop_params takes it (uint64_t), refused rather than wrapped."""
     s = int(seed)
@@ -241,7 +270,7 @@ class Runtime:
         if loop:
             Kp = np.ascontiguousarray(np.asarray(Kp, float))
             Kd = np.ascontiguousarray(np.asarray(Kd, float))
-            lp = LoopParams(ptr(Kp), ptr(Kd), Ts, tau_max, quantum, noise, _seed(seed))
+            lp, fr = loop_params(plant or r, Kp, Kd, Ts, tau_max, quantum, noise, seed)
             pm = None if plant is None else ctypes.byref(self.plant_model(plant))
             out.update(tau=np.zeros((K, N)), p_tip=np.zeros((K, no)),
                        q=np.zeros((K, n if plant is None else plant.n_q)))
@@ -286,7 +315,7 @@ class Runtime:
         n = pm.n_q
         Kp = np.ascontiguousarray(np.zeros(N) if Kp is None else np.asarray(Kp, float))
         Kd = np.ascontiguousarray(np.zeros(N) if Kd is None else np.asarray(Kd, float))
-        lp = LoopParams(ptr(Kp), ptr(Kd), Ts, tau_max, quantum, noise, _seed(seed))
+        lp, fr = loop_params(plant or r, Kp, Kd, Ts, tau_max, quantum, noise, seed)
         th0 = np.ascontiguousarray(np.asarray(theta0, float))
         L = self.lib
         L.mg_replay_work_size.restype = WorkSize

@@ -14,6 +14,13 @@ modelgen needed):
 
 Both are SX Functions: CasADi's AD works on them after loading (jacobian, jtimes), and
 `Function.generate` turns them into C again.
+
+With joint friction (`[[body]] friction`) the joint torque is tau - tau_f(qd_j)
+(docs/identification.md's tau_f; tanh and exp in the expression); with an [actuator]
+bandwidth the applied torques tau_a are N more states, x = [q; qd; tau_a] and
+tau_a' = bandwidth (u - tau_a), u the commanded torque (docs/runtime.md, "Friction,
+drive lag and delay"). The one-sample delay is a property of the sampling, not of the
+ODE: `describe` says so; the caller applies u one controller sample late.
 """
 from __future__ import annotations
 
@@ -51,18 +58,46 @@ def functions(model) -> tuple[ca.Function, ca.Function]:
         n_of = ca.Function("h", [dv.q, dv.qd], [dv.composite.h])
         K, D = dv.K, dv.D
     m = model.cname
-    x, u, xdot = ca.SX.sym("x", 2 * n), ca.SX.sym("u", N), ca.SX.sym("xdot", 2 * n)
-    q, qd = x[:n], x[n:]
-    qdd = fns["fd"](q, qd, u)
-    ode = ca.Function(f"{m}_ode", [x, u], [ca.vertcat(qd, qdd)], ["x", "u"], ["xdot"],
+    bw, frs = _effects(model)
+    nx = 2 * n + (N if bw else 0)
+    x, u, xdot = ca.SX.sym("x", nx), ca.SX.sym("u", N), ca.SX.sym("xdot", nx)
+    q, qd = x[:n], x[n:2 * n]
+    tau = x[2 * n:] if bw else u                 # the applied torques
+    if any(f is not None for f in frs):
+        tau = tau - ca.vertcat(*[friction_torque(f, qd[j]) if f is not None else 0
+                                 for j, f in enumerate(frs)])
+    qdd = fns["fd"](q, qd, tau)
+    rates = [qd, qdd] + ([bw * (u - x[2 * n:])] if bw else [])
+    ode = ca.Function(f"{m}_ode", [x, u], [ca.vertcat(*rates)], ["x", "u"], ["xdot"],
                       {"cse": True})
-    Bu = ca.vertcat(u, ca.SX(n - N, 1))
-    res = ca.vertcat(xdot[:n] - qd,
-                     ca.mtimes(M_of(q), xdot[n:]) + n_of(q, qd) + ca.mtimes(ca.DM(K), q)
-                     + ca.mtimes(ca.DM(D), qd) - Bu)
+    Bu = ca.vertcat(tau, ca.SX(n - N, 1))
+    res = [xdot[:n] - qd,
+           ca.mtimes(M_of(q), xdot[n:2 * n]) + n_of(q, qd) + ca.mtimes(ca.DM(K), q)
+           + ca.mtimes(ca.DM(D), qd) - Bu]
+    if bw:
+        res.append(xdot[2 * n:] - bw * (u - x[2 * n:]))
+    res = ca.vertcat(*res)
     dae = ca.Function(f"{m}_dae", [xdot, x, u], [res], ["xdot", "x", "u"], ["res"],
                       {"cse": True})
     return ode, dae
+
+
+def _effects(model):
+    """([actuator] bandwidth or 0, each joint's Friction or None) of a planar Robot; a
+    URDF arm has neither."""
+    from modelgen.description.urdf import RigidArm
+    if isinstance(model, RigidArm):
+        return 0.0, []
+    act = model.actuator
+    return (float(act.bandwidth) if act and act.bandwidth else 0.0,
+            [b.friction for b in model.bodies])
+
+
+def friction_torque(f, w):
+    """tau_f(w) of a Friction (docs/identification.md), as a CasADi expression."""
+    s = f.coulomb if f.stribeck is None else f.stribeck
+    lev = f.coulomb + (s - f.coulomb) * ca.exp(-(w / f.stribeck_velocity) ** 2)
+    return f.viscous * w + lev * ca.tanh(w / f.velocity)
 
 
 def check_target(path) -> Path:
@@ -136,6 +171,17 @@ def describe(model, paths) -> str:
     arm = isinstance(model, RigidArm)
     n = model.n if arm else model.n_q
     N = model.n if arm else model.n_joints
-    return (f"{model.name}: wrote {paths[0]} ({model.cname}_ode: x[{2 * n}], u[{N}] -> "
-            f"xdot[{2 * n}]) and {paths[1]} ({model.cname}_dae: xdot[{2 * n}], x[{2 * n}], "
-            f"u[{N}] -> res[{2 * n}]); x = [q; qd], u = tau")
+    bw, frs = _effects(model)
+    nx = 2 * n + (N if bw else 0)
+    text = (f"{model.name}: wrote {paths[0]} ({model.cname}_ode: x[{nx}], u[{N}] -> "
+            f"xdot[{nx}]) and {paths[1]} ({model.cname}_dae: xdot[{nx}], x[{nx}], "
+            f"u[{N}] -> res[{nx}]); "
+            + ("x = [q; qd; tau_a] (the drives' lag), u = the commanded tau" if bw
+               else "x = [q; qd], u = tau"))
+    if any(f is not None for f in frs):
+        text += "; with the joint friction"
+    act = getattr(model, "actuator", None)
+    if act is not None and act.delay:
+        text += ("\n[actuator] delay = 1 is not in the ODE (a sampling effect): apply u "
+                 "one controller sample late")
+    return text

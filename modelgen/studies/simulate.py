@@ -136,10 +136,10 @@ def check_ff(robot: Robot, ff: str | None) -> None:
 
 
 def check_plant_effects(robot, what: str) -> None:
-    """Joint friction (`[[body]] friction`) and the drives (`[actuator]`) are read by
-    `modelgen identify` only: the C plant, the inverses, the FMUs and the exported ODE do
-    not model them yet, so a run on such a description is refused rather than silently
-    run without them (ValueError, shared by simulate, stream, fmu and export)."""
+    """Joint friction (`[[body]] friction`) and the drives (`[actuator]`) are modelled by
+    `identify`, the C loop's plant (simulate, sweep, tune, --plant; mg_loop.h) and the
+    exported ODE, not yet by the FMUs: an FMU of such a description is refused rather
+    than built without them (ValueError)."""
     bodies = getattr(robot, "bodies", ())
     parts = [f"body.{i + 1}.friction" for i, b in enumerate(bodies)
              if getattr(b, "friction", None) is not None]
@@ -147,20 +147,19 @@ def check_plant_effects(robot, what: str) -> None:
         parts.append("[actuator]")
     if parts:
         raise ValueError(f"{what}: {robot.name} has {', '.join(parts)}; joint friction and "
-                         "the actuator model are used by `modelgen identify` only, the "
-                         "simulated plant, the inverses, the FMUs and the export do not "
-                         "model them yet (docs/identification.md): remove them to run it")
+                         "the actuator model are modelled by `modelgen identify`, the "
+                         "plant of `modelgen simulate` and `modelgen export`, the FMUs do "
+                         "not model them yet (docs/identification.md): remove them to "
+                         "build it")
 
 
 def run(robot: Robot, manoeuvre: str, s: Settings, rt: Runtime | None = None) -> Result:
     values = s.resolved()
     if s.theta_star is not None and s.model != "modal":
         raise ValueError("--theta-star applies to --model modal only")
-    # everything that can be refused is checked before the runtime is compiled
-    check_plant_effects(robot, "simulate")
+    # everything that can be refused is checked before the runtime is compiled; joint
+    # friction and [actuator] act in the loop's plant (mg_loop.h), not in the inverse
     plant = _plant(robot, s)
-    if plant is not None:
-        check_plant_effects(plant, "--plant")
     kinematics.check_invertible(robot)
     check_ff(robot, s.ff)
     guess = None

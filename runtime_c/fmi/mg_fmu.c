@@ -470,6 +470,7 @@ int mgf_exit_init(mgf_inst *s) {
 #endif
         lp.Ts = s->v[MGF_O_TS];
         lp.noise = 0.0; lp.seed = 0; /* the FMUs have no encoder noise */
+        lp.friction = NULL; lp.bandwidth = 0.0; lp.delay = 0;
         {
             mg_worksize wl = mg_loop_work_size(&s->mod);
             size_t off = s->n_rw - 1 - wl.n_real, offi = s->n_iw - 1 - wl.n_int;
@@ -917,6 +918,7 @@ static void relocate(mgf_inst *s, const mgf_reloc *r) {
         RB(l->m); RB(l->Kp); RB(l->Kd); RB(l->z); RB(l->th_prev); RB(l->thm); RB(l->zs);
         RB(l->zt); RB(l->ks); RB(l->c); RB(l->M); RB(l->Mn); RB(l->S); RB(l->h); RB(l->f);
         RB(l->tau); RB(l->mw); RB(l->pw); RB(l->Jw); RB(l->rows); RB(l->miw);
+        RB(l->fx);
     }
 #endif
 #if MGF_KIND == MGF_FEEDFORWARD || MGF_KIND == MGF_CLOSED_LOOP

@@ -831,6 +831,7 @@ static void ep_loop(const model_ref *mr) {
     lp.tau_max = rint_(2) ? 0.0 : rlog(-1, 2);
     lp.quantum = rint_(2) ? 0.0 : rlog(-5, -2);
     lp.noise = 0.0; lp.seed = 0;
+    lp.friction = NULL; lp.bandwidth = 0.0; lp.delay = 0;
     if (rint_(8) == 0) {
         switch (rint_(4)) {
         case 0: lp.quantum = rint_(2) ? 4.9406564584124654e-324 : 1e-300; break;
@@ -1011,6 +1012,7 @@ static void ep_simulate(const model_ref *mr) {
     fa.joint_damping = 0.01; fa.theta_star = ts; fa.sigma_min = 0.05; fa.delta = 1e-6;
     lp.Kp = Kp; lp.Kd = Kd; lp.Ts = Ts; lp.tau_max = 0; lp.quantum = 0;
     lp.noise = 0; lp.seed = 0;
+    lp.friction = NULL; lp.bandwidth = 0; lp.delay = 0;
     if (io && K > 12) K = 12; /* the SDRE per sample is expensive */
     if (defect == 0) { /* smaller than any feedforward's own workspace */
         mg_worksize a = mg_rigid_work_size(m), b = mg_mtip_work_size(m);

@@ -123,6 +123,7 @@ int main(void) {
     /* PD loop */
     lp.Kp = Kp; lp.Kd = Kd; lp.Ts = 1e-3; lp.tau_max = 5.0; lp.quantum = 2 * 3.141592653589793 / 4000;
     lp.noise = 0; lp.seed = 0;
+    lp.friction = NULL; lp.bandwidth = 0; lp.delay = 0;
     check(mg_loop_init(&lo, M, &lp, th0, rw, RW, iw, IW) == MG_OK, "loop init");
     {
         double tff[3] = {100, -100, 0}, pt[3], qq[NQ];
