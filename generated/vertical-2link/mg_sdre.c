@@ -561,6 +561,23 @@ static void hlu_solve_t(int n, const mg_real *Ur, const mg_real *Ui, const mg_re
 #define FAST_MAX 8
 #endif
 
+/* F = Q^H B (r x m, leading dimension r) for the n x r complex basis Q = Qr + i Qi and
+ * the real n x m B: the fast path's Q2 and the ordered-Schur path's Z2 alike. */
+static void basis_h_b(int n, int m, int r, const mg_real *Qr, const mg_real *Qi,
+                      const mg_real *B, mg_real *Fr, mg_real *Fi) {
+    int i, j, k;
+    for (j = 0; j < m; ++j)
+        for (i = 0; i < r; ++i) {
+            mg_real fr = 0, fi = 0;
+            for (k = 0; k < n; ++k) {
+                mg_real b = B[k + n * j];
+                fr += Qr[k + n * i] * b;
+                fi -= Qi[k + n * i] * b;
+            }
+            Fr[i + r * j] = fr; Fi[i + r * j] = fi;
+        }
+}
+
 /* Fast path: Q2 = orthonormal basis of the left eigenvectors of the r unstable
  * eigenvalues, T22 = Q2^H A Q2 and Y from T22 Y + Y T22^H = F F^H, F = Q2^H B.
  * Returns non-zero when a check fails, and the caller takes the ordered-Schur path.
@@ -686,17 +703,7 @@ static int left_subspace(int n, int m, const mg_real *A, const mg_real *B, const
             t.r = Tr[i + r * j]; t.i = Ti[i + r * j];
             if (!(cabs1(t) <= MG_RDF(1e-8, 1e-3) * tmax)) return 1;
         }
-    /* F = Q2^H B (r x m) */
-    for (j = 0; j < m; ++j)
-        for (i = 0; i < r; ++i) {
-            mg_real fr = 0, fi = 0;
-            for (k = 0; k < n; ++k) {
-                mg_real b = B[k + n * j];
-                fr += Qr[k + n * i] * b;
-                fi -= Qi[k + n * i] * b;
-            }
-            Fr[i + r * j] = fr; Fi[i + r * j] = fi;
-        }
+    basis_h_b(n, m, r, Qr, Qi, B, Fr, Fi); /* F = Q2^H B (r x m) */
     /* T Y + Y T^H = F F^H, T lower triangular: entry (i, j) is
        (T_ii + conj(T_jj)) Y_ij = (F F^H)_ij - sum_{k<i} T_ik Y_kj - sum_{k<j} Y_ik conj(T_jk),
        so j and i both run upwards: the Y_kj (k < i) of this column and the columns k < j
@@ -816,17 +823,7 @@ int mg_care0(int n, int m, const mg_real *A, const mg_real *B, mg_real delta, mg
         s = n - r; /* stable count: T22 = T[s.., s..], Z2 = Z[:, s..] */
         for (j = 0; j < r; ++j)
             for (i = 0; i < n; ++i) { Qr[i + n * j] = Z.re[i + n * (s + j)]; Qi[i + n * j] = Z.im[i + n * (s + j)]; }
-        /* F = Z2^H B (r x m) */
-        for (j = 0; j < m; ++j)
-            for (i = 0; i < r; ++i) {
-                mg_real fr = 0, fi = 0;
-                for (k = 0; k < n; ++k) {
-                    mg_real b = B[k + n * j];
-                    fr += Qr[k + n * i] * b;
-                    fi -= Qi[k + n * i] * b;
-                }
-                Fr[i + r * j] = fr; Fi[i + r * j] = fi;
-            }
+        basis_h_b(n, m, r, Qr, Qi, B, Fr, Fi); /* F = Z2^H B (r x m) */
         /* Y: T22 Y + Y T22^H = F F^H with T22 upper triangular, back substitution.
            Entry (i, j): (T_ii + conj(T_jj)) Y_ij = (F F^H)_ij - sum_{k>i} T_ik Y_kj
            - sum_{k>j} Y_ik conj(T_jk), so j and i both run downwards: the Y_kj (k > i)
