@@ -4,24 +4,12 @@
  * Prints the median over REPEATS of the time per call in ns, and every repeat. */
 #define _POSIX_C_SOURCE 199309L
 #include <stdio.h>
-#include <stdlib.h>
-#include <time.h>
 #include MODEL_HEADER
+#include "mg_bench.h"
 
 #define NSTATES 64
 #define REPEATS 9
 #define CALLS 200000
-
-static double now(void) {
-  struct timespec t;
-  clock_gettime(CLOCK_MONOTONIC, &t);
-  return t.tv_sec + 1e-9 * t.tv_nsec;
-}
-
-static int cmp(const void *a, const void *b) {
-  double x = *(const double *)a, y = *(const double *)b;
-  return (x > y) - (x < y);
-}
 
 int main(void) {
   const mg_model *m = &MODEL;
@@ -37,20 +25,20 @@ int main(void) {
   if (m->n_q > 64 || m->sz_w > 65536 || m->sz_iw > 4096) return 2;
   for (k = 0; k < NSTATES; ++k)
     for (i = 0; i < m->n_q; ++i) {
-      s = (s * 1103515245u + 12345u) & 0x7fffffffu; q[k][i] = (s / 2147483647.0 - 0.5) * (i < m->n_joints ? 6 : 0.02);
-      s = (s * 1103515245u + 12345u) & 0x7fffffffu; qd[k][i] = (s / 2147483647.0 - 0.5) * 2;
+      q[k][i] = bench_uniform(&s) * (i < m->n_joints ? 6 : 0.02);
+      qd[k][i] = bench_uniform(&s) * 2;
     }
   for (i = 0; i < 5; ++i) res[i] = out[i];
   for (r = 0; r < REPEATS; ++r) {
-    double t0 = now();
+    double t0 = bench_now();
     for (i = 0; i < CALLS; ++i) {
       arg[0] = q[i & (NSTATES - 1)]; arg[1] = qd[i & (NSTATES - 1)];
       if (m->bundle.eval(arg, res, iw, w, 0)) return 1;
       sink += out[0][0];
     }
-    t[r] = (now() - t0) / CALLS * 1e9;
+    t[r] = (bench_now() - t0) / CALLS * 1e9;
   }
-  qsort(t, REPEATS, sizeof t[0], cmp);
+  bench_sort(t, REPEATS);
   printf("median_ns %.1f min_ns %.1f max_ns %.1f sink %g\n", t[REPEATS / 2], t[0], t[REPEATS - 1], sink);
   return 0;
 }

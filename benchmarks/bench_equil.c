@@ -5,25 +5,13 @@
  * the Newton steps of the last solve. */
 #define _POSIX_C_SOURCE 199309L
 #include <stdio.h>
-#include <stdlib.h>
-#include <time.h>
 #include MODEL_HEADER
+#include "mg_bench.h"
 #include "mg_equil.h"
 
 #define NSTATES 64
 #define REPEATS 9
 #define CALLS 2000
-
-static double now(void) {
-  struct timespec t;
-  clock_gettime(CLOCK_MONOTONIC, &t);
-  return t.tv_sec + 1e-9 * t.tv_nsec;
-}
-
-static int cmp(const void *a, const void *b) {
-  double x = *(const double *)a, y = *(const double *)b;
-  return (x > y) - (x < y);
-}
 
 int main(void) {
   const mg_model *m = &MODEL;
@@ -37,18 +25,17 @@ int main(void) {
     return 2;
   for (k = 0; k < NSTATES; ++k)
     for (i = 0; i < m->n_joints; ++i) {
-      s = (s * 1103515245u + 12345u) & 0x7fffffffu;
-      th[k][i] = (s / 2147483647.0 - 0.5) * 6;
+      th[k][i] = bench_uniform(&s) * 6;
     }
   for (r = 0; r < REPEATS; ++r) {
-    double t0 = now();
+    double t0 = bench_now();
     for (k = 0; k < CALLS; ++k) {
       st |= mg_equilibrium(m, th[k % NSTATES], q, tau, &it, rw, ws.n_real, iw, ws.n_int);
       sink += q[m->n_q - 1];
     }
-    t[r] = (now() - t0) / CALLS * 1e9;
+    t[r] = (bench_now() - t0) / CALLS * 1e9;
   }
-  qsort(t, REPEATS, sizeof t[0], cmp);
+  bench_sort(t, REPEATS);
   printf("median %.1f min %.1f max %.1f steps %d status %d %g\n", t[REPEATS / 2], t[0],
          t[REPEATS - 1], it, st, sink * 0);
   return st ? 1 : 0;

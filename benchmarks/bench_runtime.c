@@ -15,6 +15,7 @@
 #include <stdlib.h>
 #include <time.h>
 #include MODEL_HEADER
+#include "mg_bench.h"
 #include "mg_loop.h"
 #include "mg_mtip.h"
 #include "mg_rigid.h"
@@ -42,17 +43,6 @@
 #define COUNT_ON() ((void)0)
 #define COUNT_OFF(name) ((void)0)
 #endif
-
-static double now(void) {
-  struct timespec t;
-  clock_gettime(CLOCK_MONOTONIC, &t);
-  return t.tv_sec + 1e-9 * t.tv_nsec;
-}
-
-static int cmp(const void *a, const void *b) {
-  double x = *(const double *)a, y = *(const double *)b;
-  return (x > y) - (x < y);
-}
 
 static double p_s[MAXN], p_f[MAXN], P[STEPS][MAXN], PD[STEPS][MAXN], PDD[STEPS][MAXN];
 
@@ -117,7 +107,7 @@ int main(int argc, char **argv) {
         st = mg_loop_init(&lo, m, &lp, th0, rw2, RW, iw2, IW);
       }
       if (st) { fprintf(stderr, "%s init: %s\n", names[kind], mg_status_str(st)); return 1; }
-      t0 = now();
+      t0 = bench_now();
       COUNT_ON();
       for (k = 0; k < STEPS; ++k) {
         if (kind <= 1 || kind >= 4) st = mg_mtip_step(&ff, P[k], PD[k], PDD[k], tau, th, thd, pff);
@@ -126,9 +116,9 @@ int main(int argc, char **argv) {
         if (st) { fprintf(stderr, "%s step %ld: %s\n", names[kind], k, mg_status_str(st)); return 1; }
       }
       COUNT_OFF(names[kind]);
-      t[r] = (now() - t0) / STEPS * 1e9;
+      t[r] = (bench_now() - t0) / STEPS * 1e9;
     }
-    qsort(t, REPEATS, sizeof t[0], cmp);
+    bench_sort(t, REPEATS);
     printf("%s: median_ns %.0f min_ns %.0f max_ns %.0f\n", names[kind], t[REPEATS / 2], t[0],
            t[REPEATS - 1]);
   }
@@ -160,12 +150,12 @@ int main(int argc, char **argv) {
     return 0;
 #endif
     for (r = 0; r < REPEATS; ++r) {
-      double t0 = now();
+      double t0 = bench_now();
       for (k = 0; k < 2000; ++k) st |= mg_care0(nx, N, A, Bt, 1e-6, P, &rank, cw, sizeof cw / sizeof cw[0]);
-      t[r] = (now() - t0) / 2000 * 1e9;
+      t[r] = (bench_now() - t0) / 2000 * 1e9;
     }
     if (st) return 1;
-    qsort(t, REPEATS, sizeof t[0], cmp);
+    bench_sort(t, REPEATS);
     printf("SDRE solve (n = %d, rank %d): median_ns %.0f min_ns %.0f max_ns %.0f\n", nx, rank,
            t[REPEATS / 2], t[0], t[REPEATS - 1]);
   }

@@ -102,6 +102,7 @@ int prof_ros2(mg_mtip *s) {
 #include <math.h>
 #include <time.h>
 #include MODEL_HEADER
+#include "mg_bench.h"
 #include "mg_linalg.h"
 #include "mg_mtip.h"
 #include "mg_sdre.h"
@@ -144,19 +145,8 @@ static const char *tname[T_N] = {
     "step", "rhs_io", "bundle", "jdot", "coriolis", "mass", "svd", "lu_nx", "care0",
     "hessenberg", "hqr", "fast", "invit_lu", "invit_solve", "schur", "reorder", "ros2"};
 
-static double now(void) {
-    struct timespec t;
-    clock_gettime(CLOCK_MONOTONIC, &t);
-    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
-
-static int cmp(const void *a, const void *b) {
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
-
 static double median(double *v, int n) {
-    qsort(v, (size_t)n, sizeof *v, cmp);
+    bench_sort(v, n);
     return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
 
@@ -183,7 +173,7 @@ static int init(mg_mtip *s, const mg_io_params *p, const double *th0, double *rw
 }
 
 /* adds the call's time to piece `slot` of sample k in this repeat */
-#define TIME(slot, call) do { double t0_ = now(); call; SAMPLE(slot) += now() - t0_; } while (0)
+#define TIME(slot, call) do { double t0_ = bench_now(); call; SAMPLE(slot) += bench_now() - t0_; } while (0)
 #define SAMPLE_AT(slot, k_, r_) ts[((size_t)(slot) * K + (size_t)(k_)) * (size_t)R + (size_t)(r_)]
 #define SAMPLE(slot) SAMPLE_AT(slot, k, rep)
 
@@ -261,9 +251,9 @@ int main(int argc, char **argv) {
                 memcpy(WV + (size_t)k * n * n, s.Wv, sizeof(double) * n * n);
                 memcpy(FF + (size_t)k * 2 * n, s.F, sizeof(double) * 2 * n);
             }
-            t0 = now();
+            t0 = bench_now();
             st = mg_mtip_step(&s, Pd + k * no, PDd + k * no, PDDd + k * no, tau, th, thd, pff);
-            SAMPLE(T_STEP) = now() - t0;
+            SAMPLE(T_STEP) = bench_now() - t0;
             if (st) { fprintf(stderr, "step %d: %s\n", k, mg_status_str(st)); return 1; }
             if (rep == 0) {
                 memcpy(Z2 + (size_t)k * 2 * n, s.z2, sizeof(double) * 2 * n);
