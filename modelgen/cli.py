@@ -30,8 +30,20 @@ class _Parser(argparse.ArgumentParser):
         self._negative_number_matcher = _NEGATIVE
 
 
-def parser() -> argparse.ArgumentParser:
+def _command(argv) -> str | None:
+    """The command word of argv (its first item that is not an option), or None."""
+    args = sys.argv[1:] if argv is None else list(argv)
+    return next((a for a in args if not a.startswith("-")), None)
+
+
+def parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The whole parser; with `only` a known command, that command's arguments alone (the
+    others are listed but get no arguments: building a command's arguments imports what
+    its choices come from, e.g. the feedforward registry and its C ABI, which a warm
+    `simulate` need not pay for every other command)."""
     from modelgen.commands import COMMANDS
+    if only not in COMMANDS:
+        only = None
     p = _Parser(prog="modelgen", description=(
         "Symbolic models of robot arms with flexible links (planar, TOML descriptions) and "
         "of rigid serial arms (URDF): CasADi derivation, C code, validation, and the causal "
@@ -45,8 +57,9 @@ def parser() -> argparse.ArgumentParser:
     for name, command in COMMANDS.items():
         kw = {"description": command.DESCRIPTION} if command.DESCRIPTION else {}
         sp = sub.add_parser(name, help=command.HELP, **kw)
-        command.add_arguments(sp)
-        sp.set_defaults(fn=command.run)
+        if only is None or name == only:
+            command.add_arguments(sp)
+            sp.set_defaults(fn=command.run)
     return p
 
 
@@ -59,7 +72,7 @@ def _numerical(e: BaseException) -> bool:
 
 def main(argv=None) -> int:
     try:
-        args = parser().parse_args(argv)
+        args = parser(_command(argv)).parse_args(argv)
         from modelgen.emit.folder import OutputError
         try:
             return args.fn(args)

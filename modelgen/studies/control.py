@@ -20,7 +20,6 @@ from pathlib import Path
 import numpy as np
 
 from modelgen.description import urdf
-from modelgen.emit import spatial as emit_spatial
 from modelgen.native.build import BuildError, build_with_runtime
 from modelgen.native.cabi import CtlParams, CtlState, RigidModelStruct, StatusError, WorkSize
 from modelgen.native.cabi import ptr as _ptr
@@ -50,6 +49,9 @@ class ControlError(StatusError):
 
 def build(arm: urdf.RigidArm, extra=("-O2",)) -> Path:
     """Shared library of mg_ctl + mg_linalg + the arm's generated C (cached per process)."""
+    # imported here: emitting pulls in jinja2, which a run of a built controller (and
+    # every `simulate` that only reads TRAJECTORIES) should not pay for
+    from modelgen.emit import spatial as emit_spatial
     return build_with_runtime(lambda: emit_spatial.render(arm), arm.cname, SOURCES, "the control runtime",
                               extra)
 
