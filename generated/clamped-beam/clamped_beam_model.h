@@ -33,7 +33,7 @@ extern "C" {
 #define CLAMPED_BEAM_MODELGEN_VERSION_MINOR 1
 #define CLAMPED_BEAM_MODELGEN_VERSION_PATCH 0
 #define CLAMPED_BEAM_MODEL_NAME "clamped-beam"
-#define CLAMPED_BEAM_MODEL_DIGEST "69be7eef75f07e8974fb2334ba7f7adce8ea21e9e0fcaeb2de581a94e1ff69ca"
+#define CLAMPED_BEAM_MODEL_DIGEST "4a130d13c57eeb50f1f9106dd28d8bb823170771f56cc257e697cc4cd580eb96"
 
 extern const int clamped_beam_arm_modes[CLAMPED_BEAM_N_JOINTS];
 extern const mg_real clamped_beam_armature[CLAMPED_BEAM_N_JOINTS];

@@ -6,5 +6,5 @@
 #   single_link_REAL              double or float (the real type of mg_model.h)
 include("${CMAKE_CURRENT_LIST_DIR}/single_linkTargets.cmake")
 set(single_link_MODELGEN_VERSION "0.1.0")
-set(single_link_MODEL_DIGEST "b71fbc489f54b22c4e24107eefe3a5b6b947f09c4ab9a4ed7e66a8552c7f9019")
+set(single_link_MODEL_DIGEST "ff1a7ce71526ec3152a20df553bf777838e396422e4a57adf28b552ec300b37a")
 set(single_link_REAL "double")

@@ -6,5 +6,5 @@
 #   thesis_3dof_REAL              double or float (the real type of mg_model.h)
 include("${CMAKE_CURRENT_LIST_DIR}/thesis_3dofTargets.cmake")
 set(thesis_3dof_MODELGEN_VERSION "0.1.0")
-set(thesis_3dof_MODEL_DIGEST "baed69cef24a48a597528c3841db3374ad6dd7e007dd75e96e20eceaca04f57f")
+set(thesis_3dof_MODEL_DIGEST "6357a01cdb867a16920b41c4801e43232b93a403df7c9d83dd628fa7ea3a1c55")
 set(thesis_3dof_REAL "double")

@@ -33,7 +33,7 @@ extern "C" {
 #define THESIS_3DOF_MODELGEN_VERSION_MINOR 1
 #define THESIS_3DOF_MODELGEN_VERSION_PATCH 0
 #define THESIS_3DOF_MODEL_NAME "thesis-3dof"
-#define THESIS_3DOF_MODEL_DIGEST "baed69cef24a48a597528c3841db3374ad6dd7e007dd75e96e20eceaca04f57f"
+#define THESIS_3DOF_MODEL_DIGEST "6357a01cdb867a16920b41c4801e43232b93a403df7c9d83dd628fa7ea3a1c55"
 
 extern const int thesis_3dof_arm_modes[THESIS_3DOF_N_JOINTS];
 extern const mg_real thesis_3dof_armature[THESIS_3DOF_N_JOINTS];
