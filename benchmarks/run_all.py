@@ -35,9 +35,10 @@ sys.path.insert(0, str(ROOT))
 # the scripts, in the order they run (cheap first); each with the arguments it runs with
 SCRIPTS = {
     "instructions": [], "bundle": [], "runtime": [], "plant": [], "overhead": [],
-    "python_calls": [], "worst_case": [], "fmu_step": [], "sdre_profile": ["--no-e2e"],
+    "python_calls": [], "warm_start": [], "worst_case": [], "fmu_step": [],
+    "sdre_profile": ["--no-e2e"],
     "stability_map": [], "optimal_compare": [], "embedded": [], "pinocchio_bench": [],
-    "sweep_bench": [], "compile_size": [], "growth": [],
+    "sweep_bench": [], "compile_size": [], "growth": [], "fd_derivs_growth": [],
 }
 ANCHOR_C = r"""
 #define _POSIX_C_SOURCE 199309L

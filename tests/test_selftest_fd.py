@@ -142,7 +142,7 @@ def test_float_selftest_catches_a_sign_flip_in_fd(folders, tmp_path):
 
 
 def test_null_fd_derivs_is_skipped_not_failed(folders, tmp_path):
-    """fd_derivs' eval NULL (as for planar models above FD_DERIVS_MAX_NQ coordinates):
+    """fd_derivs' eval NULL (as in folders generated before every planar model had it):
     the self-test prints the fd_derivs checks as skipped and still passes."""
     src = folders[("thesis-3dof", "double")]
     d = tmp_path / "null"

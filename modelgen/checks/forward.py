@@ -117,7 +117,7 @@ def check_central_differences(cm: CModel, robot: Robot, pts, h: float = H_FD) ->
                      "delta/h + e_X) + n u |D|, delta = |M^-1| (backward error bound of fd), "
                      "e_X the same bound for the solve of each column of the C's derivative")
     if not cm.has("fd_derivs"):
-        col.res.detail = (f"fd_derivs not generated for n_q = {n} (FD_DERIVS_MAX_NQ); "
+        col.res.detail = (f"fd_derivs not in this folder (eval NULL, n_q = {n}); "
                           "nothing compared")
         return col.res
     fd = lambda a, b, c: np.asarray(cm.call("fd", a, b, c), float).ravel()

@@ -497,8 +497,7 @@ def model_description(mi: ModelInfo, kind: str, b: Builder, fmi: int, ident: str
     # FMU states for every kind; directional derivatives for the plants (fd_derivs)
     caps2 = dict(canGetAndSetFMUstate="true", canSerializeFMUstate="true")
     caps3 = dict(canGetAndSetFMUState="true", canSerializeFMUState="true")
-    from modelgen.planar.functions import FD_DERIVS_MAX_NQ
-    if has_me and (mi.spatial or mi.nq <= FD_DERIVS_MAX_NQ):    # fd_derivs generated
+    if has_me:      # every model has fd_derivs (planar ones above FD_DERIVS_MAX_NQ too)
         caps2["providesDirectionalDerivative"] = "true"
         caps3["providesDirectionalDerivatives"] = "true"
     L = ['<?xml version="1.0" encoding="UTF-8"?>']

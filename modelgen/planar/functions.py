@@ -11,7 +11,7 @@ from functools import lru_cache
 import casadi as ca
 
 from modelgen.description.spec import Robot
-from modelgen.dynamics import derivatives, forward_dynamics
+from modelgen.dynamics import derivatives, forward_dynamics, ldl_solve
 from modelgen.symbolic import GenFunction
 
 # (descriptor slot, inputs, outputs) in the order of mg_model
@@ -19,10 +19,12 @@ FUNCTIONS = ("fk", "jac", "jdot", "jdot_qd", "mass", "coriolis", "bias", "bundle
              "rigid_fk", "rigid_jac", "rigid_jdot_qd", "rigid_mass", "rigid_coriolis",
              "rigid_ik", "fd", "fd_derivs")
 
-# fd_derivs costs about 10 n_q^3 instructions after CSE (the n_q x n_q derivatives of
-# the inverse dynamics, then 2 n_q + N solves with the factor of M): 6k at n_q = 7,
-# ~0.8M at n_q = 44. Above this many coordinates it is not generated (eval NULL; the
-# descriptor says so) so that generation and compile time stay bounded; fd always is.
+# Up to this many coordinates fd_derivs is one expression graph (the Jacobians of
+# M a + h + K q + D qd, then 2 n_q + N solves with the factor of M, all straight-line
+# code: about 10 n_q^3 instructions after CSE, 6k at n_q = 7, 160k at n_q = 25). Above
+# it, `_fd_derivs_large` builds it from pieces (the factor, the Lagrangian form's
+# dID/dq, 2 C + D for dID/dqd, and one solve function called once per column), so
+# that its code grows like the pieces, not like n_q^3.
 FD_DERIVS_MAX_NQ = 24
 
 
@@ -145,6 +147,10 @@ def chunked(g: GenFunction, part: int = PART) -> GenFunction:
             slot[vid] = off[-1] + j
         off.append(off[-1] + len(exports[c]))
     ins = [ca.SX.sym(f.name_in(j), f.sparsity_in(j)) for j in range(f.n_in())]
+    members = [[] for _ in range(n_chunks)]     # per chunk, the values it computes
+    for vid, (k, op, _) in enumerate(prod):
+        if op not in (ca.OP_INPUT, ca.OP_CONST):
+            members[chunk_of[vid]].append(vid)
     calls = []
     for c in range(n_chunks):
         wz = ca.SX.sym("wz", off[c])
@@ -165,10 +171,8 @@ def chunked(g: GenFunction, part: int = PART) -> GenFunction:
             val[vid] = x
             return x
 
-        for vid in range(len(prod)):
+        for vid in members[c]:
             k, op, src = prod[vid]
-            if chunk_of[vid] != c or op in (ca.OP_INPUT, ca.OP_CONST):
-                continue
             a = [get(s) for s in src]
             val[vid] = ca.SX.unary(op, a[0]) if len(a) == 1 else ca.SX.binary(op, a[0], a[1])
         fins = ins + ([wz] if off[c] else [])
@@ -237,6 +241,8 @@ def functions(robot: Robot, cse: bool = True) -> tuple[GenFunction, ...]:
 
     def split(g: GenFunction) -> GenFunction:
         """The slot in bounded pieces when it is large (see SPLIT)."""
+        if isinstance(g, SplitFunction):
+            return g                # fd_derivs above FD_DERIVS_MAX_NQ: already in calls
         if cse and g.slot in ("fd", "fd_derivs"):
             return chunked(g)
         if not cse or g.fn.n_instructions() <= SPLIT or g.slot not in (
@@ -290,16 +296,128 @@ def functions(robot: Robot, cse: bool = True) -> tuple[GenFunction, ...]:
     qdd, factor = forward_dynamics(M, h + K @ q + D @ qd, B, tau)
     fd_doc = "qdd = M^-1 (B tau - h - K q - D qd), B = [I_N; 0], by M = L diag(d) L^T"
     fd = [F("fd", [q, qd, tau], [qdd], ["q", "qd", "tau"], ["qdd"], fd_doc)]
+    fdd_doc = "qdd and its Jacobians d/dq, d/dqd, d/dtau (-M^-1 dID/dx at fixed qdd)"
     if n <= FD_DERIVS_MAX_NQ:
         a = ca.SX.sym("a", n)
         inverse = ca.Function("inverse_dynamics", [q, qd, a], [M @ a + h + K @ q + D @ qd])
         dq, dqd, dtau = derivatives(inverse, q, qd, qdd, factor, B)
         fd.append(F("fd_derivs", [q, qd, tau], [qdd, dq, dqd, dtau], ["q", "qd", "tau"],
-                    ["qdd", "dqdd_dq", "dqdd_dqd", "dqdd_dtau"],
-                    "qdd and its Jacobians d/dq, d/dqd, d/dtau (-M^-1 dID/dx at fixed qdd)"))
+                    ["qdd", "dqdd_dq", "dqdd_dqd", "dqdd_dtau"], fdd_doc))
+    else:
+        fd.append(_fd_derivs_large(dv, m, tau, qdd, factor, B, fdd_doc))
     if has_closed_form(robot):
         p, br, thik, ok = closed_form_ik(robot)
         out.append(F("rigid_ik", [p, br], [thik, ok], ["p", "branch"], ["theta", "ok"],
                      "closed-form inverse kinematics of the rigid equivalent"))
     out += fd
     return tuple(split(g) for g in out)
+
+
+def lagrangian_inverse(dv):
+    """(a, ID): the inverse dynamics M a + h + K q + D qd of the chain at acceleration a
+    (a fresh symbol) from its kinetic energy T = 1/2 sum_s sum_jl G_jl c_j' . c_l'
+    (the segments' bases c_j and Gram matrices, the armatures' 1/2 I qd_j^2) by
+    Lagrange's equations, ID = d/dt dT/dqd - dT/dq + g + K q + D qd with
+    d/dt dT/dqd = (d(dT/dqd)/dqd) a + (d(dT/dqd)/dq) qd: each term one reverse or
+    forward sweep of T, whose graph is O(n_q) (the chain's points are shared between
+    segments), so each column of d ID / dq costs O(n_q) more rather than the O(n_q^2)
+    of differentiating the assembled M a. Equal to the composite form to rounding."""
+    q, qd, robot = dv.q, dv.qd, dv.robot
+    cd = ca.jtimes(ca.vertcat(*[c for s in dv.segments for c in s.bases]), q, qd)
+    T, off = ca.SX(0), 0
+    for s in dv.segments:
+        nb = len(s.bases)
+        c = [cd[off + 2 * j: off + 2 * j + 2] for j in range(nb)]
+        off += 2 * nb
+        for j in range(nb):
+            cols = [l for l in range(nb) if s.G[j, l]]
+            if cols:
+                u = sum((float(s.G[j, l]) * c[l] for l in cols[1:]), float(s.G[j, cols[0]]) * c[cols[0]])
+                T = T + 0.5 * ca.dot(c[j], u)
+    for j, b in enumerate(robot.bodies):
+        if b.armature:
+            T = T + 0.5 * b.armature * qd[j] ** 2
+    a = ca.SX.sym("a", dv.n)
+    p = ca.gradient(T, qd)
+    ID = ca.jtimes(p, q, qd) + ca.jtimes(p, qd, a) - ca.gradient(T, q)
+    if dv.gravity is not None:
+        ID = ID + dv.gravity
+    return a, ID + ca.DM(dv.K) @ q + ca.DM(dv.D) @ qd
+
+
+def _embed(fn: ca.Function, ins: tuple, outs: tuple, base: int) -> tuple[list, int]:
+    """The calls computing fn (in pieces of about PART instructions when large, see
+    `chunked`), its input k read from ins[k] and output j written to outs[j] (("arg",
+    k), ("w", offset) or ("res", k, offset)); values passed between the pieces at
+    w[base:]. Returns the calls and the number of such values."""
+    g = chunked(GenFunction("piece", fn, ""))
+    if not isinstance(g, SplitFunction):
+        return [Call(fn, tuple(ins), tuple(outs))], 0
+    calls = [Call(c.fn, tuple(ins[i[1]] if i[0] == "arg" else ("w", base + i[1])
+                              for i in c.ins),
+                  tuple(outs[o[1]] if o[0] == "res" else ("w", base + o[1]) for o in c.outs))
+             for c in g.calls]
+    return calls, g.nz
+
+
+def _fd_derivs_large(dv, m: str, tau, qdd, factor, B, doc: str) -> GenFunction:
+    """fd_derivs of a model above FD_DERIVS_MAX_NQ coordinates as calls, in order:
+    1. the factor of M (L's structural nonzeros, 1/d) into w[0:nl] and qdd (the same
+       operations as `fd`) into w[nl:nl+n] and result 0;
+    2. R = -d ID/dq at a = qdd (`lagrangian_inverse`) into w[r:r+n^2]; then per column
+       j one call of the solve function, column j of result 1 = M^-1 R e_j;
+    3. R = -(2 C + D) (dh/dqd = 2 C for the Christoffel C, h = C qd quadratic in qd;
+       Gram-form models differentiate the Lagrangian form instead) and its n solves
+       into result 2;
+    4. M^-1 B into result 3.
+    Work per call: the factor O(n^3 / 6), the Jacobian O(n^2) (n sweeps of an O(n)
+    graph), 2 n + N solves of 2 n^2 each; the code holds one solve, not 2 n + N."""
+    q, qd = dv.q, dv.qd
+    n, N = dv.n, tau.numel()
+    L, dinv = factor
+    lpos = [(i, k) for i in range(n) for k in range(i) if L[i][k] is not None]
+    nl = len(lpos) + n
+    z = ca.SX.sym("z", nl)
+    Lz = [[None] * n for _ in range(n)]
+    for t, (i, k) in enumerate(lpos):
+        Lz[i][k] = z[t]
+    dz = [z[len(lpos) + i] for i in range(n)]
+    b = ca.SX.sym("b", n)
+    solve = ca.Function(f"{m}_fd_derivs_solve", [z, b], [ldl_solve(Lz, dz, b)], {"cse": True})
+    pack = ca.vertcat(*[L[i][k] for i, k in lpos], *dinv)
+    first = ca.Function(f"{m}_fd_derivs_factor", [q, qd, tau], [pack, qdd, qdd], {"cse": True})
+    a, ID = lagrangian_inverse(dv)
+    dq_fn = ca.Function(f"{m}_fd_derivs_dq", [q, qd, a], [ca.densify(-ca.jacobian(ID, q))],
+                        {"cse": True})
+    if dv.composite.cut:
+        Rqd = -(2 * dv.composite.C + ca.DM(dv.D))
+    else:       # Gram-form C (stiffening) is not the Christoffel one: differentiate ID
+        Rqd = -ca.jacobian(ID, qd)
+    dqd_fn = ca.Function(f"{m}_fd_derivs_dqd", [q, qd], [ca.densify(Rqd)], {"cse": True})
+    dtau_fn = ca.Function(f"{m}_fd_derivs_dtau", [z], [ca.densify(ldl_solve(Lz, dz, B))],
+                          {"cse": True})
+    r = nl + n                      # R's place in w; the pieces' exchanges after it
+    base = r + n * n
+    calls, extra = [], 0
+    args = (("arg", 0), ("arg", 1), ("arg", 2))
+    for fn, ins, outs in (
+            (first, args, (("w", 0), ("w", nl), ("res", 0, 0))),
+            (dq_fn, (("arg", 0), ("arg", 1), ("w", nl)), (("w", r),)),
+            (dqd_fn, (("arg", 0), ("arg", 1)), (("w", r),)),
+            (dtau_fn, (("w", 0),), (("res", 3, 0),))):
+        cs, nx = _embed(fn, ins, outs, base)
+        calls += cs
+        extra = max(extra, nx)
+        if fn is dq_fn or fn is dqd_fn:     # the n solves of R's columns
+            k = 1 if fn is dq_fn else 2
+            calls += [Call(solve, (("w", 0), ("w", r + j * n)), (("res", k, j * n),))
+                      for j in range(n)]
+    # the same function in one piece, for evaluation (SX: the checks replay it)
+    Q, QD, TAU = (ca.MX.sym(x, v.numel()) for x, v in (("q", q), ("qd", qd), ("tau", tau)))
+    pk, acc, _ = first(Q, QD, TAU)
+    many = solve.map(n)
+    X1 = many(ca.repmat(pk, 1, n), dq_fn(Q, QD, acc))
+    X2 = many(ca.repmat(pk, 1, n), dqd_fn(Q, QD))
+    fn = ca.Function(f"{m}_fd_derivs", [Q, QD, TAU], [acc, X1, X2, dtau_fn(pk)],
+                     ["q", "qd", "tau"], ["qdd", "dqdd_dq", "dqdd_dqd", "dqdd_dtau"]).expand()
+    return ChunkedFunction("fd_derivs", fn, doc, tuple(calls), base + extra)
