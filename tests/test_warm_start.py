@@ -2,8 +2,10 @@
 cached library without the symbolic layers: no sympy import and no derivation (the
 emitter modelgen.emit.planar is imported only when the cache misses; the reachability and
 zero-dynamics checks use the closed-form IK and the compiled model). Writing plots with
---out is not part of this (matplotlib, and the deflections' shape integrals). What remains
-of the wall time is measured in benchmarks/overhead.py, not asserted here."""
+--out is not part of this (matplotlib, and the deflections' shape integrals). Nor are the
+emitters' templates (jinja2) or the other commands' modules (the CLI builds the chosen
+command's arguments only). What remains of the wall time is measured in
+benchmarks/warm_start.py and benchmarks/overhead.py, not asserted here."""
 import os
 import subprocess
 import sys
@@ -19,7 +21,8 @@ try:
 except SystemExit as e:
     assert not e.code, e.code
 bad = sorted(m for m in ("sympy", "modelgen.emit.planar", "modelgen.planar.chain",
-                         "modelgen.planar.shapes") if m in sys.modules)
+                         "modelgen.planar.shapes", "jinja2", "modelgen.fmi.fmu")
+             if m in sys.modules)
 print("LOADED", ",".join(bad))
 """
 
