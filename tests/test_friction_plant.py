@@ -499,3 +499,42 @@ def test_export_and_stream_accept_effects_delay_noted(tmp_path):
                        stdin=subprocess.DEVNULL, timeout=120)
     assert r.returncode == 2 and "body.1.friction, [actuator]" in r.stderr
     assert not (tmp_path / "p.fmu").exists()
+
+
+# =========================================================== identify round trip
+
+def test_identify_recovers_friction_from_a_simulated_record(tmp_path):
+    """simulate single-link (friction viscous 0.02, coulomb 0.1 and the one-sample
+    delay) -> the series CSV t, tau1 (the command the loop records), theta1 ->
+    `modelgen identify --fit body.1.friction.viscous body.1.friction.coulomb` started at
+    0.03, 0.15: noise-free, both come back within 1e-5 relative (measured 1e-6 and 6e-7;
+    identify's own RK4 plant, not the C, generated the fit), with standard errors below
+    1e-6. (With a 1000 rad/s lag the fit is biased by 0.6 %: identify's RK4 sub-steps
+    follow the elastic modes only, h bandwidth = 1 there; left to identify.)"""
+    from pathlib import Path
+    from modelgen.studies import simulate
+    base = (Path(spec.__file__).parent / "robots" / "single-link.toml").read_text()
+    text = base.replace("tip = { length = 0.150", "friction = { viscous = 0.02, coulomb = 0.1 "
+                        "}\ntip = { length = 0.150") + "\n[actuator]\ndelay = 1\n"
+    (tmp_path / "true.toml").write_text(text)
+    r = spec.load(tmp_path / "true.toml")
+    res = simulate.run(r, "single-link-slew", simulate.Settings(kp=[15.0], kd=[25.0]))
+    o = res.out
+    data = np.column_stack([res.traj.t - res.traj.t[0], o["tau"], o["q"][:, :1]])
+    np.savetxt(tmp_path / "series.csv", data, delimiter=",", header="t,tau1,theta1",
+               comments="")
+    (tmp_path / "start.toml").write_text(text.replace("viscous = 0.02, coulomb = 0.1",
+                                                      "viscous = 0.03, coulomb = 0.15"))
+    rc, out = _cli("identify", str(tmp_path / "start.toml"), "--data",
+                   str(tmp_path / "series.csv"), "--fit", "body.1.friction.viscous",
+                   "body.1.friction.coulomb", "--out", str(tmp_path / "fit.toml"), "--json")
+    assert rc == 0
+    d = json.loads(out)
+    assert d["converged"]
+    est = {p["key"]: p for p in d["parameters"]}
+    for key, true in (("body.1.friction.viscous", 0.02), ("body.1.friction.coulomb", 0.1)):
+        print(f"\n{key}: {est[key]['estimate']:.9g} (true {true}, se {est[key]['se']:.3g})")
+        assert abs(est[key]["estimate"] - true) < 1e-5 * true
+        assert est[key]["se"] < 1e-6
+    fitted = spec.load(tmp_path / "fit.toml")
+    assert abs(fitted.bodies[0].friction.coulomb - 0.1) < 1e-6
