@@ -339,11 +339,16 @@ class AffineModel:
         self._M = [self._mass_function(robot)]
         self._T = [np.ones(robot.n_q)]
         self._K = [stiffness(robot)]
+        self.gravity = robot.gravity is not None
+        self._grav = [self._gravity_function(robot)] if self.gravity else []
+        self._qe: dict = {}           # the last equilibrium per configuration (Newton's start)
         for i in range(len(params)):
             v = self.p0.copy()
             v[i] += self.step[i]
             r = with_values(robot, params, v)
             self._M.append(self._mass_function(r))
+            if self.gravity:
+                self._grav.append(self._gravity_function(r))
             T = _coordinate_scale(r, robot)
             self._T.append(T)
             self._K.append(T[:, None] * stiffness(r) * T[None, :])
@@ -354,6 +359,75 @@ class AffineModel:
     def _mass_function(robot: Robot) -> ca.Function:
         dv = derive(robot)
         return ca.Function("M", [dv.q], [dv.M])
+
+    @staticmethod
+    def _gravity_function(robot: Robot) -> ca.Function:
+        """(q, d) -> M(q), g(q), G = dg/dq (q), and the directional derivatives of M and G
+        along d (the rest state's sensitivity to a key moves q)."""
+        dv = derive(robot)
+        n = robot.n_q
+        q, d = dv.q, ca.SX.sym("d", n)
+        G = ca.jacobian(dv.gravity, q)
+        DM = ca.reshape(ca.jtimes(ca.vec(dv.M), q, d), n, n)
+        DG = ca.reshape(ca.jtimes(ca.vec(G), q, d), n, n)
+        return ca.Function("grav", [q, d], [dv.M, dv.gravity, G, DM, DG])
+
+    def _gravity_terms(self, q, ds, p):
+        """At q~ and the keys p: M~, g~, G~ (affine in p), their partial derivatives in
+        each key (n_keys, ...), and the directional derivatives of M~ and G~ along each
+        direction in ds, all in the nominal basis."""
+        c = (np.asarray(p, float) - self.p0) / self.step
+        wts = np.concatenate([[1.0 - c.sum()], c])
+        parts = []
+        for f, T in zip(self._grav, self._T):
+            outs = [f(T * q, T * d) for d in ds] if ds else [f(T * q, np.zeros(q.size))]
+            M, g, G = (np.array(a, float) for a in outs[0][:3])
+            TT = T[:, None] * T[None, :]
+            parts.append((TT * 0.5 * (M + M.T), T * g.ravel(), TT * 0.5 * (G + G.T),
+                          [TT * np.array(o[3], float) for o in outs],
+                          [TT * np.array(o[4], float) for o in outs]))
+        M = sum(w * pt[0] for w, pt in zip(wts, parts))
+        g = sum(w * pt[1] for w, pt in zip(wts, parts))
+        G = sum(w * pt[2] for w, pt in zip(wts, parts))
+        dM = np.array([(pt[0] - parts[0][0]) / s for pt, s in zip(parts[1:], self.step)])
+        dg = np.array([(pt[1] - parts[0][1]) / s for pt, s in zip(parts[1:], self.step)])
+        dG = np.array([(pt[2] - parts[0][2]) / s for pt, s in zip(parts[1:], self.step)])
+        DM = [sum(w * pt[3][j] for w, pt in zip(wts, parts)) for j in range(len(ds))]
+        DG = [sum(w * pt[4][j] for w, pt in zip(wts, parts)) for j in range(len(ds))]
+        return M, g, G, dM, dg, dG, DM, DG
+
+    def rest_linearisation(self, config, p):
+        """Under gravity: the static equilibrium q~* at the joint angles config (Newton
+        on the elastic rows K~ q~ + g~(q~) = 0), M~(q~*) and the linearisation's stiffness
+        K~ + dg~/dq~ (q~*), and their total derivatives in each key (through dq~*/dp)."""
+        N, n = self.robot.n_joints, self.robot.n_q
+        th = np.asarray(config, float)
+        key = tuple(th.tolist())
+        qe = self._qe.get(key, np.zeros(n - N))
+        _, K = self.mass_stiffness(config, p)
+        for it in range(50):
+            q = np.concatenate([th, qe])
+            _, g, G, *_ = self._gravity_terms(q, [], p)
+            F = (K @ q + g)[N:]
+            H = (K + G)[N:, N:]
+            dx = -np.linalg.solve(H, F)
+            qe = qe + dx
+            if np.abs(dx).max() <= 1e-14 * max(1.0, np.abs(qe).max()):
+                break
+        else:
+            raise FitFailed(f"the static equilibrium at {th.tolist()} did not converge")
+        self._qe[key] = qe
+        q = np.concatenate([th, qe])
+        M, g, G, dMp, dgp, dGp, _, _ = self._gravity_terms(q, [], p)
+        Keff = K + G
+        # dq~*/dp_k = -(K + G)_ee^-1 (dK_k q~ + dg~/dp_k)_e
+        rhs = (np.einsum("kab,b->ka", self.dK, q) + dgp)[:, N:]
+        dqe = -np.linalg.solve(Keff[N:, N:], rhs.T).T
+        ds = [np.concatenate([np.zeros(N), d]) for d in dqe]
+        _, _, _, _, _, _, DM, DG = self._gravity_terms(q, ds, p)
+        dM = dMp + np.array(DM)
+        dK = self.dK + dGp + np.array(DG)
+        return M, Keff, dM, 0.5 * (dK + dK.transpose(0, 2, 1))
 
     def _masses(self, config) -> tuple[np.ndarray, np.ndarray]:
         key = tuple(np.asarray(config, dtype=float).tolist())
@@ -387,6 +461,13 @@ class AffineModel:
         Mp, Kp = self.mass_stiffness(config, p)
         err = max(np.abs(M - Mp).max() / max(np.abs(M).max(), 1e-300),
                   np.abs(K - Kp).max() / max(np.abs(K).max(), 1e-300))
+        if self.gravity:       # the gravity force at a deflected state
+            qd = q + np.concatenate([np.zeros(self.robot.n_joints),
+                                     1e-2 * np.linspace(-1, 1, self.robot.n_elastic)])
+            f = self._gravity_function(r)
+            g = T * np.array(f(T * qd, np.zeros(qd.size))[1], float).ravel()
+            gp = self._gravity_terms(qd, [], p)[1]
+            err = max(err, np.abs(g - gp).max() / max(np.abs(g).max(), 1e-300))
         if err > 1e-9:
             raise IdentifyError(f"--fit {', '.join(p.key for p in self.params)}: the model "
                                 f"is not affine in these keys (relative error {err:.1e}); "
@@ -396,9 +477,22 @@ class AffineModel:
 def frequencies_and_sensitivities(model: AffineModel, rec: FrequencyRecord, p
                                   ) -> tuple[np.ndarray, np.ndarray]:
     """Model frequencies (the record's count, rad/s) and d omega / dp (m x n)."""
+    N = model.robot.n_joints
+    if model.gravity:
+        # about the sagged equilibrium (modelgen.planar.modes): locked, the elastic block;
+        # free, all coordinates with the N lowest (the joints' pendulum modes) dropped
+        M, K, dM, dK = model.rest_linearisation(rec.config, p)
+        if rec.joints == "locked":
+            M, K, dM, dK = M[N:, N:], K[N:, N:], dM[:, N:, N:], dK[:, N:, N:]
+        L = np.linalg.cholesky(M)
+        A = np.linalg.solve(L, np.linalg.solve(L, K).T).T
+        lam, Y = np.linalg.eigh(0.5 * (A + A.T))
+        V = np.linalg.solve(L.T, Y)
+        if rec.joints == "free":
+            lam, V = lam[N:], V[:, N:]
+        return _eigen_sensitivities(lam, V, dM, dK, rec.frequencies.size)
     M, K = model.mass_stiffness(rec.config, p)
     dM, dK = model.dM(rec.config), model.dK
-    N = model.robot.n_joints
     if rec.joints == "locked":
         M, K, dM, dK = M[N:, N:], K[N:, N:], dM[:, N:, N:], dK[:, N:, N:]
         Kr, S = K, M
@@ -411,7 +505,11 @@ def frequencies_and_sensitivities(model: AffineModel, rec: FrequencyRecord, p
     lam, Y = np.linalg.eigh(0.5 * (A + A.T))
     Ve = np.linalg.solve(L.T, Y)
     V = Ve if rec.joints == "locked" else np.vstack([-R @ Ve, Ve])
-    m = rec.frequencies.size
+    return _eigen_sensitivities(lam, V, dM, dK, rec.frequencies.size)
+
+
+def _eigen_sensitivities(lam, V, dM, dK, m: int):
+    """The m lowest frequencies sqrt(lam) of M-normalised modes V and d omega / dp."""
     lam, V = lam[:m], V[:, :m]
     if np.any(lam <= 0):
         raise FitFailed("a model frequency is not positive at the current parameters")
@@ -592,6 +690,7 @@ class SeriesModel:
             h = h + c * (Tm @ hk - h0)
             Kk = T[:, None] * stiffness(r) * T[None, :]
             K = K + c * ca.DM(Kk - stiffness(robot))
+        self._Mh = ca.Function("Mh", [q, v, z], [M, h])
         val = {(prm.part, prm.field, prm.body): pz[i] for i, prm in enumerate(params)}
         d = val.get(("damping", "d", None), robot.damping.d)
         joint = val.get(("damping", "joint", None), robot.damping.joint)
@@ -628,6 +727,32 @@ class SeriesModel:
         lam = np.linalg.eigvals(np.linalg.solve(Mn, Kn)).real if n > N else np.zeros(1)
         self.omega_max = float(np.sqrt(max(lam.max(), 0.0)))
         self._steps: dict = {}
+
+    def check_affine(self) -> None:
+        """Raise IdentifyError when M~(q~) or h~(q~, v~) (gravity and the foreshortening's
+        terms included) is not affine in the keys: the affine prediction against a fresh
+        derivation at a point that moves every key, at a state with deflections and rates."""
+        rng = np.random.default_rng(12345)
+        n = self.n
+        q = np.concatenate([rng.uniform(-1, 1, self.N), 1e-2 * rng.uniform(-1, 1, n - self.N)])
+        v = rng.uniform(-1, 1, n)
+        p = np.array([prm.value + 0.5 * (prm.value if prm.value else prm.scale)
+                      for prm in self.params])
+        M, h = (np.array(a, float) for a in self._Mh(q, v, [prm.z(x) for prm, x in
+                                                             zip(self.params, p)]))
+        r = with_values(self.robot, self.params, p)
+        T = _coordinate_scale(r, self.robot)
+        dv = derive(r)
+        Mr, hr = (np.array(a, float) for a in ca.Function(
+            "Mh", [dv.q, dv.qd], [dv.composite.M, dv.composite.h])(T * q, T * v))
+        Mr, hr = T[:, None] * Mr * T[None, :], T * hr.ravel()
+        err = max(np.abs(M - Mr).max() / max(np.abs(Mr).max(), 1e-300),
+                  np.abs(h.ravel() - hr).max() / max(np.abs(hr).max(), 1e-300))
+        if err > 1e-9:
+            raise IdentifyError(f"--fit {', '.join(prm.key for prm in self.params)}: the "
+                                f"model's equations of motion are not affine in these keys "
+                                f"(relative error {err:.1e}); fit them one at a time to "
+                                "find the offending key")
 
     def _outputs(self, kinds: tuple) -> ca.Function:
         """(x, u, z) -> the measured columns at a sample start, in `kinds` order:
@@ -1071,11 +1196,6 @@ def identify(robot: Robot, records, keys, *, tol: float = 1e-10, max_iter: int =
     input: an unknown key, a key none of the records depends on, a key that is not affine
     in the model, a record that does not fit the robot.
     """
-    if getattr(robot, "gravity", None) is not None or \
-            getattr(robot, "stiffening", "none") != "none":
-        raise IdentifyError(f"robot {robot.name!r}: identification supports descriptions "
-                            "without [gravity] and [model] stiffening (their potential "
-                            "and geometric stiffness are not in the fitted model yet)")
     params = parse_keys(robot, keys)
     records = list(records)
     if not records:
@@ -1136,6 +1256,7 @@ def identify(robot: Robot, records, keys, *, tol: float = 1e-10, max_iter: int =
     problems = []
     if series:
         smodel = SeriesModel(robot, params)
+        smodel.check_affine()
         problems = [_SeriesProblem(smodel, rec, interval) for rec in series]
 
     def all_sensitivities(z, x0s):
