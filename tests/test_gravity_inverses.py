@@ -172,8 +172,8 @@ def test_held_still_at_rest(rt, ff):
 def test_inner_outer_tracks_the_vertical_reach(rt, model):
     """vertical-2link, vertical-reach, the loop's gains of the README: the inner-outer
     feedforward's own tip within 1 mm; in the PD loop within 2.5 cm (the same arm
-    without gravity gives 1.7 cm full and 0.9 cm modal: the torque glitches where the
-    SDRE's rank changes, section 4.2, not gravity; the modified tip gives 0.13 cm)."""
+    without gravity gives 1.7 cm full and 0.9 cm modal, so the gap to the modified
+    tip's 0.13 cm is the inverse's, not gravity's: docs/theory.md section 4.4)."""
     from modelgen.studies.simulate import Settings, run
     res = run(V2, "vertical-reach", Settings(ff="inner-outer", model=model, kp=[60, 20],
                                              kd=[6, 1.5]), rt)
