@@ -50,3 +50,22 @@ def test_the_run_input_page_is_the_run_input_table():
     from modelgen.description.inputs import markdown_table
     text = (ROOT / "docs" / "inputs.md").read_text()
     assert text.endswith(markdown_table()), "regenerate the table in docs/inputs.md"
+
+
+def test_runtime_source_lists_are_the_ones_of_resources():
+    """The runtime sources written out in docs/packaging.md, examples/Makefile and
+    README's runtime table (the mg_ff.h row) are modelgen/resources.py's lists, in the
+    same order where the order is the link order."""
+    from modelgen.resources import FEEDFORWARD_SOURCES, PLANAR_RUNTIME, SPATIAL_RUNTIME
+    pk = (ROOT / "docs" / "packaging.md").read_text()
+    rows = dict(re.findall(r"^\| (planar flexible \(TOML\)|rigid arm \(URDF\)) \| `([^`]*)` \|$",
+                           pk, re.M))
+    assert rows["planar flexible (TOML)"].split() == list(PLANAR_RUNTIME["sources"])
+    assert rows["rigid arm (URDF)"].split() == list(SPATIAL_RUNTIME["sources"])
+    mk = (ROOT / "examples" / "Makefile").read_text()
+    rt = re.search(r"^RT_SRC = (.*?)\n(?!\s)", mk, re.M | re.S).group(1)
+    assert [s.replace("$(RT)/", "") for s in rt.replace("\\", " ").split()] == \
+        list(PLANAR_RUNTIME["sources"])
+    rd = (ROOT / "README.md").read_text()
+    ff = re.search(r"^\| `mg_ff\.h` \|.*\| `([^`]*)` \|$", rd, re.M).group(1)
+    assert set(ff.split()) == set(FEEDFORWARD_SOURCES)

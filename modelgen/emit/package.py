@@ -14,21 +14,9 @@ import hashlib
 
 from modelgen.emit.folder import MANIFEST, manifest
 from modelgen.emit.precision import selftest_context
-from modelgen.resources import RUNTIME
+from modelgen.resources import PLANAR_RUNTIME, RUNTIME, SPATIAL_RUNTIME
 
-# What each kind of model's runtimes need (runtime_c; README's runtime table): the
-# planar flexible models get every feedforward, the PD loop around the simulated plant
-# and the one-call manoeuvre; the rigid URDF arms the computed-torque loops.
-PLANAR_RUNTIME = dict(
-    headers=("mg_model.h", "mg_status.h", "mg_work.h", "mg_linalg.h", "mg_svd.h",
-             "mg_sdre.h", "mg_mtip.h", "mg_rigid.h", "mg_ff.h", "mg_loop.h", "mg_sim.h",
-             "mg_equil.h"),
-    sources=("mg_linalg.c", "mg_svd.c", "mg_sdre.c", "mg_mtip.c", "mg_rigid.c", "mg_ff.c",
-             "mg_loop.c", "mg_sim.c", "mg_equil.c"))
-SPATIAL_RUNTIME = dict(
-    headers=("mg_model.h", "mg_rigid_model.h", "mg_status.h", "mg_work.h", "mg_linalg.h",
-             "mg_ctl.h"),
-    sources=("mg_linalg.c", "mg_ctl.c"))
+# what each kind of model's runtimes need: one list, in modelgen/resources.py
 
 
 def runtime_files(kind: str) -> dict[str, bytes]:

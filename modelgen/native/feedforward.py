@@ -18,6 +18,7 @@ from dataclasses import dataclass, field, fields
 
 from modelgen.description.inputs import RUN_INPUTS, RunInput
 from modelgen.native.cabi import FFArgs
+from modelgen.resources import FEEDFORWARD_SOURCES
 
 
 @dataclass(frozen=True)
@@ -120,9 +121,9 @@ for _m in METHODS.values():   # the optimal feedforward's parameters belong to i
 DEFAULT = "modified-tip"
 assert DEFAULT in METHODS
 
-# every runtime_c source the table (mg_ff.c) links, in link order
-SOURCES = ("mg_linalg.c", "mg_svd.c", "mg_sdre.c", "mg_mtip.c", "mg_rigid.c", "mg_ff.c",
-           "mg_equil.c")
+# every runtime_c source the table (mg_ff.c) links, in link order (the one list is in
+# modelgen/resources.py)
+SOURCES = FEEDFORWARD_SOURCES
 
 
 def check_robot(method: str, robot) -> None:

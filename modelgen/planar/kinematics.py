@@ -137,10 +137,10 @@ def reach_violation(robot: Robot, P) -> tuple[int, str] | None:
     None. Exact for the planar revolute chain (no joint limits): a point output is
     reachable iff its distance from the base lies in the annulus of the links up to the
     end effector; a pose iff its wrist (the point x before the end effector along phi)
-    lies in the annulus of the links before the end-effector body. Angle outputs are
-    always reachable."""
+    lies in the annulus of the links before the end-effector body. An output without the
+    tip's x, y (OUTPUTS[...].has_path false: angles only) is always reachable."""
     P = np.atleast_2d(np.asarray(P, dtype=float))
-    if robot.output == "angle":
+    if not OUTPUTS[robot.output].has_path:
         return None
     k = robot.ee_body
     L = [b.length for b in robot.bodies[:k]]
