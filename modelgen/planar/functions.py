@@ -373,7 +373,7 @@ def _fd_derivs_large(dv, m: str, tau, qdd, factor, B, doc: str) -> GenFunction:
     Work per call: the factor O(n^3 / 6), the Jacobian O(n^2) (n sweeps of an O(n)
     graph), 2 n + N solves of 2 n^2 each; the code holds one solve, not 2 n + N."""
     q, qd = dv.q, dv.qd
-    n, N = dv.n, tau.numel()
+    n = dv.n
     L, dinv = factor
     lpos = [(i, k) for i in range(n) for k in range(i) if L[i][k] is not None]
     nl = len(lpos) + n
