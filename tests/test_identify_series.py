@@ -217,3 +217,56 @@ def test_compiled_assembly_matches_the_vm_and_finite_differences(tmp_path):
             np.zeros((model.nx, len(params))), [0.4], w[:len(params)]]
     for a, b in zip(vm[1](*args), cc[1](*args)):
         np.testing.assert_allclose(np.array(a), np.array(b), rtol=1e-13, atol=1e-13)
+
+
+def test_tip_acceleration_and_curvature_columns_against_an_independent_model(tmp_path):
+    """tipacc1 and curvature1@0.3 of single-link from the independent quadrature model
+    (numref: its own shape functions, psi'' and the output's J q'' + J' q'), simulated by
+    DOP853: the fitted model's columns reproduce them (RK4 at 1 ms: to 1e-5 of each
+    column's range), and EI and the tip mass come back to 1e-3 from theta, tipacc1 and
+    curvature1@0.3 together; the columns read from a CSV, an unknown one refused."""
+    robot = spec.load("single-link")
+    keys = ["body.1.arm.EI", "body.1.tip.mass"]
+    truth = np.array([40.0, 1.75])
+    true_robot = idf.with_values(robot, idf.parse_keys(robot, keys), truth)
+    nm = NumericModel(true_robot)
+    n, xs = robot.n_q, 0.3
+    t = np.arange(0, 0.2 + Ts / 2, Ts)
+    tau = 0.5 * np.sin(2 * np.pi * 3 * t) + 0.3 * np.sin(2 * np.pi * 11 * t)
+
+    def rhs(_, x, u):
+        q, v = x[:n], x[n:]
+        f = np.zeros(n)
+        f[0] = u
+        return np.concatenate([v, np.linalg.solve(nm.mass(q), f - nm.bias(q, v) - nm.D @ v
+                                                  - nm.K @ q)])
+    x = np.zeros(2 * n)
+    cols = np.zeros((t.size, 3))
+    psi2 = nm.shapes[0](np.array([xs]), 2)[0]
+    for k in range(t.size):
+        q, v = x[:n], x[n:]
+        qdd = rhs(0, x, tau[k])[n:]
+        cols[k] = [q[0], (nm.jac(q) @ qdd + nm.jdot_qd(q, v))[0], psi2 @ q[1:]]
+        if k < t.size - 1:
+            x = solve_ivp(rhs, (0, Ts), x, args=(tau[k],), method="DOP853", rtol=1e-11,
+                          atol=1e-13).y[:, -1]
+    f = tmp_path / "log.csv"
+    f.write_text("t,tau1,theta1,tipacc1,curvature1@0.3\n" + "".join(
+        ",".join(repr(float(v)) for v in (a, b, *row)) + "\n"
+        for a, b, row in zip(t, tau, cols)))
+    rec = idf.read_series(f, robot)
+    assert rec.columns == ("tipacc1", "curvature1@0.3")
+    res = idf.identify(robot, [rec], keys)
+    assert res.converged, res.status
+    np.testing.assert_allclose(res.estimate, truth, rtol=1e-3)
+    model = [r for r in res.residuals if r["kind"] == "series"][0]
+    assert model["columns"] == ["theta1", "tipacc1", "curvature1@0.3"]
+    for j in range(3):
+        err = np.abs(model["model"][:, j] - cols[:, j]).max()
+        assert err < 1e-5 * np.ptp(cols[:, j]), (j, err, np.ptp(cols[:, j]))
+    for bad, msg in (("curvature2@0.3", "body 2 has no flexible arm"),
+                     ("curvature1@1.5", "outside body 1's arm"),
+                     ("strain1", "unknown column 'strain1'")):
+        f.write_text(f"t,tau1,theta1,{bad}\n0,0,0,0\n")
+        with pytest.raises(idf.IdentifyError, match=msg):
+            idf.read_series(f, robot)

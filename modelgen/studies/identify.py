@@ -532,14 +532,60 @@ class SeriesRecord:
     theta: np.ndarray
     tip: np.ndarray | None = None
     source: str = "<memory>"
+    # more measured columns (K, len(columns)): tipacc1..M (the output's second time
+    # derivative) and curvature<j>@<x> (arm j's bending curvature at x, 1/m), named so
+    columns: tuple = ()
+    extra: np.ndarray | None = None
+
+
+_CURVATURE = re.compile(r"curvature([0-9]+)@([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)")
 
 
 def series_columns(robot: Robot) -> tuple[list[str], list[str]]:
-    """(required, optional) CSV column names for the robot."""
+    """(required, optional) CSV column names for the robot (curvature<j>@<x> columns
+    are optional too, `curvature_column` checks them)."""
     N = robot.n_joints
     req = ["t"] + [f"tau{i + 1}" for i in range(N)] + [f"theta{i + 1}" for i in range(N)]
     return req, ([f"tip{i + 1}" for i in range(robot.n_out)] if isinstance(robot, Robot)
                  else [])
+
+
+def tipacc_columns(robot: Robot) -> list[str]:
+    return [f"tipacc{i + 1}" for i in range(robot.n_out)] if isinstance(robot, Robot) else []
+
+
+def curvature_column(robot: Robot, name: str, src: str):
+    """(0-based body, x) of a column curvature<j>@<x>, None when the name is not of that
+    form; IdentifyError for a body without a flexible arm or x outside the arm."""
+    m = _CURVATURE.fullmatch(name)
+    if m is None or not isinstance(robot, Robot):
+        return None
+    j, x = int(m.group(1)), float(m.group(2))
+    if not 1 <= j <= robot.n_joints or robot.bodies[j - 1].arm is None \
+            or robot.arm_modes[j - 1] == 0:
+        raise IdentifyError(f"{src}: column {name!r}: body {j} has no flexible arm (robot "
+                            f"{robot.name!r})")
+    L = robot.bodies[j - 1].arm.length
+    if not 0 <= x <= L:
+        raise IdentifyError(f"{src}: column {name!r}: x = {x!r} m is outside body {j}'s "
+                            f"arm (0 to {L!r} m from its root)")
+    return j - 1, x
+
+
+def curvature_shapes(arm, s: float) -> np.ndarray:
+    """psi''(s) of the arm's assumed modes (1/m per unit q_e): the curvature is
+    psi''(s) . q_e (modelgen.planar.shapes' bases, differentiated twice exactly)."""
+    import mpmath
+    from modelgen.planar import shapes
+    if arm.basis == "polynomial":
+        phis, scales = shapes._stieltjes(arm.length, arm.mass, arm.modes)
+        sr = shapes._rat(s)
+        sc = np.array([float(v.evalf(shapes._DPS)) for v in scales])
+        return sc * np.array([float(p.diff(shapes.X).diff(shapes.X).eval(sr)) for p in phis])
+    fns = shapes.eigen_basis(arm.length, arm.mass, arm.modes)
+    with mpmath.workdps(shapes._DPS):
+        S = mpmath.mpf(repr(float(s)))
+        return np.array([float(f(S, 2)) for f in fns])
 
 
 def read_series(path, robot: Robot) -> SeriesRecord:
@@ -559,15 +605,22 @@ def read_series(path, robot: Robot) -> SeriesRecord:
     if missing:
         raise IdentifyError(f"{src}: missing column(s) {', '.join(missing)} (header must be "
                             f"{','.join(req)}" + (f"[,{','.join(opt)}]" if opt else "") + ")")
-    extra = [c for c in header if c not in req + opt]
+    acc = tipacc_columns(robot)
+    extra = [c for c in header if c not in req + opt + acc
+             and curvature_column(robot, c, src) is None]
     if extra:
         raise IdentifyError(f"{src}: unknown column {extra[0]!r} (allowed: "
-                            f"{','.join(req + opt)})")
+                            f"{','.join(req + opt + acc)}"
+                            + (", curvature<j>@<x>" if acc else "") + ")")
     if len(set(header)) != len(header):
         raise IdentifyError(f"{src}: a column is given twice")
     tips = [c for c in opt if c in header]
     if tips and len(tips) != len(opt):
         raise IdentifyError(f"{src}: tip columns must be all of {','.join(opt)}")
+    accs = [c for c in acc if c in header]
+    if accs and len(accs) != len(acc):
+        raise IdentifyError(f"{src}: tip acceleration columns must be all of {','.join(acc)}")
+    more = tuple(accs) + tuple(c for c in header if c not in req + opt + acc)
     rows = []
     for i, line in enumerate(lines[1:], start=2):
         if not line.strip():
@@ -602,7 +655,8 @@ def read_series(path, robot: Robot) -> SeriesRecord:
     tau = np.stack([col[f"tau{i + 1}"] for i in range(N)], axis=1)
     theta = np.stack([col[f"theta{i + 1}"] for i in range(N)], axis=1)
     tip = np.stack([col[c] for c in opt], axis=1) if tips else None
-    return SeriesRecord(t, tau, theta, tip, src)
+    ex = np.stack([col[c] for c in more], axis=1) if more else None
+    return SeriesRecord(t, tau, theta, tip, src, more, ex)
 
 
 def read_data(paths, robot: Robot) -> list:
@@ -721,11 +775,18 @@ class SeriesModel:
         fk = ca.Function("fk", [dv0.q], [dv0.p])
         self.out_theta = ca.Function("y", [self.x], [q[:N]])
         self.out_tip = ca.Function("ytip", [self.x], [fk(q)])
+        qdd = ca.SX.sym("qdd", n)
+        self.out_acc = ca.Function("yacc", [q, v, qdd], [ca.mtimes(
+            ca.Function("J", [dv0.q], [dv0.J])(q), qdd) + ca.Function(
+                "Jd", [dv0.q, dv0.qd], [dv0.Jdqd])(q, v)])
         # the spectral radius at the nominal point sets the RK4 sub-steps
         Mn = np.array(ca.Function("M", [q], [M0])(np.zeros(n)), dtype=float)
         Kn = stiffness(robot)
         lam = np.linalg.eigvals(np.linalg.solve(Mn, Kn)).real if n > N else np.zeros(1)
         self.omega_max = float(np.sqrt(max(lam.max(), 0.0)))
+        if self.lag:        # the lag's pole -bandwidth sets the step as well
+            self.omega_max = max(self.omega_max, float(act.bandwidth if act and
+                                                       act.bandwidth else 0.0))
         self._steps: dict = {}
 
     def check_affine(self) -> None:
@@ -760,14 +821,24 @@ class SeriesModel:
         x, u = ca.SX.sym("x", self.nx), ca.SX.sym("u", self.N)
         z = ca.SX.sym("z", self.z.numel())
         q = x[:self.n]
-        ys = []
+        ys, pdd = [], None
         for k in kinds:
             if k == "theta":
                 ys.append(q[:self.N])
             elif k == "tip":
                 ys.append(self.out_tip(x))
+            elif k.startswith("tipacc"):
+                # p'' = J q'' + J' q' with q'' the model's, the sample's input held
+                if pdd is None:
+                    pdd = self.out_acc(q, x[self.n:2 * self.n],
+                                       self.f(x, u, z)[self.n:2 * self.n])
+                ys.append(pdd[int(k[6:]) - 1])
             else:
-                raise ValueError(k)
+                j, xs = curvature_column(self.robot, k, k)
+                off = self.N + sum(self.robot.arm_modes[:j])
+                kq = self.robot.arm_modes[j]
+                ys.append(ca.dot(ca.DM(curvature_shapes(self.robot.bodies[j].arm, xs)),
+                                 q[off:off + kq]))
         return ca.Function("y", [x, u, z], [ca.vertcat(*ys)])
 
     def steps(self, h: float, kinds: tuple):
@@ -845,8 +916,9 @@ class _SeriesProblem:
             u = np.vstack([u[:1], u[:-1]])
         self.rec, self.model = rec, model
         self.with_tip = rec.tip is not None
-        self.kinds = ("theta",) + (("tip",) if self.with_tip else ())
-        Y = rec.theta if rec.tip is None else np.hstack([rec.theta, rec.tip])
+        self.kinds = ("theta",) + (("tip",) if self.with_tip else ()) + tuple(rec.columns)
+        Y = np.hstack([rec.theta] + ([rec.tip] if self.with_tip else [])
+                      + ([rec.extra] if rec.columns else []))
         self.sigma = np.array([max(noise_level(Y[:, j]), 1e-9 * (1 + np.ptp(Y[:, j])))
                                for j in range(Y.shape[1])])
         self.Y = Y
@@ -1214,6 +1286,13 @@ def identify(robot: Robot, records, keys, *, tol: float = 1e-10, max_iter: int =
             raise IdentifyError(f"{rec.source}.frequencies: more than the model's "
                                 f"{robot.n_elastic} elastic frequencies")
     for rec in series:
+        for c in rec.columns:
+            if c not in tipacc_columns(robot) and curvature_column(robot, c, rec.source) is None:
+                raise IdentifyError(f"{rec.source}: unknown column {c!r}")
+        if rec.columns and (rec.extra is None or np.shape(rec.extra) != (rec.t.size,
+                                                                         len(rec.columns))):
+            raise IdentifyError(f"{rec.source}: expected {len(rec.columns)} more column(s) "
+                                f"{', '.join(rec.columns)} of {rec.t.size} samples")
         if rec.tau.shape[1] != robot.n_joints or rec.theta.shape[1] != robot.n_joints:
             raise IdentifyError(f"{rec.source}: expected {robot.n_joints} torque and angle "
                                 "columns")
@@ -1222,6 +1301,7 @@ def identify(robot: Robot, records, keys, *, tol: float = 1e-10, max_iter: int =
     n = len(params)
     m = sum(int(r.frequencies.size) for r in freq) + sum(
         int(r.theta.size) + (0 if r.tip is None else int(np.asarray(r.tip).size))
+        + (0 if r.extra is None else int(np.asarray(r.extra).size))
         for r in series)
     if n > m:        # more unknowns than residuals: nothing to fit, refused before IPOPT
         raise IdentifyError(f"--fit: {n} keys but the data give only {m} values")
@@ -1428,7 +1508,8 @@ def _result(robot, params, z, x0s, all_sensitivities, freq, weights, problems, s
         residuals.append({"kind": "series", "source": pb.rec.source, "t": pb.rec.t,
                           "measured": pb.Y, "model": traj, "sigma": pb.sigma,
                           "columns": series_columns(robot)[0][1 + robot.n_joints:]
-                          + (series_columns(robot)[1] if pb.with_tip else [])})
+                          + (series_columns(robot)[1] if pb.with_tip else [])
+                          + list(pb.rec.columns)})
     return Result(robot=robot, fitted=with_values(robot, params, p),
                   keys=[prm.key for prm in params], nominal=np.array([x.value for x in params]),
                   estimate=p, se=se, correlation=corr, ci95=ci, singular_values=sv_full,
