@@ -63,7 +63,8 @@ class InputError(inputs.InputError, ValueError):
 
 def load(robot: str | Path, *, modes: int | None = None, rigid: bool = False,
          name: str | None = None, end: str | None = None,
-         lock: Sequence[str] | None = None, balance_inertia: bool = False) -> Description:
+         lock: Sequence[str] | None = None, balance_inertia: bool = False,
+         flexible: bool = False) -> Description:
     """A robot description, read as the CLI reads its ROBOT argument.
 
     robot: a bundled name (`modelgen list`: "thesis-3dof", "single-link", "clamped-beam",
@@ -73,7 +74,9 @@ def load(robot: str | Path, *, modes: int | None = None, rigid: bool = False,
     `lock` (joints locked at 0), `balance_inertia` (principal moments that break the
     triangle inequality replaced by the nearest valid ones) and `name`. Returns a planar
     `Robot` or a `RigidArm`. (The CLI's ROBOT argument and its options are read by this
-    function.)
+    function.) `flexible=True` also returns a three-dimensional arm with flexible links
+    (a `FlexArm`, docs/flexible_urdf.md) for the callers that take one; otherwise it is
+    refused.
 
         >>> mg.load("thesis-3dof", modes=1).n_elastic
         2
@@ -100,10 +103,18 @@ def load(robot: str | Path, *, modes: int | None = None, rigid: bool = False,
     robot = str(robot)
     fmt = formats.find(robot)
     if fmt.model == "flexible-spatial":
-        fmt.load(robot)            # its own errors first, naming file and key
-        raise SpecError(robot, "", "a three-dimensional arm with flexible links (URDF + "
-                        "[[flexible]]): read by modelgen.description.flexurdf and modelled "
-                        "by modelgen.spatial.flexible; only `modelgen modes` takes it yet")
+        arm = fmt.load(robot, end=end, name=name)   # its own errors first, naming file and key
+        if not flexible:
+            raise SpecError(robot, "", "a three-dimensional arm with flexible links (URDF + "
+                            "[[flexible]]): read by modelgen.description.flexurdf and modelled "
+                            "by modelgen.spatial.flexible; only `modelgen modes`, `generate` "
+                            "and `check` take it yet")
+        for flag, val in (("--modes", modes), ("--rigid", rigid or None),
+                          ("--lock", lock or None), ("--balance-inertia", balance_inertia or None)):
+            if val is not None:
+                raise SpecError(robot, flag, "does not apply to an arm with flexible links "
+                                "(its modes are the [[flexible]] tables' modes)")
+        return arm
     if fmt.model == "spatial":
         for flag, val in (("--modes", modes), ("--rigid", rigid or None)):
             if val is not None:

@@ -12,6 +12,7 @@ import pytest
 
 from modelgen.description import flexurdf, formats, urdf
 from modelgen.description.spec import SpecError
+from modelgen.spatial import flexfunctions as ff
 from modelgen.spatial import flexible as fx
 from modelgen.spatial import model as rigid_model
 
@@ -129,13 +130,13 @@ def test_child_joint_not_at_the_end_and_base_link(tmp_path):
 
 
 def test_commands_refuse_it_with_exit_2(tmp_path):
-    """No command takes these arms yet: a clear refusal, exit 2 (and the file's own
-    errors first, naming the key)."""
+    """Commands other than modes, generate and check do not take these arms yet: a clear
+    refusal, exit 2 (and the file's own errors first, naming the key)."""
     env = {"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"}
     r = subprocess.run([sys.executable, "-m", "modelgen.cli", "derive", str(EXAMPLE)],
                        capture_output=True, text=True, env=env)
     assert r.returncode == 2, r.stderr
-    assert "only `modelgen modes` takes it yet" in r.stderr
+    assert "only `modelgen modes`, `generate` and `check` take it yet" in r.stderr
     p = _write(tmp_path, _beam_toml(axis="[0, 0, 0]"), CANTILEVER.format(tip="0.8 0 0"))
     r = subprocess.run([sys.executable, "-m", "modelgen.cli", "modes", str(p)],
                        capture_output=True, text=True, env=env)
@@ -192,6 +193,21 @@ def test_no_modes_equals_the_rigid_urdf_arm_and_pinocchio(example_rigid):
         np.testing.assert_allclose(Rot, pd.oMf[fid].rotation, rtol=0, atol=1e-12)
         Jp = pin.computeFrameJacobian(pm, pd, q, fid, pin.LOCAL_WORLD_ALIGNED)
         np.testing.assert_allclose(J, Jp, rtol=0, atol=1e-12 * np.abs(Jp).max())
+        # the generated slots (Kane's form, spatial.flexfunctions) equal them as well
+        S = {g.slot: g.fn for g in ff.functions(arm)}
+        np.testing.assert_allclose(np.array(S["mass"](q)), Mp, rtol=0,
+                                   atol=1e-9 * np.abs(Mp).max())
+        np.testing.assert_allclose(np.array(S["bias"](q, qd)).ravel(),
+                                   pin.nonLinearEffects(pm, pd, q, qd), rtol=0,
+                                   atol=1e-9 * np.abs(nle).max())
+        np.testing.assert_allclose(np.array(S["fk"](q)).ravel(), pd.oMf[fid].translation,
+                                   rtol=0, atol=1e-12)
+        np.testing.assert_allclose(np.array(S["jac"](q)), Jp[:3], rtol=0,
+                                   atol=1e-12 * np.abs(Jp).max())
+        tau = rng.uniform(-5, 5, 6)
+        a = pin.aba(pm, pd, q, qd, tau)
+        np.testing.assert_allclose(np.array(S["fd"](q, qd, tau)).ravel(), a, rtol=0,
+                                   atol=1e-9 * np.abs(a).max() * np.linalg.cond(Mp))
 
 
 def test_with_modes_at_rest_the_joint_block_is_the_rigid_arm(example_rigid):
@@ -474,3 +490,128 @@ def test_gravity_sag_of_a_horizontal_cantilever_with_a_tip_body(tmp_path):
     exact = mu * g * L**4 / (8 * EIz) + Mt * g * L**3 / (3 * EIz)
     np.testing.assert_allclose(p_sag - p_rigid, [0, 0, -exact], rtol=0, atol=1e-10 * exact)
     assert np.all(omega > 0)
+
+
+# ------------------------------------------------------------------ code generation
+
+TWO_JOINTS = """<robot name="two">
+  <link name="base"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="beam"/>
+    <origin xyz="0 0 0.1" rpy="0.3 -0.2 0.1"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <link name="beam"/>
+  <joint name="j2" type="revolute"><parent link="beam"/><child link="l2"/>
+    <origin xyz="0.8 0 0"/><axis xyz="0 1 0"/>
+    <limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <link name="l2"><inertial><origin xyz="0.1 0.02 -0.03"/><mass value="0.4"/>
+    <inertia ixx="0.002" ixy="0" ixz="0" iyy="0.003" iyz="0" izz="0.002"/></inertial></link>
+  <joint name="ee" type="fixed"><parent link="l2"/><child link="tool"/>
+    <origin xyz="0.3 0 0.05" rpy="0 0 0"/></joint>
+  <link name="tool"/>
+</robot>"""
+GRAVITY = "[gravity]\ng = 9.81\ndirection = [0, 0, -1]"
+
+
+def _two(tmp_path, modes="{ bending = 2, torsion = 1 }", extra="damping = 0.002"):
+    toml = _beam_toml(gravity=GRAVITY, modes=modes, extra=extra).replace(
+        'end = "tip"', 'end = "tool"')
+    return flexurdf.load(_write(tmp_path, toml, TWO_JOINTS))
+
+
+def test_slot_functions_against_the_independent_numpy_model(tmp_path):
+    """The descriptor's functions (CasADi, Kane's form) against checks/flexref.py (numpy,
+    geometric Jacobians propagated frame by frame, complex-step time derivatives) at
+    random states of the two-joint arm in gravity, including Lagrange's bias
+    Mdot qd - 1/2 d(qd^T M qd)/dq + g from the reference's complex-step dM, fd, the rigid
+    slots, K and D; and the Lagrangian (Christoffel) bias of spatial.flexible. Every
+    quantity is a sum of O(n_elements n) rounded products: 1e-12 of its scale."""
+    from modelgen.checks.flexref import FlexReference
+    from modelgen.spatial import flexfunctions as ff
+    arm = _two(tmp_path, modes="{ bending = 1, torsion = 1 }")
+    fns = {g.slot: g.fn for g in ff.functions(arm)}
+    assert list(fns) == [s for s in ff.FUNCTIONS if s != "rigid_ik"]
+    ref = FlexReference(arm)
+    old = fx.functions(arm)
+    ev = lambda s, *a: np.array(fns[s](*a))
+    rng = np.random.default_rng(7)
+    n, N = arm.n_q, arm.n_joints
+
+    def close(got, want, scale=None, rtol=1e-12):
+        got = np.asarray(got).reshape(np.shape(want))
+        s = scale if scale is not None else max(np.abs(want).max(), 1e-300)
+        assert np.abs(got - want).max() <= rtol * s, (np.abs(got - want).max(), s)
+
+    for _ in range(3):
+        x = np.r_[rng.uniform(-3, 3, N), rng.uniform(-0.05, 0.05, n - N)]
+        xd = np.r_[rng.uniform(-2, 2, N), rng.uniform(-1, 1, n - N)]
+        M = ref.mass(x)
+        close(ev("mass", x), M)
+        close(ev("fk", x), ref.fk(x))
+        close(ev("jac", x), ref.jac(x))
+        close(ev("jdot_qd", x, xd), ref.jdot_qd(x, xd))
+        close(ev("jdot", x, xd) @ xd, ref.jdot_qd(x, xd))
+        sc = (np.abs(M).max() * max(1.0, np.abs(xd).max()) ** 2
+              + np.abs(ref.gravity_force(x)).max())
+        close(ev("coriolis", x, xd), ref.coriolis(x, xd), sc)
+        close(ev("bias", x, xd), ref.bias(x, xd), sc)
+        close(ev("bias", x, xd), ref.bias_lagrange(x, xd), sc)
+        close(np.array(old["nle"](x, xd)), ref.bias(x, xd), sc)
+        tau = rng.uniform(-2, 2, N)
+        a = ref.forward_dynamics(x, xd, tau)
+        sa = np.abs(a).max() * np.linalg.cond(M)
+        close(ev("fd", x, xd, tau), a, sa)
+        for s in ("rigid_fk", "rigid_jac", "rigid_mass"):
+            close(ev(s, x[:N]), ref.rigid(s, x[:N]))
+        for s in ("rigid_coriolis", "rigid_jdot_qd"):
+            close(ev(s, x[:N], xd[:N]), ref.rigid(s, x[:N], xd[:N]), sc)
+        # fd_derivs: qdd = fd, the Jacobians against Richardson-extrapolated central
+        # differences of the reference's fd, (4 D(h) - D(2h)) / 3 at h = 1e-4: truncation
+        # h^4 / 30 of the fifth derivative (the fastest mode's omega^4 ~ 1e10 times 1e-16
+        # times |J|), rounding ~ 1e-14 cond |a| / h
+        r = [np.array(v) for v in fns["fd_derivs"](x, xd, tau)]
+        close(r[0], a, sa)
+        h = 1e-4
+        for arg, Jx in ((0, r[1]), (1, r[2]), (2, r[3])):
+            base = [x, xd, tau]
+            for j in range(base[arg].size):
+                def D(step):
+                    up, dn = list(base), list(base)
+                    up[arg] = base[arg] + step * np.eye(base[arg].size)[j]
+                    dn[arg] = base[arg] - step * np.eye(base[arg].size)[j]
+                    return (ref.forward_dynamics(*up) - ref.forward_dynamics(*dn)) / (2 * step)
+                col = (4 * D(h) - D(2 * h)) / 3
+                close(Jx[:, j], col, max(1.0, np.abs(Jx).max()), rtol=1e-7)
+    K, D = fx.stiffness_damping(arm)
+    close(K, ref.K)
+    close(D, ref.D)
+
+
+def test_generate_and_check_end_to_end(tmp_path):
+    """`modelgen generate` writes an mg_model folder whose self-test passes, and
+    `modelgen check --dir` compares it with CasADi, the numpy reference and Pinocchio
+    (or skips that without Pinocchio). One bending mode per plane keeps the C small."""
+    import json
+    arm = _two(tmp_path, modes="{ bending = 1, torsion = 0 }")
+    env = {"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin:/usr/local/bin"}
+    out = tmp_path / "gen"
+    for extra, word in ((["--real", "float"], "--real"), (["--modes", "2"], "--modes")):
+        r = subprocess.run([sys.executable, "-m", "modelgen.cli", "generate", arm.source,
+                            "--out", str(out), *extra], capture_output=True, text=True, env=env)
+        assert r.returncode == 2 and word in r.stderr, r.stderr
+        assert not out.exists()
+    r = subprocess.run([sys.executable, "-m", "modelgen.cli", "generate", arm.source,
+                        "--out", str(out)], capture_output=True, text=True, env=env)
+    assert r.returncode == 0, r.stderr
+    assert "instructions after CSE" in r.stdout and f"{arm.cname}_fd_derivs" in r.stdout
+    h = (out / f"{arm.cname}_model.h").read_text()
+    assert f"#define {arm.cname.upper()}_N_Q {arm.n_q}" in h
+    assert f"#define {arm.cname.upper()}_N_OUT 3" in h
+    r = subprocess.run([sys.executable, "-m", "modelgen.cli", "check", arm.source, "--dir",
+                        str(out), "--samples", "5", "--json"],
+                       capture_output=True, text=True, env=env)
+    assert r.returncode == 0, r.stdout + r.stderr
+    status = {c["name"]: c["status"] for c in json.loads(r.stdout)["checks"]}
+    assert status["C vs CasADi evaluation"] == "passed", status
+    assert status["C vs independent numpy model (checks/flexref.py)"] == "passed", status
+    assert any(k.startswith("the folder's own build") and v == "passed"
+               for k, v in status.items()), status

@@ -7,7 +7,7 @@ import re
 import sys
 from pathlib import Path
 
-from modelgen.commands.common import EXIT_FAIL, is_arm, robot, robot_args
+from modelgen.commands.common import EXIT_FAIL, is_arm, is_flexible, robot, robot_args
 from modelgen.description.inputs import InputError, int_in
 
 HELP = "compile the generated C and validate it"
@@ -36,7 +36,10 @@ def run(args) -> int:
     from modelgen.checks import harness
     from modelgen.checks import spatial as spatial_checks
     from modelgen.checks import folder as folder_checks
-    r = robot(args)
+    r = robot(args, flexible_ok=True)
+    if is_flexible(r) and args.real != "double":
+        raise InputError(f"--real {args.real}: float builds of arms with flexible links are not "
+                         "available yet (docs/flexible_urdf.md)")
     changed = []
     if args.dir is not None:
         _check_generated_dir(Path(args.dir), r)
@@ -71,6 +74,10 @@ def run(args) -> int:
         from modelgen.checks import precision
         results = precision.run_float(r, where, n_samples=args.samples, seed=args.seed,
                                       on_result=show)
+    elif is_flexible(r):
+        from modelgen.checks import flexspatial
+        results = flexspatial.check(r, where, n_samples=args.samples, seed=args.seed,
+                                    on_result=show)
     elif is_arm(r):
         results = spatial_checks.check(r, where, n_samples=args.samples, seed=args.seed)
         for res in results:

@@ -46,7 +46,7 @@ def is_arm(r) -> bool:
     return isinstance(r, RigidArm)
 
 
-def robot(args, urdf_ok: bool = True):
+def robot(args, urdf_ok: bool = True, flexible_ok: bool = False):
     """The description named by args.robot and its options, read by modelgen.api.load
     (the format that claims it, modelgen.description.formats): a planar flexible Robot
     or a spatial RigidArm. urdf_ok=False: the command is for planar robots only."""
@@ -60,7 +60,14 @@ def robot(args, urdf_ok: bool = True):
     return api.load(args.robot, modes=getattr(args, "modes", None),
                     rigid=getattr(args, "rigid", False), name=getattr(args, "name", None),
                     end=getattr(args, "end", None), lock=getattr(args, "lock", None),
-                    balance_inertia=getattr(args, "balance_inertia", False))
+                    balance_inertia=getattr(args, "balance_inertia", False),
+                    flexible=flexible_ok)
+
+
+def is_flexible(r) -> bool:
+    """A three-dimensional arm with flexible links (modelgen.description.flexurdf)."""
+    from modelgen.description.flexurdf import FlexArm
+    return isinstance(r, FlexArm)
 
 
 # ------------------------------------------------------------------ feedforward parameters

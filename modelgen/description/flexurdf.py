@@ -97,6 +97,19 @@ class FlexArm:
     def n_modes(self) -> int:
         return sum(b.n_modes for b in self.beams)
 
+    # the dimensions of its `mg_model` descriptor (modelgen.spatial.flexfunctions)
+    @property
+    def n_elastic(self) -> int:
+        return self.n_modes
+
+    @property
+    def n_q(self) -> int:
+        return self.n_joints + self.n_modes
+
+    @property
+    def n_out(self) -> int:
+        return 3           # the end frame's position in the world
+
 
 def is_flexurdf(ref) -> bool:
     """A .toml file with a top-level `urdf` key."""

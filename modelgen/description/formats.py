@@ -3,7 +3,7 @@
 Each format says which references it claims (a bundled name or a file suffix), how to
 load one, and which model it describes: "planar" (flexible links, modelgen.planar) or
 "spatial" (rigid serial arm, modelgen.spatial) or "flexible-spatial" (a URDF arm with
-beams, modelgen.spatial.flexible; only `modelgen modes` takes it yet). The CLI asks `find(ref)` and never
+beams, modelgen.spatial.flexible; `modelgen modes`, `generate` and `check` take it yet). The CLI asks `find(ref)` and never
 tests suffixes itself. Adding a format: its parser module in this folder and an entry
 in FORMATS (first match wins; the TOML entry takes everything else).
 """

@@ -286,6 +286,16 @@ def derive(arm: FlexArm) -> Derivation:
             M = M + ca.mtimes(ca.mtimes(Jw.T, Iw), Jw)
         V = V - e.m * ca.dot(gvec, e.r)
     g = ca.gradient(V, x)
+    K, D = stiffness_damping(arm)
+    Jv = ca.jacobian(pE, x)
+    Jw = _omega_jac(RE, x)
+    return Derivation(x, xd, M, g, K, D, pE, RE, ca.vertcat(Jv, Jw), nj, arm.n_modes)
+
+
+def stiffness_damping(arm: FlexArm):
+    """K = blockdiag(0 (joints), per beam EI_y Kb, EI_z Kb, GJ Kt) and D = damping K."""
+    nj = arm.n_joints
+    n = nj + arm.n_modes
     K = np.zeros((n, n))
     D = np.zeros((n, n))
     off = nj
@@ -299,9 +309,7 @@ def derive(arm: FlexArm) -> Derivation:
         K[off:off + b.n_modes, off:off + b.n_modes] = blk
         D[off:off + b.n_modes, off:off + b.n_modes] = b.damping * blk
         off += b.n_modes
-    Jv = ca.jacobian(pE, x)
-    Jw = _omega_jac(RE, x)
-    return Derivation(x, xd, M, g, K, D, pE, RE, ca.vertcat(Jv, Jw), nj, arm.n_modes)
+    return K, D
 
 
 @lru_cache(maxsize=8)
