@@ -77,7 +77,6 @@ def render_flexible(arm, real: str = "double") -> dict:
     """All files of the output folder of a three-dimensional arm with flexible links
     (an `mg_model` folder with the planar runtimes), name -> bytes (deterministic)."""
     from modelgen.emit.planar import _SIZES, _emitted, _sizes, _wrapper
-    from modelgen.emit.precision import selftest_float
     from modelgen.planar.functions import SplitFunction
     from modelgen.spatial.flexfunctions import FUNCTIONS
     from modelgen.spatial.flexible import stiffness_damping
@@ -96,8 +95,9 @@ def render_flexible(arm, real: str = "double") -> dict:
                present={g.slot: g for g in fns}, K=K, D=D, version=__version__,
                armature=[0.0] * arm.n_joints, sizes=sizes, split=split,
                wrappers={s: _wrapper(g) for s, g in split.items()},
-               sz={k: max(v[k] for v in sizes.values()) for k in _SIZES}, real=real)
+               sz={k: max(v[k] for v in sizes.values()) for k in _SIZES}, real=real,
+               angle_rows=())       # the output is a position: no angle rows
     return package.complete(files, environment(real), ctx, "planar", "model.c.j2",
                             (("flexarm_model.h.j2", f"{m}_model.h"),
                              ("selftest.c.j2", f"{m}_selftest.c"), ("Makefile.j2", "Makefile"),
-                             ("CMakeLists.txt.j2", "CMakeLists.txt")), selftest_float)
+                             ("CMakeLists.txt.j2", "CMakeLists.txt")))
