@@ -615,3 +615,56 @@ def test_generate_and_check_end_to_end(tmp_path):
     assert status["C vs independent numpy model (checks/flexref.py)"] == "passed", status
     assert any(k.startswith("the folder's own build") and v == "passed"
                for k, v in status.items()), status
+
+
+# ------------------------------------------------------------------ the finite-element reference
+
+def test_frequencies_against_the_spatial_finite_element_model(tmp_path):
+    """tests/references/fe_spatial.py (12-DOF Euler-Bernoulli elements with torsion,
+    consistent mass, inextensible like the model) of the two-joint arm without gravity,
+    at two configurations, joints locked (clamped) and free: the assumed-mode frequencies
+    decrease as modes are added (nested polynomial bases: Rayleigh-Ritz) and reach the
+    FE ones from above. The FE's mesh error (h^2 for the linear torsion elements, h^4 in
+    bending) is removed by extrapolating 24 and 48 elements, (4 f48 - f24) / 3, with the
+    uncertainty |f24 - f48| / 3 plus 1e-8 f for the eigensolver's rounding (K ~ EI / l^3:
+    meshes of 24 to 80 elements scatter by up to 4e-9 of f). The lowest three with 6 + 6
+    bending and 5 torsion modes lie within that of the FE. Also the joint block of the FE
+    mass matrix (zero deflection) is the model's M_rr to rounding (the consistent mass
+    integrates rigid motion exactly)."""
+    from references.fe_spatial import SpatialFE
+    src = _beam_toml().replace('end = "tip"', 'end = "tool"')
+    seq = ((1, 1), (2, 1), (3, 2), (6, 5))
+    arms = []
+    for nb, nt in seq:
+        p = _write(tmp_path, src.replace("bending = 2, torsion = 1",
+                                         f"bending = {nb}, torsion = {nt}"),
+                   TWO_JOINTS, name=f"a{nb}{nt}.toml")
+        arms.append(flexurdf.load(p))
+    import casadi as ca
+    for q in (np.array([0.4, -0.9]), np.array([-2.0, 1.3])):
+        fe = SpatialFE(arms[-1], 24)
+        for joints in ("locked", "free"):
+            f24 = fe.frequencies(q, joints)[:3]
+            f48 = SpatialFE(arms[-1], 48).frequencies(q, joints)[:3]
+            fex = (4 * f48 - f24) / 3
+            unc = np.abs(f24 - f48) / 3 + 1e-8 * f48
+            prev = None
+            for arm in arms:
+                d = fx.derive(arm)
+                x = np.r_[q, np.zeros(arm.n_modes)]
+                if joints == "locked":
+                    w = fx.frequencies(arm, q)[0]
+                else:
+                    M = np.array(ca.Function("M", [d.x], [d.M])(x))
+                    import scipy.linalg
+                    lam = scipy.linalg.eigh(d.K, 0.5 * (M + M.T), eigvals_only=True)[2:]
+                    w = np.sqrt(np.clip(lam, 0, None))
+                k = min(3, len(w))
+                assert np.all(w[:k] >= fex[:k] - unc[:k]), (joints, w[:k], fex)
+                if prev is not None:
+                    assert np.all(w[:k] <= prev[:k] * (1 + 1e-12)), (joints, w[:k], prev)
+                prev = w
+            assert np.all(np.abs(prev[:3] - fex) <= unc), (joints, prev[:3], fex, unc)
+        Mrr = np.array(ca.Function("M", [fx.derive(arms[0]).x], [fx.derive(arms[0]).M])(
+            np.r_[q, np.zeros(arms[0].n_modes)]))[:2, :2]
+        np.testing.assert_allclose(fe.rigid_mass(q), Mrr, rtol=0, atol=1e-13 * np.abs(Mrr).max())
