@@ -606,6 +606,8 @@ def test_generate_and_check_end_to_end(tmp_path):
     h = (out / f"{arm.cname}_model.h").read_text()
     assert f"#define {arm.cname.upper()}_N_Q {arm.n_q}" in h
     assert f"#define {arm.cname.upper()}_N_OUT 3" in h
+    # the folder's make check at -O0 (the strict warnings kept): a third of -O2's time
+    env["CFLAGS"] = "-std=c99 -O0 -Wall -Wextra -Werror -pedantic"
     r = subprocess.run([sys.executable, "-m", "modelgen.cli", "check", arm.source, "--dir",
                         str(out), "--samples", "5", "--json"],
                        capture_output=True, text=True, env=env)
