@@ -148,23 +148,32 @@ int mg_ctl_torque(mg_ctl *s, const mg_real *q, const mg_real *qd, const mg_real 
     return MG_OK;
 }
 
-/* dz/dt of the plant under the torque s->tau: f = (qd, M_s(q)^-1 (tau - nle_s(q, qd)));
-   z = (q, qd), so z itself is the q argument and z + n the qd one */
-static int plant_rhs(mg_ctl *s, const mg_real *z, mg_real *f) {
-    const mg_rigid_model *m = s->m;
-    int n = s->n, i, st;
+/* f = (qd, M_s(q)^-1 (tau - nle_s(q, qd))) (mg_ctl.h); z = (q, qd), so z itself is the q
+   argument and z + n the qd one */
+int mg_ctl_plant_rhs(const mg_rigid_model *m, const mg_real *z, const mg_real *scale,
+                     const mg_real *tau, mg_real *M, mg_real *b, mg_int *iw, mg_real *w,
+                     mg_real *f) {
+    int n, i, st;
     const mg_real *arg[3];
     mg_real *res[1];
+    if (!m || m->n < 1 || !fn_ok(&m->mass_s, 2) || !fn_ok(&m->nle_s, 3) || !z || !scale ||
+        !tau || !M || !b || !f)
+        return MG_E_ARG;
+    n = m->n;
     if (!mg_all_finite(z, 2 * n)) return MG_E_DIVERGED;
-    arg[0] = z; arg[1] = s->scale; res[0] = s->M;
-    if ((st = mg_call(&m->mass_s, arg, res, s->miw, s->mw))) return st;
-    arg[0] = z; arg[1] = z + n; arg[2] = s->scale; res[0] = s->b;
-    if ((st = mg_call(&m->nle_s, arg, res, s->miw, s->mw))) return st;
-    if ((st = mg_chol(n, s->M))) return st; /* M_s not positive definite: MG_E_SINGULAR */
-    for (i = 0; i < n; ++i) f[n + i] = s->tau[i] - s->b[i];
-    mg_chol_solve(n, s->M, f + n);
+    arg[0] = z; arg[1] = scale; res[0] = M;
+    if ((st = mg_call(&m->mass_s, arg, res, iw, w))) return st;
+    arg[0] = z; arg[1] = z + n; arg[2] = scale; res[0] = b;
+    if ((st = mg_call(&m->nle_s, arg, res, iw, w))) return st;
+    if ((st = mg_chol(n, M))) return st; /* M_s not positive definite: MG_E_SINGULAR */
+    for (i = 0; i < n; ++i) f[n + i] = tau[i] - b[i];
+    mg_chol_solve(n, M, f + n);
     for (i = 0; i < n; ++i) f[i] = z[n + i];
     return MG_OK;
+}
+
+static int plant_rhs(mg_ctl *s, const mg_real *z, mg_real *f) {
+    return mg_ctl_plant_rhs(s->m, z, s->scale, s->tau, s->M, s->b, s->miw, s->mw, f);
 }
 
 int mg_ctl_step(mg_ctl *s, const mg_real *q_d, const mg_real *qd_d, const mg_real *qdd_d,

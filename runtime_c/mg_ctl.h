@@ -100,6 +100,17 @@ int mg_ctl_run(const mg_rigid_model *m, const mg_ctl_params *p, const mg_real *q
                const mg_real *qdd_d, mg_real *tau, mg_real *q, mg_real *qd, long *done,
                mg_real *rwork, size_t n_real, mg_int *iwork, size_t n_int);
 
+/* The plant's right-hand side, dz/dt = (qd, M_s(q)^-1 (tau - nle_s(q, qd))) at
+ * z = (q, qd) (2n) with the body inertia factors scale (n) and the held torque tau (n),
+ * into f (2n): what mg_ctl_step's RK4 integrates, and the URDF plant FMU's derivatives
+ * (runtime_c/fmi/mg_fmu.c), so both integrate one function. M (n^2) and b (n) are
+ * scratch; iw, w the generated functions' work (the descriptor's sizes). Returns
+ * MG_E_DIVERGED for a non-finite z, MG_E_SINGULAR if M_s is not positive definite,
+ * MG_E_ARG for a NULL pointer or a descriptor whose mass_s / nle_s do not fit. */
+int mg_ctl_plant_rhs(const mg_rigid_model *m, const mg_real *z, const mg_real *scale,
+                     const mg_real *tau, mg_real *M, mg_real *b, mg_int *iw, mg_real *w,
+                     mg_real *f);
+
 #ifdef __cplusplus
 }
 #endif

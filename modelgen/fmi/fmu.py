@@ -588,7 +588,7 @@ def build_description(ident: str, sources: list[str]) -> str:
 PLANAR_RT = {"plant": ("mg_linalg.c", "mg_loop.c", "mg_equil.c"),
              "feedforward": ffreg.SOURCES,
              "closed-loop": ffreg.SOURCES + ("mg_loop.c",),
-             "rigid-plant": ("mg_linalg.c",)}
+             "rigid-plant": ("mg_linalg.c", "mg_ctl.c")}   # mg_ctl_plant_rhs
 
 
 def model_files(robot, spatial: bool) -> dict[str, bytes]:

@@ -16,6 +16,9 @@
 #if MGF_KIND == MGF_PLANT || MGF_KIND == MGF_CLOSED_LOOP
 #include "mg_equil.h"
 #endif
+#if MGF_KIND == MGF_RIGID_PLANT
+#include "mg_ctl.h"
+#endif
 #include "mg_linalg.h"
 #include "mg_status.h"
 #include "mg_work.h"
@@ -169,23 +172,10 @@ static void scale_damping(mgf_inst *s, double c) {
 #endif
 
 #if MGF_KIND == MGF_RIGID_PLANT
-/* dz/dt of the rigid plant under the held torque: exactly mg_ctl.c's plant_rhs */
+/* dz/dt of the rigid plant under the held torque: mg_ctl.c's own (mg_ctl_plant_rhs) */
 static int rigid_rhs(mgf_inst *s, const double *z, double *f) {
-    const mg_rigid_model *m = s->m;
-    int n = MGF_NQ, i, st;
-    const double *arg[3];
-    double *res[1];
-    const double *sc = s->v + MGF_O_MSCALE, *tau = s->v + MGF_O_TAU_IN;
-    if (!mg_all_finite(z, 2 * n)) return MG_E_DIVERGED;
-    arg[0] = z; arg[1] = sc; res[0] = s->M;
-    if ((st = mg_call(&m->mass_s, arg, res, s->miw, s->mw))) return st;
-    arg[0] = z; arg[1] = z + n; arg[2] = sc; res[0] = s->b;
-    if ((st = mg_call(&m->nle_s, arg, res, s->miw, s->mw))) return st;
-    if ((st = mg_chol(n, s->M))) return st;
-    for (i = 0; i < n; ++i) f[n + i] = tau[i] - s->b[i];
-    mg_chol_solve(n, s->M, f + n);
-    for (i = 0; i < n; ++i) f[i] = z[n + i];
-    return MG_OK;
+    return mg_ctl_plant_rhs(s->m, z, s->v + MGF_O_MSCALE, s->v + MGF_O_TAU_IN, s->M, s->b,
+                            s->miw, s->mw, f);
 }
 #endif
 
