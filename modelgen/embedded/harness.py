@@ -112,7 +112,7 @@ def line_case(robot, ff: str = ffreg.DEFAULT, Ts: float = 1e-3, n: int | None = 
     traj = sim.trajectory(robot, manoeuvre, Ts)
     kp, kd = sim.gains(robot, s)
     theta0 = kinematics.ik(robot, traj.p[0], branch=getattr(traj, "branch", 1.0))
-    if getattr(robot, "gravity", None) is not None and ff == "modified-tip":
+    if getattr(robot, "gravity", None) is not None and ff in ("modified-tip", "inner-outer"):
         from modelgen.planar.equilibrium import ik_at_rest
         theta0 = ik_at_rest(robot, traj.p[0], theta0)
     fa, _ = ffreg.c_args(values, Ts)

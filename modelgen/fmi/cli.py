@@ -61,15 +61,15 @@ def add_arguments(sp, finite, nonneg, positive, angle, int_in) -> None:
                     help="closed-loop: encoder resolution [rad] (0: exact)")
 
 
-def _start(robot, traj, kind: str, ff: str, model: str) -> list[float]:
+def _start(robot, traj, kind: str, ff: str) -> list[float]:
     """theta0 from a manoeuvre's first desired tip, as `simulate` picks it: the IK on the
-    manoeuvre's branch; under [gravity], for the plant and the full modified-tip inverse
-    (which start at rest in the static equilibrium), the angles whose sagging arm puts the
-    tip there (planar.equilibrium.ik_at_rest)."""
+    manoeuvre's branch; under [gravity], for the plant and the modified-tip and
+    inner-outer inverses (which start at rest in the static equilibrium), the angles whose
+    sagging arm puts the tip there (planar.equilibrium.ik_at_rest)."""
     from modelgen.planar import kinematics
     theta0 = kinematics.ik(robot, traj.p[0], branch=getattr(traj, "branch", 1.0))
-    if robot.gravity is not None and (kind == "plant" or (ff == "modified-tip" and
-                                                          model == "full")):
+    if robot.gravity is not None and (kind == "plant" or ff in ("modified-tip",
+                                                                "inner-outer")):
         from modelgen.planar.equilibrium import ik_at_rest
         theta0 = ik_at_rest(robot, traj.p[0], theta0)
     return [float(x) for x in theta0]
@@ -172,7 +172,7 @@ def run(args, robot, ff_given: dict, input_error, sim=None) -> int:
             if builtin:
                 man = fmu.Manoeuvre(str(args.manoeuvre), traj.p, traj.pd, traj.pdd)
             if theta0 is None:
-                theta0 = _start(robot, traj, args.kind, ff, model)
+                theta0 = _start(robot, traj, args.kind, ff)
         if theta0 is None and args.kind in ("feedforward", "closed-loop"):
             # no --theta0, no --manoeuvre: the start of the manoeuvre bundled for this
             # robot (thesis-3dof: line), else fmu.regular_theta0 (in fmu.build)
@@ -182,7 +182,7 @@ def run(args, robot, ff_given: dict, input_error, sim=None) -> int:
             except ValueError:     # e.g. a --Ts too long for it: the regular start
                 traj = None
             if traj is not None:
-                theta0 = _start(robot, traj, args.kind, ff, model)
+                theta0 = _start(robot, traj, args.kind, ff)
         if args.kind == "closed-loop":
             kpv, kdv = sim.gains(robot, sim.Settings(kp=kp, kd=kd))
             kp, kd = list(kpv), list(kdv)
