@@ -28,7 +28,8 @@ def add_arguments(p) -> None:
     g.add_argument("--theta0", type=angle, nargs="+", metavar="THETA",
                    help="start joint angles [rad]")
     g.add_argument("--start", type=finite, nargs="+", metavar="P",
-                   help="start tip output (solved by the rigid IK)")
+                   help="start tip output (solved by the IK; under [gravity] the angles "
+                        "whose sagging arm puts the tip there)")
     p.add_argument("--branch", type=float, choices=(-1.0, 1.0), default=None,
                    help="elbow branch for --start: 1 or -1 (default -1)")
 

@@ -31,6 +31,11 @@ def run_stream(robot: Robot, args) -> int:
     else:
         try:   # any chain: closed form, or numerical (nearest 0, see kinematics.ik)
             th0 = kinematics.ik(robot, args.start, branch=args.branch).tolist()
+            if robot.gravity is not None and args.ff in ("modified-tip", "inner-outer"):
+                # as simulate: the inverse starts at rest in the sagged equilibrium, so
+                # the angles whose sagging arm puts the tip at --start
+                from modelgen.planar.equilibrium import ik_at_rest
+                th0 = [float(x) for x in ik_at_rest(robot, args.start, th0)]
         except ValueError as e:
             raise ValueError(f"--start: {e}") from None
     exe = build_stream(robot)
