@@ -778,21 +778,25 @@ PLANAR, ARM, BOTH = "planar", "arm", "both"
 
 def simulate_inputs() -> tuple:
     """(keyword, option, robots it applies to: "planar" | "arm" | "both", default) of
-    every input of `simulate`, in the order of `modelgen simulate --help` (the command
-    declares the same; tests/test_api.py compares the two)."""
+    every input of `simulate`, in the order of `modelgen simulate --help`: the one table
+    of simulate's options. The command declares its options from it (commands/simulate.py
+    takes each option's spelling, scope and default here and adds only the argparse type
+    and help); a run input's option is RUN_INPUTS' spelling."""
     from modelgen.native.feedforward import PARAMS
+    ri = inputs.RUN_INPUTS
+
+    def run(k, scope, default=None):
+        return (k, ri[k].option, scope, default)
     return ((("manoeuvre", "--manoeuvre", BOTH, None), ("ff", "--ff", PLANAR, None),
              ("model", "--model", PLANAR, "full"))
             + tuple((k, p.option, PLANAR, None) for k, p in PARAMS.items())
-            + (("theta_star", "--theta-star", PLANAR, None), ("theta0", "--theta0", PLANAR, None),
-               ("Ts", "--Ts", BOTH, None), ("kp", "--kp", BOTH, None), ("kd", "--kd", BOTH, None),
-               ("loop", "--loop", ARM, None),
-               ("mass_scale", "--mass-scale", ARM, None), ("nsub", "--nsub", ARM, None),
-               ("plant", "--plant", PLANAR, None), ("plant_payload", "--plant-payload", PLANAR, None),
-               ("plant_ei_scale", "--plant-ei-scale", PLANAR, None),
-               ("plant_armature_scale", "--plant-armature-scale", PLANAR, None),
-               ("tau_max", "--tau-max", BOTH, 0.0), ("quantum", "--quantum", PLANAR, 0.0),
-               ("noise", "--noise", PLANAR, 0.0), ("seed", "--seed", PLANAR, None)))
+            + (run("theta_star", PLANAR), run("theta0", PLANAR), run("Ts", BOTH),
+               run("kp", BOTH), run("kd", BOTH), ("loop", "--loop", ARM, None),
+               run("mass_scale", ARM), ("nsub", "--nsub", ARM, None),
+               ("plant", "--plant", PLANAR, None), run("plant_payload", PLANAR),
+               run("plant_ei_scale", PLANAR), run("plant_armature_scale", PLANAR),
+               run("tau_max", BOTH, 0.0), run("quantum", PLANAR, 0.0),
+               run("noise", PLANAR, 0.0), ("seed", "--seed", PLANAR, None)))
 
 
 def _is_default(v, d) -> bool:

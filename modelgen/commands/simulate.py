@@ -1,8 +1,9 @@
 """`modelgen simulate`: a manoeuvre through the C runtimes.
 
-Planar flexible robots and rigid URDF arms take different options; each option is
-declared once with the robots it applies to (PLANAR, ARM or BOTH) and the command
-refuses, from that declaration, an option given for the other kind of robot."""
+Planar flexible robots and rigid URDF arms take different options; each option's
+spelling, the robots it applies to (planar, arm or both) and its default are a row of
+modelgen.api.simulate_inputs() (run inputs spelled as RUN_INPUTS spells them), and the
+API refuses, from that table, an option given for the other kind of robot."""
 from __future__ import annotations
 
 import argparse
@@ -19,67 +20,69 @@ DESCRIPTION = ("Planar robots: a tip manoeuvre through a feedforward method, alo
                "the PD loop around the simulated plant. Rigid URDF arms: --loop "
                "ct|fed|rfed|all.")
 
-PLANAR, ARM, BOTH = "planar", "arm", "both"
+PLANAR, ARM, BOTH = "planar", "arm", "both"    # the scopes of api.simulate_inputs()
 
 
 def add_arguments(p) -> None:
     from modelgen.native.feedforward import DEFAULT as DEFAULT_FF, METHODS
     from modelgen.studies.manoeuvres import MANOEUVRES
+    from modelgen.api import simulate_inputs
     robot_args(p)
+    # the option, the robots it applies to and the default of each input: the API's table
+    table = {k: (opt, scope, d) for k, opt, scope, d in simulate_inputs()}
     scopes: dict = {}           # dest -> (option, PLANAR|ARM|BOTH, default)
 
-    def add(scope, *flags, **kw):
-        a = p.add_argument(*flags, **kw)
-        scopes[a.dest] = (flags[0], scope, a.default)
+    def add(dest, **kw):
+        opt, _, default = scopes[dest] = table[dest]
+        p.add_argument(opt, dest=dest, default=default, **kw)
 
     ff_help = "; ".join(f"{k}: {v.summary}" for k, v in METHODS.items())
     from modelgen.studies.control import TRAJECTORIES
-    add(BOTH, "--manoeuvre", metavar="NAME|CSV",
+    add("manoeuvre", metavar="NAME|CSV",
         help=f"planar robots: {', '.join(MANOEUVRES)}, or a CSV file of tip samples "
              "(columns t then the output coordinates); rigid URDF arms: the joint "
              f"trajectory {', '.join(TRAJECTORIES)} (default {TRAJECTORIES[0]})")
-    add(PLANAR, "--ff", choices=tuple(METHODS), default=None,
+    add("ff", choices=tuple(METHODS),
         help=f"feedforward method (default {DEFAULT_FF}). {ff_help}")
-    add(PLANAR, "--model", choices=("full", "modal"), default="full",
+    add("model", choices=("full", "modal"),
         help="full model, or modes frozen at --theta-star")
     for a in ff_args(p):
-        scopes[a.dest] = (a.option_strings[0], PLANAR, a.default)
-    add(PLANAR, "--theta-star", type=angle, nargs="+", metavar="THETA",
+        assert (a.option_strings[0], a.default) == table[a.dest][::2], a.dest
+        scopes[a.dest] = table[a.dest]
+    add("theta_star", type=angle, nargs="+", metavar="THETA",
         help="--model modal: joint angles [rad] the modes are frozen at "
              "(default: the manoeuvre's end)")
-    add(PLANAR, "--theta0", type=angle, nargs="+", metavar="THETA",
+    add("theta0", type=angle, nargs="+", metavar="THETA",
         help="start joint angles [rad], or the guess that picks the IK branch "
              "(default: the manoeuvre's branch)")
     ri = RUN_INPUTS
-    add(BOTH, "--Ts", type=positive, default=None, metavar="SEC",
+    add("Ts", type=positive, metavar="SEC",
         help=f"controller period [s], {ri['Ts'].range_text()}, at most a tenth of the "
              "manoeuvre (default 1e-3; 2e-3 for the rigid-arm loops)")
-    add(BOTH, "--kp", type=nonneg, nargs="+", metavar="K",
+    add("kp", type=nonneg, nargs="+", metavar="K",
         help="PD position gains, one per joint [N m/rad] (default: the thesis')")
-    add(BOTH, "--kd", type=nonneg, nargs="+", metavar="K",
+    add("kd", type=nonneg, nargs="+", metavar="K",
         help="PD velocity gains, one per joint [N m s/rad]")
-    add(ARM, "--loop", choices=("ct", "fed", "rfed", "all"),
+    add("loop", choices=("ct", "fed", "rfed", "all"),
         help="rigid URDF arms: computed torque, feedforward, reduced feedforward")
     # the former spelling of --manoeuvre for URDF arms: refused with the new name
     p.add_argument("--trajectory", default=None, help=argparse.SUPPRESS)
-    add(ARM, "--mass-scale", type=finite, nargs="+", metavar="S",
+    add("mass_scale", type=finite, nargs="+", metavar="S",
         help=f"{ri['mass_scale'].meaning}, {ri['mass_scale'].range_text()}")
-    add(ARM, "--nsub", type=int_in(1, 1000), default=None, metavar="N",
+    add("nsub", type=int_in(1, 1000), metavar="N",
         help="rigid URDF arms: plant RK4 sub-steps per period (default 4)")
-    add(PLANAR, "--plant", metavar="FILE",
+    add("plant", metavar="FILE",
         help="plant/model mismatch: simulate the plant from this description "
              "(same joints and output; other modes allowed) while the "
              "feedforward uses ROBOT (docs/mismatch.md)")
     for name, metavar in (("plant_payload", "KG"), ("plant_ei_scale", "S"),
                           ("plant_armature_scale", "S")):
         q = ri[name]
-        add(PLANAR, q.option, type=finite, default=None, metavar=metavar,
+        add(name, type=finite, metavar=metavar,
             help=f"{q.meaning}{' [' + q.unit + ']' if q.unit else ''}, {q.range_text()}")
-    for scope, name, metavar in ((BOTH, "tau_max", "NM"), (PLANAR, "quantum", "RAD"),
-                                 (PLANAR, "noise", "RAD")):
-        add(scope, ri[name].option, type=nonneg, default=0.0, metavar=metavar,
-            help=ri[name].option_help())
-    add(PLANAR, "--seed", type=int_in(0, 2 ** 64 - 1), default=None, metavar="N",
+    for name, metavar in (("tau_max", "NM"), ("quantum", "RAD"), ("noise", "RAD")):
+        add(name, type=nonneg, metavar=metavar, help=ri[name].option_help())
+    add("seed", type=int_in(0, 2 ** 64 - 1), metavar="N",
         help="--noise: seed of its deterministic sequence, 0 ... 2^64-1 "
              "(default 0)")
     p.add_argument("--out", metavar="DIR", help="write CSV time series and PNG plots here")
