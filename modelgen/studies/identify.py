@@ -1,4 +1,4 @@
-"""Identification: the description's parameters from measured natural frequencies.
+"""Identification: the description's parameters from measured frequencies and time series.
 
 `identify(robot, records, keys)` fits the named numeric keys of a planar description
 (dotted paths with 1-based body numbers: ``body.2.arm.EI``, ``payload.mass``,
@@ -22,13 +22,22 @@ The method:
   at each record's configuration (joints free: rigid-body modes removed exactly, as in
   `modelgen.planar.modes`; locked: only the elastic block). Their derivatives are the
   eigenvalue sensitivities d lambda_i / dp = v_i^T (dK/dp - lambda_i dM/dp) v_i of the
-  M-normalised modes v_i (exact for simple eigenvalues).
+  M-normalised modes v_i (exact for simple eigenvalues). Under [gravity] the
+  linearisation is about the sagged equilibrium (`AffineModel.rest_linearisation`), the
+  sensitivities including the rest state's motion dq*/dp.
+* Time series (`read_series`: angles, optionally the tip output, its acceleration and
+  arm curvatures) by output error on the model's ODE, multiple shooting: `SeriesModel`
+  (the affine M~, h~ with gravity and foreshortening when described, friction, the
+  drive's lag), its one-sample RK4 step with forward sensitivities compiled to C,
+  `_SeriesProblem` (one record's intervals, mapped) and `_Evaluator` (the NLP's values,
+  exact gradient, sparse defect Jacobian and Gauss-Newton Hessian for IPOPT).
 * Each key is fitted in a log form z = log(p / p0) when its plausible range is positive,
   else in a scaled form z = p / s (s the nominal value, else 1 in SI units), bounded by
   the plausible range (`modelgen.description.spec.PLAUSIBLE`). CasADi's IPOPT minimises
-  1/2 sum r^2 of the weighted residuals r = (w_model - w_measured) / sigma, its gradient
-  J^T r from the sensitivities (a CasADi Callback), the Hessian by IPOPT's limited-memory
-  quasi-Newton update. A fit is converged only when IPOPT reports Solve_Succeeded.
+  1/2 sum r^2 of the weighted residuals r = (w_model - w_measured) / sigma (and the
+  series' output residuals), its gradient J^T r from the sensitivities and the
+  Gauss-Newton Hessian J^T J (CasADi Callbacks, `_NlpFunction`). A fit is converged
+  only when IPOPT reports Solve_Succeeded.
 * Uncertainty: the Gauss-Newton Hessian J^T J and the residual variance
   s^2 = sum r^2 / (m - n) give Cov = s^2 (J^T J)^-1 (m residuals, n keys); with no
   residual degrees of freedom and every sigma given, s^2 = 1 (the stated sigmas). The
