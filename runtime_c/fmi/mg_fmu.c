@@ -935,6 +935,8 @@ static void relocate(mgf_inst *s, const mgf_reloc *r) {
         RB(t->qf); RB(t->vf); RB(t->Mr); RB(t->Cr); RB(t->ev); RB(t->piv_d); RB(t->piv_S);
         RB(t->miw); RB(t->th_ref); RB(t->Tm); RB(t->Gt); RB(t->Gi); RB(t->Jh); RB(t->Aa);
         RB(t->Y); RB(t->R); RB(t->Np); RB(t->U); RB(t->V1); RB(t->ss);
+        RB(t->gK); RB(t->gQ); RB(t->gb); RB(t->gm); RB(t->gq); RB(t->gr); RB(t->gt);
+        RB(t->gz);
     }
 #endif
 }
