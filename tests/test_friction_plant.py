@@ -488,7 +488,8 @@ def test_export_ode_with_effects_matches_the_loop_plant(tmp_path):
 
 def test_export_and_stream_accept_effects_delay_noted(tmp_path):
     """export and stream run on a description with friction and a drive (exit 0); export
-    says the delay is not in the ODE; fmu still refuses (exit 2, naming the keys)."""
+    says the delay is not in the ODE; the plant FMU refuses [actuator] (exit 2, naming
+    the keys; tests/test_fmu_effects.py builds the FMUs that model the effects)."""
     p = _fx_toml(tmp_path)
     rc, out = _cli("export", str(p), "--casadi", str(tmp_path / "m.casadi"))
     assert rc == 0 and "delay = 1 is not in the ODE" in out
@@ -497,7 +498,7 @@ def test_export_and_stream_accept_effects_delay_noted(tmp_path):
     r = subprocess.run([sys.executable, "-m", "modelgen.cli", "fmu", str(p), "--kind", "plant",
                         "--out", str(tmp_path / "p.fmu")], capture_output=True, text=True,
                        stdin=subprocess.DEVNULL, timeout=120)
-    assert r.returncode == 2 and "body.1.friction, [actuator]" in r.stderr
+    assert r.returncode == 2 and "[actuator] bandwidth = 1000, delay = 1" in r.stderr
     assert not (tmp_path / "p.fmu").exists()
 
 

@@ -146,8 +146,8 @@ def run(args, robot, ff_given: dict, input_error, sim=None) -> int:
     check_period(Ts)
     if not spatial:
         try:
-            sim.check_plant_effects(robot, "fmu")
-        except ValueError as e:
+            fmu.check_plant_effects(robot, args.kind)
+        except fmu.FMUError as e:
             raise input_error(str(e)) from None
     params = {}
     if args.kind != "plant":

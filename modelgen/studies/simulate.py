@@ -135,24 +135,6 @@ def check_ff(robot: Robot, ff: str | None) -> None:
         ffreg.check_robot(ff, robot)
 
 
-def check_plant_effects(robot, what: str) -> None:
-    """Joint friction (`[[body]] friction`) and the drives (`[actuator]`) are modelled by
-    `identify`, the C loop's plant (simulate, sweep, tune, --plant; mg_loop.h) and the
-    exported ODE, not yet by the FMUs: an FMU of such a description is refused rather
-    than built without them (ValueError)."""
-    bodies = getattr(robot, "bodies", ())
-    parts = [f"body.{i + 1}.friction" for i, b in enumerate(bodies)
-             if getattr(b, "friction", None) is not None]
-    if getattr(robot, "actuator", None) is not None:
-        parts.append("[actuator]")
-    if parts:
-        raise ValueError(f"{what}: {robot.name} has {', '.join(parts)}; joint friction and "
-                         "the actuator model are modelled by `modelgen identify`, the "
-                         "plant of `modelgen simulate` and `modelgen export`, the FMUs do "
-                         "not model them yet (docs/identification.md): remove them to "
-                         "build it")
-
-
 def run(robot: Robot, manoeuvre: str, s: Settings, rt: Runtime | None = None) -> Result:
     values = s.resolved()
     if s.theta_star is not None and s.model != "modal":

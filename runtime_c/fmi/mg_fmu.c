@@ -207,6 +207,11 @@ static int derivatives(mgf_inst *s) {
     mg_gemv(n, n, -1.0, s->mod.K, q, 1.0, s->f);
     mg_gemv(n, n, -1.0, s->Dm, qd, 1.0, s->f);
     for (i = 0; i < MGF_NJ; ++i) s->f[i] += tau[i];
+#ifdef MGF_HAS_FRICTION
+    /* the description's joint friction (mg_loop.h's tau_f, smooth in the joint rate) */
+    for (i = 0; i < MGF_NJ; ++i)
+        s->f[i] -= mg_loop_friction(mgf_friction + MG_LOOP_FRICTION * i, qd[i], NULL);
+#endif
     mg_chol_solve(n, s->M, s->f);
 #endif
     if (!mg_all_finite(s->f, n)) return MG_E_DIVERGED;
@@ -461,6 +466,12 @@ int mgf_exit_init(mgf_inst *s) {
         lp.Ts = s->v[MGF_O_TS];
         lp.noise = 0.0; lp.seed = 0; /* the FMUs have no encoder noise */
         lp.friction = NULL; lp.bandwidth = 0.0; lp.delay = 0;
+#ifdef MGF_HAS_FRICTION
+        lp.friction = mgf_friction;
+#endif
+#ifdef MGF_BANDWIDTH
+        lp.bandwidth = MGF_BANDWIDTH; lp.delay = MGF_DELAY;
+#endif
         {
             mg_worksize wl = mg_loop_work_size(&s->mod);
             size_t off = s->n_rw - 1 - wl.n_real, offi = s->n_iw - 1 - wl.n_int;
@@ -1073,7 +1084,7 @@ void *mgf_state_deserialize(mgf_inst *s, const unsigned char *buf, size_t n) {
  * refused (nothing in the generated code gives them exactly). */
 
 #if MGF_HAS_ME
-static int fd_jac(mgf_inst *s, const double *qd, double *out) {
+static int fd_jac(mgf_inst *s, const double *qd, const double *tau, double *out) {
     const double *arg[3];
     double *res[4];
     int n = MGF_NQ;
@@ -1083,7 +1094,7 @@ static int fd_jac(mgf_inst *s, const double *qd, double *out) {
     const mg_function *f = &s->mod.fd_derivs;
 #endif
     if (!f->eval) return MG_E_ARG;
-    arg[0] = s->v + MGF_O_Q; arg[1] = qd; arg[2] = s->v + MGF_O_TAU_IN;
+    arg[0] = s->v + MGF_O_Q; arg[1] = qd; arg[2] = tau;
     res[0] = out; res[1] = out + n; res[2] = out + n + n * n; res[3] = out + n + 2 * n * n;
     return mg_call(f, arg, res, s->miw, s->mw);
 }
@@ -1094,7 +1105,10 @@ int mgf_directional(mgf_inst *s, const char *fn, const unsigned *unk, size_t nu,
 #if MGF_HAS_ME
     int n = MGF_NQ, N = MGF_NJ, st, i, j;
     size_t a;
-    double c = 1.0, *A, *B, *C, *dq, *dqd, *dtau;
+    double c = 1.0, *A, *B, *C, *dq, *dqd, *dtau, te[MGF_NJ];
+#ifdef MGF_HAS_FRICTION
+    double slope[MGF_NJ];
+#endif
     const double *arg[1];
     double *res[2];
     if (!mgf_allowed(s, fn, MGF_S_INIT | MGF_S_STEP | MGF_S_EVENT | MGF_S_CT | MGF_S_TERMINATED))
@@ -1154,7 +1168,14 @@ int mgf_directional(mgf_inst *s, const char *fn, const unsigned *unk, size_t nu,
         return MGF_ERROR;
     }
     dq = s->dx; dqd = s->dx + n; dtau = s->dx + 2 * n;
-    if ((st = fd_jac(s, s->v + MGF_O_QD, s->jd[0]))) {
+    for (i = 0; i < N; ++i) {
+        te[i] = s->v[MGF_O_TAU_IN + i];
+#ifdef MGF_HAS_FRICTION
+        te[i] -= mg_loop_friction(mgf_friction + MG_LOOP_FRICTION * i, s->v[MGF_O_QD + i],
+                                  slope + i);
+#endif
+    }
+    if ((st = fd_jac(s, s->v + MGF_O_QD, te, s->jd[0]))) {
         mgf_error(s, fn, "fd_derivs at t = %.17g: %s (mg_status %d)%s", s->time,
                   mg_status_str(st), st, st == MG_E_ARG ? " (not generated for this model)" : "");
         return MGF_ERROR;
@@ -1164,7 +1185,7 @@ int mgf_directional(mgf_inst *s, const char *fn, const unsigned *unk, size_t nu,
         double mqd[MGF_NQ], *A2 = s->jd[1] + n, *B2 = A2 + n * n, ca = 0.5 * (c + 1.0),
                cb = 0.5 * (c - 1.0);
         for (i = 0; i < n; ++i) mqd[i] = -s->v[MGF_O_QD + i];
-        if ((st = fd_jac(s, mqd, s->jd[1]))) {
+        if ((st = fd_jac(s, mqd, te, s->jd[1]))) {
             mgf_error(s, fn, "fd_derivs at -qd: %s (mg_status %d)", mg_status_str(st), st);
             return MGF_ERROR;
         }
@@ -1173,6 +1194,12 @@ int mgf_directional(mgf_inst *s, const char *fn, const unsigned *unk, size_t nu,
             B[i] = ca * B[i] + cb * B2[i];
         }
     }
+#ifdef MGF_HAS_FRICTION
+    /* fd_derivs at the torque net of friction, tau - tau_f(qd): qd's column j gains
+       dqdd/dtau_j (-slope_j) */
+    for (j = 0; j < N; ++j)
+        for (i = 0; i < n; ++i) B[i + j * n] -= C[i + j * n] * slope[j];
+#endif
     /* tip Jacobian at q: planar n_out x n_q; URDF 6 x n (linear rows, then angular) */
     arg[0] = s->v + MGF_O_Q; res[0] = s->jt; res[1] = NULL;
 #if MGF_KIND == MGF_RIGID_PLANT
