@@ -115,6 +115,25 @@ def test_checks_fail_on_a_wrong_derivative(planar_c):
     assert not forward.check_central_differences(Wrong(cm), robot, pts).ok
 
 
+def test_central_differences_that_compare_nothing_are_a_skip(planar_c, monkeypatch):
+    """Where every sample's M is numerically singular (forced: KAPPA_MAX below n u kappa
+    of any M) nothing is compared: the check is skipped, never counted as a pass; where
+    some are compared it passes and says how many were not."""
+    robot, cm = planar_c
+    pts = list(harness.samples(robot, 2, seed=1))
+    monkeypatch.setattr(forward, "KAPPA_MAX", 0.0)
+    res = forward.check_central_differences(cm, robot, pts)
+    assert res.skipped and res.status == "skipped" and "2 of 2 samples" in res.detail
+    assert res.line().startswith("skip ")
+    from modelgen.checks.results import summary
+    assert summary("x", [res]) == "x: 0 passed, 0 failed, 1 skipped"
+    kappa = [np.linalg.cond(np.asarray(cm.call("mass", q)).reshape(robot.n_q, -1))
+             for q, _ in pts]
+    monkeypatch.setattr(forward, "KAPPA_MAX", robot.n_q * forward.U * min(kappa))
+    res = forward.check_central_differences(cm, robot, pts)
+    assert not res.skipped and res.status == "passed" and "1 of 2 samples" in res.detail
+
+
 def test_chunked_slot_is_the_one_piece_function_exactly():
     """fd_derivs of thesis-3dof is above SPLIT: its pieces, run in turn as the wrapper
     does, give the one-piece CasADi function's results bit for bit."""

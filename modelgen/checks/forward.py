@@ -117,9 +117,8 @@ def check_central_differences(cm: CModel, robot: Robot, pts, h: float = H_FD) ->
                      "delta/h + e_X) + n u |D|, delta = |M^-1| (backward error bound of fd), "
                      "e_X the same bound for the solve of each column of the C's derivative")
     if not cm.has("fd_derivs"):
-        col.res.detail = (f"fd_derivs not in this folder (eval NULL, n_q = {n}); "
-                          "nothing compared")
-        return col.res
+        return CheckResult.skip(col.res.name, f"fd_derivs not in this folder (eval NULL, "
+                                f"n_q = {n}); nothing compared")
     fd = lambda a, b, c: np.asarray(cm.call("fd", a, b, c), float).ravel()
     skipped = []
     for q, qd in pts:
@@ -162,10 +161,16 @@ def check_central_differences(cm: CModel, robot: Robot, pts, h: float = H_FD) ->
             col.compare(f"fd_derivs[{name}]", ins, D1, X, tol=(T + n * U * np.abs(D1)) / s,
                         scale=s)
     if skipped:
-        col.res.detail += (f"; {len(skipped)} of {len(pts)} samples not compared: M is "
-                           f"numerically singular there (kappa up to {max(skipped):.3g}, "
-                           f"n u kappa > {KAPPA_MAX:g}: the rounding bounds are first order "
-                           "only, and qdd has no correct digits to difference)")
+        why = (f"{len(skipped)} of {len(pts)} samples not compared: M is "
+               f"numerically singular there (kappa up to {max(skipped):.3g}, "
+               f"n u kappa > {KAPPA_MAX:g}: the rounding bounds are first order "
+               "only, and qdd has no correct digits to difference)")
+        if len(skipped) == len(pts):
+            # nothing was compared: neither a pass nor a failure (README: skip)
+            return CheckResult.skip(col.res.name, why)
+        col.res.detail += "; " + why
+    elif not pts:
+        return CheckResult.skip(col.res.name, "no samples")
     return col.res
 
 
