@@ -426,3 +426,24 @@ def test_rest_stability_matches_one_by_one():
             except np.linalg.LinAlgError:
                 want = False
             assert g == want
+
+
+def test_stiff_arm_is_stable_by_sign(tmp_path):
+    """EI = 1e9 (spectral radius 1.9e11): every eigenvalue is negative, the slowest the
+    N = 3 at -lambda exactly (module doc) and the zero dynamics near -1/d; the margin
+    1e3 n u rho (~0.5 s^-1 here) decides them by sign. It used to be 1e-9 rho = 190 and
+    called this arm unstable, mu_max = 0."""
+    from pathlib import Path
+    src = Path(st.__file__).parent.parent / "description" / "robots" / "thesis-3dof.toml"
+    p = tmp_path / "stiff.toml"
+    p.write_text(src.read_text().replace("EI = 36.882", "EI = 1e9"))
+    r = spec.load(p)
+    th = [0.95, -0.42, -0.53]
+    ev = st.eigenvalues(r, th, 0.75, LAM, D_ff(0.03, r))
+    rho = np.abs(ev).max()
+    assert rho > 1e11 and ev.real.max() < 0
+    assert np.sum(np.abs(ev + LAM) <= 1e-6 * LAM) >= 1
+    assert st.is_stable(ev)
+    assert ev.real.max() < -10 * st._margin(rho, ev.size)   # decided well inside (64x)
+    s = st.mu_max(r, th, LAM, D_ff(0.03, r), n_grid=21)
+    assert s.stable_at_zero and s.mu_max > 0.9

@@ -32,8 +32,13 @@ the zero dynamics found for thesis-3dof are purely imaginary (marginal, "unstabl
 Ã_μ does not depend on θ1: a base rotation rotates J's position rows, J_μ → T J_μ with T
 orthogonal, and d_μ⁻¹ C_μ is unchanged.
 
-Stability test ("Hurwitz"): every eigenvalue has Re < −δ with δ = `REL_MARGIN` · max(1,
-spectral radius) (s⁻¹). A matrix with non-finite entries or a d_μ whose condition number
+Stability test ("Hurwitz"): every eigenvalue has Re < −δ with δ = `HURWITZ_C` · n · u ·
+max(1, ρ) (s⁻¹), n the number of eigenvalues, u = 2.2e-16, ρ the spectral radius: the
+eigenvalue solver's backward error n u ‖A‖ (‖A‖ ~ ρ) times 1000 for the eigenvalues'
+condition numbers. A real part below −δ is decided by its sign; the marginal zero
+dynamics of D_ee = 0 come out with |Re| ≈ 2.4 u ρ and stay unstable. (It was 1e-9 ρ,
+which at ρ = 1.9e11 — a stiff arm, EI = 1e9 — asked for Re < −190 and called an arm
+whose slowest eigenvalue is −30 unstable.) A matrix with non-finite entries or a d_μ whose condition number
 exceeds `MAX_COND` (singular configuration, e.g. θ2 = 0) counts as unstable.
 
 Everything numeric is batched with numpy: M and J come from the model's CasADi Functions
@@ -85,7 +90,8 @@ def check_supported(r) -> None:
     return None
 from modelgen.description.spec import Robot
 
-REL_MARGIN = 1e-9     # Hurwitz margin, relative to max(1, spectral radius)
+U = float(np.finfo(float).eps)   # 2.2e-16
+HURWITZ_C = 1e3       # Hurwitz margin: HURWITZ_C n u max(1, spectral radius) (module doc)
 MAX_COND = 1e12       # d_μ with a larger condition number counts as singular
 _CHUNK = 20000        # (configuration, μ) pairs per batched eigenvalue call
 REDUCE_COND = 1e6     # J_θ better conditioned than this: the reduced zero dynamics
@@ -345,13 +351,17 @@ def _spectra(fz: _Frozen, mu, lambda_):
     return ev
 
 
+def _margin(rho, n: int):
+    """The Hurwitz margin δ of n eigenvalues with spectral radius rho (module doc)."""
+    return HURWITZ_C * n * U * np.maximum(1.0, rho)
+
+
 def _hurwitz(ev: np.ndarray) -> np.ndarray:
     """Row-wise stability test of eigenvalue arrays (NaN rows are unstable)."""
     with np.errstate(invalid="ignore"):
         rho = np.max(np.abs(ev), axis=-1)
         smax = np.max(ev.real, axis=-1)
-        delta = REL_MARGIN * np.maximum(1.0, rho)
-        return np.isfinite(smax) & (smax < -delta)
+        return np.isfinite(smax) & (smax < -_margin(rho, ev.shape[-1]))
 
 
 def _cond_below(d: np.ndarray, limit: float) -> np.ndarray:
@@ -414,7 +424,7 @@ def _stable_reduced(fz: _Frozen, idx: np.ndarray, mu: np.ndarray,
     # decide differently); so the decisions are the full Ã_μ's
     with np.errstate(invalid="ignore"):
         rho = np.maximum(1.0, np.max(np.abs(ev), axis=1))
-        near = np.abs(np.max(ev.real, axis=1) + REL_MARGIN * rho) <= GUARD * rho
+        near = np.abs(np.max(ev.real, axis=1) + _margin(rho, ev.shape[1])) <= GUARD * rho
     again = g[~ok | near]
     if again.size:
         out[again] = _hurwitz(_spectra(fz.take(idx[again]), mu[again], lambda_))
