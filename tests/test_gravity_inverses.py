@@ -268,3 +268,31 @@ def test_mu_max_tends_to_the_gravity_free_one_as_g_vanishes():
            for g in (9.81, 1e-3)]
     assert abs(mus[1] - free.mu_max) <= 2e-4          # the bisection's tolerance
     assert abs(mus[0] - free.mu_max) > 1e-3           # gravity does move it
+
+
+def test_inner_outer_on_a_very_stiff_arm_under_gravity(reach):
+    """EI = 1e9 on both links (M^-1 K_ee ~1e15): mg_lu's pivot test, relative to max |A|,
+    had called A~ (and [B, K_t,:e]) singular at sample 0 because their rows and columns
+    carry different units; they are now equilibrated by powers of two (lu_scaled). Against
+    the numpy reference: theta_d and p_ff as closely as the nominal arm; the torque within
+    1e-3 of its peak, since its rounding error grows with the stiffness (measured
+    relative error of tau_ff against the reference: 6e-9 at EI = 1e5, 7e-7 at 1e7,
+    5e-5 at 1e9, i.e. eps times the ~1e11 ratio of the largest to the smallest terms)."""
+    import tomllib
+    with open(spec.ROBOTS_DIR / "vertical-2link.toml", "rb") as fh:
+        d = tomllib.load(fh)
+    for b in d["body"]:
+        b["arm"]["EI"] = 1e9
+    d["name"] = "vertical-2link-stiff"
+    r = spec.parse(d, "<stiff vertical-2link>")
+    tr, th0, _ = reach
+    th0 = ik_at_rest(r, tr.p[0], th0)
+    K = 60
+    c = Runtime(r).simulate((tr.p[:K], tr.pd[:K], tr.pdd[:K]), ff="inner-outer",
+                            theta0=th0, params=IO, loop=False)
+    ref = refsim.InnerOuter(r, LAM, damping(r, d=0.03, joint_damping=0.01), th0, TS)
+    out = [ref.step(tr.p[k], tr.pd[k], tr.pdd[k]) for k in range(K)]
+    for i, key in enumerate(KEYS):
+        b = np.array([o[i] for o in out])
+        err = (np.abs(c[key] - b) / np.abs(b).max(axis=0)).max()
+        assert err < {"tau_ff": 1e-3, "thetad_d": 1e-4}.get(key, 1e-7), (key, err)

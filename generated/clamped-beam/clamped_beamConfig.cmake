@@ -6,5 +6,5 @@
 #   clamped_beam_REAL              double or float (the real type of mg_model.h)
 include("${CMAKE_CURRENT_LIST_DIR}/clamped_beamTargets.cmake")
 set(clamped_beam_MODELGEN_VERSION "0.1.0")
-set(clamped_beam_MODEL_DIGEST "4a130d13c57eeb50f1f9106dd28d8bb823170771f56cc257e697cc4cd580eb96")
+set(clamped_beam_MODEL_DIGEST "adcb99e6cde8bc439cf146be6ba7ffabd5c2f92144324460067910a25499d3b6")
 set(clamped_beam_REAL "double")

@@ -33,7 +33,7 @@ extern "C" {
 #define CLAMPED_BEAM_MODELGEN_VERSION_MINOR 1
 #define CLAMPED_BEAM_MODELGEN_VERSION_PATCH 0
 #define CLAMPED_BEAM_MODEL_NAME "clamped-beam"
-#define CLAMPED_BEAM_MODEL_DIGEST "4a130d13c57eeb50f1f9106dd28d8bb823170771f56cc257e697cc4cd580eb96"
+#define CLAMPED_BEAM_MODEL_DIGEST "adcb99e6cde8bc439cf146be6ba7ffabd5c2f92144324460067910a25499d3b6"
 
 extern const int clamped_beam_arm_modes[CLAMPED_BEAM_N_JOINTS];
 extern const mg_real clamped_beam_armature[CLAMPED_BEAM_N_JOINTS];

@@ -6,5 +6,5 @@
 #   single_link_REAL              double or float (the real type of mg_model.h)
 include("${CMAKE_CURRENT_LIST_DIR}/single_linkTargets.cmake")
 set(single_link_MODELGEN_VERSION "0.1.0")
-set(single_link_MODEL_DIGEST "ff1a7ce71526ec3152a20df553bf777838e396422e4a57adf28b552ec300b37a")
+set(single_link_MODEL_DIGEST "2b549a0f8152e34b9dbf06ab51267640cbf25b13a18df8a996193936b7713fba")
 set(single_link_REAL "double")

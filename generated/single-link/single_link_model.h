@@ -33,7 +33,7 @@ extern "C" {
 #define SINGLE_LINK_MODELGEN_VERSION_MINOR 1
 #define SINGLE_LINK_MODELGEN_VERSION_PATCH 0
 #define SINGLE_LINK_MODEL_NAME "single-link"
-#define SINGLE_LINK_MODEL_DIGEST "ff1a7ce71526ec3152a20df553bf777838e396422e4a57adf28b552ec300b37a"
+#define SINGLE_LINK_MODEL_DIGEST "2b549a0f8152e34b9dbf06ab51267640cbf25b13a18df8a996193936b7713fba"
 
 extern const int single_link_arm_modes[SINGLE_LINK_N_JOINTS];
 extern const mg_real single_link_armature[SINGLE_LINK_N_JOINTS];

@@ -380,6 +380,47 @@ static int rhs_mtip(mg_mtip *s, const mg_real *z, const mg_real *y, mg_real *F, 
     return MG_OK;
 }
 
+/* 2^-e for x = f 2^e, f in [0.5, 1); 1 for x zero or not finite */
+static mg_real pow2_inv(mg_real x) {
+    int e = 0;
+    if (x > MG_R(0.0) && x <= MG_RDF(1e300, 1e30)) (void)mg_frexp(x, &e);
+    return mg_ldexp(MG_R(1.0), -e);
+}
+
+/* LU of W_r A W_c, A's columns and then rows scaled by powers of two to a largest
+ * |entry| in [0.5, 1) (w[0..n): the column scales, w[n..2n): the row scales). The rows
+ * and the unknowns of these matrices carry different units (accelerations and
+ * velocities, v and q_e; torques and deflections, tau_0 and x_e), and mg_lu's pivot test,
+ * relative to max |A|, then tests the units rather than the conditioning: on a very
+ * stiff arm (EI = 1e9: M^-1 K_ee and M^-1 D_ee ~1e13..1e15 against the 1 of
+ * dq_e/dt = v_e; K_t,:e ~1e11 against B's 1) it called the matrix singular at sample 0.
+ * Equilibrated, the test compares like with like; powers of two are exact. */
+static int lu_scaled(int n, mg_real *A, mg_int *piv, mg_real *w) {
+    int i, j;
+    for (j = 0; j < n; ++j) {
+        mg_real cmax = MG_R(0.0), *c = A + n * j;
+        for (i = 0; i < n; ++i) if (mg_fabs(c[i]) > cmax) cmax = mg_fabs(c[i]);
+        w[j] = pow2_inv(cmax);
+        for (i = 0; i < n; ++i) c[i] *= w[j];
+    }
+    for (i = 0; i < n; ++i) {
+        mg_real rmax = MG_R(0.0);
+        for (j = 0; j < n; ++j) if (mg_fabs(A[i + n * j]) > rmax) rmax = mg_fabs(A[i + n * j]);
+        w[n + i] = pow2_inv(rmax);
+        for (j = 0; j < n; ++j) A[i + n * j] *= w[n + i];
+    }
+    return mg_lu(n, A, piv);
+}
+
+/* x = A^-1 b = W_c (W_r A W_c)^-1 W_r b from lu_scaled's factors, in b */
+static void lu_scaled_solve(int n, const mg_real *LU, const mg_int *piv, const mg_real *w,
+                            mg_real *b) {
+    int i;
+    for (i = 0; i < n; ++i) b[i] *= w[n + i];
+    mg_lu_solve(n, LU, piv, b);
+    for (i = 0; i < n; ++i) b[i] *= w[i];
+}
+
 /* The inner-outer right-hand side. With Wq != NULL (the output evaluation at a new
  * state) the SDRE is solved there into s->Pn (the previous P kept if the solve fails);
  * otherwise (stage 2 of the step) the step's P, s->P, is used. */
@@ -400,18 +441,19 @@ static int rhs_io(mg_mtip *s, const mg_real *z, const mg_real *y, mg_real *F, mg
            the deviation x_e with K q + g - B tau_0 = K_t,:e x_e exactly (B = [I; 0], or
            the modal [I; Phi^T]); d x_e/dt = v_e + Q v_theta with [B, K_t,:e] (.; Q) =
            K_t,:theta (Q = -d q_e^0 / d theta) */
+        /* equilibrated (lu_scaled; the scales in s->cw, free until mg_care0) */
         if ((st = grav_tangent(s, q))) return st;
         for (j = 0; j < n; ++j)
             for (i = 0; i < n; ++i)
                 s->X2[i + n * j] = j < N ? s->B[i + n * j] : s->gK[i + n * j];
-        if ((st = mg_lu(n, s->X2, s->piv_x))) return st;
+        if ((st = lu_scaled(n, s->X2, s->piv_x, s->cw))) return st;
         memcpy(s->gm, s->gr, sizeof(mg_real) * n);
-        mg_lu_solve(n, s->X2, s->piv_x, s->gm);
+        lu_scaled_solve(n, s->X2, s->piv_x, s->cw, s->gm);
         for (i = 0; i < N; ++i) s->gt[i] = s->gm[i];
         for (i = 0; i < ne; ++i) s->xv[n + i] = s->gm[N + i];
         for (j = 0; j < N; ++j) {
             memcpy(s->gm, s->gK + n * j, sizeof(mg_real) * n);
-            mg_lu_solve(n, s->X2, s->piv_x, s->gm);
+            lu_scaled_solve(n, s->X2, s->piv_x, s->cw, s->gm);
             for (i = 0; i < ne; ++i) s->gQ[i + ne * j] = s->gm[N + i];
         }
         K = s->gK;
@@ -461,9 +503,9 @@ static int rhs_io(mg_mtip *s, const mg_real *z, const mg_real *y, mg_real *F, mg
     /* c^ = C x + Bt^T P x;  static inner inverse A~ xb = -Bt y, y^ = Bt^T P xb + y */
     for (i = 0; i < n; ++i) s->xv[i] = v[i];
     memcpy(s->Alu, s->Atl, sizeof(mg_real) * nx * nx);
-    if ((st = mg_lu(nx, s->Alu, s->piv_x))) return st;
+    if ((st = lu_scaled(nx, s->Alu, s->piv_x, s->cw))) return st; /* cw: free here */
     mg_gemv(nx, N, -MG_R(1.0), s->Bt, y, MG_R(0.0), s->xb);
-    mg_lu_solve(nx, s->Alu, s->piv_x, s->xb);
+    lu_scaled_solve(nx, s->Alu, s->piv_x, s->cw, s->xb);
     /* c^ = C x + Bt^T P x  (in jdq, free after terms) */
     mg_gemv(nx, nx, MG_R(1.0), Pu, s->xv, MG_R(0.0), s->px);
     mg_gemv(no, nx, MG_R(1.0), s->Cx, s->xv, MG_R(0.0), s->jdq);

@@ -33,7 +33,7 @@ extern "C" {
 #define THESIS_3DOF_MODELGEN_VERSION_MINOR 1
 #define THESIS_3DOF_MODELGEN_VERSION_PATCH 0
 #define THESIS_3DOF_MODEL_NAME "thesis-3dof"
-#define THESIS_3DOF_MODEL_DIGEST "6357a01cdb867a16920b41c4801e43232b93a403df7c9d83dd628fa7ea3a1c55"
+#define THESIS_3DOF_MODEL_DIGEST "9b0da3ba7dbcff1a673310c196f5d9a2b51417b23462cf63e9186a1d9609a1e6"
 
 extern const int thesis_3dof_arm_modes[THESIS_3DOF_N_JOINTS];
 extern const mg_real thesis_3dof_armature[THESIS_3DOF_N_JOINTS];

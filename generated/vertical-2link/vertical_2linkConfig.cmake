@@ -6,5 +6,5 @@
 #   vertical_2link_REAL              double or float (the real type of mg_model.h)
 include("${CMAKE_CURRENT_LIST_DIR}/vertical_2linkTargets.cmake")
 set(vertical_2link_MODELGEN_VERSION "0.1.0")
-set(vertical_2link_MODEL_DIGEST "34a7cabb2f5b19f9ebc59fe20ecc44ed2da6397fd0bbc9d29310b3c93fb027cf")
+set(vertical_2link_MODEL_DIGEST "a52fd55110798ff3c258983fdb38647ee58c9e45719f5bda3f834efd5bd37ff8")
 set(vertical_2link_REAL "double")

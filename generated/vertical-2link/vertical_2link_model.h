@@ -33,7 +33,7 @@ extern "C" {
 #define VERTICAL_2LINK_MODELGEN_VERSION_MINOR 1
 #define VERTICAL_2LINK_MODELGEN_VERSION_PATCH 0
 #define VERTICAL_2LINK_MODEL_NAME "vertical-2link"
-#define VERTICAL_2LINK_MODEL_DIGEST "34a7cabb2f5b19f9ebc59fe20ecc44ed2da6397fd0bbc9d29310b3c93fb027cf"
+#define VERTICAL_2LINK_MODEL_DIGEST "a52fd55110798ff3c258983fdb38647ee58c9e45719f5bda3f834efd5bd37ff8"
 
 extern const int vertical_2link_arm_modes[VERTICAL_2LINK_N_JOINTS];
 extern const mg_real vertical_2link_armature[VERTICAL_2LINK_N_JOINTS];
