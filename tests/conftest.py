@@ -8,6 +8,15 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def pytest_configure(config):
     config.addinivalue_line("markers", "slow: takes more than a few seconds")
+    # One fresh build cache per test session, shared by the session's subprocesses and,
+    # under pytest-xdist, by every worker (set here in the controller, before the workers
+    # start, so they inherit it; the cache is safe for concurrent builds: the first
+    # finished build of a key wins and the others use it), so no test depends on what an
+    # earlier run or the user left in ~/.cache.
+    import os
+    import tempfile
+    if "MODELGEN_CACHE" not in os.environ:
+        os.environ["MODELGEN_CACHE"] = tempfile.mkdtemp(prefix="modelgen-test-cache-")
 
 
 @pytest.fixture(scope="session")
@@ -16,15 +25,6 @@ def cc():
     if not c:
         pytest.fail("a C compiler is required")
     return c
-
-
-def pytest_sessionstart(session):
-    """One fresh build cache per test session (shared by the session's subprocesses), so
-    no test depends on what an earlier run or the user left in ~/.cache."""
-    import os
-    import tempfile
-    if "MODELGEN_CACHE" not in os.environ:
-        os.environ["MODELGEN_CACHE"] = tempfile.mkdtemp(prefix="modelgen-test-cache-")
 
 
 def sigint_default():
