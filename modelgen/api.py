@@ -648,12 +648,22 @@ def _control_series(r, key: str) -> np.ndarray:
 class ModesResult(_Result):
     """Natural frequencies (`modes`): omega [rad/s] ascending, the mode shapes V (one
     M0-orthonormal column per frequency; rows all n_q coordinates with joints "free",
-    the n_elastic ones with "locked"), at `config` [rad]."""
+    the n_elastic ones with "locked"), at `config` [rad]. `pendulum`: with joints "free"
+    under gravity, the eigenvalues lambda [1/s^2] of the N joints' pendulum modes left out
+    of omega (negative: unstable); empty otherwise."""
     robot: Robot
     config: list
     joints: str
     omega: np.ndarray
     shapes: np.ndarray
+    pendulum: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    def pendulum_json(self) -> list:
+        """One entry per pendulum mode: lambda [1/s^2], its frequency (null if unstable)
+        and whether it is stable (lambda >= 0)."""
+        return [{"lambda_1_s2": float(v), "stable": bool(v >= 0),
+                 "omega_rad_s": float(math.sqrt(v)) if v >= 0 else None}
+                for v in self.pendulum]
 
     @property
     def hz(self) -> np.ndarray:
@@ -662,7 +672,8 @@ class ModesResult(_Result):
     def as_json(self) -> dict:
         """The CLI's --json document."""
         return {"robot": self.robot.name, "joints": self.joints, "config": list(self.config),
-                "omega_rad_s": [float(v) for v in self.omega]}
+                "omega_rad_s": [float(v) for v in self.omega],
+                "pendulum": self.pendulum_json()}
 
     def to_pandas(self) -> "pandas.DataFrame":
         """One row per mode: mode (1, 2, ...), omega_rad_s, f_hz.
@@ -1007,8 +1018,10 @@ def modes(robot: RobotRef, config=None, joints: str | None = None) -> ModesResul
                          f"{', or --rigid' if r.rigid else ''}): there are no natural "
                          "frequencies of the elastic modes to report")
     w, V = mode_shapes(r, config, joints)
+    from modelgen.planar.modes import pendulum_modes
+    pend = pendulum_modes(r, config) if joints == "free" else np.zeros(0)
     return ModesResult(r, list(config) if config is not None else [0.0] * r.n_joints,
-                       joints, w, V)
+                       joints, w, V, pend)
 
 
 def stability(robot: RobotRef, config=None, *, grid: int | None = None,

@@ -367,6 +367,49 @@ def test_modes_about_gravity_equilibrium_match_fe(tmp_path):
     assert w1 < 0.95 * math.sqrt(fe.eigenvalues(q, "locked")[0])
 
 
+def test_pendulum_modes_under_gravity_match_fe(tmp_path, capsys):
+    """With free joints the N lowest eigenvalues of the linearisation under gravity, the
+    joints' pendulum modes, are reported apart (`pendulum_modes`, `modes` text and the
+    JSON key "pendulum"), never dropped: hanging positive, upright negative (unstable), horizontal
+    near 0,
+    against the FE's lowest eigenvalue about its own equilibrium: 8.857, 1.452, -8.862
+    1/s^2 at theta = -pi/2, 0, pi/2, within 3e-6..5e-6 measured (rtol 1e-4)."""
+    import json
+    from modelgen.cli import main
+    from modelgen.planar.modes import pendulum_modes
+    grav = '\n[gravity]\ng = 9.81\ndirection = [0, -1]\n'
+    path = variant(tmp_path, "single-link", 6, True, grav)
+    r = load(path)
+    fe = FEChain.from_toml(path, n_el=16)
+    for th in (-math.pi / 2, 0.0, math.pi / 2):
+        q, _ = fe.equilibrium([th])
+        lam_fe = fe.eigenvalues(q, "free")[0]
+        lam = pendulum_modes(r, [th])
+        assert lam.shape == (1,)
+        np.testing.assert_allclose(lam, [lam_fe], rtol=1e-4, err_msg=f"{th}")
+        if th != 0.0:     # horizontal: small, positive from the sag alone
+            assert (lam[0] > 0) == (th < 0) and (lam[0] < 0) == (th > 0)
+    assert main(["modes", str(path), "--joints", "free", "--config", "1.5707963",
+                 "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert len(doc["omega_rad_s"]) == 6 and len(doc["pendulum"]) == 1
+    assert doc["pendulum"][0]["stable"] is False and doc["pendulum"][0]["omega_rad_s"] is None
+    assert main(["modes", str(path), "--joints", "free", "--config", "1.5707963"]) == 0
+    assert "P1 unstable (lambda = -" in capsys.readouterr().out
+    assert main(["modes", str(path), "--joints", "locked", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["pendulum"] == []
+
+
+def test_negative_elastic_eigenvalue_is_an_error_not_clipped():
+    """A negative elastic eigenvalue beyond rounding (10 n u max|lambda|) is an unstable
+    equilibrium: LinAlgError (exit 1), not a frequency of 0; within rounding it is 0."""
+    from modelgen.planar import modes
+    r = load("single-link")
+    assert modes._omega(r, np.array([-1e-14, 4.0]), [0.0]).tolist() == [0.0, 2.0]
+    with pytest.raises(np.linalg.LinAlgError, match="lambda = -0.5 1/s.2 < 0"):
+        modes._omega(r, np.array([-0.5, 4.0]), [0.0])
+
+
 # ------------------------------------------------- M and h at random states vs the FE
 
 def clamped_polynomials(L: float, m: float, k: int):

@@ -44,6 +44,13 @@ def run(args) -> int:
         print(f"  {'mode':>4} {'rad/s':>14} {'Hz':>12}")
         for i, v in enumerate(res.omega, 1):
             print(f"  {i:>4} {v:>14.6f} {v / 6.283185307179586:>12.6f}")
+        if len(res.pendulum):
+            print("  the joints' pendulum modes under gravity (not counted above):")
+            for i, e in enumerate(res.pendulum_json(), 1):
+                w = e["omega_rad_s"]
+                print(f"  {'P' + str(i):>4} " + (f"{w:>14.6f} {w / 6.283185307179586:>12.6f}"
+                      if e["stable"] else f"unstable (lambda = {e['lambda_1_s2']:.6g} "
+                      "1/s^2 < 0)"))
         print(truncation_note(r))
     if out is not None:
         from modelgen.studies import animate

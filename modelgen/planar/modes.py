@@ -88,7 +88,7 @@ def mode_shapes(robot: Robot, config=None, joints: str | None = None
     else:
         S = Mee
     lam, Ve = _gen_eigh(Kee, 0.5 * (S + S.T))
-    omega = np.sqrt(np.maximum(lam, 0.0))
+    omega = _omega(robot, lam, np.zeros(N) if config is None else np.ravel(config))
     V = np.vstack([-R @ Ve, Ve]) if joints == "free" else Ve
     return omega, V
 
@@ -102,13 +102,36 @@ def natural_frequencies(robot: Robot, config=None, joints: str | None = None) ->
     return mode_shapes(robot, config, joints)[0]
 
 
-def _gravity_modes(robot: Robot, config, joints: str) -> tuple[np.ndarray, np.ndarray]:
-    """Modes of the linearisation about the static equilibrium under gravity
-    (docs/theory.md section 1.9): M(q*) v'' + (K + dg/dq(q*)) v = 0 with the joint torques
-    held at the values that hold q*. Locked joints: the elastic block only. Free joints:
-    all n_q coordinates; gravity gives the joints a (pendulum) stiffness of their own,
-    so the N lowest eigenvalues, the joints' pendulum modes (negative for an arm held
-    above its joint), are dropped instead of N exact zeros."""
+def _rounding(lam: np.ndarray) -> float:
+    """The rounding of the eigenvalues of a symmetric-definite pencil solved through its
+    Cholesky factor: about n u max|lambda|; 10 times that decides a sign."""
+    return 10 * lam.size * float(np.finfo(float).eps) * float(np.max(np.abs(lam), initial=0.0))
+
+
+def _omega(robot: Robot, lam: np.ndarray, theta) -> np.ndarray:
+    """sqrt(lambda) of elastic eigenvalues; a negative one (beyond rounding) is an unstable
+    equilibrium (an arm buckled under gravity), never clipped to 0 (LinAlgError)."""
+    tol = _rounding(lam)
+    bad = np.nonzero(lam < -tol)[0]
+    if bad.size:
+        raise np.linalg.LinAlgError(
+            f"{robot.name} at theta = {[round(float(t), 6) for t in theta]} rad: elastic "
+            f"eigenvalue {int(bad[0]) + 1} is lambda = {float(lam[bad[0]]):.6g} 1/s^2 < 0: the "
+            "equilibrium is unstable (buckled under gravity), so it has no natural frequency")
+    return np.sqrt(np.maximum(lam, 0.0))
+
+
+def pendulum_modes(robot: Robot, config=None) -> np.ndarray:
+    """The N lowest eigenvalues lambda [1/s^2] of M(q*) v'' + K_t v = 0 with the joints free
+    under gravity: the joints' pendulum modes that mode_shapes(joints="free") leaves out
+    (negative: unstable, e.g. an arm held above its joint). Empty without gravity (then they
+    are N exact zeros, the rigid-body modes) or without elastic coordinates."""
+    if robot.gravity is None or robot.n_elastic == 0:
+        return np.zeros(0)
+    return _gravity_eigs(robot, config, "free")[2]
+
+
+def _gravity_eigs(robot: Robot, config, joints: str):
     from modelgen.planar.equilibrium import equilibrium, stiffness_at
     N = robot.n_joints
     theta = np.zeros(N) if config is None else np.asarray(config, float).reshape(-1)
@@ -118,7 +141,20 @@ def _gravity_modes(robot: Robot, config, joints: str) -> tuple[np.ndarray, np.nd
     Kq = stiffness_at(robot, eq.q)
     if joints == "locked":
         lam, V = _gen_eigh(Kq[N:, N:], M0[N:, N:])
-    else:
-        lam, V = _gen_eigh(Kq, M0)
-        lam, V = lam[N:], V[:, N:]
-    return np.sqrt(np.maximum(lam, 0.0)), V
+        return lam, V, np.zeros(0), theta
+    lam, V = _gen_eigh(Kq, M0)
+    # the rounding of the whole spectrum, decided before the split
+    lam_p = np.where(np.abs(lam[:N]) <= _rounding(lam), 0.0, lam[:N])
+    return lam[N:], V[:, N:], lam_p, theta
+
+
+def _gravity_modes(robot: Robot, config, joints: str) -> tuple[np.ndarray, np.ndarray]:
+    """Modes of the linearisation about the static equilibrium under gravity
+    (docs/theory.md section 1.9): M(q*) v'' + (K + dg/dq(q*)) v = 0 with the joint torques
+    held at the values that hold q*. Locked joints: the elastic block only. Free joints:
+    all n_q coordinates; gravity gives the joints a (pendulum) stiffness of their own,
+    so the N lowest eigenvalues, the joints' pendulum modes (negative for an arm held
+    above its joint), are left out here instead of N exact zeros and reported by
+    pendulum_modes. A negative elastic eigenvalue is an error (_omega), never clipped."""
+    lam, V, _, theta = _gravity_eigs(robot, config, joints)
+    return _omega(robot, lam, theta), V
