@@ -467,11 +467,11 @@ def _pyplot():
 
 @dataclass
 class SimulationResult(_Result):
-    """A planar manoeuvre (`simulate`): the feedforward alone on the model and inside the
-    PD loop around the simulated plant.
+    """A planar manoeuvre (`simulate`): the inverse model's own tip p_ff and the
+    feedforward inside the PD loop around the simulated plant.
 
     Arrays (one row per controller tick of Ts): t [s]; p_d (desired tip), p_ff (the
-    feedforward model's tip), p_tip (closed loop) in the output's units (m, rad);
+    inverse model's tip), p_tip (closed loop) in the output's units (m, rad);
     tau_ff, tau [N m]; theta_d, theta [rad]; q (the plant's coordinates). metrics:
     {"feedforward": ..., "closed_loop": ...} with Linf, L2 [unit s^1/2], final (per
     output coordinate) and tau_peak [N m]. raw: the studies.simulate.Result.

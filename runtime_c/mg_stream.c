@@ -160,10 +160,12 @@ int main(int argc, char **argv) {
             bad = 1;
             continue;
         }
-        for (i = 0; i < N; ++i) printf("%.17g ", (double)tau[i]);
-        for (i = 0; i < N; ++i) printf("%.17g ", (double)th[i]);
-        for (i = 0; i < N; ++i) printf("%.17g ", (double)thd[i]);
-        for (i = 0; i < no; ++i) printf(i + 1 < no ? "%.17g " : "%.17g\n", (double)pff[i]);
+        /* + 0.0: -0.0 prints as 0 (IEEE: -0 + +0 = +0 when rounding to nearest) */
+        for (i = 0; i < N; ++i) printf("%.17g ", (double)tau[i] + 0.0);
+        for (i = 0; i < N; ++i) printf("%.17g ", (double)th[i] + 0.0);
+        for (i = 0; i < N; ++i) printf("%.17g ", (double)thd[i] + 0.0);
+        for (i = 0; i < no; ++i)
+            printf(i + 1 < no ? "%.17g " : "%.17g\n", (double)pff[i] + 0.0);
         if (fflush(stdout) != 0 || ferror(stdout)) return write_failed(ln);
     }
     if (fflush(stdout) != 0 || ferror(stdout)) return write_failed(ln);

@@ -95,3 +95,22 @@ def test_a_numerical_failure_is_exit_1_not_bad_input(monkeypatch, capsys):
     monkeypatch.setattr(COMMANDS["list"], "run", boom)
     assert cli.main(["list"]) == 1
     assert "numerical failure" in capsys.readouterr().err
+
+
+def test_format_prints_no_negative_zero(capsys):
+    """`equilibrium` at an arm pointing straight up (theta_2 = 1e-7): the joint torques
+    and the tip x are -1e-7 or so, printed at six decimals as 0.000000, not -0.000000;
+    the shared formatter keeps real signs, and JSON has no -0.0."""
+    from modelgen.commands.common import num, plus_zero
+    assert num(-0.0, " .6f") == num(-4e-9, " .6f") == " 0.000000"
+    assert num(-6e-7, " .6f") == "-0.000001" and num(-0.0, " .6e") == " 0.000000e+00"
+    assert str(plus_zero({"a": [-0.0, (1.0, -0.0)], "b": -2.0})) == \
+        "{'a': [0.0, [1.0, 0.0]], 'b': -2.0}"
+    th = ["1.5707963267948966", "0.0000001"]
+    assert cli.main(["equilibrium", "vertical-2link", "--config", *th]) == 0
+    out = capsys.readouterr().out
+    tau = next(ln for ln in out.splitlines() if ln.strip().startswith("tau"))
+    assert tau.split()[1:3] == ["0.000000", "0.000000"], out
+    assert "-0.000000" not in out, out
+    assert cli.main(["equilibrium", "vertical-2link", "--config", *th, "--json"]) == 0
+    assert "-0.0," not in capsys.readouterr().out

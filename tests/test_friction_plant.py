@@ -18,6 +18,7 @@ Run with -s to see the figures."""
 import ctypes
 import json
 import math
+import re
 from dataclasses import replace
 
 import numpy as np
@@ -539,3 +540,28 @@ def test_identify_recovers_friction_from_a_simulated_record(tmp_path):
         assert est[key]["se"] < 1e-6
     fitted = spec.load(tmp_path / "fit.toml")
     assert abs(fitted.bodies[0].friction.coulomb - 0.1) < 1e-6
+
+
+def test_loop_failure_message_names_the_plant_and_the_drive(tmp_path, capsys):
+    """single-link with a 300 rad/s lag and the delay, K_d = 1000 (K_d/J far above the
+    lag): the PD loop's plant diverges while the feedforward's sample succeeds; exit 1
+    with a message that says so (the closed-loop plant, the sample and its time, the
+    drive, docs/runtime.md), not one that reads as the feedforward failing."""
+    from pathlib import Path
+    text = (Path(spec.__file__).parent / "robots" / "single-link.toml").read_text()
+    p = tmp_path / "slow-drive.toml"
+    p.write_text(text + "\n[actuator]\nbandwidth = 300.0\ndelay = 1\n")
+    rc, out = _cli("simulate", str(p), "--manoeuvre", "single-link-slew", "--kp", "15",
+                   "--kd", "1000")
+    err = capsys.readouterr().err
+    assert rc == 1 and out == "", (rc, out)
+    m = re.search(r"the closed-loop plant diverged or became singular at sample (\d+) "
+                  r"\(t = ([0-9.]+) s;", err)
+    assert m, err
+    assert float(m.group(2)) == pytest.approx(int(m.group(1)) * 1e-3)
+    assert "[actuator] bandwidth = 300 rad/s, delay = 1" in err
+    assert "Friction, drive lag and delay" in err and "feedforward's sample succeeded" in err
+    # the same description with the thesis' K_d runs (the message is not always raised)
+    rc, _ = _cli("simulate", str(p), "--manoeuvre", "single-link-slew", "--kp", "15",
+                 "--kd", "25")
+    assert rc == 0

@@ -83,3 +83,14 @@ def test_the_stream_filter_reads_damping_and_refuses_the_old_key_d():
                                 loop=False)["tau_ff"] for d in (0.2, 0.03)}
     np.testing.assert_allclose(got, c[0.2], rtol=1e-13, atol=1e-13)
     assert np.abs(c[0.2] - c[0.03]).max() > 1e-6
+
+
+def test_format_prints_plus_zero():
+    """At rest at --start the third joint's torque is -0.0 in the C: the filter prints 0
+    (mg_stream.c adds +0.0), every other number as before (%.17g)."""
+    good = "0.904 0.668 0 0 0 0 0 0 0\n"
+    out = _stream(["--start", "0.904", "0.668", "0"], [good])
+    assert out.returncode == 0, out.stderr
+    tok = out.stdout.split()
+    assert len(tok) == 12 and "-0" not in tok, out.stdout
+    assert tok[:3] == ["0", "0", "0"] and float(tok[4]) < 0     # real signs stay

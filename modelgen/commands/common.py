@@ -15,6 +15,27 @@ from modelgen.description.inputs import InputError, int_in
 EXIT_FAIL, EXIT_INPUT, EXIT_INTERRUPT = 1, 2, 130
 
 
+# ------------------------------------------------------------------ printed numbers
+
+def num(v, spec: str) -> str:
+    """v formatted with the format spec (e.g. " .6f"), without a minus sign on a value
+    that prints as zero (-0.0, or -4e-9 at six decimals): "-0.000000" reads as a sign
+    the quantity does not have."""
+    s = format(float(v), spec)
+    return format(0.0, spec) if float(s) == 0.0 else s
+
+
+def plus_zero(x):
+    """A JSON-bound value (nested lists/dicts of floats) with -0.0 made +0.0."""
+    if isinstance(x, float):
+        return x + 0.0
+    if isinstance(x, dict):
+        return {k: plus_zero(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [plus_zero(v) for v in x]
+    return x
+
+
 # ------------------------------------------------------------------ the ROBOT argument
 
 def robot_args(sp, modes: bool = True) -> None:

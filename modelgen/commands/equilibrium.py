@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from modelgen.commands.common import robot, robot_args
+from modelgen.commands.common import num, plus_zero, robot, robot_args
 from modelgen.description.inputs import vector
 
 # docs/theory.md section 8.1: beyond a tip deflection of about 10 % of the link the
@@ -50,8 +50,9 @@ def run(args) -> int:
               "8.1 gives as the moderate-deflection model's validity range (the error grows "
               "about as the square of w/L): the result is outside it", file=sys.stderr)
     if args.json:
-        print(json.dumps({"robot": r.name, "config": theta.tolist(), **e.as_dict(),
-                          "outside_validity": outside}, indent=2))
+        print(json.dumps(plus_zero({"robot": r.name, "config": theta.tolist(),
+                                     **e.as_dict(), "outside_validity": outside}),
+                         indent=2))
         return 0
     N = r.n_joints
     where = (f"under gravity (g = {r.gravity.g:g} m/s^2 along {list(r.gravity.direction)})"
@@ -60,9 +61,9 @@ def run(args) -> int:
     print(f"  converged in {e.iterations} Newton steps, residual {e.residual:.2g} "
           "(relative to the undeformed arm's gravity load)")
     if r.n_q > N:                   # a rigid model has no elastic coordinates
-        print("  q_e      " + " ".join(f"{v: .6e}" for v in e.q[N:]))
-    print("  tau      " + " ".join(f"{v: .6f}" for v in e.tau) + "  N m")
-    print("  output   " + " ".join(f"{v: .6f}" for v in e.output))
+        print("  q_e      " + " ".join(num(v, " .6e") for v in e.q[N:]))
+    print("  tau      " + " ".join(num(v, " .6f") for v in e.tau) + "  N m")
+    print("  output   " + " ".join(num(v, " .6f") for v in e.output))
     if len(e.tip_deflection):
         print("  tip deflection of each flexible arm (transverse, in its own frame): "
               + ", ".join(f"{v * 1e3:.4f} mm" for v in e.tip_deflection))

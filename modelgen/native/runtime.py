@@ -26,6 +26,29 @@ class RuntimeError_(StatusError):
     """A runtime call returned a non-zero mg_status (the name comes from the C)."""
 
 
+class PlantLoopError(RuntimeError_):
+    """mg_simulate failed in the PD loop's plant step (the feedforward's sample before it
+    succeeded): the closed loop, not the inverse, diverged or became singular."""
+
+    def __init__(self, lib, ff: str, name: str, status: int, done: int, Ts: float, plant):
+        super().__init__(lib, f"{ff} simulation of {name}", status, done)
+        _, bw, delay = plant_effects(plant)
+        drive = []
+        if bw > 0:
+            drive.append(f"[actuator] bandwidth = {bw:g} rad/s")
+        if delay:
+            drive.append(f"delay = {delay}")
+        cause = (f"the PD gains are likely too high for the drive ({', '.join(drive)}): "
+                 "lower --kd/--kp or raise the bandwidth; docs/runtime.md \"Friction, "
+                 "drive lag and delay\" states the stability limit" if drive else
+                 "the PD gains are likely too high for the sample time (K_d T_s (M^-1)_jj "
+                 "must stay below 2; docs/runtime.md \"Friction, drive lag and delay\")")
+        self.args = (f"{ff} simulation of {name}: the closed-loop plant diverged or became "
+                     f"singular at sample {done} (t = {done * Ts:.6g} s; "
+                     f"{status_names(lib).get(status, 'unknown status')}, status {status}) "
+                     f"while the feedforward's sample succeeded; {cause}",)
+
+
 def build(robot: Robot, extra=("-O2",)) -> Path:
     """Shared library of runtime_c + the robot's generated C (cached). The emitter (and
     with it the symbolic derivation and its sympy/CasADi imports) is imported only when
@@ -266,6 +289,7 @@ class Runtime:
         fa, keep = ffreg.c_args(params or {}, Ts, theta_star)
         out = {k: np.zeros((K, w)) for k, w in (("tau_ff", N), ("theta_d", N),
                                                   ("thetad_d", N), ("p_ff", no))}
+        out["p_ff"][:] = np.nan   # a row is written only by the sample's successful step
         lp = None
         if loop:
             Kp = np.ascontiguousarray(np.asarray(Kp, float))
@@ -294,7 +318,12 @@ class Runtime:
             ws.n_int)
         del keep
         if st:
-            raise RuntimeError_(self.lib, f"{ff} simulation of {r.name}", st, done.value)
+            k = done.value
+            if loop and k < K and np.isfinite(out["p_ff"][k]).all():
+                # the feedforward writes its row only on success (mg_sim.c): it is the
+                # loop's plant step that failed at this sample
+                raise PlantLoopError(self.lib, ff, r.name, st, k, Ts, plant or r)
+            raise RuntimeError_(self.lib, f"{ff} simulation of {r.name}", st, k)
         return out
 
     def replay(self, tau_ff, theta_d, thetad_d, theta0, Ts=1e-3, Kp=None, Kd=None,

@@ -293,13 +293,13 @@ def describe(res: Result) -> str:
 
 def table(res: Result) -> str:
     """Table 6.8 layout: per tip coordinate L_inf, L2, RMS and final error (x 1e-2 of the
-    coordinate's unit), for the feedforward alone and the closed loop; peak torques."""
+    coordinate's unit), for the inverse model's own tip p_ff and the closed loop; peak torques."""
     r, s = res.robot, res.settings
     lab, un = _labels(r), _units(r)
     T = float(res.traj.t[-1] - res.traj.t[0]) if len(res.traj.t) > 1 else 0.0
     lines = [f"{r.name}, manoeuvre {res.traj.name}, feedforward {describe(res)}, "
              f"T = {res.traj.T:g} s, Ts = {s.Ts:g} s",
-             f"{'tip error x 1e-2':<28}{'feedforward':>14}{'closed loop':>14}"]
+             f"{'tip error x 1e-2':<28}{'inverse model':>14}{'closed loop':>14}"]
     if "plant" in res.extra:
         from modelgen.studies.mismatch import describe as _mm
         lines.insert(1, f"plant/model mismatch: the plant is {_mm(s.plant)} "
@@ -315,7 +315,7 @@ def table(res: Result) -> str:
             lines.append(f"{l + ' ' + name + ' [' + unit + ']':<28}"
                          f"{100 * f * res.ff_metrics[key][i]:>14.3f}"
                          f"{100 * f * res.cl_metrics[key][i]:>14.3f}")
-    lines.append(f"{'peak torque':<28}{'feedforward':>14}{'closed loop':>14}")
+    lines.append(f"{'peak torque':<28}{'inverse model':>14}{'closed loop':>14}")
     for j in range(r.n_joints):
         lines.append(f"{'|tau_' + str(j + 1) + '| [N m]':<28}"
                      f"{res.ff_metrics['tau_peak'][j]:>14.3f}{res.cl_metrics['tau_peak'][j]:>14.3f}")
@@ -421,7 +421,7 @@ def write(res: Result, out_dir: Path) -> list[Path]:
                     if g * 10.0 ** k <= want] or [1.0])
         for a, g in ((ax, 1.0), (az, gain)):
             a.plot(tr.p[:, 0], tr.p[:, 1], "k--", label="desired")
-            for key, name in (("p_ff", "feedforward model"), ("p_tip", "closed loop")):
+            for key, name in (("p_ff", "inverse model"), ("p_tip", "closed loop")):
                 q = tr.p[:, :2] + g * (o[key][:, :2] - tr.p[:, :2])
                 a.plot(q[:, 0], q[:, 1], label=name)
             a.set_xlabel("x [m]"); a.set_ylabel("y [m]"); a.axis("equal")
@@ -433,7 +433,7 @@ def write(res: Result, out_dir: Path) -> list[Path]:
         files.append(out_dir / "tip_path.png"); fig.savefig(files[-1], dpi=110); plt.close(fig)
     fig, axs = plt.subplots(len(lab), 1, figsize=(7, 2.2 * len(lab)), sharex=True, squeeze=False)
     for i, (l, u) in enumerate(zip(lab, _units(r))):
-        axs[i, 0].plot(tr.t, 1e2 * (o["p_ff"][:, i] - tr.p[:, i]), label="feedforward")
+        axs[i, 0].plot(tr.t, 1e2 * (o["p_ff"][:, i] - tr.p[:, i]), label="inverse model")
         axs[i, 0].plot(tr.t, 1e2 * (o["p_tip"][:, i] - tr.p[:, i]), label="closed loop")
         axs[i, 0].set_ylabel(f"{l} error [{'cm' if u == 'm' else '1e-2 rad'}]"); axs[i, 0].grid(True, alpha=0.3)
     axs[0, 0].legend(); axs[-1, 0].set_xlabel("t [s]"); axs[0, 0].set_title(title + ": tip error")

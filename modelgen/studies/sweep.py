@@ -15,7 +15,7 @@ zero dynamics unstable, an unreachable path, a runtime status) is a row with its
 and message; the sweep goes on.
 
 The rows hold every input (the point's own values, the feedforward parameters as
-resolved, the gains as used), every metric of `modelgen simulate` (feedforward alone
+resolved, the gains as used), every metric of `modelgen simulate` (the inverse model
 `ff_` and closed loop `cl_`: L_inf, L2 and final error per output coordinate, the tip
 norms, peak torques), the status, the message and the wall times. Everything but the
 wall times is a function of the point alone: a sweep gives the same numbers on one

@@ -45,7 +45,7 @@ def write(table, spec, out: Path) -> list[Path]:
             x = np.asarray(cols[d], float)
             fig, ax = plt.subplots(figsize=(6.5, 4))
             ax.scatter(x[ok], err[ok], s=10, label="closed loop")
-            ax.scatter(x[ok], err_ff[ok], s=10, marker="x", label="feedforward alone")
+            ax.scatter(x[ok], err_ff[ok], s=10, marker="x", label="inverse model")
             if (~ok).any():
                 lo = np.nanmin(np.concatenate([err[ok], err_ff[ok]])) if ok.any() else 1.0
                 ax.scatter(x[~ok], np.full((~ok).sum(), lo), s=14, c="r", marker="v",
@@ -61,7 +61,7 @@ def write(table, spec, out: Path) -> list[Path]:
             f = tmp / f"error_vs_{d}.png"
             fig.savefig(f, dpi=100); plt.close(fig); files.append(f)
         fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.8))
-        for e, name in ((err, "closed loop"), (err_ff, "feedforward alone")):
+        for e, name in ((err, "closed loop"), (err_ff, "inverse model")):
             v = e[np.isfinite(e)]
             if v.size:
                 a1.hist(v, bins=min(40, max(5, int(np.sqrt(v.size)))), alpha=0.6, label=name)
