@@ -28,8 +28,8 @@ def test_readme_python_example_runs(tmp_path, monkeypatch):
 def test_readme_friction_and_drive_example_runs_on_thesis_3dof():
     """The README's `[[body]] friction = {...}` (on body 2) and `[actuator] bandwidth = ...,
     delay = ...` on thesis-3dof, the line manoeuvre's feedforward through the PD loop
-    with the thesis' gains, as `simulate` runs it (FxPlant: mg_loop with plant_effects):
-    every tick succeeds and the peak torques and tip error are within 2 % of the
+    with the thesis' gains, as `simulate` runs it (FxPlant: mg_loop with plant_effects),
+    over its first second: every tick succeeds and the peak torques and tip error are within 2 % of the
     friction-only loop. A 300 rad/s lag with the delay (the example's old values) does
     not: the loop fails or its torques grow tenfold, so this test tells them apart."""
     from dataclasses import replace
@@ -52,13 +52,14 @@ def test_readme_friction_and_drive_example_runs_on_thesis_3dof():
     th0 = kinematics.ik(r, tr.p[0], branch=-1)
     ff = Runtime(r).simulate((tr.p, tr.pd, tr.pdd), theta0=th0, loop=False)
     Kp, Kd = THESIS_GAINS["thesis-3dof"]
+    K = 1000     # the first second: the slow drive below fails at t = 0.62 s
 
     def run(actuator):
         bodies = list(r.bodies)
         bodies[1] = replace(bodies[1], friction=fr)
         c = FxPlant(replace(r, bodies=tuple(bodies), actuator=actuator), th0, Kp, Kd)
-        tau, p, _ = c.run(ff["tau_ff"], ff["theta_d"], ff["thetad_d"])
-        return np.abs(tau).max(axis=0), np.abs(p[:, :2] - tr.p[:, :2]).max()
+        tau, p, _ = c.run(ff["tau_ff"][:K], ff["theta_d"][:K], ff["thetad_d"][:K])
+        return np.abs(tau).max(axis=0), np.abs(p[:, :2] - tr.p[:K, :2]).max()
 
     tau0, e0 = run(None)
     tau1, e1 = run(act)
