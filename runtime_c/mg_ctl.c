@@ -29,6 +29,7 @@ static void layout(mg_ctl *s, const mg_rigid_model *m, mg_arena *a) {
     /* + 1: a non-empty array even when the model needs no work (sz_w == 0) */
     s->mw = mg_take(a, (size_t)m->sz_w + 1);
     s->miw = mg_take_int(a, (size_t)m->sz_iw + 1);
+    s->fr = mg_take(a, MG_CTL_FRICTION * n);
 }
 
 mg_worksize mg_ctl_work_size(const mg_rigid_model *m) {
@@ -83,6 +84,13 @@ int mg_ctl_init(mg_ctl *s, const mg_rigid_model *m, const mg_ctl_params *p, cons
     if (p->plant_scale)
         for (i = 0; i < n; ++i)
             if (!(p->plant_scale[i] > 0)) return MG_E_ARG;
+    if (p->friction) {
+        if (!mg_all_finite(p->friction, MG_CTL_FRICTION * n)) return MG_E_NONFINITE;
+        for (i = 0; i < n; ++i) {
+            const mg_real *f = p->friction + MG_CTL_FRICTION * i;
+            if (f[0] < 0 || f[1] < 0 || f[2] < 0 || !(f[3] > 0) || !(f[4] > 0)) return MG_E_ARG;
+        }
+    }
     /* built in the local t and copied to *s only at the end: *s untouched on error, and
        nothing is written into the workspace before the size check passed */
     a.r = rwork; a.i = iwork; a.cap_r = n_real; a.cap_i = n_int; a.used_r = a.used_i = 0;
@@ -99,6 +107,10 @@ int mg_ctl_init(mg_ctl *s, const mg_rigid_model *m, const mg_ctl_params *p, cons
         t.scale[i] = p->plant_scale ? p->plant_scale[i] : MG_R(1.0);
         t.z[i] = q0[i]; t.z[n + i] = qd0 ? qd0[i] : MG_R(0.0);
     }
+    if (p->friction)
+        memcpy(t.fr, p->friction, sizeof(mg_real) * (size_t)(MG_CTL_FRICTION * n));
+    else
+        t.fr = NULL;
     *s = t;
     return MG_OK;
 }
@@ -151,8 +163,8 @@ int mg_ctl_torque(mg_ctl *s, const mg_real *q, const mg_real *qd, const mg_real 
 /* f = (qd, M_s(q)^-1 (tau - nle_s(q, qd))) (mg_ctl.h); z = (q, qd), so z itself is the q
    argument and z + n the qd one */
 int mg_ctl_plant_rhs(const mg_rigid_model *m, const mg_real *z, const mg_real *scale,
-                     const mg_real *tau, mg_real *M, mg_real *b, mg_int *iw, mg_real *w,
-                     mg_real *f) {
+                     const mg_real *tau, const mg_real *fr, mg_real *M, mg_real *b,
+                     mg_int *iw, mg_real *w, mg_real *f) {
     int n, i, st;
     const mg_real *arg[3];
     mg_real *res[1];
@@ -167,13 +179,21 @@ int mg_ctl_plant_rhs(const mg_rigid_model *m, const mg_real *z, const mg_real *s
     if ((st = mg_call(&m->nle_s, arg, res, iw, w))) return st;
     if ((st = mg_chol(n, M))) return st; /* M_s not positive definite: MG_E_SINGULAR */
     for (i = 0; i < n; ++i) f[n + i] = tau[i] - b[i];
+    if (fr) /* joint friction (mg_ctl.h): mg_loop.c's tau_f, its tanh from one exp */
+        for (i = 0; i < n; ++i) {
+            const mg_real *c = fr + MG_CTL_FRICTION * i, wi = z[n + i], r = wi / c[3],
+                          x = wi / c[4], e = mg_exp(-r * r),
+                          et = mg_exp(-MG_R(2.0) * (x < 0 ? -x : x)),
+                          t = (MG_R(1.0) - et) / (MG_R(1.0) + et);
+            f[n + i] -= c[0] * wi + (c[1] + (c[2] - c[1]) * e) * (x < 0 ? -t : t);
+        }
     mg_chol_solve(n, M, f + n);
     for (i = 0; i < n; ++i) f[i] = z[n + i];
     return MG_OK;
 }
 
 static int plant_rhs(mg_ctl *s, const mg_real *z, mg_real *f) {
-    return mg_ctl_plant_rhs(s->m, z, s->scale, s->tau, s->M, s->b, s->miw, s->mw, f);
+    return mg_ctl_plant_rhs(s->m, z, s->scale, s->tau, s->fr, s->M, s->b, s->miw, s->mw, f);
 }
 
 int mg_ctl_step(mg_ctl *s, const mg_real *q_d, const mg_real *qd_d, const mg_real *qdd_d,

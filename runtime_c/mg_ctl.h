@@ -49,7 +49,16 @@ typedef struct {
     int nsub;                  /* RK4 sub-steps per period; 0: MG_CTL_NSUB_DEFAULT */
     const mg_real *plant_scale; /* n body inertia factors (> 0) of the plant; NULL: exact */
     mg_real tau_max;            /* |tau_i| <= tau_max; 0: no saturation */
+    /* joint friction of the plant (the URDF's <dynamics damping friction>): NULL (none, as
+       a zero-initialised params gives), or MG_CTL_FRICTION values per joint, joint after
+       joint: viscous [N m s/rad], coulomb, stribeck [N m], stribeck_velocity, velocity
+       [rad/s] (> 0 both): tau_f(w) = viscous w + (coulomb + (stribeck - coulomb)
+       exp(-(w / stribeck_velocity)^2)) tanh(w / velocity) opposes the joint rate w, as in
+       mg_loop.h; the plant is M_s(q) qdd = tau - tau_f(qd) - nle_s(q, qd). The laws do
+       not compensate it. */
+    const mg_real *friction;
 } mg_ctl_params;
+#define MG_CTL_FRICTION 5
 
 typedef struct {
     const mg_rigid_model *m;
@@ -58,16 +67,18 @@ typedef struct {
     long k;
     mg_real *Kp, *Kd, *J, *scale, *z, *zs, *zt, *k1, *k2, *k3, *k4, *M, *b, *tau, *u, *mw;
     mg_int *miw;
+    mg_real *fr; /* MG_CTL_FRICTION n friction values; NULL without friction */
 } mg_ctl;
 
-/* Workspace for m: n^2 + 21 n + sz_w + 1 doubles and sz_iw + 1 mg_int; {0, 0} when m is
+/* Workspace for m: n^2 + 26 n + sz_w + 1 doubles and sz_iw + 1 mg_int; {0, 0} when m is
  * NULL or has no joint. */
 mg_worksize mg_ctl_work_size(const mg_rigid_model *m);
 
 /* Plant state q0, qd0 (n each; qd0 may be NULL: at rest), law and gains from p.
  * Returns MG_E_ARG (a NULL pointer, a model lacking id, nle, mass_s or nle_s with the
  * argument counts used here, law out of range, J NULL for FED/RFED, a negative gain or
- * J, Ts < 0, tau_max < 0, nsub outside 0..1000000, plant_scale entry not > 0),
+ * J, Ts < 0, tau_max < 0, nsub outside 0..1000000, plant_scale entry not > 0, a negative
+ * friction torque or a friction velocity not > 0),
  * MG_E_NONFINITE (a non-finite parameter, q0 or qd0), MG_E_WORKSPACE, or MG_OK.
  * On error *s and the workspace are untouched. */
 int mg_ctl_init(mg_ctl *s, const mg_rigid_model *m, const mg_ctl_params *p, const mg_real *q0,
@@ -100,16 +111,17 @@ int mg_ctl_run(const mg_rigid_model *m, const mg_ctl_params *p, const mg_real *q
                const mg_real *qdd_d, mg_real *tau, mg_real *q, mg_real *qd, long *done,
                mg_real *rwork, size_t n_real, mg_int *iwork, size_t n_int);
 
-/* The plant's right-hand side, dz/dt = (qd, M_s(q)^-1 (tau - nle_s(q, qd))) at
- * z = (q, qd) (2n) with the body inertia factors scale (n) and the held torque tau (n),
+/* The plant's right-hand side, dz/dt = (qd, M_s(q)^-1 (tau - tau_f(qd) - nle_s(q, qd)))
+ * at z = (q, qd) (2n) with the body inertia factors scale (n), the held torque tau (n)
+ * and the joint friction fr (MG_CTL_FRICTION n values as in mg_ctl_params; NULL: none),
  * into f (2n): what mg_ctl_step's RK4 integrates, and the URDF plant FMU's derivatives
  * (runtime_c/fmi/mg_fmu.c), so both integrate one function. M (n^2) and b (n) are
  * scratch; iw, w the generated functions' work (the descriptor's sizes). Returns
  * MG_E_DIVERGED for a non-finite z, MG_E_SINGULAR if M_s is not positive definite,
  * MG_E_ARG for a NULL pointer or a descriptor whose mass_s / nle_s do not fit. */
 int mg_ctl_plant_rhs(const mg_rigid_model *m, const mg_real *z, const mg_real *scale,
-                     const mg_real *tau, mg_real *M, mg_real *b, mg_int *iw, mg_real *w,
-                     mg_real *f);
+                     const mg_real *tau, const mg_real *fr, mg_real *M, mg_real *b,
+                     mg_int *iw, mg_real *w, mg_real *f);
 
 #ifdef __cplusplus
 }

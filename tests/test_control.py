@@ -227,8 +227,10 @@ int main(void) {
     q_[3 * k] = 0.5 * sin(t); qd_[3 * k] = 0.5 * cos(t); qdd_[3 * k] = -0.5 * sin(t);
   }
   for (law = 0; law < 3; ++law) {
-    mg_ctl_params p = {0, 0, 0, 0, 0.0, 0, 0, 0.0};
+    double fr[15] = {2, 3, 3, 0.1, 0.01, 1.5, 2, 2, 0.1, 0.01, 0.4, 0.5, 0.5, 0.1, 0.01};
+    mg_ctl_params p = {0, 0, 0, 0, 0.0, 0, 0, 0.0, 0};
     p.law = law; p.Kp = Kp; p.Kd = Kd; p.J = J; p.plant_scale = sc;
+    p.friction = law == 1 ? fr : 0; /* FED with the URDF friction's plant (mg_ctl.h) */
     st = mg_ctl_run(m, &p, q0, 0, K, q_, qd_, qdd_, tau, q, qd, &done, rw, ws.n_real, iw,
                     ws.n_int);
     if (st || done != K) { printf("law %d: status %d done %ld\n", law, st, done); bad = 1; }
@@ -243,6 +245,9 @@ int main(void) {
     if (mg_ctl_torque(0, q, qd, q_, qd_, qdd_, tau) != MG_E_ARG) bad = 1;
     if (mg_ctl_init(0, m, &p, q0, 0, rw, ws.n_real, iw, ws.n_int) != MG_E_ARG) bad = 1;
     if (mg_ctl_init(&s, 0, &p, q0, 0, rw, ws.n_real, iw, ws.n_int) != MG_E_ARG) bad = 1;
+    p.friction = fr; fr[4] = 0; /* a zero friction velocity: refused */
+    if (mg_ctl_init(&s, m, &p, q0, 0, rw, ws.n_real, iw, ws.n_int) != MG_E_ARG) bad = 1;
+    fr[4] = 0.01;
   }
   if (mg_ctl_run(m, 0, q0, 0, K, q_, qd_, qdd_, tau, q, qd, &done, rw, ws.n_real, iw,
                  ws.n_int) != MG_E_ARG || done != 0) bad = 1;

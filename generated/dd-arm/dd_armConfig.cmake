@@ -6,5 +6,5 @@
 #   dd_arm_REAL              double or float (the real type of mg_model.h)
 include("${CMAKE_CURRENT_LIST_DIR}/dd_armTargets.cmake")
 set(dd_arm_MODELGEN_VERSION "0.1.0")
-set(dd_arm_MODEL_DIGEST "943febdf5a1cc7b42b576dfbac04ec6c7dd438da67b5adb05db19f87f7f591b9")
+set(dd_arm_MODEL_DIGEST "1450de839192cec4c67f23febc5a2872585228c3d62a09f3e3cf5755abf302f6")
 set(dd_arm_REAL "double")

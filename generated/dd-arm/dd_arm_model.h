@@ -31,7 +31,7 @@ extern "C" {
 #define DD_ARM_MODELGEN_VERSION_MINOR 1
 #define DD_ARM_MODELGEN_VERSION_PATCH 0
 #define DD_ARM_MODEL_NAME "dd-arm"
-#define DD_ARM_MODEL_DIGEST "943febdf5a1cc7b42b576dfbac04ec6c7dd438da67b5adb05db19f87f7f591b9"
+#define DD_ARM_MODEL_DIGEST "1450de839192cec4c67f23febc5a2872585228c3d62a09f3e3cf5755abf302f6"
 
 extern const mg_real dd_arm_gravity[3];
 extern const mg_real dd_arm_body_mass[DD_ARM_N];

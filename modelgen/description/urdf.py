@@ -94,6 +94,9 @@ class Body:
     lumped: tuple = ()         # other links lumped into this body
     lower: float | None = None
     upper: float | None = None
+    # <dynamics damping friction>: spec.Friction (viscous = damping [N m s/rad], coulomb =
+    # friction [N m], the planar bodies' smooth Coulomb), None without <dynamics>
+    friction: object = None
 
     @property
     def R0m(self) -> np.ndarray:
@@ -257,6 +260,7 @@ class _Joint:
     upper: float | None
     mimic: bool
     order: int
+    friction: object = None
 
 
 def balance_moments(ev) -> np.ndarray:
@@ -355,8 +359,20 @@ def _parse_joint(c: _Ctx, el, order: int, links) -> _Joint:
         upper = c.number(lim, "upper", f"{key}/limit", 0.0)
         if lower > upper:
             c.fail(f"{key}/limit", f"lower {lower:g} > upper {upper:g}")
+    friction = None
+    dyn = el.find("dynamics")
+    if dyn is not None and kind in MOVING:
+        vals = {}
+        for attr in ("damping", "friction"):
+            v = c.number(dyn, attr, f"{key}/dynamics", 0.0)
+            if not (math.isfinite(v) and v >= 0):
+                c.fail(f"{key}/dynamics", f"{attr}={dyn.get(attr)!r}: must be finite and >= 0")
+            vals[attr] = v
+        if vals["damping"] or vals["friction"]:
+            from modelgen.description.spec import Friction
+            friction = Friction(viscous=vals["damping"], coulomb=vals["friction"])
     return _Joint(name, key, kind, parent, child, tuple(xyz), tuple(rpy), tuple(axis), lower,
-                  upper, el.find("mimic") is not None, order)
+                  upper, el.find("mimic") is not None, order, friction)
 
 
 def _read(ref) -> tuple[str, ET.Element]:
@@ -660,7 +676,7 @@ def parse(root: ET.Element, source: str, end: str | None = None, lock=(),
         Ic = Io - m * (com @ com * np.eye(3) - np.outer(com, com))
         Ic = 0.5 * (Ic + Ic.T)
         bodies.append(Body(j.name, j.kind, j.child, _t(R0), _t(p0), _t(j.axis), float(m),
-                           _t(com), _t(Ic), tuple(names), j.lower, j.upper))
+                           _t(com), _t(Ic), tuple(names), j.lower, j.upper, j.friction))
     for ln, bi in body_of.items():
         if bi == -1 and links[ln].mass:
             base_mass += links[ln].mass

@@ -673,6 +673,12 @@ def check_plant_effects(robot, kind: str):
     closed-loop FMU: the plant FMU also offers model exchange, whose continuous states
     cannot hold a sample delay, and the lag's N states are not among them."""
     if kind == "rigid-plant":
+        fric = [b.joint for b in robot.bodies if getattr(b, "friction", None) is not None]
+        if fric:
+            raise FMUError(f"--kind plant: {robot.name}'s joints {', '.join(fric)} have "
+                           "<dynamics damping/friction>, which the URDF plant FMU does not "
+                           "model yet (mg_ctl's loops do: `modelgen control`); remove the "
+                           "<dynamics> tags to build it")
         return None, 0.0, 0
     from modelgen.native.runtime import plant_effects
     fr, bw, delay = plant_effects(robot)

@@ -302,7 +302,8 @@ class Rng(ctypes.Structure):
 class CtlParams(ctypes.Structure):
     """mg_ctl_params (mg_ctl.h)."""
     _fields_ = [("law", ctypes.c_int), ("Kp", _P), ("Kd", _P), ("J", _P), ("Ts", ctypes.c_double),
-                ("nsub", ctypes.c_int), ("plant_scale", _P), ("tau_max", ctypes.c_double)]
+                ("nsub", ctypes.c_int), ("plant_scale", _P), ("tau_max", ctypes.c_double),
+                ("friction", _P)]
 
 
 class CtlState(ctypes.Structure):
@@ -312,7 +313,7 @@ class CtlState(ctypes.Structure):
                  ("k", ctypes.c_long)]
                 + [(f, _P) for f in ("Kp", "Kd", "J", "scale", "z", "zs", "zt", "k1", "k2", "k3",
                                      "k4", "M", "b", "tau", "u", "mw")]
-                + [("miw", ctypes.POINTER(ctypes.c_longlong))])
+                + [("miw", ctypes.POINTER(ctypes.c_longlong)), ("fr", _P)])
 
 
 # C type name -> (ctypes mirror, header declaring it); tests/test_cabi.py compiles a

@@ -95,8 +95,10 @@ class Controller:
                 (("plant_scale", sc),) if sc is not None else ()):
             if a.size != n:
                 raise ValueError(f"{nm} needs {n} entries, got {a.size}")
+        fr = friction_values(self.arm)
         p = CtlParams(LAWS[law], _ptr(Kp), _ptr(Kd), _ptr(Jv), Ts, nsub,
-                    _ptr(sc) if sc is not None else ctypes.cast(None, _P), tau_max)
+                      _ptr(sc) if sc is not None else ctypes.cast(None, _P), tau_max,
+                      _ptr(fr) if fr is not None else ctypes.cast(None, _P))
         out = {k: np.zeros((K, n)) for k in ("tau", "q", "qd")}
         ws = self.lib.mg_ctl_work_size(ctypes.byref(self.model))
         rw = np.zeros(max(ws.n_real, 1))
@@ -110,6 +112,14 @@ class Controller:
             raise ControlError(self.lib, f"{LAW_NAMES[law]} run of {self.arm.name}", st,
                                done.value)
         return out
+
+
+def friction_values(arm):
+    """The URDF joints' friction (<dynamics damping friction>, urdf.Body.friction) as
+    mg_ctl_params.friction takes it (MG_CTL_FRICTION values per joint, mg_loop's layout),
+    or None when no joint has any (the plant without friction, bit for bit)."""
+    from modelgen.native.runtime import plant_effects
+    return plant_effects(arm)[0]
 
 
 class Stepper:
@@ -129,12 +139,13 @@ class Stepper:
         arr = lambda x, d=None: None if x is None and d is None else np.ascontiguousarray(
             np.asarray(d if x is None else x, float).ravel())
         self._keep = [arr(Kp), arr(Kd), arr(J), arr(plant_scale), arr(q0, np.zeros(n)),
-                      arr(qd0)]
-        Kp, Kd, J, sc, q0, qd0 = self._keep
+                      arr(qd0), friction_values(ctl.arm)]
+        Kp, Kd, J, sc, q0, qd0, fr = self._keep
         nul = ctypes.cast(None, _P)
         self.params = CtlParams(LAWS.get(law, law) if isinstance(law, str) else law, _ptr(Kp),
                               _ptr(Kd), _ptr(J) if J is not None else nul, Ts, nsub,
-                              _ptr(sc) if sc is not None else nul, tau_max)
+                              _ptr(sc) if sc is not None else nul, tau_max,
+                              _ptr(fr) if fr is not None else nul)
         ws = L.mg_ctl_work_size(ctypes.byref(ctl.model))
         self.n_real = ws.n_real if n_real is None else n_real
         self.n_int = ws.n_int if n_int is None else n_int

@@ -174,8 +174,8 @@ static void scale_damping(mgf_inst *s, double c) {
 #if MGF_KIND == MGF_RIGID_PLANT
 /* dz/dt of the rigid plant under the held torque: mg_ctl.c's own (mg_ctl_plant_rhs) */
 static int rigid_rhs(mgf_inst *s, const double *z, double *f) {
-    return mg_ctl_plant_rhs(s->m, z, s->v + MGF_O_MSCALE, s->v + MGF_O_TAU_IN, s->M, s->b,
-                            s->miw, s->mw, f);
+    return mg_ctl_plant_rhs(s->m, z, s->v + MGF_O_MSCALE, s->v + MGF_O_TAU_IN, NULL, s->M,
+                            s->b, s->miw, s->mw, f);
 }
 #endif
 
