@@ -285,6 +285,34 @@ def test_lag_step_response():
         assert 6 < errs[0][j] / errs[1][j] < 10 and 6 < errs[1][j] / errs[2][j] < 10
 
 
+def test_lag_pole_is_the_w_methods_stability_function():
+    """The C plant's lag is a discrete pole R(-h bandwidth) per sub-step, R the stability
+    function of ROS34PW2 with its exact W block (computed here from the method's
+    coefficients, Rang & Angermann 2005): its effective bandwidth -ln R / h exceeds the
+    true one by 0.255 % at the default h bandwidth = 0.5 (R(-0.5) = 0.605758 against
+    e^-0.5 = 0.606531), 0.035 % at 4 sub-steps and 0.0047 % at 8 (order 3). A model that
+    integrates the lag exactly (identify's) fits a bandwidth that much higher to a record
+    of this plant: the +0.3 % of a 1000 rad/s lag (issue 21)."""
+    P = refsim.PDLoop
+
+    def R(z):
+        k = np.zeros(4)
+        for i in range(4):
+            k[i] = z * (1 + P.ROS_A[i, :i] @ k[:i] + P.ROS_GIJ[i, :i] @ k[:i]) / (1 - P.ROS_G * z)
+        return 1 + P.ROS_B @ k
+    r = rigid_joint(actuator={"bandwidth": 1000.0})
+    bias = []
+    for ns in (0, 4, 8):
+        _, ta, c = open_loop(r, 1.0, 5, nsub=ns)
+        h = TS / c.nsub
+        eff = -np.log(1 - ta) / (TS * np.arange(1, 6)) / 1000.0 - 1
+        want = -np.log(R(-1000.0 * h)) / (1000.0 * h) - 1
+        assert np.allclose(eff, want, rtol=1e-9, atol=1e-12), (eff, want)
+        bias.append(want)
+    print(f"\nlag's effective bandwidth, relative excess at 2, 4, 8 sub-steps: {bias}")
+    assert 2.5e-3 < bias[0] < 2.6e-3 and bias[1] < bias[0] / 6 and bias[2] < bias[1] / 6
+
+
 def test_delay_shifts_by_one_sample():
     """delay = 1: the run with commands c_k equals, bit for bit, the delay-free run with
     commands c_{k-1} (c_{-1} the torque at rest: 0 here), on thesis-3dof with friction
