@@ -921,3 +921,28 @@ def test_gravity_plant_starts_at_rest_in_the_equilibrium(tmp_path, capsys, ver):
         tol_t = 1e-10 * 10 * np.abs(q_js).max() + tol_q
         assert np.abs(q - q_js).max() <= tol_t, (kind, np.abs(q - q_js).max(), tol_t)
         assert np.abs(p - p_js).max() <= 10 * tol_t, kind
+
+
+def test_xml_templates_escape_every_value():
+    """The XML templates pass every value through one rule (fmu.xml_escape): an identifier
+    and file names holding markup and quotes come back unchanged from an XML parser, and
+    the manoeuvre name in the C header's comment cannot close the comment."""
+    import xml.etree.ElementTree as ET
+    ident, names = 'a<b>&"c\'', ["x&y.c", 'q"\n.c']
+    root = ET.fromstring(fmu.build_description(ident, names))
+    assert root.find("BuildConfiguration").get("modelIdentifier") == ident
+    assert [e.get("name") for e in root.iter("SourceFile")] == names
+    r = spec.load("single-link")
+    mi = fmu.ModelInfo.of(r)
+    man = fmu.Manoeuvre.of("x */ y", [[0.0] * mi.nout], [[0.0] * mi.nout],
+                           [[0.0] * mi.nout], mi.nout)
+    b = fmu.variables(mi, "feedforward", dict(
+        theta0=[0.0] * mi.N, p_start=[0.0] * mi.nout, tau_start=None, theta_star=None,
+        Ts=1e-3, nsub=0, kp=None, kd=None, tau_max=0.0, quantum=0.0, damping_scale=1.0,
+        mass_scale=None, ff="modified-tip", model="full",
+        params=fmu.ffreg.resolve("modified-tip", {}, "full"), manoeuvre=man))
+    h = fmu.config_header(mi, "feedforward", b, "i", "t")
+    assert "manoeuvre x * / y:" in h and h.count("*/") == h.count("/*")
+    md = ET.fromstring(fmu.model_description(mi, "feedforward", b, 3, "i", "t", names, 1.0))
+    assert md.get("instantiationToken") == "t"
+    assert {v.get("name") for v in md.find("ModelVariables")} == {v.name for v in b.vars}
