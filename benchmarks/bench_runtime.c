@@ -87,7 +87,7 @@ int main(int argc, char **argv) {
         mg_mtip_params p; p.mu = 0.75; p.lambda = 30; p.D = D; p.Ts = 1e-3;
         st = mg_mtip_init(&ff, m, &p, th0, rw, RW, iw, IW);
       } else if (kind == 1) {
-        mg_mtip_modal_params p; p.mu = 0.75; p.lambda = 30; p.Ts = 1e-3; p.d = 0; p.zeta = 0.5;
+        mg_mtip_modal_params p; p.mu = 0.75; p.lambda = 30; p.Ts = 1e-3; p.damping = 0; p.zeta = 0.5;
         p.joint_damping = 0.01; p.theta_star = ths;
         st = mg_mtip_init_modal(&ff, m, &p, th0, rw, RW, iw, IW);
       } else if (kind == 2) {
@@ -98,7 +98,7 @@ int main(int argc, char **argv) {
       } else if (kind == 5) {
         mg_io_params p; mg_mtip_modal_params q;
         p.lambda = 30; p.Ts = 1e-3; p.D = D; p.sigma_min = 0.05; p.delta = 1e-6;
-        q.mu = 1; q.lambda = 30; q.Ts = 1e-3; q.d = 0; q.zeta = 0.5; q.joint_damping = 0.01; q.theta_star = ths;
+        q.mu = 1; q.lambda = 30; q.Ts = 1e-3; q.damping = 0; q.zeta = 0.5; q.joint_damping = 0.01; q.theta_star = ths;
         st = mg_io_init_modal(&ff, m, &p, &q, th0, rw, RW, iw, IW);
       } else {
         mg_loop_params lp; lp.Kp = Kp; lp.Kd = Kd; lp.Ts = 1e-3; lp.tau_max = 0; lp.quantum = 0;

@@ -60,7 +60,7 @@ static int init_io(mg_ff_state *s, const mg_model *m, const mg_ff_args *a,
 
 static mg_mtip_modal_params modal_params(const mg_ff_args *a, const mg_real *theta0) {
     mg_mtip_modal_params p;
-    p.mu = a->mu; p.lambda = a->lambda; p.Ts = a->Ts; p.d = a->damping; p.zeta = a->zeta;
+    p.mu = a->mu; p.lambda = a->lambda; p.Ts = a->Ts; p.damping = a->damping; p.zeta = a->zeta;
     p.joint_damping = a->joint_damping;
     p.theta_star = a->theta_star ? a->theta_star : theta0;
     return p;

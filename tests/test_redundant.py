@@ -453,7 +453,7 @@ int main(void) {
             st = mg_mtip_init(&mt, m, &p, th0, w, ws.n_real, wi, ws.n_int);
         } else if (kind == 1) {
             mg_mtip_modal_params p;
-            p.mu = 0.75; p.lambda = 30; p.Ts = 1e-3; p.d = 0; p.zeta = 0.5; p.joint_damping = 0.01;
+            p.mu = 0.75; p.lambda = 30; p.Ts = 1e-3; p.damping = 0; p.zeta = 0.5; p.joint_damping = 0.01;
             p.theta_star = th0;
             st = mg_mtip_init_modal(&mt, m, &p, th0, w, ws.n_real, wi, ws.n_int);
         } else {

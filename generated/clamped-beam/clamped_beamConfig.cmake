@@ -6,5 +6,5 @@
 #   clamped_beam_REAL              double or float (the real type of mg_model.h)
 include("${CMAKE_CURRENT_LIST_DIR}/clamped_beamTargets.cmake")
 set(clamped_beam_MODELGEN_VERSION "0.1.0")
-set(clamped_beam_MODEL_DIGEST "adcb99e6cde8bc439cf146be6ba7ffabd5c2f92144324460067910a25499d3b6")
+set(clamped_beam_MODEL_DIGEST "a1b54c6cb4e8deda8873c1a951452d010b92374d6774763e4ff6c1f9f338fc01")
 set(clamped_beam_REAL "double")

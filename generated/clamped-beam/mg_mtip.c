@@ -735,10 +735,10 @@ int mg_mtip_init_modal(mg_mtip *s, const mg_model *m, const mg_mtip_modal_params
     mg_mtip t;
     int st, i, j, n, N;
     if (!s || !m || !p || !p->theta_star || !theta0 || !rwork || !iwork) return MG_E_ARG;
-    if (!mg_all_finite(&p->d, 1) || !mg_all_finite(&p->zeta, 1) ||
+    if (!mg_all_finite(&p->damping, 1) || !mg_all_finite(&p->zeta, 1) ||
         !mg_all_finite(&p->joint_damping, 1) || !mg_all_finite(p->theta_star, m->n_joints))
         return MG_E_NONFINITE;
-    if (p->d < 0 || p->zeta < 0 || p->joint_damping < 0) return MG_E_ARG;
+    if (p->damping < 0 || p->zeta < 0 || p->joint_damping < 0) return MG_E_ARG;
     if ((st = init_common(&t, m, p->mu, p->lambda, p->Ts, theta0, rwork, n_real, iwork,
                           n_int)))
         return st;
@@ -774,7 +774,7 @@ int mg_mtip_init_modal(mg_mtip *s, const mg_model *m, const mg_mtip_modal_params
     for (j = 0; j < t.ne; ++j) {
         mg_real om2 = t.Om2[j];
         t.Km[(N + j) * (n + 1)] = om2;
-        t.D[(N + j) * (n + 1)] = p->zeta > 0 ? 2 * p->zeta * mg_sqrt(om2) : p->d * om2;
+        t.D[(N + j) * (n + 1)] = p->zeta > 0 ? 2 * p->zeta * mg_sqrt(om2) : p->damping * om2;
         for (i = 0; i < N; ++i) t.B[(N + j) + n * i] = t.Phi[i + N * j]; /* B = [I; Phi^T] */
         if (t.red)                                   /* theta = eta_r + Phi eta_e */
             for (i = 0; i < N; ++i) t.Tm[i + N * (N + j)] = t.Phi[i + N * j];

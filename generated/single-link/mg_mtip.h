@@ -37,7 +37,7 @@ typedef struct {
 
 typedef struct {
     mg_real mu, lambda, Ts; /* as in mg_mtip_params */
-    mg_real d;          /* elastic damping D_ee = d Omega^2 (stiffness-proportional) ... */
+    mg_real damping;    /* elastic damping D_ee = damping Omega^2 (stiffness-proportional) ... */
     mg_real zeta;       /* ... or, if > 0, D_ee = 2 zeta Omega (modal) */
     mg_real joint_damping;      /* D_rr = rigid I */
     const mg_real *theta_star; /* N joint angles the modes are frozen at */

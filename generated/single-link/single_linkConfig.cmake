@@ -6,5 +6,5 @@
 #   single_link_REAL              double or float (the real type of mg_model.h)
 include("${CMAKE_CURRENT_LIST_DIR}/single_linkTargets.cmake")
 set(single_link_MODELGEN_VERSION "0.1.0")
-set(single_link_MODEL_DIGEST "2b549a0f8152e34b9dbf06ab51267640cbf25b13a18df8a996193936b7713fba")
+set(single_link_MODEL_DIGEST "05069c508c7b18c5ec0b43b7e0749f5674c2089adf2e6c20d48bfb29e98a35c5")
 set(single_link_REAL "double")

@@ -276,7 +276,7 @@ class MtipParams(ctypes.Structure):
 class ModalParams(ctypes.Structure):
     """mg_mtip_modal_params (mg_mtip.h)."""
     _fields_ = [("mu", ctypes.c_double), ("lambda", ctypes.c_double), ("Ts", ctypes.c_double),
-                ("d", ctypes.c_double), ("zeta", ctypes.c_double), ("joint_damping", ctypes.c_double),
+                ("damping", ctypes.c_double), ("zeta", ctypes.c_double), ("joint_damping", ctypes.c_double),
                 ("theta_star", _P)]
 
 

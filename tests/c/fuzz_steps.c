@@ -440,7 +440,7 @@ static void inv_bad_init(const model_ref *mr, const mg_model *m, int kind, mg_wo
     for (i = 0; i < n * n; ++i) D[i] = 0;
     for (i = 0; i < n; ++i) D[i + n * i] = 0.01;
     ip.p.mu = 0.75; ip.p.lambda = 30; ip.p.D = D; ip.p.Ts = 1e-3;
-    ip.mp.mu = 0.75; ip.mp.lambda = 30; ip.mp.Ts = 1e-3; ip.mp.d = 0.03; ip.mp.zeta = 0;
+    ip.mp.mu = 0.75; ip.mp.lambda = 30; ip.mp.Ts = 1e-3; ip.mp.damping = 0.03; ip.mp.zeta = 0;
     ip.mp.joint_damping = 0.01; ip.mp.theta_star = ts;
     ip.io.lambda = 30; ip.io.Ts = 1e-3; ip.io.D = D; ip.io.sigma_min = 0.05; ip.io.delta = 1e-6;
     switch (r) {
@@ -482,13 +482,13 @@ static void inv_bad_init(const model_ref *mr, const mg_model *m, int kind, mg_wo
         break;
     case 13: /* modal damping out of range or not finite */
         if (modal) {
-            double *q = rint_(3) == 0 ? &ip.mp.d : (rint_(2) ? &ip.mp.zeta : &ip.mp.joint_damping);
+            double *q = rint_(3) == 0 ? &ip.mp.damping : (rint_(2) ? &ip.mp.zeta : &ip.mp.joint_damping);
             *q = rint_(2) ? nonfinite() : -rlog(-300, 3);
             want = isfinite(*q) ? MG_E_ARG : MG_E_NONFINITE;
         } else want = MG_OK, pre = 0;
         break;
     case 14: /* modal damping so large that D_ee overflows */
-        if (modal) { ip.mp.d = DBL_MAX / rrange(1, 2); ip.mp.zeta = 0; pre = 0; }
+        if (modal) { ip.mp.damping = DBL_MAX / rrange(1, 2); ip.mp.zeta = 0; pre = 0; }
         else want = MG_OK, pre = 0;
         break;
     case 15: case 16: /* inner-outer: sigma_min, delta */
@@ -550,7 +550,7 @@ static void ep_inverse(const model_ref *mr, int kind) {
     ip.p.mu = ip.mp.mu = rrange(0.02, 1.0);
     set_lambda(&ip, rlog(-1, 3));
     set_Ts(&ip, rlog(-4, -2));
-    ip.mp.d = rrange(0, 0.05); ip.mp.zeta = rint_(3) ? 0 : rrange(0, 0.3);
+    ip.mp.damping = rrange(0, 0.05); ip.mp.zeta = rint_(3) ? 0 : rrange(0, 0.3);
     ip.mp.joint_damping = rrange(0, 0.1);
     ip.io.sigma_min = rlog(-3, 0); ip.io.delta = rint_(2) ? 1e-6 : rlog(-9, 1);
     if (rint_(8) == 0) {
@@ -558,12 +558,12 @@ static void ep_inverse(const model_ref *mr, int kind) {
         case 0: ip.p.mu = ip.mp.mu = rint_(2) ? 1e-300 : 4.9406564584124654e-324; break;
         case 1: set_lambda(&ip, rint_(2) ? 1e300 : 1e-300); break;
         case 2: set_Ts(&ip, rint_(2) ? 1e-300 : rlog(0, 300)); break;
-        case 3: ip.mp.d = rlog(2, 300); break;
+        case 3: ip.mp.damping = rlog(2, 300); break;
         case 4: ip.io.sigma_min = rint_(2) ? 1e-300 : rlog(2, 300); ip.io.delta = rlog(-300, 300); break;
         default: for (i = 0; i < N; ++i) th[i] = extreme_finite(); break;
         }
     }
-    if (mg_damping(real, ip.mp.d, ip.mp.zeta, ip.mp.joint_damping, D, dw, sizeof dw / sizeof dw[0]))
+    if (mg_damping(real, ip.mp.damping, ip.mp.zeta, ip.mp.joint_damping, D, dw, sizeof dw / sizeof dw[0]))
         mg_damping(real, 0.03, 0, 0.01, D, dw, sizeof dw / sizeof dw[0]);
     ip.p.D = ip.io.D = D;
     ip.mp.theta_star = ts;
