@@ -1,4 +1,4 @@
-"""Generated C stays in pieces of bounded size (issue 15 item 3; timings are in
+"""Generated C stays in pieces of bounded size (timings are in
 benchmarks/compile_size.py, not here).
 
 M, C and h are generated from their composite form (chain._composite); the references

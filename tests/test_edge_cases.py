@@ -1,5 +1,5 @@
 """Numerical edge cases of the C runtimes, sample by sample through ctypes on the shared
-library of modelgen.runtime.Runtime (issue 6): singular configurations (theta_2 = 0 of
+library of modelgen.runtime.Runtime: singular configurations (theta_2 = 0 of
 thesis-3dof), unreachable targets, mu above mu_max, lambda so large that the iteration
 matrix loses rank, absurd loop parameters. Each gives a documented status
 (docs/status.md), no call returns NaN, an error leaves the outputs and the state as they

@@ -1,4 +1,4 @@
-"""Three-dimensional arms with flexible links (issue 20, first increment): the URDF + TOML
+"""Three-dimensional arms with flexible links: the URDF + TOML
 description (modelgen.description.flexurdf) and the assumed-mode model
 (modelgen.spatial.flexible), against Pinocchio, the rigid URDF model, exact beam
 formulas and finite differences."""

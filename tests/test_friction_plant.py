@@ -1,5 +1,5 @@
 """Joint friction, the drive's current-loop lag and the one-sample computation delay in
-the PD loop's plant (runtime_c/mg_loop.c, issue 21 item 1; docs/runtime.md "Friction,
+the PD loop's plant (runtime_c/mg_loop.c; docs/runtime.md "Friction,
 drive lag and delay").
 
 - C against the numpy reference (refsim.PDLoop, written from docs/runtime.md, full

@@ -65,7 +65,7 @@ def test_derive_cli(tmp_path, capsys):
     assert out.read_text().startswith("\\documentclass")
 
 
-# ------------------------------------- the summary and the dump (issue 14 item 2)
+# ------------------------------------- the summary and the dump of a harness run
 
 def test_ok_always_means_worst_within_the_reported_tolerance():
     """A comparison with its own (looser) tolerance: the result reports that tolerance

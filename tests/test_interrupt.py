@@ -1,4 +1,5 @@
-"""Interruption and concurrency of `modelgen generate` (issue 6).
+"""Interruption and concurrency of `modelgen generate`: the output folder after a kill,
+concurrent runs on one folder.
 
 - A `modelgen generate` process killed with SIGKILL at a random moment leaves the output
   folder complete: byte-identical to what it held before, or (killed after the atomic

@@ -1,4 +1,4 @@
-"""Checks that scale with the model (issue 14 item 1): `harness.run` and the generated
+"""Checks that scale with the model: `harness.run` and the generated
 self-test pass on correct large models whose magnitudes span decades, and still fail on
 a corrupted one. Compiled at -O0: the 4x8-mode model takes minutes at -O2."""
 import re

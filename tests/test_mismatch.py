@@ -1,4 +1,4 @@
-"""Plant/model mismatch (issue 13 part 2): the PD loop's plant from a perturbed
+"""Plant/model mismatch: the PD loop's plant from a perturbed
 description (studies/mismatch.py, mg_simulate_plant in runtime_c/mg_sim.c), the
 feedforward from the nominal one.
 

@@ -1,4 +1,4 @@
-"""The PD loop's simulated plant (runtime_c/mg_loop.c, issue 15 item 3): ROS34PW2, a
+"""The PD loop's simulated plant (runtime_c/mg_loop.c): ROS34PW2, a
 Rosenbrock-W method of order 3 whose matrix holds the stiff linear part K q + D v, with
 sub-steps from the slow modes (docs/runtime.md).
 

@@ -1,4 +1,5 @@
-"""Property-based tests (hypothesis) of the description parser and the generator (issue 6).
+"""Property-based tests (hypothesis) of the description parser and the generator: malformed
+descriptions are refused with a message, valid ones generate.
 
 - Any malformed description - random TOML-ish tables, valid descriptions with one
   mutation (wrong type, negative/zero/NaN/inf/huge number, unknown key, missing field,

@@ -1,6 +1,5 @@
 """Descriptions without a closed-form IK, redundant ones (more joints than outputs)
-included, through IK, simulate, the C inverses and the stability analysis (issue 14,
-item 1; docs/runtime.md, "Redundant robots").
+included, through IK, simulate, the C inverses and the stability analysis (docs/runtime.md, "Redundant robots").
 
 Five robots written here: a 4-body flexible arm with a pose output, a 3-joint arm with a
 position output, a 2-joint arm with an angle output, a 1-joint arm with an angle output

@@ -151,7 +151,7 @@ def test_good_description_roundtrips_through_toml(tmp_path):
     assert r.n_q == 4 and r.output == "position" and r.ee_x == pytest.approx(0.3)  # along body 2 from joint 2
 
 
-# ------------------------------------------------ plausibility ranges (issue 14 item 6)
+# ------------------------------------------------ plausibility ranges of the description
 
 IMPLAUSIBLE = [   # (path, value, key path, range): each was accepted before the ranges
     (["body", 0, "arm", "length"], 1e-300, "body[1].arm.length", "arm.length"),  # C had inf

@@ -324,7 +324,7 @@ def test_joint_damping_does_not_enter():
 
 
 # ------------------------------------------------------------ the reduced, batched scan
-# (issue 13: the 201 x 201 map). Scans at rest test the zero dynamics
+# (the 201 x 201 map of mu_max). Scans at rest test the zero dynamics
 # M~(mu) qe'' + D~(mu) qe' + K_ee qe = 0 (2 n_e states) with the C runtime's batched
 # eigenvalues, close calls on the full A~_mu; the former path (reduced=False) is the
 # reference: the same decisions, hence the same maps, bit for bit.

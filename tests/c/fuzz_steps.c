@@ -1,4 +1,5 @@
-/* fuzz_steps.c - seeded random driver for every runtime_c step API (issue 6).
+/* fuzz_steps.c - seeded random driver for every runtime_c step API: no crash, no NaN out, a
+ * documented status for every input.
  *
  *   fuzz_steps SECONDS [ITERATIONS [SEED [EPISODE]]]
  *

@@ -1,5 +1,5 @@
 """An independent spatial finite-element model of a URDF arm with flexible links, linearised
-at a configuration (numpy only; test-only reference for issue 20).
+at a configuration (numpy only; a test-only reference for modelgen.spatial.flexible).
 
 It shares no code and no formulation with modelgen.spatial: it reads the parsed
 description (modelgen.description.flexurdf dataclasses: the chain's joint origins, axes,
