@@ -35,14 +35,14 @@ reported by `description.urdf` naming the URDF file.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 
 from modelgen.description import urdf
-from modelgen.description.spec import BASES, MAX_MODES, SpecError
+from modelgen.description.spec import BASES, MAX_MODES, SpecError, tomllib
 from modelgen.description.urdf import RigidArm
 
 TOP_KEYS = {"urdf", "end", "name", "description", "gravity", "flexible"}
@@ -128,7 +128,7 @@ class _R:
     def __init__(self, source):
         self.source = source
 
-    def fail(self, key, msg):
+    def fail(self, key, msg) -> NoReturn:
         raise SpecError(self.source, key, msg)
 
     def number(self, t, k, key, required=True, positive=False, nonneg=False, default=None):
@@ -207,7 +207,7 @@ def parse(data: dict, source: str, base: Path, end: str | None = None,
     for k in ("end", "name", "description"):
         if k in data and not isinstance(data[k], str):
             r.fail(k, f"must be a string, got {data[k]!r}")
-    gravity = (0.0, 0.0, 0.0)
+    gravity: tuple[float, ...] = (0.0, 0.0, 0.0)
     if "gravity" in data:
         gt = data["gravity"]
         r.keys(gt, {"g", "direction"}, "gravity")
@@ -237,9 +237,9 @@ def parse(data: dict, source: str, base: Path, end: str | None = None,
             r.fail(f"{key}.link", f"{link!r} is the base (the fixed root link of "
                    f"{upath.name}); a flexible link must be moved by a joint")
         if link not in body_of:
-            lumped = [b.link for b in arm.bodies if link in b.lumped]
-            why = (f"it is fixed to {lumped[0]!r}; make the moving link the beam"
-                   if lumped else f"not a link moved by a joint on the path to the end "
+            fixed_to = [b.link for b in arm.bodies if link in b.lumped]
+            why = (f"it is fixed to {fixed_to[0]!r}; make the moving link the beam"
+                   if fixed_to else f"not a link moved by a joint on the path to the end "
                    f"frame {arm.end!r} (moving links: {', '.join(body_of)})")
             r.fail(f"{key}.link", f"{link!r}: {why}")
         if link in seen:

@@ -18,7 +18,7 @@ _RUN = re.compile(r"[^A-Za-z0-9_]+")
 _UNDERSCORES = re.compile(r"_+")
 
 
-def c_prefix(name: str) -> str:
+def c_prefix(name: object) -> str:
     """The C prefix of a name, or ValueError saying why there is none."""
     if not isinstance(name, str) or not name.strip():
         raise ValueError(f"must be a non-empty string (it prefixes every C symbol), got {name!r}")

@@ -7,15 +7,17 @@ Every error names the file, the key path and what is wrong.
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import NoReturn
 
 from modelgen.description.names import c_prefix
 from modelgen.description.outputs import OUTPUTS as OUTPUT_TYPES
 
-try:
+if sys.version_info >= (3, 11):
     import tomllib
-except ModuleNotFoundError:  # Python 3.10
+else:  # Python 3.10
     import tomli as tomllib
 
 ROBOTS_DIR = Path(__file__).parent / "robots"
@@ -209,7 +211,7 @@ class _Reader:
     def __init__(self, source: str):
         self.source = source
 
-    def fail(self, key: str, msg: str):
+    def fail(self, key: str, msg: str) -> NoReturn:
         raise SpecError(self.source, key, msg)
 
     def table(self, data, key: str, allowed: set[str]) -> dict:
@@ -317,6 +319,7 @@ def parse(data: dict, source: str = "<memory>") -> Robot:
         c_prefix(name)
     except ValueError as e:
         r.fail("name", str(e))
+    assert isinstance(name, str)    # c_prefix refuses everything else
     desc = data.get("description", "")
     if not isinstance(desc, str):
         r.fail("description", f"must be a string, got {desc!r}")

@@ -56,6 +56,7 @@ import xml.etree.ElementTree as ET
 from xml.parsers import expat
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 
@@ -211,7 +212,7 @@ class _Ctx:
     def __init__(self, source):
         self.source = source
 
-    def fail(self, key, msg):
+    def fail(self, key, msg) -> NoReturn:
         raise SpecError(self.source, key, msg)
 
     def numbers(self, el, attr, key, n, default=None):
@@ -586,7 +587,7 @@ def parse(root: ET.Element, source: str, end: str | None = None, lock=(),
         the side branch hangs from, which locks the branch at zero after the end frame."""
         if not _hint:
             return ""
-        extra = []
+        extra: list[str] = []
         for _ in range(len(joints) + 1):
             try:
                 parse(root, source, end=at, lock=lock + tuple(extra), gravity=gravity,
@@ -661,9 +662,9 @@ def parse(root: ET.Element, source: str, end: str | None = None, lock=(),
         R0, p0 = _snap(Rp @ rpy_matrix(j.rpy)), Rp @ np.array(j.xyz) + pp
         m, h, Io, names = 0.0, np.zeros(3), np.zeros((3, 3)), []
         for ln, bi in body_of.items():
-            if bi != i or links[ln].mass is None:
-                continue
             lk = links[ln]
+            if bi != i or lk.mass is None:
+                continue
             Rl, pl = T[ln]
             cc = Rl @ np.array(lk.com) + pl
             Ic = Rl @ lk.inertia @ Rl.T
@@ -678,8 +679,9 @@ def parse(root: ET.Element, source: str, end: str | None = None, lock=(),
         bodies.append(Body(j.name, j.kind, j.child, _t(R0), _t(p0), _t(j.axis), float(m),
                            _t(com), _t(Ic), tuple(names), j.lower, j.upper, j.friction))
     for ln, bi in body_of.items():
-        if bi == -1 and links[ln].mass:
-            base_mass += links[ln].mass
+        mass = links[ln].mass
+        if bi == -1 and mass:
+            base_mass += mass
     _check_regular(c, moving_path, bodies, body_of, links)
     if body_of.get(endname) != last:
         c.fail(f"end[{endname}]", "the end frame must be on the last moving body")
@@ -688,8 +690,9 @@ def parse(root: ET.Element, source: str, end: str | None = None, lock=(),
         Re, pe = np.eye(3), np.zeros(3)
     desc = ""
     for node in root.iter():
-        if node.tag is ET.Comment and "modelgen:" in (node.text or ""):
-            desc = " ".join(node.text.split("modelgen:", 1)[1].split())
+        text = node.text or ""
+        if node.tag is ET.Comment and "modelgen:" in text:
+            desc = " ".join(text.split("modelgen:", 1)[1].split())
             break
     if auto_locked:
         notes.append(f"locked at zero after the end frame: {', '.join(auto_locked)}")
@@ -750,7 +753,7 @@ def _erd_share() -> Path:
     for f in dist.files or ():
         s = str(f).replace("\\", "/")
         if s.endswith("share/example-robot-data/robots/ur_description/urdf/ur5_robot.urdf"):
-            return Path(dist.locate_file(f)).parents[3]
+            return Path(str(dist.locate_file(f))).parents[3]
     raise SpecError("example-robot-data", "", "installed, but its share/example-robot-data "
                     "folder was not found")
 
