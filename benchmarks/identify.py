@@ -1,7 +1,8 @@
 """Benchmark: `modelgen identify` (issue 21 targets).
 
-    python3 benchmarks/identify.py [--part frequencies|series|all] [--repeats N]
-                                   [--seconds S] [--before B]
+    python3 benchmarks/identify.py [--part frequencies|series|montecarlo|all]
+                                   [--repeats N] [--seconds S] [--before B]
+                                   [--records N] [--record-seconds S] [--noise SIGMA]
 
 frequencies  thesis-3dof, four keys (both arms' EI, the payload mass, the elbow
              armature) from 3 configurations x 4 measured frequencies with 0.5 % noise:
@@ -17,6 +18,14 @@ series       single-link, four keys (the arm's EI, the tip mass, viscous and Cou
              of --repeats each, and their CPU ratio. The C plant has no friction, so the truth
              of the two friction keys is 0 and the nominal description starts them at
              0.02 N m s/rad and 0.02 N m.
+montecarlo   issue 21's check on the C plant: --records (default 50) seeded records of
+             the PD loop around single-link with EI 40 N m^2 and tip mass 1.75 kg
+             (nominal 36.882 and 1.637), --record-seconds (default 0.3 s) at 1 kHz with --noise
+             (default 1e-4 rad) encoder noise (`identify.plant_record`, the records of
+             tests/test_identify_series.py), each fitted from the nominal description:
+             mean and spread of (estimate - truth) / SE per key, the 95 % intervals'
+             coverage of the truth against Binomial(n, 0.95)'s central 95 % range, the
+             estimated noise level, wall and CPU time.
 
 The machine is shared: the figures are what this run measured (medians of --repeats),
 with the load average printed beside them.
@@ -62,26 +71,20 @@ def frequencies(repeats: int) -> None:
           f"{res.iterations} iterations (target <= 5 s)")
 
 
+PLANT_KEYS = ["body.1.arm.EI", "body.1.tip.mass"]     # perturbed in the C plant
+PLANT_TRUTH = np.array([40.0, 1.75])
+
+
 def _series_record(seconds: float):
-    from modelgen.native.runtime import Runtime
-    Ts = 1e-3
     robot = spec.load("single-link")
     text = (spec.ROBOTS_DIR / "single-link.toml").read_text().replace(
         "tip = {", "friction = { viscous = 0.02, coulomb = 0.02, velocity = 0.05 }\ntip = {", 1)
     path = Path(os.environ.get("TMPDIR", "/tmp")) / "identify-bench-single-link.toml"
     path.write_text(text)
     nominal = spec.load(path)
-    keys = ["body.1.arm.EI", "body.1.tip.mass", "body.1.friction.viscous",
-            "body.1.friction.coulomb"]
-    plant = idf.with_values(robot, idf.parse_keys(robot, keys[:2]), [40.0, 1.75])
-    t = np.arange(0, seconds + Ts / 2, Ts)
-    thd = 0.3 * np.sin(2 * np.pi * 0.7 * t) + 0.1 * np.sin(2 * np.pi * 3.1 * t)
-    thdd = (0.3 * 2 * np.pi * 0.7 * np.cos(2 * np.pi * 0.7 * t)
-            + 0.1 * 2 * np.pi * 3.1 * np.cos(2 * np.pi * 3.1 * t))
-    out = Runtime(robot).replay(np.zeros((t.size, 1)), thd[:, None], thdd[:, None], [0.0],
-                                Ts=Ts, Kp=[20.0], Kd=[2.0], plant=plant)
-    theta = out["q"][:, :1] + 1e-4 * np.random.default_rng(1).standard_normal((t.size, 1))
-    return nominal, keys, idf.SeriesRecord(t, out["tau"], theta, None, "bench")
+    keys = PLANT_KEYS + ["body.1.friction.viscous", "body.1.friction.coulomb"]
+    plant = idf.with_values(robot, idf.parse_keys(robot, PLANT_KEYS), PLANT_TRUTH)
+    return nominal, keys, idf.plant_record(robot, plant, seconds, 1e-4, 1, source="bench")
 
 
 def _timed(nominal, keys, rec, compiled: bool, repeats: int):
@@ -118,20 +121,76 @@ def series(seconds: float, repeats: int, before: float) -> None:
               f"{np.max(np.abs(vm[2].estimate - cc[2].estimate) / cc[2].se):.1e} SE")
 
 
+def _binomial_range(n: int, p: float = 0.95, level: float = 0.95) -> tuple[int, int]:
+    """The central `level` range of Binomial(n, p): the counts k_lo..k_hi with
+    P(k < k_lo) <= (1 - level) / 2 and P(k > k_hi) <= (1 - level) / 2."""
+    from scipy.stats import binom
+    a = (1 - level) / 2
+    return int(binom.ppf(a, n, p)), int(binom.isf(a, n, p))
+
+
+def montecarlo(records: int, seconds: float, noise: float) -> None:
+    """Seeds 0..records-1: the C plant (single-link with EI 40 N m^2 and tip mass 1.75 kg,
+    nominal 36.882 and 1.637) in the PD loop, `seconds` at 1 kHz with `noise` rad of encoder
+    noise, fitted from the nominal description (EI and the tip mass)."""
+    robot = spec.load("single-link")
+    plant = idf.with_values(robot, idf.parse_keys(robot, PLANT_KEYS), PLANT_TRUTH)
+    zs, inside, sigmas, failed = [], [], [], 0
+    w0, c0, t0 = time.perf_counter(), time.process_time(), os.times()
+    for seed in range(records):
+        rec = idf.plant_record(robot, plant, seconds, noise, seed, source=f"c-{seed}")
+        res = idf.identify(robot, [rec], PLANT_KEYS)
+        if not (res.converged and res.identifiable):
+            failed += 1
+            continue
+        zs.append((res.estimate - PLANT_TRUTH) / res.se)
+        inside.append((res.ci95[:, 0] <= PLANT_TRUTH) & (PLANT_TRUTH <= res.ci95[:, 1]))
+        sigmas.append(res.residuals[0]["sigma"][0])
+    wall, cpu, t1 = time.perf_counter() - w0, time.process_time() - c0, os.times()
+    child = (t1.children_user + t1.children_system) - (t0.children_user + t0.children_system)
+    zs, inside, sigmas = np.array(zs), np.array(inside), np.array(sigmas)
+    n = len(zs)
+    lo, hi = _binomial_range(n)
+    print(f"montecarlo: single-link C plant, {records} records of {seconds:g} s at 1 kHz, "
+          f"encoder noise {noise:g} rad; {n} fits converged and identifiable, {failed} not; "
+          f"{wall:.1f} s wall, {cpu:.1f} s CPU + {child:.1f} s in child processes (compilers; "
+          f"{wall / records:.2f} s wall a record, record making included)")
+    print(f"  noise level estimated: mean {sigmas.mean():.4g} rad (truth {noise:g}), "
+          f"spread {sigmas.std(ddof=1):.2g}, range {sigmas.min():.4g}..{sigmas.max():.4g}")
+    print(f"  (estimate - truth) / SE: the mean's own SE is 1/sqrt({n}) = {1 / np.sqrt(n):.3f}; "
+          f"95 % coverage of the truth, binomial(n = {n}, 0.95) central 95 % range "
+          f"{lo}..{hi} ({lo / n:.0%}..{hi / n:.0%})")
+    for j, k in enumerate(PLANT_KEYS):
+        z = zs[:, j]
+        c = int(inside[:, j].sum())
+        print(f"  {k:<18} truth {PLANT_TRUTH[j]:g}: z mean {z.mean():+.3f}, spread "
+              f"(sd) {z.std(ddof=1):.3f}, |z| max {np.abs(z).max():.2f}; covered {c}/{n} "
+              f"= {c / n:.0%} {'inside' if lo <= c <= hi else 'OUTSIDE'} {lo}..{hi}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--part", choices=("frequencies", "series", "all"), default="all")
+    ap.add_argument("--part", choices=("frequencies", "series", "montecarlo", "all"),
+                    default="all")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--seconds", type=float, default=5.0)
     ap.add_argument("--before", type=float, default=1.0, metavar="S",
                     help="also time CasADi's VM against the compiled step functions on an "
                          "S-second record (0: skip)")
+    ap.add_argument("--records", type=int, default=50,
+                    help="montecarlo: how many seeded C-plant records (default 50)")
+    ap.add_argument("--record-seconds", type=float, default=0.3, metavar="S",
+                    help="montecarlo: each record's length (default 0.3 s)")
+    ap.add_argument("--noise", type=float, default=1e-4,
+                    help="montecarlo: encoder noise in rad (default 1e-4)")
     a = ap.parse_args()
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     if a.part in ("frequencies", "all"):
         frequencies(a.repeats)
     if a.part in ("series", "all"):
         series(a.seconds, a.repeats, a.before)
+    if a.part in ("montecarlo", "all"):
+        montecarlo(a.records, a.record_seconds, a.noise)
 
 
 if __name__ == "__main__":

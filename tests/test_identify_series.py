@@ -80,20 +80,14 @@ def test_friction_and_lag_fit_against_an_independent_scipy_plant(tmp_path):
 
 
 def _c_plant_record(seed, noise, T=0.5):
-    from modelgen.native.runtime import Runtime
+    """single-link's EI and tip mass perturbed, a record of the C plant
+    (`identify.plant_record`, shared with benchmarks/identify.py --part montecarlo)."""
     robot = spec.load("single-link")
     keys = ["body.1.arm.EI", "body.1.tip.mass"]
     truth = np.array([40.0, 1.75])
     plant = idf.with_values(robot, idf.parse_keys(robot, keys), truth)
-    t = np.arange(0, T + Ts / 2, Ts)
-    thd = 0.3 * np.sin(2 * np.pi * 0.7 * t) + 0.1 * np.sin(2 * np.pi * 3.1 * t)
-    thdd = (0.3 * 2 * np.pi * 0.7 * np.cos(2 * np.pi * 0.7 * t)
-            + 0.1 * 2 * np.pi * 3.1 * np.cos(2 * np.pi * 3.1 * t))
-    out = Runtime(robot).replay(np.zeros((t.size, 1)), thd[:, None], thdd[:, None], [0.0],
-                                Ts=Ts, Kp=[20.0], Kd=[2.0], plant=plant)
-    rng = np.random.default_rng(seed)
-    theta = out["q"][:, :1] + noise * rng.standard_normal((t.size, 1))
-    return robot, keys, truth, idf.SeriesRecord(t, out["tau"], theta, None, f"c-{seed}")
+    return robot, keys, truth, idf.plant_record(robot, plant, T, noise, seed, Ts,
+                                                f"c-{seed}")
 
 
 @pytest.mark.slow

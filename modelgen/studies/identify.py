@@ -685,6 +685,25 @@ def read_data(paths, robot: Robot) -> list:
     return out
 
 
+def plant_record(robot: Robot, plant: Robot, seconds: float, noise: float, seed: int,
+                 Ts: float = 1e-3, source: str = "synthetic") -> SeriesRecord:
+    """A synthetic record from the project's own C plant (benchmarks and tests): the PD
+    loop (Kp 20, Kd 2) of `robot`'s runtime around `plant` (the perturbed description),
+    tracking theta_d = 0.3 sin(2 pi 0.7 t) + 0.1 sin(2 pi 3.1 t) on joint 1 for
+    `seconds` at 1/Ts, the measured angles with N(0, noise^2) encoder noise from
+    `numpy.random.default_rng(seed)`. Single-joint robots only."""
+    from modelgen.native.runtime import Runtime
+    t = np.arange(0, seconds + Ts / 2, Ts)
+    thd = 0.3 * np.sin(2 * np.pi * 0.7 * t) + 0.1 * np.sin(2 * np.pi * 3.1 * t)
+    thdd = (0.3 * 2 * np.pi * 0.7 * np.cos(2 * np.pi * 0.7 * t)
+            + 0.1 * 2 * np.pi * 3.1 * np.cos(2 * np.pi * 3.1 * t))
+    out = Runtime(robot).replay(np.zeros((t.size, 1)), thd[:, None], thdd[:, None], [0.0],
+                                Ts=Ts, Kp=[20.0], Kd=[2.0], plant=plant)
+    rng = np.random.default_rng(seed)
+    theta = out["q"][:, :1] + noise * rng.standard_normal((t.size, 1))
+    return SeriesRecord(t, out["tau"], theta, None, source)
+
+
 def noise_level(y: np.ndarray) -> float:
     """The white-noise standard deviation of a smooth signal sampled fast: the second
     difference of white noise has variance 6 sigma^2, that of the signal itself is
