@@ -7,7 +7,8 @@ CT, FED and RFED on dd-arm with friction against an independent reference: Pinoc
 own reading of the same URDF, its ABA at tau - tau_f(qd), integrated by scipy's DOP853
 under the torques the C loop applied (zero-order hold). The C plant's classical RK4
 error falls as h^4 towards it; an arm without <dynamics> (or with zeros) runs bit for bit
-as before. Run with -s to see the figures."""
+as before. The URDF plant FMU (co-simulation and model exchange) with the same friction
+against the same reference. Run with -s to see the figures."""
 import numpy as np
 import pytest
 
@@ -108,11 +109,48 @@ def test_zero_dynamics_bit_for_bit(arms):
     assert all(np.array_equal(a[k], b[k]) for k in a)
 
 
-def test_urdf_plant_fmu_refuses_friction(arms, tmp_path):
-    """The URDF plant FMU does not model the friction yet: refused naming the joints,
-    before anything is built."""
+def test_urdf_plant_fmu_with_friction_against_pinocchio_aba(arms, tmp_path):
+    """The URDF plant FMU of dd-arm with <dynamics> (FMI 2 through FMPy): co-simulation
+    (mg_ctl_plant_rhs with the friction, 4 RK4 sub-steps a 2 ms period) under held torques
+    against Pinocchio's ABA at tau - tau_f(qd) integrated by DOP853; the model-exchange
+    directional derivatives (friction's slope in the qd columns) against central
+    differences of the FMU's own derivatives."""
+    pytest.importorskip("fmpy")
+    from scipy.integrate import solve_ivp
+    from test_fmu import _init, _low_level, _me_jacobians
     from modelgen.fmi import fmu
-    _, fx, _, _ = arms
-    with pytest.raises(fmu.FMUError, match=r"joints joint1, joint2, joint3 have <dynamics"):
-        fmu.build(fx, "plant", tmp_path / "p.fmu")
-    assert not list(tmp_path.iterdir())
+    _, fx, _, text = arms
+    n, th0 = fx.n, [0.3, -0.4, 0.5]
+    path = tmp_path / "ddf.fmu"
+    fmu.build(fx, "plant", path, 2, theta0=th0)
+    J, Js, seedv, R = _me_jacobians(path, 2, [])
+    assert np.abs(J - R).max() <= 1e-8 * np.abs(R).max()      # measured 1.9e-12
+    model = pin.buildModelFromXML(text)
+    data = model.createData()
+    frs = [b.friction for b in fx.bodies]
+    cs, md, vr = _low_level(path, 2, 0, "cs")
+    _init(cs, 2)
+    taus = [vr[f"tau[{i + 1}]"] for i in range(n)]
+    ths = [vr[f"theta[{i + 1}]"] for i in range(n)]
+    z = np.concatenate([th0, np.zeros(n)])
+    z0, err, off = z.copy(), 0.0, 0.0           # z0: the same arm without friction
+    for k in range(100):
+        tau = np.array([6.0, -4.0, 1.5]) * np.cos(2 * np.pi * k * TS / 0.2)
+        cs.setReal(taus, list(tau))
+        cs.doStep(k * TS, TS)
+
+        def rhs(_t, x, c=1.0):
+            q, v = x[:n], x[n:]
+            tf = np.array([_tau_f(f, w) for f, w in zip(frs, v)])
+            return np.concatenate([v, pin.aba(model, data, q, v, tau - c * tf)])
+        z = solve_ivp(rhs, (0, TS), z, method="DOP853", rtol=1e-11, atol=1e-12).y[:, -1]
+        z0 = solve_ivp(rhs, (0, TS), z0, method="DOP853", rtol=1e-11, atol=1e-12,
+                       args=(0.0,)).y[:, -1]
+        th = np.array(cs.getReal(ths))
+        err, off = max(err, np.abs(th - z[:n]).max()), max(off, np.abs(th - z0[:n]).max())
+    cs.terminate()
+    cs.freeInstance()
+    print(f"URDF plant FMU with friction: max |theta - Pinocchio| {err:.2e} rad over 0.2 s "
+          f"(without friction in the reference {off:.2e}); "
+          f"ME Jacobian vs central differences {np.abs(J - R).max() / np.abs(R).max():.1e}")
+    assert err < 1e-6 and off > 1e-2

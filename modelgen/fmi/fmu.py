@@ -521,6 +521,8 @@ def model_files(robot, spatial: bool) -> dict[str, bytes]:
 def sources(robot, mi: ModelInfo, kind: str, fmi: int, config: str) -> dict[str, bytes]:
     files = model_files(robot, mi.spatial)
     rt_c = list(dict.fromkeys(PLANAR_RT[kind]))
+    if kind == "rigid-plant" and "#define MGF_HAS_FRICTION" in config:
+        rt_c += ["mg_loop.c", "mg_equil.c"]      # mg_loop_friction's slope for the ME Jacobian
     for h in sorted(RUNTIME.glob("*.h")):
         files[h.name] = h.read_bytes()
     for c in rt_c:
@@ -576,18 +578,15 @@ def check_plant_effects(robot, kind: str):
     FMUError for what this kind cannot model. Joint friction (`[[body]] friction`, smooth
     in the joint rate) is in every planar FMU: the co-simulation plants run it in mg_loop,
     the model-exchange plant adds it to the right-hand side and to its directional
-    derivatives. [actuator] (the drive lag and the one-sample delay) needs the
+    derivatives; the URDF plant's (<dynamics damping friction>) is in mg_ctl_plant_rhs, and
+    in its directional derivatives the same way. [actuator] (the drive lag and the one-sample delay) needs the
     closed-loop FMU: the plant FMU also offers model exchange, whose continuous states
     cannot hold a sample delay, and the lag's N states are not among them."""
-    if kind == "rigid-plant":
-        fric = [b.joint for b in robot.bodies if getattr(b, "friction", None) is not None]
-        if fric:
-            raise FMUError(f"--kind plant: {robot.name}'s joints {', '.join(fric)} have "
-                           "<dynamics damping/friction>, which the URDF plant FMU does not "
-                           "model yet (mg_ctl's loops do: `modelgen control`); remove the "
-                           "<dynamics> tags to build it")
-        return None, 0.0, 0
     from modelgen.native.runtime import plant_effects
+    if kind == "rigid-plant":
+        # <dynamics damping friction> (urdf.Body.friction): mg_ctl_plant_rhs's friction,
+        # the same values mg_ctl's loops take (`modelgen control`)
+        return plant_effects(robot)[0], 0.0, 0
     fr, bw, delay = plant_effects(robot)
     if kind == "plant" and (bw or delay):
         keys = ", ".join(f"{k} = {v:g}" for k, v in (("bandwidth", bw), ("delay", delay)) if v)

@@ -172,10 +172,16 @@ static void scale_damping(mgf_inst *s, double c) {
 #endif
 
 #if MGF_KIND == MGF_RIGID_PLANT
-/* dz/dt of the rigid plant under the held torque: mg_ctl.c's own (mg_ctl_plant_rhs) */
+/* dz/dt of the rigid plant under the held torque: mg_ctl.c's own (mg_ctl_plant_rhs), with
+ * the URDF joints' friction (<dynamics damping friction>, mg_loop's layout) when any */
+#ifdef MGF_HAS_FRICTION
+#define MGF_RIGID_FRICTION mgf_friction
+#else
+#define MGF_RIGID_FRICTION NULL
+#endif
 static int rigid_rhs(mgf_inst *s, const double *z, double *f) {
-    return mg_ctl_plant_rhs(s->m, z, s->v + MGF_O_MSCALE, s->v + MGF_O_TAU_IN, NULL, s->M,
-                            s->b, s->miw, s->mw, f);
+    return mg_ctl_plant_rhs(s->m, z, s->v + MGF_O_MSCALE, s->v + MGF_O_TAU_IN,
+                            MGF_RIGID_FRICTION, s->M, s->b, s->miw, s->mw, f);
 }
 #endif
 
