@@ -1,4 +1,4 @@
-"""Benchmark: `modelgen identify` (issue 21 targets).
+"""Benchmark: `modelgen identify` (targets: a 5 s record in <= 60 s, frequencies in <= 5 s).
 
     python3 benchmarks/identify.py [--part frequencies|series|montecarlo|all]
                                    [--repeats N] [--seconds S] [--before B]
@@ -18,7 +18,7 @@ series       single-link, four keys (the arm's EI, the tip mass, viscous and Cou
              of --repeats each, and their CPU ratio. The C plant has no friction, so the truth
              of the two friction keys is 0 and the nominal description starts them at
              0.02 N m s/rad and 0.02 N m.
-montecarlo   issue 21's check on the C plant: --records (default 50) seeded records of
+montecarlo   the coverage check on the C plant: --records (default 50) seeded records of
              the PD loop around single-link with EI 40 N m^2 and tip mass 1.75 kg
              (nominal 36.882 and 1.637), --record-seconds (default 0.3 s) at 1 kHz with --noise
              (default 1e-4 rad) encoder noise (`identify.plant_record`, the records of

@@ -1,4 +1,4 @@
-"""Python overhead of one `simulate` run (issue 13 target: time outside C <= 10 %).
+"""Python overhead of one `simulate` run (target: time outside C <= 10 %).
 
 With a warm, already built runtime (the build cache and one run beforehand), times
 `modelgen.studies.simulate.run` end to end and the C call inside it (Result.wall_s: the

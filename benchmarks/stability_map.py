@@ -1,4 +1,4 @@
-"""The mu_max map (issue 13 target: 201 x 201 in <= 60 s here).
+"""The mu_max map (target: 201 x 201 in <= 60 s here).
 
 Times modelgen.studies.stability.stability_map over an N x N (theta2, theta3) grid as
 `modelgen stability ROBOT --out DIR --grid N` runs it (lambda = 30, the feedforward's

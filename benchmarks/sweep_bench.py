@@ -1,4 +1,4 @@
-"""Benchmark: `modelgen sweep` on Dask (issue 13 targets).
+"""Benchmark: `modelgen sweep` on Dask (targets).
 
     python3 benchmarks/sweep_bench.py [--part efficiency|overhead|montecarlo|all]
                                       [--points N] [--mc-samples N] [--out DIR]

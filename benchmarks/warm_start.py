@@ -1,4 +1,4 @@
-"""Wall time of a warm command-line run (issue 25 item 5: a warm `simulate` of a bundled
+"""Wall time of a warm command-line run (target: a warm `simulate` of a bundled
 robot in under 0.5 s) and what its imports cost.
 
     python3 benchmarks/warm_start.py [--runs 5] [--tree LABEL=DIR ...] [-- ARGS...]

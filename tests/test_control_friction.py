@@ -1,4 +1,4 @@
-"""Joint friction of rigid URDF arms in mg_ctl's plant (issue 21 item 1): the URDF's
+"""Joint friction of rigid URDF arms in mg_ctl's plant: the URDF's
 <joint><dynamics damping="..." friction="..."/> (viscous N m s/rad, Coulomb N m) read by
 description/urdf.py into the planar bodies' spec.Friction and subtracted, with the same
 smooth Coulomb tanh(w / velocity), in mg_ctl_plant_rhs.

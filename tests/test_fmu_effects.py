@@ -1,5 +1,5 @@
 """The plant effects (joint friction, the drive's lag and delay; docs/runtime.md
-"Friction, drive lag and delay") in the FMUs (issue 21 item 1), checked with FMPy:
+"Friction, drive lag and delay") in the FMUs, checked with FMPy:
 
 - the closed-loop FMU (co-simulation, mg_loop with friction, a 1000 rad/s lag and the
   one-sample delay) against `modelgen simulate`'s run of the same description: the same

@@ -292,7 +292,7 @@ def test_lag_pole_is_the_w_methods_stability_function():
     true one by 0.255 % at the default h bandwidth = 0.5 (R(-0.5) = 0.605758 against
     e^-0.5 = 0.606531), 0.035 % at 4 sub-steps and 0.0047 % at 8 (order 3). A model that
     integrates the lag exactly (identify's) fits a bandwidth that much higher to a record
-    of this plant: the +0.3 % of a 1000 rad/s lag (issue 21)."""
+    of this plant: the +0.3 % of a 1000 rad/s lag."""
     P = refsim.PDLoop
 
     def R(z):
@@ -539,8 +539,9 @@ def test_identify_recovers_friction_from_a_simulated_record(tmp_path):
     `modelgen identify --fit body.1.friction.viscous body.1.friction.coulomb` started at
     0.03, 0.15: noise-free, both come back within 1e-5 relative (measured 1e-6 and 6e-7;
     identify's own RK4 plant, not the C, generated the fit), with standard errors below
-    1e-6. (With a 1000 rad/s lag the fit is biased by 0.6 %: identify's RK4 sub-steps
-    follow the elastic modes only, h bandwidth = 1 there; left to identify.)"""
+    1e-6. (A 1000 rad/s lag is left out: the C plant's W method treats the lag as the pole
+    R(-h bandwidth), 0.255 % faster than the exact decay at its default sub-step, which
+    biases a bandwidth fit by about +0.3 %; see test_lag_pole_is_the_w_methods_stability_function.)"""
     from pathlib import Path
     from modelgen.studies import simulate
     base = (Path(spec.__file__).parent / "robots" / "single-link.toml").read_text()

@@ -278,7 +278,7 @@ def test_inner_outer_on_a_very_stiff_arm_under_gravity(reach):
     1e-3 of its peak, since its rounding error grows with the stiffness (measured
     relative error of tau_ff against the reference: 6e-9 at EI = 1e5, 7e-7 at 1e7,
     5e-5 at 1e9, i.e. eps times the ~1e11 ratio of the largest to the smallest terms)."""
-    import tomllib
+    tomllib = spec.tomllib
     with open(spec.ROBOTS_DIR / "vertical-2link.toml", "rb") as fh:
         d = tomllib.load(fh)
     for b in d["body"]:

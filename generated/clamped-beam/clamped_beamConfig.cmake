@@ -6,5 +6,5 @@
 #   clamped_beam_REAL              double or float (the real type of mg_model.h)
 include("${CMAKE_CURRENT_LIST_DIR}/clamped_beamTargets.cmake")
 set(clamped_beam_MODELGEN_VERSION "0.1.0")
-set(clamped_beam_MODEL_DIGEST "a1b54c6cb4e8deda8873c1a951452d010b92374d6774763e4ff6c1f9f338fc01")
+set(clamped_beam_MODEL_DIGEST "e43da8b7c55a7f8beecfe7a200c2723e3bda4f3d271e91d98ab4a30ad7f2f143")
 set(clamped_beam_REAL "double")

@@ -33,7 +33,7 @@ extern "C" {
 #define CLAMPED_BEAM_MODELGEN_VERSION_MINOR 1
 #define CLAMPED_BEAM_MODELGEN_VERSION_PATCH 0
 #define CLAMPED_BEAM_MODEL_NAME "clamped-beam"
-#define CLAMPED_BEAM_MODEL_DIGEST "a1b54c6cb4e8deda8873c1a951452d010b92374d6774763e4ff6c1f9f338fc01"
+#define CLAMPED_BEAM_MODEL_DIGEST "e43da8b7c55a7f8beecfe7a200c2723e3bda4f3d271e91d98ab4a30ad7f2f143"
 
 extern const int clamped_beam_arm_modes[CLAMPED_BEAM_N_JOINTS];
 extern const mg_real clamped_beam_armature[CLAMPED_BEAM_N_JOINTS];

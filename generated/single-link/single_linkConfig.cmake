@@ -6,5 +6,5 @@
 #   single_link_REAL              double or float (the real type of mg_model.h)
 include("${CMAKE_CURRENT_LIST_DIR}/single_linkTargets.cmake")
 set(single_link_MODELGEN_VERSION "0.1.0")
-set(single_link_MODEL_DIGEST "05069c508c7b18c5ec0b43b7e0749f5674c2089adf2e6c20d48bfb29e98a35c5")
+set(single_link_MODEL_DIGEST "6239fff42d20035d8dbfb19ebcfc557f7f9da21ffa85ecab175b2fbb0326117c")
 set(single_link_REAL "double")

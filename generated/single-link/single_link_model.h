@@ -33,7 +33,7 @@ extern "C" {
 #define SINGLE_LINK_MODELGEN_VERSION_MINOR 1
 #define SINGLE_LINK_MODELGEN_VERSION_PATCH 0
 #define SINGLE_LINK_MODEL_NAME "single-link"
-#define SINGLE_LINK_MODEL_DIGEST "05069c508c7b18c5ec0b43b7e0749f5674c2089adf2e6c20d48bfb29e98a35c5"
+#define SINGLE_LINK_MODEL_DIGEST "6239fff42d20035d8dbfb19ebcfc557f7f9da21ffa85ecab175b2fbb0326117c"
 
 extern const int single_link_arm_modes[SINGLE_LINK_N_JOINTS];
 extern const mg_real single_link_armature[SINGLE_LINK_N_JOINTS];

@@ -6,5 +6,5 @@
 #   thesis_3dof_REAL              double or float (the real type of mg_model.h)
 include("${CMAKE_CURRENT_LIST_DIR}/thesis_3dofTargets.cmake")
 set(thesis_3dof_MODELGEN_VERSION "0.1.0")
-set(thesis_3dof_MODEL_DIGEST "9841ebdc4f54546a10ea349cd31475c760383ac04d2a232e013975152545d1a6")
+set(thesis_3dof_MODEL_DIGEST "317494f23559b07a0328a6cc641c1c8df195270a60ce0a349eb4738ea2f62eac")
 set(thesis_3dof_REAL "double")

@@ -380,10 +380,11 @@ static int rhs_mtip(mg_mtip *s, const mg_real *z, const mg_real *y, mg_real *F, 
     return MG_OK;
 }
 
-/* 2^-e for x = f 2^e, f in [0.5, 1); 1 for x zero or not finite */
+/* 2^-e for x = f 2^e, f in [0.5, 1); 1 for x zero, tiny (2^-e would overflow for a
+ * subnormal x), huge or not finite: such a row or column is left unscaled */
 static mg_real pow2_inv(mg_real x) {
     int e = 0;
-    if (x > MG_R(0.0) && x <= MG_RDF(1e300, 1e30)) (void)mg_frexp(x, &e);
+    if (x >= MG_RDF(1e-300, 1e-30) && x <= MG_RDF(1e300, 1e30)) (void)mg_frexp(x, &e);
     return mg_ldexp(MG_R(1.0), -e);
 }
 

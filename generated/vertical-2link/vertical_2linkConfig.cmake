@@ -6,5 +6,5 @@
 #   vertical_2link_REAL              double or float (the real type of mg_model.h)
 include("${CMAKE_CURRENT_LIST_DIR}/vertical_2linkTargets.cmake")
 set(vertical_2link_MODELGEN_VERSION "0.1.0")
-set(vertical_2link_MODEL_DIGEST "e83f6ac67478a54aa2890cb8f421424f65b2b4f4df004bbb554449d7e8e972d9")
+set(vertical_2link_MODEL_DIGEST "eb7caa06a503c891259d946c9b0fe31354e80920d7bd832e6186e0d39ac4dbcd")
 set(vertical_2link_REAL "double")
