@@ -235,8 +235,8 @@ def _cli_error(*args):
     (("generate", "thesis-3dof", "--end", "tip", "--out", "x"),
      lambda: mg.load("thesis-3dof", end="tip")),
     (("generate", "no-such-robot", "--out", "x"), lambda: mg.load("no-such-robot")),
-    (("stability", "vertical-2link", "--config", "0.3", "0.3"),
-     lambda: mg.stability("vertical-2link", config=[0.3, 0.3])),
+    (("stability", "vertical-2link", "--config", "0.3"),
+     lambda: mg.stability("vertical-2link", config=[0.3])),
 ])
 def test_api_errors_have_the_cli_messages(cli, call):
     want = _cli_error(*cli)

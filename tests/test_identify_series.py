@@ -133,11 +133,12 @@ def test_read_series_columns(tmp_path):
         idf.read_series(f, robot)
 
 
-def test_runs_refuse_friction_and_actuator_they_do_not_model(tmp_path):
-    """friction and [actuator] are modelled by identify, simulate's plant and export, and
-    ignored by the feedforward (stream; tests/test_friction_plant.py): the FMUs refuse a
-    description with them (exit 2, naming the keys) instead of running without them,
-    before anything is built or written."""
+def test_plant_fmu_refuses_the_actuator_it_cannot_hold(tmp_path):
+    """friction and [actuator] are modelled by identify, simulate's plant, export and the
+    FMUs (tests/test_fmu_effects.py), except the plant FMU's drive: it offers model
+    exchange, whose continuous states cannot hold the one-sample delay, so `--kind plant`
+    refuses [actuator] (exit 2, naming it and pointing to --kind closed-loop) before
+    anything is built or written."""
     import subprocess
     import sys
     src = spec.ROBOTS_DIR.joinpath("single-link.toml").read_text()
@@ -146,13 +147,12 @@ def test_runs_refuse_friction_and_actuator_they_do_not_model(tmp_path):
     f = tmp_path / "fr.toml"
     f.write_text(src + "\n[actuator]\nbandwidth = 300.0\n")
     spec.load(str(f))                       # the description itself is valid
-    for argv in (["fmu", str(f), "--kind", "plant", "--out", str(tmp_path / "p.fmu")],
-                 ["fmu", str(f), "--kind", "feedforward", "--out", str(tmp_path / "f.fmu")]):
-        r = subprocess.run([sys.executable, "-m", "modelgen.cli", *argv], capture_output=True,
-                           text=True, stdin=subprocess.DEVNULL, timeout=120)
-        assert r.returncode == 2, (argv, r.stderr)
-        assert "body.1.friction, [actuator]" in r.stderr and "identify" in r.stderr, r.stderr
-        assert "Traceback" not in r.stderr
+    argv = ["fmu", str(f), "--kind", "plant", "--out", str(tmp_path / "p.fmu")]
+    r = subprocess.run([sys.executable, "-m", "modelgen.cli", *argv], capture_output=True,
+                       text=True, stdin=subprocess.DEVNULL, timeout=120)
+    assert r.returncode == 2, (argv, r.stderr)
+    assert "[actuator]" in r.stderr and "--kind closed-loop" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fr.toml"]
 
 

@@ -350,9 +350,17 @@ def _embed(fn: ca.Function, ins: tuple, outs: tuple, base: int) -> tuple[list, i
     `chunked`), its input k read from ins[k] and output j written to outs[j] (("arg",
     k), ("w", offset) or ("res", k, offset)); values passed between the pieces at
     w[base:]. Returns the calls and the number of such values."""
-    g = chunked(GenFunction("piece", fn, ""))
+    # the last piece also writes every output: leave room for them under SPLIT
+    part = max(PART // 4, PART - fn.nnz_out())
+    return _place(chunked(GenFunction("piece", fn, ""), part), ins, outs, base)
+
+
+def _place(g: GenFunction, ins: tuple, outs: tuple, base: int) -> tuple[list, int]:
+    """The calls of `g` (one function, or the pieces `chunked` cut it into) reading ins and
+    writing outs as in `_embed`; a function called many times is cut once and placed
+    per call, so its pieces are emitted once."""
     if not isinstance(g, SplitFunction):
-        return [Call(fn, tuple(ins), tuple(outs))], 0
+        return [Call(g.fn, tuple(ins), tuple(outs))], 0
     calls = [Call(c.fn, tuple(ins[i[1]] if i[0] == "arg" else ("w", base + i[1])
                               for i in c.ins),
                   tuple(outs[o[1]] if o[0] == "res" else ("w", base + o[1]) for o in c.outs))
@@ -398,6 +406,8 @@ def _fd_derivs_large(dv, m: str, tau, qdd, factor, B, doc: str) -> GenFunction:
                           {"cse": True})
     r = nl + n                      # R's place in w; the pieces' exchanges after it
     base = r + n * n
+    # the solve, cut once when large (n_q ~ 36: ~4.5k statements), placed per column
+    solve_g = chunked(GenFunction("piece", solve, ""), max(PART // 4, PART - n))
     calls, extra = [], 0
     args = (("arg", 0), ("arg", 1), ("arg", 2))
     for fn, ins, outs in (
@@ -410,8 +420,11 @@ def _fd_derivs_large(dv, m: str, tau, qdd, factor, B, doc: str) -> GenFunction:
         extra = max(extra, nx)
         if fn is dq_fn or fn is dqd_fn:     # the n solves of R's columns
             k = 1 if fn is dq_fn else 2
-            calls += [Call(solve, (("w", 0), ("w", r + j * n)), (("res", k, j * n),))
-                      for j in range(n)]
+            for j in range(n):
+                cs, nx = _place(solve_g, (("w", 0), ("w", r + j * n)), (("res", k, j * n),),
+                                base)
+                calls += cs
+                extra = max(extra, nx)
     # the same function in one piece, for evaluation (SX: the checks replay it)
     Q, QD, TAU = (ca.MX.sym(x, v.numel()) for x, v in (("q", q), ("qd", qd), ("tau", tau)))
     pk, acc, _ = first(Q, QD, TAU)
